@@ -1,1 +1,31 @@
-//! TODO
+//! The messages that cross CinePilot's process boundaries.
+//!
+//! Read this crate like a datasheet: one module per topic family, one flat `#[repr(C)]` struct per
+//! topic, units and frames in field names (`pos_enu_m`, `t_origin_ns`). Every message starts with a
+//! [`Stamp`]: a sequence number and the monotonic time of the *measurement it derives from*, so that
+//! each receiver can record end-to-end latency, not only its own compute time. A type's
+//! iceoryx2 type name carries a version (`cinepilot.VehicleState.v1`): changing a layout means a
+//! new version, and a process built against the old one refuses to connect instead of
+//! misreading memory.
+//!
+//! Receivers call [`Message::validate`] on everything they take off the bus; a message with NaN
+//! or absurd values is dropped and counted by the harness, never acted on.
+
+pub mod flight;
+pub mod frame;
+pub mod stats;
+pub mod time;
+pub mod topics;
+pub mod validate;
+pub mod vision;
+
+pub use flight::*;
+pub use frame::*;
+pub use stats::*;
+pub use time::{monotonic_ns, Stamp};
+pub use topics::{TopicSpec, ALL_TOPICS};
+pub use validate::{Invalid, Message};
+pub use vision::*;
+
+/// Longest trajectory or forecast a message can carry (the default horizon uses 101 points).
+pub const MAX_HORIZON_POINTS: usize = 128;

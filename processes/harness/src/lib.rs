@@ -1,1 +1,19 @@
-//! TODO
+//! The one place where CinePilot's processes get their IPC, timing, deadlines and latency
+//! accounting, so that each process is "an algorithm library + a short main.rs".
+//!
+//! - [`bus`]: typed iceoryx2 publishers and subscribers, each paired with an event service so a
+//!   process sleeps until data arrives; image frames as zero-copy slices.
+//! - [`latency`]: HdrHistograms of cycle time and end-to-end latency, summaries, dumps.
+//! - [`run`]: the event loop: inputs with deadlines, interval ticks, stats publishing, shutdown on
+//!   SIGTERM/SIGINT.
+//! - [`process`]: the common start-up of every process (arguments, config, logging, real time).
+
+pub mod bus;
+pub mod latency;
+pub mod process;
+pub mod run;
+
+pub use bus::{Bus, BusError, FrameLoan, FramePublisher, FrameSample, FrameSubscriber, Publisher, Subscriber, Waitable};
+pub use latency::{InputStats, Recorder};
+pub use process::{ProcessArgs, ProcessContext};
+pub use run::{Control, Exit, Loop, LoopInput, Wake};

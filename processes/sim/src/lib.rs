@@ -1,1 +1,8 @@
-//! TODO
+//! CinePilot simulator models, free of networking: a PX4-like multirotor and its flight modes,
+//! a gimbal, a scripted actor and a consumer-GPS noise model, stepped together by
+//! [`world::SimState`].
+
+pub mod angle;
+pub mod gimbal;
+pub mod modes;
+pub mod vehicle;

@@ -1,0 +1,360 @@
+//! The actor forecaster: filters GPS fixes of the actor and predicts its next seconds.
+//!
+//! Fix handling, in order: malformed fixes (NaN, infinite, negative accuracy) are refused with
+//! an error; the first fix initialises the filter at rest; a fix not newer than the last one is
+//! dropped as a duplicate or as out of order; a gap longer than `max_gap_s` resets the filter at
+//! the new fix, since a prediction across it would be meaningless; otherwise the filter predicts
+//! to the fix time and gates the fix on the squared Mahalanobis distance of its innovation.
+//! A rejected fix still advances the prediction (it is treated as a missing fix, so the
+//! covariance and with it the gate widen). After `reinit_after_rejections` consecutive
+//! rejections the filter re-initialises at the newest fix: a persistent disagreement is the
+//! actor, not noise. Every outcome is counted.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::config::{FilterConfig, ForecastConfig, ForecasterConfig, MotionModel};
+use crate::kalman::KinematicKf;
+
+/// One position fix of the actor, already in the local ENU frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fix {
+    /// Measurement time [s], monotonic.
+    pub t_s: f64,
+    /// Position [m], local ENU.
+    pub pos_enu_m: Vector3<f64>,
+    /// Reported horizontal std dev [m]; 0 = not reported.
+    pub h_std_m: f64,
+    /// Reported vertical std dev [m]; 0 = not reported.
+    pub v_std_m: f64,
+}
+
+/// Why a fix was refused before reaching the filter.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum InvalidFix {
+    #[error("fix time is not finite: {0}")]
+    NonFiniteTime(f64),
+    #[error("fix position is not finite: {0:?}")]
+    NonFinitePosition([f64; 3]),
+    #[error("fix accuracy must be finite and >= 0: h {h_std_m} m, v {v_std_m} m")]
+    BadAccuracy { h_std_m: f64, v_std_m: f64 },
+}
+
+/// What the filter did with a valid fix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FixOutcome {
+    /// First fix: the filter starts here, at rest.
+    Initialised,
+    /// Predicted to the fix and updated with it.
+    Updated,
+    /// Outside the gate: predicted to the fix time, not updated.
+    RejectedOutlier,
+    /// Too many consecutive rejections: re-initialised at this fix.
+    ReinitialisedAfterOutliers,
+    /// Longer gap than `max_gap_s` since the previous fix: re-initialised at this fix.
+    ResetAfterGap,
+    /// Same time stamp as the previous fix: ignored.
+    DroppedDuplicate,
+    /// Older than the previous fix: ignored.
+    DroppedOutOfOrder,
+}
+
+impl FixOutcome {
+    /// Whether the estimate now refers to this fix's time, so a new forecast is due.
+    pub fn advanced(self) -> bool {
+        !matches!(self, Self::DroppedDuplicate | Self::DroppedOutOfOrder)
+    }
+}
+
+/// How many fixes took each path, for the process's health summary.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FixCounters {
+    pub initialised: u64,
+    pub updated: u64,
+    pub rejected_outliers: u64,
+    pub reinitialised_after_outliers: u64,
+    pub reset_after_gap: u64,
+    pub dropped_duplicates: u64,
+    pub dropped_out_of_order: u64,
+    pub invalid: u64,
+}
+
+/// The filtered actor state at the time of the last fix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActorEstimate {
+    pub t_s: f64,
+    pub pos_enu_m: Vector3<f64>,
+    pub vel_enu_mps: Vector3<f64>,
+    /// Zero for the constant-velocity model.
+    pub acc_enu_mps2: Vector3<f64>,
+    pub pos_cov_m2: Matrix3<f64>,
+    pub vel_cov_m2ps2: Matrix3<f64>,
+}
+
+/// One predicted actor state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForecastSample {
+    pub t_s: f64,
+    pub pos_enu_m: Vector3<f64>,
+    pub vel_enu_mps: Vector3<f64>,
+    /// Full 3x3 position covariance [m²].
+    pub pos_cov_m2: Matrix3<f64>,
+}
+
+impl Default for ForecastSample {
+    fn default() -> Self {
+        Self {
+            t_s: 0.0,
+            pos_enu_m: Vector3::zeros(),
+            vel_enu_mps: Vector3::zeros(),
+            pos_cov_m2: Matrix3::zeros(),
+        }
+    }
+}
+
+// Boxing the larger variant would put the filter on the heap; one filter per process makes
+// the 240-byte difference irrelevant.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+enum Chain {
+    Cv(KinematicKf<6>),
+    Ca(KinematicKf<9>),
+}
+
+/// Runs `$body` with `$kf` bound to whichever filter the chain holds.
+macro_rules! with_kf {
+    ($chain:expr, $kf:ident => $body:expr) => {
+        match $chain {
+            Chain::Cv($kf) => $body,
+            Chain::Ca($kf) => $body,
+        }
+    };
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    t_s: f64,
+    chain: Chain,
+    consecutive_rejections: u32,
+    /// Time and position of the first fix of the current run of rejections.
+    first_rejected: Option<(f64, Vector3<f64>)>,
+}
+
+/// Filters actor fixes and produces forecasts. Holds no heap memory.
+#[derive(Debug, Clone)]
+pub struct Forecaster {
+    filter: FilterConfig,
+    forecast: ForecastConfig,
+    track: Option<Track>,
+    counters: FixCounters,
+}
+
+impl Fix {
+    fn validate(&self) -> Result<(), InvalidFix> {
+        if !self.t_s.is_finite() {
+            return Err(InvalidFix::NonFiniteTime(self.t_s));
+        }
+        if !self.pos_enu_m.iter().all(|c| c.is_finite()) {
+            return Err(InvalidFix::NonFinitePosition(self.pos_enu_m.into()));
+        }
+        let ok = |s: f64| s.is_finite() && s >= 0.0;
+        if !(ok(self.h_std_m) && ok(self.v_std_m)) {
+            return Err(InvalidFix::BadAccuracy {
+                h_std_m: self.h_std_m,
+                v_std_m: self.v_std_m,
+            });
+        }
+        Ok(())
+    }
+}
+
+impl Forecaster {
+    /// A forecaster with no track yet. Call [`ForecasterConfig::validate`] first.
+    pub fn new(config: &ForecasterConfig) -> Self {
+        Self {
+            filter: config.filter.clone(),
+            forecast: config.forecast.clone(),
+            track: None,
+            counters: FixCounters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> FixCounters {
+        self.counters
+    }
+
+    /// Feeds one fix. Invalid fixes are counted and refused; everything else is counted under
+    /// its [`FixOutcome`].
+    pub fn on_fix(&mut self, fix: &Fix) -> Result<FixOutcome, InvalidFix> {
+        if let Err(e) = fix.validate() {
+            self.counters.invalid += 1;
+            return Err(e);
+        }
+        let r = self.measurement_variance(fix);
+        let Some(track) = self.track.as_mut() else {
+            self.start(fix, &r);
+            self.counters.initialised += 1;
+            return Ok(FixOutcome::Initialised);
+        };
+        if fix.t_s == track.t_s {
+            self.counters.dropped_duplicates += 1;
+            return Ok(FixOutcome::DroppedDuplicate);
+        }
+        if fix.t_s < track.t_s {
+            self.counters.dropped_out_of_order += 1;
+            return Ok(FixOutcome::DroppedOutOfOrder);
+        }
+        let dt = fix.t_s - track.t_s;
+        if dt > self.filter.max_gap_s {
+            self.start(fix, &r);
+            self.counters.reset_after_gap += 1;
+            return Ok(FixOutcome::ResetAfterGap);
+        }
+        let psd = process_psd(&self.filter);
+        track.t_s = fix.t_s;
+        let gate = self.filter.gate_chi2;
+        let accepted = with_kf!(&mut track.chain, kf => {
+            kf.predict(dt, &psd);
+            match kf.innovation(&fix.pos_enu_m, &r) {
+                Some(inn) if inn.mahalanobis2 <= gate => {
+                    kf.update(&inn);
+                    true
+                }
+                _ => false,
+            }
+        });
+        if accepted {
+            track.consecutive_rejections = 0;
+            track.first_rejected = None;
+            self.counters.updated += 1;
+            return Ok(FixOutcome::Updated);
+        }
+        track.consecutive_rejections += 1;
+        let (t_first, p_first) = *track.first_rejected.get_or_insert((fix.t_s, fix.pos_enu_m));
+        if track.consecutive_rejections >= self.filter.reinit_after_rejections {
+            self.start(fix, &r);
+            // The rejected fixes agree with each other, so their mean velocity is the best
+            // start (a manoeuvre the filter could not follow must not restart at rest).
+            let span = fix.t_s - t_first;
+            if span > 0.0 {
+                self.restart_velocity(&((fix.pos_enu_m - p_first) / span));
+            }
+            self.counters.reinitialised_after_outliers += 1;
+            return Ok(FixOutcome::ReinitialisedAfterOutliers);
+        }
+        self.counters.rejected_outliers += 1;
+        Ok(FixOutcome::RejectedOutlier)
+    }
+
+    /// The filtered state at the last fix, if there is a track.
+    pub fn estimate(&self) -> Option<ActorEstimate> {
+        let track = self.track.as_ref()?;
+        Some(with_kf!(&track.chain, kf => ActorEstimate {
+            t_s: track.t_s,
+            pos_enu_m: kf.position(),
+            vel_enu_mps: kf.velocity(),
+            acc_enu_mps2: kf.acceleration(),
+            pos_cov_m2: kf.position_cov(),
+            vel_cov_m2ps2: kf.velocity_cov(),
+        }))
+    }
+
+    /// Fills `out` with predicted states `forecast.dt_s` apart, the first at the last fix's
+    /// time; size `out` with `forecast.samples`. Returns false (and leaves `out` alone) when
+    /// there is no track yet. No allocation.
+    pub fn forecast_into(&self, out: &mut [ForecastSample]) -> bool {
+        let Some(track) = self.track.as_ref() else {
+            return false;
+        };
+        let psd = process_psd(&self.filter);
+        let (t0, dt, max_speed) = (track.t_s, self.forecast.dt_s, self.forecast.max_speed_mps);
+        with_kf!(track.chain, kf => propagate(kf, t0, dt, &psd, max_speed, out));
+        true
+    }
+
+    /// Allocating convenience around [`Self::forecast_into`] with `forecast.samples` samples.
+    pub fn forecast(&self) -> Option<Vec<ForecastSample>> {
+        let mut out = vec![ForecastSample::default(); self.forecast.samples];
+        self.forecast_into(&mut out).then_some(out)
+    }
+
+    fn measurement_variance(&self, fix: &Fix) -> Vector3<f64> {
+        let f = &self.filter;
+        let pick = |reported: f64, floor: f64, fallback: f64| {
+            if reported > 0.0 {
+                reported.max(floor)
+            } else {
+                fallback
+            }
+        };
+        let h = pick(fix.h_std_m, f.min_h_std_m, f.fallback_h_std_m);
+        let v = pick(fix.v_std_m, f.min_v_std_m, f.fallback_v_std_m);
+        Vector3::new(h * h, h * h, v * v)
+    }
+
+    fn start(&mut self, fix: &Fix, r: &Vector3<f64>) {
+        let (p, f) = (&fix.pos_enu_m, &self.filter);
+        let chain = match f.model {
+            MotionModel::ConstantVelocity => {
+                Chain::Cv(KinematicKf::new(p, r, f.init_vel_std_mps, 0.0))
+            }
+            MotionModel::ConstantAcceleration => Chain::Ca(KinematicKf::new(
+                p,
+                r,
+                f.init_vel_std_mps,
+                f.init_accel_std_mps2,
+            )),
+        };
+        self.track = Some(Track {
+            t_s: fix.t_s,
+            chain,
+            consecutive_rejections: 0,
+            first_rejected: None,
+        });
+    }
+
+    /// Replaces the zero velocity of a freshly started track; its variance stays the wide
+    /// initial one, as two noisy fixes less than a second apart say little.
+    fn restart_velocity(&mut self, vel: &Vector3<f64>) {
+        if let Some(track) = self.track.as_mut() {
+            with_kf!(&mut track.chain, kf => kf.set_velocity(vel));
+        }
+    }
+}
+
+/// Per-axis spectral density of the driving noise for the configured model.
+fn process_psd(f: &FilterConfig) -> Vector3<f64> {
+    match f.model {
+        MotionModel::ConstantVelocity => Vector3::new(f.accel_psd_h, f.accel_psd_h, f.accel_psd_v),
+        MotionModel::ConstantAcceleration => Vector3::new(f.jerk_psd_h, f.jerk_psd_h, f.jerk_psd_v),
+    }
+}
+
+/// Predicts `out.len()` states `dt` apart from the filter state at `t0`, with the speed clamp.
+fn propagate<const N: usize>(
+    mut kf: KinematicKf<N>,
+    t0: f64,
+    dt: f64,
+    psd: &Vector3<f64>,
+    max_speed: f64,
+    out: &mut [ForecastSample],
+) {
+    let f = KinematicKf::<N>::transition(dt);
+    let q = KinematicKf::<N>::process_noise(dt, psd);
+    for (k, sample) in out.iter_mut().enumerate() {
+        if k > 0 {
+            kf.predict_with(&f, &q);
+        }
+        // A capped actor is at its top speed, so it stops accelerating.
+        let speed = kf.velocity().norm();
+        if max_speed > 0.0 && speed > max_speed {
+            kf.set_velocity(&(kf.velocity() * (max_speed / speed)));
+            kf.zero_acceleration();
+        }
+        *sample = ForecastSample {
+            t_s: t0 + k as f64 * dt,
+            pos_enu_m: kf.position(),
+            vel_enu_mps: kf.velocity(),
+            pos_cov_m2: kf.position_cov(),
+        };
+    }
+}

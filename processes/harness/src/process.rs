@@ -1,0 +1,144 @@
+//! What every process does before its loop: parse its arguments, load and validate the system
+//! configuration (exit code 2 on error), start logging, join the bus, and apply its real-time
+//! settings once its memory is allocated.
+
+use crate::bus::Bus;
+use crate::run::Loop;
+use clap::Parser;
+use rt_config::{Common, SystemConfig, EXIT_CONFIG};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Exit code when `system.rt_required` is set and the OS refused a real-time setting.
+pub const EXIT_RT_REFUSED: i32 = 3;
+/// Exit code for a failure at start-up other than configuration (bus, device, file).
+pub const EXIT_STARTUP: i32 = 1;
+
+/// The command line every CinePilot process accepts.
+#[derive(Debug, Parser)]
+pub struct ProcessArgs {
+    /// System configuration file (TOML). Without it, the embedded profile is used.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Embedded profile to use when no --config is given: `sim` or `drone`.
+    #[arg(long, default_value = "sim")]
+    pub profile: String,
+    /// Override the iceoryx2 domain of the configuration.
+    #[arg(long)]
+    pub domain: Option<String>,
+}
+
+/// A process's configuration, bus connection and identity.
+pub struct ProcessContext {
+    pub name: &'static str,
+    pub config: SystemConfig,
+    pub bus: Bus,
+}
+
+impl ProcessContext {
+    /// Parses the command line and starts the process `name`; on a configuration or bus error
+    /// prints it and exits (code 2 for configuration).
+    pub fn init(name: &'static str) -> Self {
+        Self::init_from(name, ProcessArgs::parse())
+    }
+
+    pub fn init_from(name: &'static str, args: ProcessArgs) -> Self {
+        let mut config = load_config(&args).unwrap_or_else(|e| {
+            eprintln!("cinepilot-{name}: {e}");
+            std::process::exit(EXIT_CONFIG);
+        });
+        if let Some(domain) = args.domain {
+            config.system.domain = domain;
+        }
+        init_logging(&config.system.log);
+        let bus = Bus::open(&config.system.domain, name).unwrap_or_else(|e| {
+            tracing::error!("{e}");
+            std::process::exit(EXIT_STARTUP);
+        });
+        tracing::info!(domain = %config.system.domain, pid = std::process::id(), "{name} started");
+        Self { name, config, bus }
+    }
+
+    /// This process's common settings.
+    pub fn common(&self) -> Common<'_> {
+        self.config
+            .common(self.name)
+            .expect("every process has a section in the schema")
+    }
+
+    /// The configured deadline of `topic`, if it is one of this process's inputs.
+    pub fn input_deadline(&self, topic: &str) -> Option<Duration> {
+        self.common()
+            .inputs
+            .get(topic)
+            .map(|i| Duration::from_secs_f64(i.deadline_ms / 1000.0))
+    }
+
+    /// The configured queue length of `topic` (1 when not configured: latest value only).
+    pub fn input_queue(&self, topic: &str) -> usize {
+        self.common().inputs.get(topic).map_or(1, |i| i.queue)
+    }
+
+    /// The loop's interval from `rate_hz`, if the process has one.
+    pub fn interval(&self) -> Option<Duration> {
+        self.common().rate_hz.map(|hz| Duration::from_secs_f64(1.0 / hz))
+    }
+
+    /// Applies the real-time settings; call after creating ports and buffers. Exits with
+    /// [`EXIT_RT_REFUSED`] when a setting is refused and `system.rt_required` is set.
+    pub fn apply_rt(&self) {
+        match rt_config::apply_rt(self.common().rt, self.config.system.rt_required) {
+            Ok(outcome) if !outcome.applied.is_empty() => {
+                tracing::info!(applied = ?outcome.applied, "real-time settings in effect")
+            }
+            Ok(_) => {}
+            Err(e) => {
+                tracing::error!("{e}");
+                std::process::exit(EXIT_RT_REFUSED);
+            }
+        }
+    }
+
+    /// The event loop of this process, with its cycle deadline and stats settings.
+    pub fn new_loop(&self) -> Loop<'_> {
+        let common = self.common();
+        Loop::new(
+            &self.bus,
+            self.name,
+            common.cycle_deadline_ms.map(|ms| Duration::from_secs_f64(ms / 1000.0)),
+            Duration::from_secs_f64(self.config.system.stats_period_ms / 1000.0),
+            Some(self.config.system.stats_dir.clone()),
+        )
+        .unwrap_or_else(|e| {
+            tracing::error!("{e}");
+            std::process::exit(EXIT_STARTUP);
+        })
+    }
+}
+
+/// The configuration named by the arguments: the file, or else the embedded profile.
+pub fn load_config(args: &ProcessArgs) -> Result<SystemConfig, rt_config::ConfigError> {
+    match &args.config {
+        Some(path) => rt_config::load(path),
+        None => {
+            let origin = PathBuf::from(format!("<embedded profile '{}'>", args.profile));
+            let text = rt_config::profile(&args.profile).ok_or_else(|| rt_config::ConfigError {
+                file: origin.clone(),
+                key: None,
+                line: None,
+                message: "no such profile; known: sim, drone".into(),
+            })?;
+            rt_config::load_str(text, &origin)
+        }
+    }
+}
+
+/// Logs to stderr with the configured filter; `RUST_LOG` overrides it.
+pub fn init_logging(filter: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(filter));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}

@@ -1,0 +1,325 @@
+//! The signed distance map the obstacle and occlusion costs read.
+//!
+//! Values live at voxel centres (negative inside obstacles, truncated to `±truncation`) and are
+//! interpolated trilinearly. The gradient returned is the exact derivative of that interpolant
+//! (not an interpolated finite difference), so costs built on it have gradients that agree with
+//! their own finite differences.
+//!
+//! Outside the grid the map is extended by clamping: for `p` outside the box of voxel centres
+//! and `p_c` its nearest point on that box, `d(p) = d(p_c) + |p - p_c|`. The gradient on the
+//! clamped axes then points away from the grid (`(p - p_c) / |p - p_c|`), so a trajectory that
+//! wanders off the map is never pulled further out by an obstacle it cannot see, and space beyond
+//! the map is treated as free.
+
+use nalgebra::Vector3;
+
+use crate::edt::{squared_distance_transform, EdtScratch};
+use crate::error::MapError;
+use crate::geometry::Primitive;
+use crate::grid::GridSpec;
+use crate::occupancy::OccupancyGrid;
+
+/// A voxel grid of truncated signed distance, m.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignedDistanceMap {
+    grid: GridSpec,
+    truncation: f64,
+    values: Vec<f32>,
+}
+
+fn check_truncation(truncation: f64) -> Result<(), MapError> {
+    if truncation.is_finite() && truncation > 0.0 {
+        Ok(())
+    } else {
+        Err(MapError::Grid(format!(
+            "truncation must be a positive number of metres, got {truncation}"
+        )))
+    }
+}
+
+impl SignedDistanceMap {
+    /// Wraps precomputed values (e.g. read from a cache). `values.len()` must match the grid.
+    pub fn from_values(
+        grid: GridSpec,
+        truncation: f64,
+        values: Vec<f32>,
+    ) -> Result<Self, MapError> {
+        check_truncation(truncation)?;
+        if values.len() != grid.len() {
+            return Err(MapError::Grid(format!(
+                "{} values for a grid of {} voxels",
+                values.len(),
+                grid.len()
+            )));
+        }
+        Ok(Self {
+            grid,
+            truncation,
+            values,
+        })
+    }
+
+    /// Builds the map from occupancy with two exact Euclidean distance transforms: to the nearest
+    /// occupied voxel (for free voxels) and to the nearest free voxel (for occupied ones). Half a
+    /// voxel is subtracted from both so the zero level lies on the faces between free and
+    /// occupied voxels, which bounds the error for a flat surface by half a voxel.
+    pub fn from_occupancy(occupancy: &OccupancyGrid, truncation: f64) -> Result<Self, MapError> {
+        check_truncation(truncation)?;
+        let grid = *occupancy.grid();
+        let h = grid.voxel_size;
+        let cap_vox = truncation / h + 0.5;
+        let cap = (cap_vox * cap_vox) as f32;
+        let occupied = occupancy.occupied();
+        let mut scratch = EdtScratch::default();
+
+        let mut outside: Vec<f32> = occupied
+            .iter()
+            .map(|&o| if o { 0.0 } else { cap })
+            .collect();
+        squared_distance_transform(&mut outside, grid.dims, cap, &mut scratch);
+        let mut inside: Vec<f32> = occupied
+            .iter()
+            .map(|&o| if o { cap } else { 0.0 })
+            .collect();
+        squared_distance_transform(&mut inside, grid.dims, cap, &mut scratch);
+
+        let (t, hf) = (truncation as f32, h as f32);
+        for ((out, &ins), &occ) in outside.iter_mut().zip(&inside).zip(occupied) {
+            let d = if occ {
+                -(ins.sqrt() - 0.5) * hf
+            } else {
+                (out.sqrt() - 0.5) * hf
+            };
+            *out = d.clamp(-t, t);
+        }
+        Ok(Self {
+            grid,
+            truncation,
+            values: outside,
+        })
+    }
+
+    /// Builds the map by evaluating the exact signed distance to the union of `primitives` at
+    /// every voxel centre (only voxels within `truncation` of a primitive's bounds are visited).
+    pub fn from_primitives(
+        grid: GridSpec,
+        primitives: &[Primitive],
+        truncation: f64,
+    ) -> Result<Self, MapError> {
+        check_truncation(truncation)?;
+        let t = truncation as f32;
+        let mut values = vec![t; grid.len()];
+        let pad = Vector3::repeat(truncation);
+        for prim in primitives {
+            let (lo, hi) = prim.bounds();
+            let (lo, hi) = (lo - pad, hi + pad);
+            for k in grid.index_range(2, lo.z, hi.z) {
+                for j in grid.index_range(1, lo.y, hi.y) {
+                    for i in grid.index_range(0, lo.x, hi.x) {
+                        let idx = grid.index(i, j, k);
+                        let d = (prim.signed_distance(&grid.center(i, j, k)) as f32).clamp(-t, t);
+                        values[idx] = values[idx].min(d);
+                    }
+                }
+            }
+        }
+        Ok(Self {
+            grid,
+            truncation,
+            values,
+        })
+    }
+
+    pub fn grid(&self) -> &GridSpec {
+        &self.grid
+    }
+
+    /// Distances are clamped to `±truncation`, m.
+    pub fn truncation(&self) -> f64 {
+        self.truncation
+    }
+
+    /// Values at voxel centres, x fastest, m.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// Interpolated signed distance at `p`, m.
+    pub fn distance(&self, p: &Vector3<f64>) -> f64 {
+        self.distance_and_gradient(p).0
+    }
+
+    /// Interpolated signed distance at `p` (m) and its exact gradient.
+    #[inline]
+    pub fn distance_and_gradient(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let g = &self.grid;
+        let lo = g.origin;
+        let hi = g.max_center();
+        let pc = Vector3::new(
+            p.x.clamp(lo.x, hi.x),
+            p.y.clamp(lo.y, hi.y),
+            p.z.clamp(lo.z, hi.z),
+        );
+        let (value, mut grad) = self.trilinear(&pc);
+        let out = p - pc;
+        let beyond = out.norm();
+        if beyond == 0.0 {
+            return (value, grad);
+        }
+        for k in 0..3 {
+            if out[k] != 0.0 {
+                grad[k] = out[k] / beyond;
+            }
+        }
+        (value + beyond, grad)
+    }
+
+    /// Trilinear interpolation at a point inside the box of voxel centres.
+    #[inline]
+    fn trilinear(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let g = &self.grid;
+        let inv_h = 1.0 / g.voxel_size;
+        let u = (p - g.origin) * inv_h;
+        let cell = |axis: usize| -> (usize, f64) {
+            let i = (u[axis].floor().max(0.0) as usize).min(g.dims[axis] - 2);
+            (i, u[axis] - i as f64)
+        };
+        let ((i, fx), (j, fy), (k, fz)) = (cell(0), cell(1), cell(2));
+        let sx = 1;
+        let sy = g.dims[0];
+        let sz = g.dims[0] * g.dims[1];
+        let base = i + sy * j + sz * k;
+        let v = &self.values;
+        let c = |off: usize| v[base + off] as f64;
+        let (c000, c100, c010, c110) = (c(0), c(sx), c(sy), c(sx + sy));
+        let (c001, c101, c011, c111) = (c(sz), c(sx + sz), c(sy + sz), c(sx + sy + sz));
+        // Interpolate along x, then y, then z, keeping the partial derivatives.
+        let c00 = c000 + fx * (c100 - c000);
+        let c10 = c010 + fx * (c110 - c010);
+        let c01 = c001 + fx * (c101 - c001);
+        let c11 = c011 + fx * (c111 - c011);
+        let c0 = c00 + fy * (c10 - c00);
+        let c1 = c01 + fy * (c11 - c01);
+        let value = c0 + fz * (c1 - c0);
+
+        let dx0 = (c100 - c000) + fy * ((c110 - c010) - (c100 - c000));
+        let dx1 = (c101 - c001) + fy * ((c111 - c011) - (c101 - c001));
+        let dx = dx0 + fz * (dx1 - dx0);
+        let dy = (c10 - c00) + fz * ((c11 - c01) - (c10 - c00));
+        let dz = c1 - c0;
+        (value, Vector3::new(dx, dy, dz) * inv_h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{AxisAlignedBox, Sphere};
+
+    fn world() -> (GridSpec, Vec<Primitive>) {
+        let grid = GridSpec::from_bounds(
+            Vector3::new(-6.0, -6.0, -2.0),
+            Vector3::new(6.0, 6.0, 6.0),
+            0.2,
+        )
+        .unwrap();
+        let prims = vec![
+            Primitive::Sphere(Sphere {
+                center: Vector3::new(-2.03, 0.51, 2.07),
+                radius: 1.73,
+            }),
+            Primitive::Box(AxisAlignedBox {
+                center: Vector3::new(2.51, -1.02, 1.49),
+                half_extents: Vector3::new(1.13, 2.07, 1.55),
+            }),
+        ];
+        (grid, prims)
+    }
+
+    fn probe_points() -> Vec<Vector3<f64>> {
+        let mut state = 77_u64;
+        let mut next = move |lo: f64, hi: f64| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        (0..3000)
+            .map(|_| Vector3::new(next(-5.5, 5.5), next(-5.5, 5.5), next(-1.5, 5.5)))
+            .collect()
+    }
+
+    #[test]
+    fn edt_map_agrees_with_analytic_distance_to_spheres_and_boxes_at_voxel_centres() {
+        let (grid, prims) = world();
+        let mut occ = OccupancyGrid::new(grid);
+        prims.iter().for_each(|p| occ.insert_primitive(p));
+        let map = SignedDistanceMap::from_occupancy(&occ, 3.0).unwrap();
+        let h = grid.voxel_size;
+        let mut worst = 0.0_f64;
+        for k in 0..grid.dims[2] {
+            for j in 0..grid.dims[1] {
+                for i in 0..grid.dims[0] {
+                    let c = grid.center(i, j, k);
+                    let exact = crate::geometry::signed_distance(&prims, &c);
+                    if exact.abs() < 2.5 {
+                        let got = map.values()[grid.index(i, j, k)] as f64;
+                        worst = worst.max((got - exact).abs());
+                    }
+                }
+            }
+        }
+        assert!(worst <= 0.5 * h + 1e-6, "worst error {worst} m, voxel {h} m");
+    }
+
+    #[test]
+    fn interpolated_analytic_map_is_within_half_a_voxel_and_edt_map_within_three_quarters() {
+        let (grid, prims) = world();
+        let analytic = SignedDistanceMap::from_primitives(grid, &prims, 3.0).unwrap();
+        let mut occ = OccupancyGrid::new(grid);
+        prims.iter().for_each(|p| occ.insert_primitive(p));
+        let edt = SignedDistanceMap::from_occupancy(&occ, 3.0).unwrap();
+        let h = grid.voxel_size;
+        let (mut worst_analytic, mut worst_edt) = (0.0_f64, 0.0_f64);
+        for p in probe_points() {
+            let exact = crate::geometry::signed_distance(&prims, &p);
+            if exact.abs() < 2.5 {
+                worst_analytic = worst_analytic.max((analytic.distance(&p) - exact).abs());
+                worst_edt = worst_edt.max((edt.distance(&p) - exact).abs());
+            }
+        }
+        assert!(worst_analytic <= 0.5 * h, "analytic: worst {worst_analytic} m");
+        // The EDT's half-voxel error at the centres and the interpolation error add up.
+        assert!(worst_edt <= 0.75 * h, "edt: worst {worst_edt} m");
+        eprintln!("worst {worst_analytic} {worst_edt}");
+    }
+
+    #[test]
+    fn gradient_is_the_derivative_of_the_interpolated_distance_inside_and_outside_the_grid() {
+        let (grid, prims) = world();
+        let map = SignedDistanceMap::from_primitives(grid, &prims, 3.0).unwrap();
+        let mut pts = probe_points();
+        pts.truncate(300);
+        pts.push(Vector3::new(8.3, 0.37, 2.11));
+        pts.push(Vector3::new(-7.1, -9.2, 7.3));
+        for p in pts {
+            let (_, g) = map.distance_and_gradient(&p);
+            for k in 0..3 {
+                let mut e = Vector3::zeros();
+                e[k] = 1e-6;
+                let fd = (map.distance(&(p + e)) - map.distance(&(p - e))) / 2e-6;
+                assert!((fd - g[k]).abs() < 1e-5, "axis {k} at {p:?}: {fd} vs {}", g[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn outside_the_grid_distance_grows_with_distance_from_the_boundary() {
+        let (grid, prims) = world();
+        let map = SignedDistanceMap::from_primitives(grid, &prims, 3.0).unwrap();
+        let edge = Vector3::new(6.0, 0.3, 2.0);
+        let beyond = Vector3::new(9.0, 0.3, 2.0);
+        assert!((map.distance(&beyond) - map.distance(&edge) - 3.0).abs() < 1e-9);
+        assert!((map.distance_and_gradient(&beyond).1.x - 1.0).abs() < 1e-12);
+    }
+}

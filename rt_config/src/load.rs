@@ -1,0 +1,242 @@
+//! Reading and validating the system configuration, with errors that name the file and key.
+
+use crate::schema::{Process, SystemConfig};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A configuration that cannot be used: which file, which key, what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: PathBuf,
+    /// Dotted key path (`camera.rate_hz`), when the error is about one key.
+    pub key: Option<String>,
+    /// 1-based line in the file, when known.
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "config file '{}'", self.file.display())?;
+        if let Some(line) = self.line {
+            write!(f, ", line {line}")?;
+        }
+        if let Some(key) = &self.key {
+            write!(f, ": key '{key}'")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Reads, parses and validates the configuration file at `path`.
+pub fn load(path: &Path) -> Result<SystemConfig, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: path.to_path_buf(),
+        key: None,
+        line: None,
+        message: format!("cannot read: {e}"),
+    })?;
+    load_str(&text, path)
+}
+
+/// Parses and validates configuration text; `origin` names it in errors.
+pub fn load_str(text: &str, origin: &Path) -> Result<SystemConfig, ConfigError> {
+    let err = |key: Option<String>, line: Option<usize>, message: String| ConfigError {
+        file: origin.to_path_buf(),
+        key,
+        line,
+        message,
+    };
+    let de = toml::Deserializer::parse(text).map_err(|e| {
+        let line = e.span().map(|s| line_of(text, s.start));
+        err(None, line, e.message().to_string())
+    })?;
+    let cfg: SystemConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+        let mut key = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.message().to_string();
+        // serde names an unknown field in its message, not in the path: put it in the key.
+        if let Some(field) = message
+            .strip_prefix("unknown field `")
+            .and_then(|rest| rest.split('`').next())
+        {
+            if !(key == field || key.ends_with(&format!(".{field}"))) {
+                key = if key == "." || key.is_empty() {
+                    field.to_string()
+                } else {
+                    format!("{key}.{field}")
+                };
+            }
+        }
+        let line = inner.span().map(|s| line_of(text, s.start));
+        let key = (!key.is_empty() && key != ".").then_some(key);
+        err(key, line, message)
+    })?;
+    validate(&cfg).map_err(|(key, message)| err(Some(key), None, message))?;
+    Ok(cfg)
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+type Bad = (String, String);
+
+fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
+    let d = &cfg.system.domain;
+    if d.is_empty()
+        || d.len() > 64
+        || !d.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
+    {
+        return Err((
+            "system.domain".into(),
+            format!("'{d}' must be 1..64 characters of letters, digits, '_', '-' or '.'"),
+        ));
+    }
+    positive("system.stats_period_ms", cfg.system.stats_period_ms)?;
+    let l = &cfg.launcher;
+    if l.restart_initial_ms == 0 || l.restart_max_ms < l.restart_initial_ms {
+        return Err((
+            "launcher.restart_max_ms".into(),
+            "needs 0 < restart_initial_ms <= restart_max_ms".into(),
+        ));
+    }
+    let f = &cfg.frames;
+    if !(16..=8192).contains(&f.width) || !(16..=8192).contains(&f.height) {
+        return Err((
+            "frames.width".into(),
+            format!("{}x{} is outside 16..8192 px", f.width, f.height),
+        ));
+    }
+    if shared_types::PixelFormat::parse(&f.pixel_format).is_none() {
+        return Err((
+            "frames.pixel_format".into(),
+            format!("'{}' is not one of bgr8, mono8", f.pixel_format),
+        ));
+    }
+    process("camera", &cfg.camera)?;
+    process("probe", &cfg.probe)?;
+    Ok(())
+}
+
+fn positive(key: &str, v: f64) -> Result<(), Bad> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err((key.into(), format!("must be a positive number, got {v}")))
+    }
+}
+
+fn process<P>(name: &str, p: &Process<P>) -> Result<(), Bad> {
+    if let Some(r) = p.rate_hz {
+        positive(&format!("{name}.rate_hz"), r)?;
+        if r > 10_000.0 {
+            return Err((format!("{name}.rate_hz"), format!("{r} Hz is above 10 kHz")));
+        }
+    }
+    if let Some(d) = p.cycle_deadline_ms {
+        positive(&format!("{name}.cycle_deadline_ms"), d)?;
+    }
+    if p.rt.priority > 99 {
+        return Err((
+            format!("{name}.rt.priority"),
+            format!("{} is outside 0..=99 (0 = normal scheduling)", p.rt.priority),
+        ));
+    }
+    for (topic, input) in &p.inputs {
+        let key = format!("{name}.inputs.{topic}");
+        let Some(spec) = shared_types::topics::by_name(topic) else {
+            let known: Vec<_> = shared_types::ALL_TOPICS.iter().map(|t| t.name).collect();
+            return Err((key, format!("unknown topic; known: {}", known.join(", "))));
+        };
+        positive(&format!("{key}.deadline_ms"), input.deadline_ms)?;
+        if input.queue == 0 || input.queue > spec.max_queue {
+            return Err((
+                format!("{key}.queue"),
+                format!("{} is outside 1..={} for this topic", input.queue, spec.max_queue),
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[system]
+domain = "cinepilot_test"
+
+[camera]
+rate_hz = 30.0
+
+[probe]
+[probe.inputs.frames]
+deadline_ms = 200
+"#;
+
+    fn parse(text: &str) -> Result<SystemConfig, ConfigError> {
+        load_str(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn shipped_profiles_load() {
+        for (name, text) in [("sim", crate::SIM_PROFILE), ("drone", crate::DRONE_PROFILE)] {
+            let cfg = load_str(text, Path::new(name)).unwrap_or_else(|e| panic!("{e}"));
+            assert!(cfg.camera.enabled, "{name}: camera runs");
+        }
+    }
+
+    #[test]
+    fn minimal_config_gets_defaults() {
+        let cfg = parse(GOOD).unwrap();
+        assert_eq!(cfg.frames.width, 640);
+        assert_eq!(cfg.probe.inputs["frames"].queue, 1);
+        assert!(cfg.camera.enabled);
+    }
+
+    #[test]
+    fn typo_in_key_is_named_with_its_path() {
+        let e = parse(&GOOD.replace("rate_hz", "rate_hzz")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("camera.rate_hzz"), "{e}");
+        assert!(e.to_string().contains("test.toml"), "{e}");
+        assert_eq!(e.line, Some(6), "{e}");
+    }
+
+    #[test]
+    fn negative_rate_is_rejected_naming_the_key() {
+        let e = parse(&GOOD.replace("30.0", "-5.0")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("camera.rate_hz"), "{e}");
+        assert!(e.message.contains("-5"), "{e}");
+    }
+
+    #[test]
+    fn unknown_input_topic_is_rejected() {
+        let e = parse(&GOOD.replace("inputs.frames", "inputs.framez")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("probe.inputs.framez"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_key_and_line() {
+        let e = parse(&GOOD.replace("deadline_ms = 200", "deadline_ms = \"soon\"")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("probe.inputs.frames.deadline_ms"), "{e}");
+        assert_eq!(e.line, Some(10), "{e}");
+    }
+
+    #[test]
+    fn missing_file_is_named() {
+        let e = load(Path::new("/nonexistent/cinepilot.toml")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/cinepilot.toml"), "{e}");
+    }
+
+    #[test]
+    fn bad_domain_and_priority_are_rejected() {
+        let e = parse(&GOOD.replace("cinepilot_test", "has space")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("system.domain"));
+        let e = parse(&format!("{GOOD}\n[camera.rt]\npriority = 120\n")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("camera.rt.priority"), "{e}");
+    }
+}

@@ -1,0 +1,332 @@
+//! Flight-loop topics: actor fixes and forecasts, vehicle state, shots, trajectories, sim truth.
+//!
+//! Frames: local ENU in metres (x east, y north, z up) about the configured origin; geodetic only
+//! in [`ActorFix`], converted once by the forecaster. Times: CLOCK_MONOTONIC ns.
+
+use crate::validate::{count, finite, in_range, vec3, Invalid, Message, MAX_ACCEL_M_S2, MAX_LOCAL_M, MAX_SPEED_M_S};
+use crate::{message_common, topics, Stamp, MAX_HORIZON_POINTS};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// A GPS fix of the actor (from the actor's GPS module, via the autopilot link).
+/// `stamp.t_origin_ns` is the monotonic time the fix was received.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.ActorFix.v1")]
+pub struct ActorFix {
+    pub stamp: Stamp,
+    /// [deg] WGS-84 latitude.
+    pub lat_deg: f64,
+    /// [deg] WGS-84 longitude.
+    pub lon_deg: f64,
+    /// [m] altitude above the WGS-84 ellipsoid.
+    pub alt_m: f64,
+    /// [m/s] velocity reported by the module, ENU; NaN when the module reports none.
+    pub vel_enu_m_s: [f64; 3],
+    /// [m] 1-sigma horizontal accuracy as reported; NaN when unknown.
+    pub h_acc_m: f64,
+    /// [m] 1-sigma vertical accuracy as reported; NaN when unknown.
+    pub v_acc_m: f64,
+    /// [ms] the module's own time of the fix (MAVLink `time_boot_ms`), for ordering.
+    pub t_module_ms: u32,
+    /// MAVLink system id of the module that sent it.
+    pub source_system: u8,
+    pub _pad: [u8; 3],
+}
+
+impl Message for ActorFix {
+    const TOPIC: topics::TopicSpec = topics::ACTOR_FIX;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        in_range("lat_deg", self.lat_deg, -90.0, 90.0)?;
+        in_range("lon_deg", self.lon_deg, -180.0, 180.0)?;
+        in_range("alt_m", self.alt_m, -1_000.0, 20_000.0)?;
+        for v in self.vel_enu_m_s {
+            if !v.is_nan() {
+                in_range("vel_enu_m_s", v, -MAX_SPEED_M_S, MAX_SPEED_M_S)?;
+            }
+        }
+        for (field, acc) in [("h_acc_m", self.h_acc_m), ("v_acc_m", self.v_acc_m)] {
+            if !acc.is_nan() {
+                in_range(field, acc, 0.0, 10_000.0)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The kind of actor being filmed; selects speed limits, detector classes and sizes.
+///
+/// On the bus it travels as a `u8` (a foreign value in an enum field would be undefined
+/// behaviour); [`ActorKind::from_u8`] is the checked way back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum ActorKind {
+    Person = 0,
+    Car = 1,
+    Bicycle = 2,
+    Motorcycle = 3,
+}
+
+impl ActorKind {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            0 => Self::Person,
+            1 => Self::Car,
+            2 => Self::Bicycle,
+            3 => Self::Motorcycle,
+            _ => return None,
+        })
+    }
+}
+
+/// The forecaster's prediction: `n` samples `dt_s` apart starting at `t0_ns`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.ActorForecast.v1")]
+pub struct ActorForecast {
+    pub stamp: Stamp,
+    /// [ns, CLOCK_MONOTONIC] time of sample 0.
+    pub t0_ns: u64,
+    /// [s] spacing of the samples.
+    pub dt_s: f64,
+    /// Number of valid samples (<= MAX_HORIZON_POINTS).
+    pub n: u32,
+    pub _pad: u32,
+    /// [m] predicted actor position, ENU.
+    pub pos_enu_m: [[f64; 3]; MAX_HORIZON_POINTS],
+    /// [m/s] predicted actor velocity, ENU.
+    pub vel_enu_m_s: [[f64; 3]; MAX_HORIZON_POINTS],
+    /// [m^2] diagonal of the position covariance (E, N, U).
+    pub pos_var_m2: [[f64; 3]; MAX_HORIZON_POINTS],
+}
+
+impl Message for ActorForecast {
+    const TOPIC: topics::TopicSpec = topics::ACTOR_FORECAST;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        count("n", self.n, MAX_HORIZON_POINTS)?;
+        if self.n < 2 {
+            return Err(Invalid { field: "n", reason: "a forecast needs at least 2 samples" });
+        }
+        in_range("dt_s", self.dt_s, 1e-3, 10.0)?;
+        let n = self.n as usize;
+        for i in 0..n {
+            vec3("pos_enu_m", &self.pos_enu_m[i], MAX_LOCAL_M)?;
+            vec3("vel_enu_m_s", &self.vel_enu_m_s[i], MAX_SPEED_M_S)?;
+            for v in self.pos_var_m2[i] {
+                in_range("pos_var_m2", v, 0.0, 1e8)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The drone's state as reported by the flight controller, converted to ENU.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.VehicleState.v1")]
+pub struct VehicleState {
+    pub stamp: Stamp,
+    /// [m] position, ENU.
+    pub pos_enu_m: [f64; 3],
+    /// [m/s] velocity, ENU.
+    pub vel_enu_m_s: [f64; 3],
+    /// Attitude quaternion body(FLU) -> ENU, [w, x, y, z].
+    pub q_enu_flu: [f64; 4],
+    /// [rad] heading, ENU convention (0 = east, counter-clockwise positive).
+    pub yaw_enu_rad: f64,
+    /// 1 when armed.
+    pub armed: u8,
+    /// 1 when the flight controller is in OFFBOARD (PX4) / GUIDED (ArduPilot).
+    pub offboard: u8,
+    /// 1 when the flight controller reports being landed.
+    pub landed: u8,
+    pub _pad: [u8; 5],
+}
+
+impl Message for VehicleState {
+    const TOPIC: topics::TopicSpec = topics::VEHICLE_STATE;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        vec3("pos_enu_m", &self.pos_enu_m, MAX_LOCAL_M)?;
+        vec3("vel_enu_m_s", &self.vel_enu_m_s, MAX_SPEED_M_S)?;
+        let mut norm2 = 0.0;
+        for c in self.q_enu_flu {
+            finite("q_enu_flu", c)?;
+            norm2 += c * c;
+        }
+        if (norm2 - 1.0).abs() > 0.05 {
+            return Err(Invalid { field: "q_enu_flu", reason: "not a unit quaternion" });
+        }
+        in_range("yaw_enu_rad", self.yaw_enu_rad, -10.0, 10.0)?;
+        Ok(())
+    }
+}
+
+/// How the shot's parameters move over time.
+/// Travels as a `u8`, like [`ActorKind`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum ShotMotion {
+    /// Constant parameters.
+    Static = 0,
+    /// phi_rel advances at `rate` [rad/s].
+    Orbit = 1,
+    /// distance changes at `rate` [m/s] (negative: dolly in).
+    Dolly = 2,
+    /// theta_rel advances at `rate` [rad/s].
+    Crane = 3,
+}
+
+impl ShotMotion {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            0 => Self::Static,
+            1 => Self::Orbit,
+            2 => Self::Dolly,
+            3 => Self::Crane,
+            _ => return None,
+        })
+    }
+}
+
+/// The shot to film, in the paper's parameters (Fig. 2).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.Shot.v1")]
+pub struct Shot {
+    pub stamp: Stamp,
+    /// [m] camera–actor distance (from the shot scale, the camera's field of view and the actor's size).
+    pub distance_m: f64,
+    /// [rad] line-of-action angle relative to the actor's heading (0 = in front, pi/2 = left side).
+    pub phi_rel_rad: f64,
+    /// [rad] tilt angle above the actor's horizon.
+    pub theta_rel_rad: f64,
+    /// [0..1] desired horizontal screen position of the actor (0 = left edge).
+    pub sp_x: f64,
+    /// [0..1] desired vertical screen position of the actor (0 = top edge).
+    pub sp_y: f64,
+    /// Rate of the dynamic parameter (see `motion`), unit by motion.
+    pub rate: f64,
+    /// [s] blend time from the previous shot to this one.
+    pub transition_s: f64,
+    /// A [`ShotMotion`] as u8.
+    pub motion: u8,
+    /// An [`ActorKind`] as u8.
+    pub actor_kind: u8,
+    pub _pad: [u8; 6],
+}
+
+impl Message for Shot {
+    const TOPIC: topics::TopicSpec = topics::SHOT;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        in_range("distance_m", self.distance_m, 0.5, 500.0)?;
+        in_range("phi_rel_rad", self.phi_rel_rad, -10.0, 10.0)?;
+        in_range("theta_rel_rad", self.theta_rel_rad, -core::f64::consts::PI, core::f64::consts::PI)?;
+        in_range("sp_x", self.sp_x, 0.0, 1.0)?;
+        in_range("sp_y", self.sp_y, 0.0, 1.0)?;
+        in_range("rate", self.rate, -100.0, 100.0)?;
+        in_range("transition_s", self.transition_s, 0.0, 600.0)?;
+        if ShotMotion::from_u8(self.motion).is_none() {
+            return Err(Invalid { field: "motion", reason: "unknown shot motion" });
+        }
+        if ActorKind::from_u8(self.actor_kind).is_none() {
+            return Err(Invalid { field: "actor_kind", reason: "unknown actor kind" });
+        }
+        Ok(())
+    }
+}
+
+/// The planner's trajectory: `n` drone states `dt_s` apart, starting at `t_start_ns`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.Trajectory.v1")]
+pub struct Trajectory {
+    pub stamp: Stamp,
+    /// [ns, CLOCK_MONOTONIC] time of point 0.
+    pub t_start_ns: u64,
+    /// [s] spacing of the points.
+    pub dt_s: f64,
+    pub n: u32,
+    /// 1 when this is a hold-position trajectory (no fresh forecast or state).
+    pub hold: u8,
+    pub _pad: [u8; 3],
+    /// [m] position, ENU.
+    pub pos_enu_m: [[f64; 3]; MAX_HORIZON_POINTS],
+    /// [m/s] velocity, ENU.
+    pub vel_enu_m_s: [[f64; 3]; MAX_HORIZON_POINTS],
+    /// [m/s^2] acceleration, ENU.
+    pub acc_enu_m_s2: [[f64; 3]; MAX_HORIZON_POINTS],
+    /// [rad] yaw facing the actor, ENU convention.
+    pub yaw_enu_rad: [f64; MAX_HORIZON_POINTS],
+}
+
+impl Trajectory {
+    /// [ns] time of the last point: a trajectory is never flown past this.
+    pub fn t_end_ns(&self) -> u64 {
+        self.t_start_ns + ((self.n.saturating_sub(1)) as f64 * self.dt_s * 1e9) as u64
+    }
+}
+
+impl Message for Trajectory {
+    const TOPIC: topics::TopicSpec = topics::TRAJECTORY;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        count("n", self.n, MAX_HORIZON_POINTS)?;
+        if self.n < 1 {
+            return Err(Invalid { field: "n", reason: "empty trajectory" });
+        }
+        in_range("dt_s", self.dt_s, 1e-3, 10.0)?;
+        for i in 0..self.n as usize {
+            vec3("pos_enu_m", &self.pos_enu_m[i], MAX_LOCAL_M)?;
+            vec3("vel_enu_m_s", &self.vel_enu_m_s[i], MAX_SPEED_M_S)?;
+            vec3("acc_enu_m_s2", &self.acc_enu_m_s2[i], MAX_ACCEL_M_S2)?;
+            in_range("yaw_enu_rad", self.yaw_enu_rad[i], -10.0, 10.0)?;
+        }
+        Ok(())
+    }
+}
+
+/// The simulator's ground truth at one physics step.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.SimTruth.v1")]
+pub struct SimTruth {
+    pub stamp: Stamp,
+    /// [s] simulated time since the start of the scenario.
+    pub t_sim_s: f64,
+    /// [m] drone position, ENU.
+    pub drone_pos_enu_m: [f64; 3],
+    /// Drone attitude body(FLU) -> ENU, [w, x, y, z].
+    pub drone_q_enu_flu: [f64; 4],
+    /// Camera attitude camera(FLU) -> ENU, [w, x, y, z] (gimbal included).
+    pub camera_q_enu_flu: [f64; 4],
+    /// [m] actor reference point (on the ground, centre of its footprint), ENU.
+    pub actor_pos_enu_m: [f64; 3],
+    /// [rad] actor heading, ENU convention.
+    pub actor_yaw_enu_rad: f64,
+    /// [m] actor height (a person ~1.8 m).
+    pub actor_height_m: f64,
+    /// An [`ActorKind`] as u8.
+    pub actor_kind: u8,
+    pub _pad: [u8; 7],
+}
+
+impl Message for SimTruth {
+    const TOPIC: topics::TopicSpec = topics::SIM_TRUTH;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        finite("t_sim_s", self.t_sim_s)?;
+        vec3("drone_pos_enu_m", &self.drone_pos_enu_m, MAX_LOCAL_M)?;
+        vec3("actor_pos_enu_m", &self.actor_pos_enu_m, MAX_LOCAL_M)?;
+        for c in self.drone_q_enu_flu.iter().chain(self.camera_q_enu_flu.iter()) {
+            finite("q", *c)?;
+        }
+        in_range("actor_height_m", self.actor_height_m, 0.0, 20.0)?;
+        if ActorKind::from_u8(self.actor_kind).is_none() {
+            return Err(Invalid { field: "actor_kind", reason: "unknown actor kind" });
+        }
+        finite("actor_yaw_enu_rad", self.actor_yaw_enu_rad)
+    }
+}

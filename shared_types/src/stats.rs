@@ -1,0 +1,68 @@
+//! Latency summaries each process publishes about once a second (for `cinepilot top`).
+
+use crate::validate::{count, Invalid, Message};
+use crate::{message_common, topics, Stamp};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Most series one summary carries (cycle time plus one end-to-end series per input).
+pub const MAX_SERIES: usize = 8;
+
+/// A fixed-size, NUL-padded ASCII name.
+pub type Name = [u8; 24];
+
+/// Writes `s` into a [`Name`], truncating at 23 bytes.
+pub fn name(s: &str) -> Name {
+    let mut out = [0u8; 24];
+    for (o, b) in out.iter_mut().zip(s.bytes().take(23)) {
+        *o = b;
+    }
+    out
+}
+
+/// Reads a [`Name`] back (up to the first NUL; non-UTF-8 becomes '?').
+pub fn name_str(n: &Name) -> String {
+    let end = n.iter().position(|&b| b == 0).unwrap_or(n.len());
+    String::from_utf8_lossy(&n[..end]).into_owned()
+}
+
+/// Percentiles of one latency series since the process started [us].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.LatencySeries.v1")]
+pub struct LatencySeries {
+    /// `cycle` for compute time, `e2e.<input>` for end-to-end latency from an input's origin.
+    pub name: Name,
+    pub count: u64,
+    /// Deadline misses of this series (input deadlines for inputs, cycle deadline for cycle).
+    pub misses: u64,
+    /// Messages dropped as invalid (inputs only).
+    pub invalid: u64,
+    pub p50_us: u64,
+    pub p90_us: u64,
+    pub p99_us: u64,
+    pub p999_us: u64,
+    pub max_us: u64,
+}
+
+/// One process's summary.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.StageStats.v1")]
+pub struct StageStats {
+    pub stamp: Stamp,
+    pub process: Name,
+    pub pid: u32,
+    pub n_series: u32,
+    /// [s] since the process started.
+    pub uptime_s: f64,
+    pub series: [LatencySeries; MAX_SERIES],
+}
+
+impl Message for StageStats {
+    const TOPIC: topics::TopicSpec = topics::STATS;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        count("n_series", self.n_series, MAX_SERIES)?;
+        crate::validate::finite("uptime_s", self.uptime_s)
+    }
+}

@@ -1,0 +1,148 @@
+//! Vision-loop topics: detections, the track, and the gimbal command.
+//!
+//! Image coordinates are pixels of the frame the message derives from, origin top-left, x right,
+//! y down; `stamp.t_origin_ns` is that frame's capture time.
+
+use crate::validate::{count, finite, in_range, Invalid, Message};
+use crate::{message_common, topics, Stamp};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Most boxes one detections message carries (after NMS).
+pub const MAX_DETECTIONS: usize = 32;
+
+/// An axis-aligned box in image pixels.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.BoxPx.v1")]
+pub struct BoxPx {
+    /// [px] left edge.
+    pub x: f32,
+    /// [px] top edge.
+    pub y: f32,
+    /// [px]
+    pub w: f32,
+    /// [px]
+    pub h: f32,
+}
+
+impl BoxPx {
+    fn validate(&self, field: &'static str) -> Result<(), Invalid> {
+        for v in [self.x, self.y] {
+            in_range(field, v as f64, -100_000.0, 100_000.0)?;
+        }
+        for v in [self.w, self.h] {
+            in_range(field, v as f64, 0.0, 100_000.0)?;
+        }
+        Ok(())
+    }
+}
+
+/// One detected object.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.Detection.v1")]
+pub struct Detection {
+    pub bbox: BoxPx,
+    /// [0..1] detector confidence.
+    pub score: f32,
+    /// An [`crate::ActorKind`] as u8.
+    pub class: u8,
+    pub _pad: [u8; 3],
+}
+
+/// The detector's output for one frame.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.Detections.v1")]
+pub struct Detections {
+    pub stamp: Stamp,
+    /// Sequence number of the frame these boxes are on.
+    pub frame_seq: u64,
+    pub n: u32,
+    pub _pad: u32,
+    pub items: [Detection; MAX_DETECTIONS],
+}
+
+impl Message for Detections {
+    const TOPIC: topics::TopicSpec = topics::DETECTIONS;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        count("n", self.n, MAX_DETECTIONS)?;
+        for d in &self.items[..self.n as usize] {
+            d.bbox.validate("items.bbox")?;
+            in_range("items.score", d.score as f64, 0.0, 1.0)?;
+            if crate::ActorKind::from_u8(d.class).is_none() {
+                return Err(Invalid { field: "items.class", reason: "unknown class" });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Tracker state values.
+pub mod track_status {
+    /// No target yet, or lost and not re-acquired.
+    pub const LOST: u8 = 0;
+    /// Tracking, confirmed by a recent detection.
+    pub const TRACKING: u8 = 1;
+    /// Tracking on the tracker alone, no detection for a while.
+    pub const COASTING: u8 = 2;
+}
+
+/// The tracker's current target.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.Track.v1")]
+pub struct Track {
+    pub stamp: Stamp,
+    pub frame_seq: u64,
+    pub bbox: BoxPx,
+    /// [0..1] normalised screen error (box centre - desired position), x and y.
+    pub err_x: f32,
+    pub err_y: f32,
+    /// One of [`track_status`].
+    pub status: u8,
+    pub _pad: [u8; 7],
+}
+
+impl Message for Track {
+    const TOPIC: topics::TopicSpec = topics::TRACK;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        self.bbox.validate("bbox")?;
+        finite("err_x", self.err_x as f64)?;
+        finite("err_y", self.err_y as f64)?;
+        if self.status > track_status::COASTING {
+            return Err(Invalid { field: "status", reason: "unknown track status" });
+        }
+        Ok(())
+    }
+}
+
+/// Gimbal command from the tracker's PD loop. NaN means "not commanded" (as in MAVLink).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.GimbalCmd.v1")]
+pub struct GimbalCmd {
+    pub stamp: Stamp,
+    /// [rad/s] yaw rate, positive to the right (clockwise seen from above, as MAVLink).
+    pub yaw_rate_rad_s: f32,
+    /// [rad/s] pitch rate, positive up.
+    pub pitch_rate_rad_s: f32,
+    /// 1 when the tracker has no target and the gimbal should hold.
+    pub hold: u8,
+    pub _pad: [u8; 7],
+}
+
+impl Message for GimbalCmd {
+    const TOPIC: topics::TopicSpec = topics::GIMBAL_CMD;
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        for (field, v) in [("yaw_rate_rad_s", self.yaw_rate_rad_s), ("pitch_rate_rad_s", self.pitch_rate_rad_s)] {
+            if !v.is_nan() {
+                in_range(field, v as f64, -10.0, 10.0)?;
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,1 +1,99 @@
-fn main() {}
+//! `cinepilot`: the user's entry point to the process set.
+
+mod bench_ipc;
+mod echo;
+mod launcher;
+mod top;
+
+use clap::{Parser, Subcommand};
+use harness::process::{load_config, ProcessArgs};
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(name = "cinepilot", version, about = "CinePilot, the autonomous drone cinematographer")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Start every enabled process of the configuration, restart any that dies, stop all on
+    /// SIGTERM/SIGINT; print one status line per change and a latency report at the end.
+    Up {
+        #[command(flatten)]
+        args: ProcessArgs,
+        /// Stop by itself after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// A live table of every stage's latency summary.
+    Top {
+        #[command(flatten)]
+        args: ProcessArgs,
+        /// Print this many tables, then exit (default: until Ctrl-C).
+        #[arg(long)]
+        count: Option<u64>,
+    },
+    /// Print the messages of one topic as they arrive.
+    Echo {
+        /// Topic short name (frames, vehicle_state, trajectory, stats, ...).
+        topic: String,
+        #[command(flatten)]
+        args: ProcessArgs,
+        /// Exit after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+        /// Exit after this many seconds without a message (exit code 1 when nothing arrived).
+        #[arg(long, default_value_t = 10.0)]
+        timeout: f64,
+    },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        which: Bench,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum Bench {
+    /// Publish-to-receive latency of iceoryx2 against a Unix-socket copy, for 64 B, 640x480x3 and
+    /// 1920x1080x3 payloads, at 30 Hz and at the highest sustainable rate.
+    Ipc(bench_ipc::Args),
+    /// The receiving side of `bench ipc` (started by it).
+    #[command(hide = true)]
+    IpcPeer(bench_ipc::PeerArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let config = |args: &ProcessArgs| {
+        let mut cfg = load_config(args).unwrap_or_else(|e| {
+            eprintln!("cinepilot: {e}");
+            std::process::exit(rt_config::EXIT_CONFIG);
+        });
+        if let Some(d) = &args.domain {
+            cfg.system.domain = d.clone();
+        }
+        harness::process::init_logging(&cfg.system.log);
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+        cfg
+    };
+    let result = match cli.command {
+        Command::Up { args, duration } => {
+            let cfg = config(&args);
+            launcher::run(&args, cfg, duration)
+        }
+        Command::Top { args, count } => top::run(&config(&args), count),
+        Command::Echo { topic, args, count, timeout } => echo::run(&config(&args), &topic, count, timeout),
+        Command::Bench { which: Bench::Ipc(a) } => bench_ipc::run(a),
+        Command::Bench { which: Bench::IpcPeer(a) } => bench_ipc::peer(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("cinepilot: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

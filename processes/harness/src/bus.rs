@@ -210,7 +210,9 @@ impl Bus {
 
 /// The iceoryx2 configuration of a domain: the global configuration with the domain as prefix.
 pub fn domain_config(domain: &str) -> Result<Config, String> {
-    let mut config = Config::global_config().clone();
+    // The system TOML is CinePilot's one configuration: iceoryx2 runs on its defaults (no
+    // iceoryx2 config file is looked for), with the domain as the prefix of every resource.
+    let mut config = Config::default();
     config.global.prefix = FileName::new(domain.as_bytes()).map_err(|e| format!("not a valid domain name: {e:?}"))?;
     Ok(config)
 }
@@ -223,12 +225,14 @@ pub struct Publisher<T: Message> {
 }
 
 impl<T: Message> Publisher<T> {
-    /// Publishes `msg`, stamping its sequence number, origin time and publish time.
-    pub fn send(&self, mut msg: T, t_origin_ns: u64) -> Result<(), BusError> {
+    /// Publishes `msg`, stamping its sequence number, origin time and publish time; returns the
+    /// stamp it carried.
+    pub fn send(&self, mut msg: T, t_origin_ns: u64) -> Result<shared_types::Stamp, BusError> {
         self.stamp(&mut msg, t_origin_ns);
         let sample = self.port.loan_uninit().map_err(|e| topic_err(&T::TOPIC, e))?;
         sample.write_payload(msg).send().map_err(|e| topic_err(&T::TOPIC, e))?;
-        self.wake()
+        self.wake()?;
+        Ok(*msg.stamp())
     }
 
     /// Publishes a message written in place in shared memory (no copy of large messages such as

@@ -8,6 +8,7 @@
 //!   SIGTERM/SIGINT.
 //! - [`process`]: the common start-up of every process (arguments, config, logging, real time).
 
+pub mod any;
 pub mod bus;
 pub mod latency;
 pub mod process;

@@ -51,6 +51,7 @@ impl ProcessContext {
             config.system.domain = domain;
         }
         init_logging(&config.system.log);
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
         let bus = Bus::open(&config.system.domain, name).unwrap_or_else(|e| {
             tracing::error!("{e}");
             std::process::exit(EXIT_STARTUP);
@@ -140,5 +141,6 @@ pub fn init_logging(filter: &str) {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
 }

@@ -1,17 +1,38 @@
 //! CinePilot trajectory planner (Bonatti et al., "Autonomous drone cinematographer", ISER 2018,
 //! section 4): signed distance maps, shot geometry, the four cost terms and covariant gradient
-//! descent. Pure algorithm: no IPC, no clock, no logging of its own.
+//! descent. Pure algorithm: no IPC, no clock of its own, no logging.
+//!
+//! The 5 Hz planner process and the evaluation use [`Planner`]: build a
+//! [`SignedDistanceMap`] once (from [`map`] files, [`geometry`] primitives or a height map, via
+//! [`OccupancyGrid`] and the exact distance transform in [`edt`], optionally cached with
+//! [`map::cache`]), then call [`Planner::plan`] with each forecast. Offline runs go through
+//! [`scenario::plan_scenario`].
 
+pub mod actor;
+pub mod banded;
+pub mod cost;
 pub mod edt;
 pub mod error;
 pub mod geometry;
 pub mod grid;
 pub mod map;
 pub mod occupancy;
+pub mod optimizer;
+pub mod planner;
 pub mod sdf;
+pub mod shot;
+pub mod trajectory;
 
+pub use actor::ActorSample;
 pub use error::{MapError, PlanError, ScenarioError};
 pub use geometry::Primitive;
 pub use grid::GridSpec;
 pub use occupancy::OccupancyGrid;
+pub use optimizer::{OptimizerConfig, StopReason};
+pub use planner::{
+    CostBreakdown, CostWeights, DroneState, EnabledCosts, PlanRequest, PlanResult, Planner,
+    PlannerConfig,
+};
 pub use sdf::SignedDistanceMap;
+pub use shot::{Framing, Shot, ShotParams, ShotScale};
+pub use trajectory::{DynamicLimits, LimitCheck, Trajectory};

@@ -291,7 +291,6 @@ mod tests {
         assert!(worst_analytic <= 0.5 * h, "analytic: worst {worst_analytic} m");
         // The EDT's half-voxel error at the centres and the interpolation error add up.
         assert!(worst_edt <= 0.75 * h, "edt: worst {worst_edt} m");
-        eprintln!("worst {worst_analytic} {worst_edt}");
     }
 
     #[test]

@@ -65,12 +65,24 @@ pub struct GimbalSetpoint {
 impl GimbalSetpoint {
     /// Point at these angles.
     pub fn angles(pitch_rad: f64, yaw_rad: f64, yaw_frame: YawFrame) -> Self {
-        Self { pitch_rad, yaw_rad, pitch_rate_radps: f64::NAN, yaw_rate_radps: f64::NAN, yaw_frame }
+        Self {
+            pitch_rad,
+            yaw_rad,
+            pitch_rate_radps: f64::NAN,
+            yaw_rate_radps: f64::NAN,
+            yaw_frame,
+        }
     }
 
     /// Turn at these rates (what the tracker's PD loop sends).
     pub fn rates(pitch_rate_radps: f64, yaw_rate_radps: f64, yaw_frame: YawFrame) -> Self {
-        Self { pitch_rad: f64::NAN, yaw_rad: f64::NAN, pitch_rate_radps, yaw_rate_radps, yaw_frame }
+        Self {
+            pitch_rad: f64::NAN,
+            yaw_rad: f64::NAN,
+            pitch_rate_radps,
+            yaw_rate_radps,
+            yaw_frame,
+        }
     }
 }
 
@@ -87,6 +99,9 @@ pub struct Gimbal {
     frame: YawFrame,
     pitch_rate: f64,
     yaw_rate: f64,
+    /// Pitch target and relative-yaw aim of the previous step, to feed their motion forward.
+    last_target_pitch: f64,
+    last_aim_yaw: f64,
 }
 
 impl Gimbal {
@@ -101,6 +116,8 @@ impl Gimbal {
             frame: YawFrame::Vehicle,
             pitch_rate: 0.0,
             yaw_rate: 0.0,
+            last_target_pitch: 0.0,
+            last_aim_yaw: 0.0,
         }
     }
 
@@ -120,9 +137,20 @@ impl Gimbal {
         if sp.yaw_rad.is_finite() {
             self.target_yaw = wrap_pi(sp.yaw_rad);
         }
-        self.pitch_rate = if sp.pitch_rate_radps.is_finite() { sp.pitch_rate_radps } else { 0.0 };
-        self.yaw_rate = if sp.yaw_rate_radps.is_finite() { sp.yaw_rate_radps } else { 0.0 };
+        self.pitch_rate = if sp.pitch_rate_radps.is_finite() {
+            sp.pitch_rate_radps
+        } else {
+            0.0
+        };
+        self.yaw_rate = if sp.yaw_rate_radps.is_finite() {
+            sp.yaw_rate_radps
+        } else {
+            0.0
+        };
         self.clamp_targets();
+        // A jump of the target is chased at the rate limit, not fed forward.
+        self.last_target_pitch = self.target_pitch;
+        self.last_aim_yaw = self.aim_yaw(vehicle_yaw);
     }
 
     /// Advances `dt` seconds with the vehicle at heading `vehicle_yaw`.
@@ -131,23 +159,42 @@ impl Gimbal {
         self.target_yaw = wrap_pi(self.target_yaw + self.yaw_rate * dt);
         self.clamp_targets();
 
+        // Each motor moves by the target's own motion (feed-forward: rate commands and the
+        // earth lock's counter-rotation) plus a proportional share of the remaining error.
         let gain = (self.config.tracking_gain * dt).min(1.0);
         let max_pitch_step = self.config.max_pitch_rate_deg_s.to_radians() * dt;
         let pitch_err = self.target_pitch - self.pitch;
-        self.pitch += (pitch_err * gain).clamp(-max_pitch_step, max_pitch_step);
+        let pitch_ff = self.target_pitch - self.last_target_pitch;
+        let pitch_step = gain * pitch_err + (1.0 - gain) * pitch_ff;
+        let (lo, hi) = (
+            self.config.pitch_min_deg.to_radians(),
+            self.config.pitch_max_deg.to_radians(),
+        );
+        self.pitch = (self.pitch + pitch_step.clamp(-max_pitch_step, max_pitch_step)).clamp(lo, hi);
+        self.last_target_pitch = self.target_pitch;
 
-        let desired = match self.frame {
-            YawFrame::Vehicle => self.target_yaw,
-            YawFrame::Earth => self.clamp_yaw(wrap_pi(self.target_yaw - vehicle_yaw)),
-        };
+        let aim = self.aim_yaw(vehicle_yaw);
         // A limited gimbal must not take the short way through its end stops.
-        let yaw_err = if self.yaw_continuous() {
-            wrap_pi(desired - self.yaw_rel)
+        let (yaw_err, yaw_ff) = if self.yaw_continuous() {
+            (
+                wrap_pi(aim - self.yaw_rel),
+                wrap_pi(aim - self.last_aim_yaw),
+            )
         } else {
-            desired - self.yaw_rel
+            (aim - self.yaw_rel, aim - self.last_aim_yaw)
         };
         let max_yaw_step = self.config.max_yaw_rate_deg_s.to_radians() * dt;
-        self.yaw_rel = wrap_pi(self.yaw_rel + (yaw_err * gain).clamp(-max_yaw_step, max_yaw_step));
+        let yaw_step = (gain * yaw_err + (1.0 - gain) * yaw_ff).clamp(-max_yaw_step, max_yaw_step);
+        self.yaw_rel = self.clamp_yaw(wrap_pi(self.yaw_rel + yaw_step));
+        self.last_aim_yaw = aim;
+    }
+
+    /// The relative yaw the motor should be at for the current target.
+    fn aim_yaw(&self, vehicle_yaw: f64) -> f64 {
+        match self.frame {
+            YawFrame::Vehicle => self.target_yaw,
+            YawFrame::Earth => self.clamp_yaw(wrap_pi(self.target_yaw - vehicle_yaw)),
+        }
     }
 
     /// Pitch above the horizon [rad].
@@ -179,14 +226,18 @@ impl Gimbal {
         if self.yaw_continuous() {
             yaw_rel
         } else {
-            yaw_rel.clamp(self.config.yaw_min_deg.to_radians(), self.config.yaw_max_deg.to_radians())
+            yaw_rel.clamp(
+                self.config.yaw_min_deg.to_radians(),
+                self.config.yaw_max_deg.to_radians(),
+            )
         }
     }
 
     fn clamp_targets(&mut self) {
         let c = &self.config;
-        self.target_pitch =
-            self.target_pitch.clamp(c.pitch_min_deg.to_radians(), c.pitch_max_deg.to_radians());
+        self.target_pitch = self
+            .target_pitch
+            .clamp(c.pitch_min_deg.to_radians(), c.pitch_max_deg.to_radians());
         if self.frame == YawFrame::Vehicle {
             self.target_yaw = self.clamp_yaw(self.target_yaw);
         }
@@ -217,7 +268,10 @@ mod tests {
         g.command(&GimbalSetpoint::angles(-1.2, 2.5, YawFrame::Vehicle), 0.0);
         let (pr, yr) = run(&mut g, 0.5, |_| 0.0);
         assert!(pr <= 90f64.to_radians() + 1e-9 && yr <= 90f64.to_radians() + 1e-9);
-        assert!(pr > 89f64.to_radians(), "a large step runs at the rate limit");
+        assert!(
+            pr > 89f64.to_radians(),
+            "a large step runs at the rate limit"
+        );
         run(&mut g, 3.0, |_| 0.0);
         assert!((g.pitch_rad() + 1.2).abs() < 1e-3 && (g.yaw_relative_rad() - 2.5).abs() < 1e-3);
     }
@@ -225,36 +279,64 @@ mod tests {
     #[test]
     fn pitch_is_held_within_its_limits() {
         let mut g = Gimbal::new(GimbalConfig::default());
-        g.command(&GimbalSetpoint::angles(-2.5, f64::NAN, YawFrame::Vehicle), 0.0);
+        g.command(
+            &GimbalSetpoint::angles(-2.5, f64::NAN, YawFrame::Vehicle),
+            0.0,
+        );
         run(&mut g, 3.0, |_| 0.0);
-        assert!((g.pitch_rad() - (-90f64).to_radians()).abs() < 1e-9);
-        g.command(&GimbalSetpoint::rates(1.0, f64::NAN, YawFrame::Vehicle), 0.0);
+        assert!((g.pitch_rad() - (-90f64).to_radians()).abs() < 1e-6);
+        assert!(g.pitch_rad() >= (-90f64).to_radians());
+        g.command(
+            &GimbalSetpoint::rates(1.0, f64::NAN, YawFrame::Vehicle),
+            0.0,
+        );
         run(&mut g, 5.0, |_| 0.0);
-        assert!((g.pitch_rad() - 30f64.to_radians()).abs() < 1e-9);
+        assert!((g.pitch_rad() - 30f64.to_radians()).abs() < 1e-6);
+        assert!(g.pitch_rad() <= 30f64.to_radians());
     }
 
     #[test]
     fn rate_setpoints_turn_at_the_commanded_rate_up_to_the_limit() {
         let mut g = Gimbal::new(GimbalConfig::default());
-        g.command(&GimbalSetpoint::rates(f64::NAN, 0.5, YawFrame::Vehicle), 0.0);
+        g.command(
+            &GimbalSetpoint::rates(f64::NAN, 0.5, YawFrame::Vehicle),
+            0.0,
+        );
         run(&mut g, 2.0, |_| 0.0);
-        // 1 rad of target motion, minus the motor's small tracking lag (rate / gain).
-        assert!((g.yaw_relative_rad() - (1.0 - 0.5 / 8.0)).abs() < 0.01, "{}", g.yaw_relative_rad());
-        g.command(&GimbalSetpoint::rates(f64::NAN, -10.0, YawFrame::Vehicle), 0.0);
+        // 1 rad of target motion, followed without lag thanks to the feed-forward.
+        assert!(
+            (g.yaw_relative_rad() - 1.0).abs() < 1e-3,
+            "{}",
+            g.yaw_relative_rad()
+        );
+        g.command(
+            &GimbalSetpoint::rates(f64::NAN, -10.0, YawFrame::Vehicle),
+            0.0,
+        );
         let (_, yr) = run(&mut g, 1.0, |_| 0.0);
         assert!(yr <= 90f64.to_radians() + 1e-9, "{yr}");
     }
 
     #[test]
     fn limited_yaw_stops_at_its_end_stops_and_never_wraps_through_them() {
-        let config = GimbalConfig { yaw_min_deg: -120.0, yaw_max_deg: 120.0, ..GimbalConfig::default() };
+        let config = GimbalConfig {
+            yaw_min_deg: -120.0,
+            yaw_max_deg: 120.0,
+            ..GimbalConfig::default()
+        };
         let mut g = Gimbal::new(config);
-        g.command(&GimbalSetpoint::angles(f64::NAN, 2.0, YawFrame::Vehicle), 0.0);
+        g.command(
+            &GimbalSetpoint::angles(f64::NAN, 2.0, YawFrame::Vehicle),
+            0.0,
+        );
         run(&mut g, 3.0, |_| 0.0);
         assert!((g.yaw_relative_rad() - 2.0).abs() < 1e-3);
         // -170° is nearer through 180°, but that is past the end stop: go the long way round,
         // never leaving ±120°.
-        g.command(&GimbalSetpoint::angles(f64::NAN, (-170f64).to_radians(), YawFrame::Vehicle), 0.0);
+        g.command(
+            &GimbalSetpoint::angles(f64::NAN, (-170f64).to_radians(), YawFrame::Vehicle),
+            0.0,
+        );
         for _ in 0..500 {
             g.step(DT, 0.0);
             assert!(g.yaw_relative_rad().abs() <= 120f64.to_radians() + 1e-9);
@@ -271,8 +353,14 @@ mod tests {
         let rate = 30f64.to_radians();
         run(&mut g, 2.0, |t| rate * t);
         let vehicle_yaw = rate * 2.0;
-        assert!((g.yaw_earth_rad(vehicle_yaw) - 1.0).abs() < 0.01);
-        let axis = g.camera_attitude(vehicle_yaw).transform_vector(&Vector3::x());
+        assert!(
+            (g.yaw_earth_rad(vehicle_yaw) - 1.0).abs() < 0.01,
+            "{}",
+            g.yaw_earth_rad(vehicle_yaw)
+        );
+        let axis = g
+            .camera_attitude(vehicle_yaw)
+            .transform_vector(&Vector3::x());
         assert!(axis.z < 0.0, "pitched down: {axis:?}");
         assert!((axis.y.atan2(axis.x) - 1.0).abs() < 0.01);
     }

@@ -2,7 +2,12 @@
 //! a gimbal, a scripted actor and a consumer-GPS noise model, stepped together by
 //! [`world::SimState`].
 
+pub mod actor;
 pub mod angle;
 pub mod gimbal;
+pub mod gps;
 pub mod modes;
 pub mod vehicle;
+pub mod world;
+
+pub use world::{SimConfig, SimError, SimState, StepEvents};

@@ -77,11 +77,15 @@ impl FlightMode {
 pub enum Command {
     Arm,
     /// `force` disarms in the air too (MAV_CMD_COMPONENT_ARM_DISARM with param2 = 21196).
-    Disarm { force: bool },
+    Disarm {
+        force: bool,
+    },
     /// Takeoff and Land here behave as their own commands.
     SetMode(FlightMode),
     /// Climb to this altitude above the current ground [m]; NaN = the configured default.
-    Takeoff { altitude_m: f64 },
+    Takeoff {
+        altitude_m: f64,
+    },
     Land,
 }
 
@@ -130,6 +134,10 @@ pub struct ModesConfig {
     pub takeoff_altitude_m: f64,
     /// Takeoff is complete within this distance of the target altitude [m].
     pub takeoff_tolerance_m: f64,
+    /// Deceleration assumed when choosing where a hold stops [m/s²]: entering Hold at speed
+    /// holds the point the vehicle can brake to, not the point it was at (it would overshoot
+    /// and come back).
+    pub hold_braking_mps2: f64,
     /// Landing descent speed [m/s] (MPC_LAND_SPEED).
     pub land_speed_mps: f64,
     /// Offboard setpoints must arrive at least this often to count as a stream [Hz].
@@ -151,6 +159,7 @@ impl Default for ModesConfig {
         Self {
             takeoff_altitude_m: 2.5,
             takeoff_tolerance_m: 0.2,
+            hold_braking_mps2: 2.0,
             land_speed_mps: 0.7,
             offboard_min_rate_hz: 2.0,
             offboard_warmup_s: 1.0,
@@ -280,7 +289,11 @@ impl FlightModes {
                 CommandResult::Accepted
             }
             Command::Takeoff { altitude_m } => {
-                let alt = if altitude_m.is_nan() { self.config.takeoff_altitude_m } else { altitude_m };
+                let alt = if altitude_m.is_nan() {
+                    self.config.takeoff_altitude_m
+                } else {
+                    altitude_m
+                };
                 if !(alt.is_finite() && alt > 0.0) {
                     return CommandResult::Denied;
                 }
@@ -301,7 +314,9 @@ impl FlightModes {
             self.landed_since = Some(now);
         }
         if self.mode == FlightMode::Offboard
-            && self.last_offboard_rx.is_none_or(|rx| now - rx > self.config.offboard_loss_timeout_s)
+            && self
+                .last_offboard_rx
+                .is_none_or(|rx| now - rx > self.config.offboard_loss_timeout_s)
         {
             let action = self.config.offboard_loss_action;
             let mode = match action {
@@ -316,6 +331,7 @@ impl FlightModes {
             && (vehicle.pos_enu_m.z - self.takeoff_z).abs() <= self.config.takeoff_tolerance_m
         {
             self.enter(FlightMode::Hold, vehicle);
+            self.hold.0.z = self.takeoff_z;
             return Some(ModeEvent::TakeoffComplete);
         }
         let landed_for = self.landed_since.map_or(0.0, |t| now - t);
@@ -341,7 +357,9 @@ impl FlightModes {
                 Setpoint::position(pos, yaw)
             }
             FlightMode::Offboard => self.offboard_sp.unwrap_or(Setpoint::position(pos, yaw)),
-            FlightMode::Takeoff => Setpoint::position(Vector3::new(pos.x, pos.y, self.takeoff_z), yaw),
+            FlightMode::Takeoff => {
+                Setpoint::position(Vector3::new(pos.x, pos.y, self.takeoff_z), yaw)
+            }
             FlightMode::Land => Setpoint {
                 pos_enu_m: Vector3::new(pos.x, pos.y, f64::NAN),
                 vel_enu_mps: Vector3::new(f64::NAN, f64::NAN, -self.config.land_speed_mps),
@@ -388,7 +406,9 @@ impl FlightModes {
 
     fn enter(&mut self, mode: FlightMode, vehicle: &VehicleState) {
         self.mode = mode;
-        self.hold = (vehicle.pos_enu_m, vehicle.yaw_rad);
+        let v = vehicle.vel_enu_mps;
+        let stopping = v * (v.norm() / (2.0 * self.config.hold_braking_mps2));
+        self.hold = (vehicle.pos_enu_m + stopping, vehicle.yaw_rad);
     }
 }
 
@@ -402,7 +422,11 @@ mod tests {
     }
 
     fn in_air() -> VehicleState {
-        VehicleState { pos_enu_m: Vector3::new(1.0, 2.0, 10.0), landed: false, ..on_ground() }
+        VehicleState {
+            pos_enu_m: Vector3::new(1.0, 2.0, 10.0),
+            landed: false,
+            ..on_ground()
+        }
     }
 
     fn modes() -> FlightModes {
@@ -434,20 +458,32 @@ mod tests {
     fn px4_custom_modes_round_trip() {
         use FlightMode::*;
         for m in [Manual, Position, Hold, Offboard, Takeoff, Land] {
-            assert_eq!(FlightMode::from_px4_custom_mode(m.px4_custom_mode()), Some(m));
+            assert_eq!(
+                FlightMode::from_px4_custom_mode(m.px4_custom_mode()),
+                Some(m)
+            );
         }
         assert_eq!(Offboard.px4_custom_mode(), 6 << 16);
         assert_eq!(Hold.px4_custom_mode(), (4 << 16) | (3 << 24));
         // AUTO.MISSION and ACRO are not simulated.
-        assert_eq!(FlightMode::from_px4_custom_mode((4 << 16) | (4 << 24)), None);
+        assert_eq!(
+            FlightMode::from_px4_custom_mode((4 << 16) | (4 << 24)),
+            None
+        );
         assert_eq!(FlightMode::from_px4_custom_mode(5 << 16), None);
     }
 
     #[test]
     fn arming_requires_landed() {
         let mut m = modes();
-        assert_eq!(m.command(0.0, Command::Arm, &in_air()), CommandResult::Denied);
-        assert_eq!(m.command(0.0, Command::Arm, &on_ground()), CommandResult::Accepted);
+        assert_eq!(
+            m.command(0.0, Command::Arm, &in_air()),
+            CommandResult::Denied
+        );
+        assert_eq!(
+            m.command(0.0, Command::Arm, &on_ground()),
+            CommandResult::Accepted
+        );
         assert!(m.armed());
     }
 
@@ -476,7 +512,10 @@ mod tests {
         for t in [0.0, 1.0, 2.0, 3.0] {
             slow.offboard_setpoint(t, Setpoint::velocity(Vector3::zeros()));
         }
-        assert_eq!(slow.command(3.0, off, &g), CommandResult::TemporarilyRejected);
+        assert_eq!(
+            slow.command(3.0, off, &g),
+            CommandResult::TemporarilyRejected
+        );
         // 10 Hz for over a second: accepted.
         stream(&mut m, 0.5, 1.2);
         assert_eq!(m.command(1.2, off, &g), CommandResult::Accepted);
@@ -498,7 +537,10 @@ mod tests {
         stream(&mut m, 0.0, 1.5);
         let g = on_ground();
         assert_eq!(m.command(1.5, Command::Arm, &g), CommandResult::Accepted);
-        assert_eq!(m.command(1.5, Command::SetMode(FlightMode::Offboard), &g), CommandResult::Accepted);
+        assert_eq!(
+            m.command(1.5, Command::SetMode(FlightMode::Offboard), &g),
+            CommandResult::Accepted
+        );
         let air = in_air();
         stream(&mut m, 1.5, 5.0);
         assert_eq!(m.update(5.0, &air), None);
@@ -507,10 +549,15 @@ mod tests {
         assert_eq!(m.update(last_rx + 0.99, &air), None);
         assert_eq!(m.mode(), FlightMode::Offboard);
         let event = m.update(last_rx + 1.01, &air);
-        assert_eq!(event, Some(ModeEvent::OffboardLost { action: OffboardLossAction::Hold }));
+        assert_eq!(
+            event,
+            Some(ModeEvent::OffboardLost {
+                action: OffboardLossAction::Hold
+            })
+        );
         assert_eq!(m.mode(), FlightMode::Hold);
         assert!(m.failsafe());
-        // Hold hovers where the failsafe struck.
+        // Hold hovers where the failsafe struck (the test vehicle is not moving).
         let sp = m.setpoint();
         assert_eq!((sp.pos_enu_m, sp.yaw_rad), (air.pos_enu_m, air.yaw_rad));
         assert!(sp.vel_enu_mps.x.is_nan());
@@ -518,7 +565,10 @@ mod tests {
         // After landing and disarming, the pending failsafe blocks arming until the operator
         // selects a mode.
         m.command(7.0, Command::Land, &air);
-        assert!(!m.failsafe(), "an operator command acknowledges the failsafe");
+        assert!(
+            !m.failsafe(),
+            "an operator command acknowledges the failsafe"
+        );
         let mut m2 = modes();
         stream(&mut m2, 0.0, 1.5);
         m2.command(1.5, Command::Arm, &g);
@@ -527,19 +577,30 @@ mod tests {
         assert!(m2.failsafe());
         m2.command(5.0, Command::Disarm { force: false }, &g);
         assert_eq!(m2.command(5.1, Command::Arm, &g), CommandResult::Denied);
-        assert_eq!(m2.command(5.2, Command::SetMode(FlightMode::Position), &g), CommandResult::Accepted);
+        assert_eq!(
+            m2.command(5.2, Command::SetMode(FlightMode::Position), &g),
+            CommandResult::Accepted
+        );
         assert_eq!(m2.command(5.3, Command::Arm, &g), CommandResult::Accepted);
     }
 
     #[test]
     fn offboard_loss_can_be_configured_to_land() {
-        let config = ModesConfig { offboard_loss_action: OffboardLossAction::Land, ..ModesConfig::default() };
+        let config = ModesConfig {
+            offboard_loss_action: OffboardLossAction::Land,
+            ..ModesConfig::default()
+        };
         let mut m = FlightModes::new(config, &on_ground());
         stream(&mut m, 0.0, 1.5);
         m.command(1.5, Command::Arm, &on_ground());
         m.command(1.5, Command::SetMode(FlightMode::Offboard), &on_ground());
         let event = m.update(3.0, &in_air());
-        assert_eq!(event, Some(ModeEvent::OffboardLost { action: OffboardLossAction::Land }));
+        assert_eq!(
+            event,
+            Some(ModeEvent::OffboardLost {
+                action: OffboardLossAction::Land
+            })
+        );
         assert_eq!(m.mode(), FlightMode::Land);
         assert_eq!(m.setpoint().vel_enu_mps.z, -0.7);
     }
@@ -548,7 +609,9 @@ mod tests {
     fn takeoff_needs_arming_climbs_then_holds() {
         let mut m = modes();
         let g = on_ground();
-        let cmd = Command::Takeoff { altitude_m: f64::NAN };
+        let cmd = Command::Takeoff {
+            altitude_m: f64::NAN,
+        };
         assert_eq!(m.command(0.0, cmd, &g), CommandResult::TemporarilyRejected);
         m.command(0.0, Command::Arm, &g);
         let bad = Command::Takeoff { altitude_m: -3.0 };
@@ -556,12 +619,23 @@ mod tests {
         assert_eq!(m.command(0.0, cmd, &g), CommandResult::Accepted);
         assert_eq!(m.mode(), FlightMode::Takeoff);
         assert_eq!(m.setpoint().pos_enu_m, Vector3::new(1.0, 2.0, 2.5));
-        let climbing = VehicleState { pos_enu_m: Vector3::new(1.0, 2.0, 1.0), landed: false, ..g };
+        let climbing = VehicleState {
+            pos_enu_m: Vector3::new(1.0, 2.0, 1.0),
+            landed: false,
+            ..g
+        };
         assert_eq!(m.update(1.0, &climbing), None);
-        let there = VehicleState { pos_enu_m: Vector3::new(1.0, 2.0, 2.45), ..climbing };
+        let there = VehicleState {
+            pos_enu_m: Vector3::new(1.0, 2.0, 2.45),
+            ..climbing
+        };
         assert_eq!(m.update(2.0, &there), Some(ModeEvent::TakeoffComplete));
         assert_eq!(m.mode(), FlightMode::Hold);
-        assert_eq!(m.command(3.0, cmd, &there), CommandResult::Denied, "already flying");
+        assert_eq!(
+            m.command(3.0, cmd, &there),
+            CommandResult::Denied,
+            "already flying"
+        );
     }
 
     #[test]
@@ -592,11 +666,18 @@ mod tests {
         let mut m = modes();
         m.command(0.0, Command::Arm, &on_ground());
         let air = in_air();
-        assert_eq!(m.command(1.0, Command::SetMode(FlightMode::Land), &air), CommandResult::Accepted);
+        assert_eq!(
+            m.command(1.0, Command::SetMode(FlightMode::Land), &air),
+            CommandResult::Accepted
+        );
         let sp = m.setpoint();
         assert_eq!((sp.pos_enu_m.x, sp.pos_enu_m.y), (1.0, 2.0));
         assert!(sp.pos_enu_m.z.is_nan());
         assert_eq!(sp.vel_enu_mps.z, -0.7);
-        assert_eq!(m.command(1.0, Command::Arm, &on_ground()), CommandResult::Accepted, "already armed");
+        assert_eq!(
+            m.command(1.0, Command::Arm, &on_ground()),
+            CommandResult::Accepted,
+            "already armed"
+        );
     }
 }

@@ -112,12 +112,19 @@ impl Setpoint {
 
     /// Hold a position with a heading.
     pub fn position(pos_enu_m: Vector3<f64>, yaw_rad: f64) -> Self {
-        Self { pos_enu_m, yaw_rad, ..Self::none() }
+        Self {
+            pos_enu_m,
+            yaw_rad,
+            ..Self::none()
+        }
     }
 
     /// Fly a velocity, keeping the heading.
     pub fn velocity(vel_enu_mps: Vector3<f64>) -> Self {
-        Self { vel_enu_mps, ..Self::none() }
+        Self {
+            vel_enu_mps,
+            ..Self::none()
+        }
     }
 
     /// Usable: no infinities, and at least one position, velocity or acceleration component.
@@ -174,7 +181,12 @@ impl Vehicle {
             yaw_rate_radps: 0.0,
             landed: true,
         };
-        Self { config, state, thrust: Vector3::zeros(), vel_integral: Vector3::zeros() }
+        Self {
+            config,
+            state,
+            thrust: Vector3::zeros(),
+            vel_integral: Vector3::zeros(),
+        }
     }
 
     pub fn state(&self) -> &VehicleState {
@@ -200,11 +212,18 @@ impl Vehicle {
             self.control(h, sp)
         } else {
             self.vel_integral = Vector3::zeros();
-            Command { thrust: Vector3::zeros(), yaw_rate: 0.0 }
+            Command {
+                thrust: Vector3::zeros(),
+                yaw_rate: 0.0,
+            }
         };
         // Motors off stop at once; otherwise the thrust follows with a first-order lag.
         let alpha = 1.0 - (-h / self.config.accel_time_constant_s).exp();
-        self.thrust = if armed { self.thrust + (cmd.thrust - self.thrust) * alpha } else { cmd.thrust };
+        self.thrust = if armed {
+            self.thrust + (cmd.thrust - self.thrust) * alpha
+        } else {
+            cmd.thrust
+        };
         let gravity = Vector3::new(0.0, 0.0, GRAVITY_MPS2);
         let mut acc = self.thrust - gravity;
 
@@ -262,7 +281,11 @@ impl Vehicle {
         }
         if pos_err.z.is_finite() {
             let brake_v = c.braking_fraction
-                * if pos_err.z > 0.0 { c.max_accel_down_mps2 } else { c.max_accel_up_mps2 };
+                * if pos_err.z > 0.0 {
+                    c.max_accel_down_mps2
+                } else {
+                    c.max_accel_up_mps2
+                };
             let limit_v = (2.0 * brake_v * pos_err.z.abs()).sqrt();
             p_term.z = p_term.z.clamp(-limit_v, limit_v);
         }
@@ -311,14 +334,21 @@ impl Vehicle {
         } else {
             0.0
         };
-        Command { thrust: acc_sp + Vector3::new(0.0, 0.0, GRAVITY_MPS2), yaw_rate }
+        Command {
+            thrust: acc_sp + Vector3::new(0.0, 0.0, GRAVITY_MPS2),
+            yaw_rate,
+        }
     }
 }
 
 /// The attitude whose body z axis points along `thrust` with heading `yaw` (PX4's
 /// bodyzToAttitude); level when there is no thrust.
 fn attitude_from_thrust(thrust: &Vector3<f64>, yaw: f64) -> UnitQuaternion<f64> {
-    let z = if thrust.norm() > 1e-6 { thrust.normalize() } else { Vector3::z() };
+    let z = if thrust.norm() > 1e-6 {
+        thrust.normalize()
+    } else {
+        Vector3::z()
+    };
     let heading = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
     let y = z.cross(&heading).normalize();
     let x = y.cross(&z);
@@ -357,7 +387,10 @@ mod tests {
             overshoot = overshoot.max((s.pos_enu_m - target).xy().dot(&dir));
         }
         assert!(max_h <= 8.0 + 1e-6, "horizontal speed {max_h}");
-        assert!(max_h > 7.9, "horizontal speed {max_h} never reached the limit");
+        assert!(
+            max_h > 7.9,
+            "horizontal speed {max_h} never reached the limit"
+        );
         assert!(max_up <= 3.0 + 1e-6, "climb rate {max_up}");
         // A raw 67 m position step (no trajectory, as an offboard setpoint can be) stops within
         // a metre of the target: the braking limit plans with 40 % of the deceleration.
@@ -409,18 +442,30 @@ mod tests {
     fn speed_and_acceleration_limits_hold_for_excessive_setpoints() {
         let mut v = hovering_at(Vector3::new(0.0, 0.0, 50.0));
         let c = VehicleConfig::default();
-        for sp_vel in [Vector3::new(30.0, 0.0, 20.0), Vector3::new(-20.0, 20.0, -20.0)] {
+        for sp_vel in [
+            Vector3::new(30.0, 0.0, 20.0),
+            Vector3::new(-20.0, 20.0, -20.0),
+        ] {
             let sp = Setpoint::velocity(sp_vel);
             for _ in 0..1000 {
                 v.step(DT, &sp, true, 0.0);
                 let s = v.state();
-                assert!(s.vel_enu_mps.xy().norm() <= c.max_speed_h_mps + 1e-6, "{s:?}");
+                assert!(
+                    s.vel_enu_mps.xy().norm() <= c.max_speed_h_mps + 1e-6,
+                    "{s:?}"
+                );
                 assert!(s.vel_enu_mps.z <= c.max_speed_up_mps + 1e-6, "{s:?}");
                 assert!(s.vel_enu_mps.z >= -c.max_speed_down_mps - 1e-6, "{s:?}");
-                assert!(s.acc_enu_mps2.xy().norm() <= c.max_accel_h_mps2 + 1e-6, "{s:?}");
+                assert!(
+                    s.acc_enu_mps2.xy().norm() <= c.max_accel_h_mps2 + 1e-6,
+                    "{s:?}"
+                );
                 assert!(s.acc_enu_mps2.z <= c.max_accel_up_mps2 + 1e-6, "{s:?}");
                 assert!(s.acc_enu_mps2.z >= -c.max_accel_down_mps2 - 1e-6, "{s:?}");
-                let tilt = s.attitude.transform_vector(&Vector3::z()).angle(&Vector3::z());
+                let tilt = s
+                    .attitude
+                    .transform_vector(&Vector3::z())
+                    .angle(&Vector3::z());
                 assert!(tilt <= c.max_tilt_deg.to_radians() + 1e-6, "tilt {tilt}");
             }
         }
@@ -429,13 +474,19 @@ mod tests {
     #[test]
     fn acceleration_lags_the_command_by_the_time_constant() {
         let mut v = hovering_at(Vector3::new(0.0, 0.0, 10.0));
-        let sp = Setpoint { acc_enu_mps2: Vector3::new(2.0, 0.0, f64::NAN), ..Setpoint::none() };
+        let sp = Setpoint {
+            acc_enu_mps2: Vector3::new(2.0, 0.0, f64::NAN),
+            ..Setpoint::none()
+        };
         for _ in 0..15 {
             v.step(DT, &sp, true, 0.0);
         }
         // After one time constant: 1 - 1/e of the step.
         let a = v.state().acc_enu_mps2.x;
-        assert!((a - 2.0 * (1.0 - (-1.0f64).exp())).abs() < 0.05, "acceleration {a}");
+        assert!(
+            (a - 2.0 * (1.0 - (-1.0f64).exp())).abs() < 0.05,
+            "acceleration {a}"
+        );
     }
 
     #[test]
@@ -446,10 +497,16 @@ mod tests {
             v.step(DT, &sp, true, 0.0);
         }
         let body_z = v.state().attitude.transform_vector(&Vector3::z());
-        assert!(body_z.y > 0.1 && body_z.x.abs() < 1e-6, "thrust axis {body_z:?}");
+        assert!(
+            body_z.y > 0.1 && body_z.x.abs() < 1e-6,
+            "thrust axis {body_z:?}"
+        );
         // Heading east, accelerating north = to the left: rolled left-side down.
         let (roll, pitch, _) = v.state().attitude.euler_angles();
-        assert!(roll < -0.1 && pitch.abs() < 1e-6, "roll {roll}, pitch {pitch}");
+        assert!(
+            roll < -0.1 && pitch.abs() < 1e-6,
+            "roll {roll}, pitch {pitch}"
+        );
         let forward = v.state().attitude.transform_vector(&Vector3::x());
         assert!(forward.x > 0.9, "still facing east: {forward:?}");
     }
@@ -483,7 +540,10 @@ mod tests {
             v.step(DT, &down, true, 0.0);
         }
         let s = v.state();
-        assert!(s.landed && s.pos_enu_m.z == 0.0 && s.vel_enu_mps == Vector3::zeros(), "{s:?}");
+        assert!(
+            s.landed && s.pos_enu_m.z == 0.0 && s.vel_enu_mps == Vector3::zeros(),
+            "{s:?}"
+        );
     }
 
     #[test]

@@ -1,0 +1,193 @@
+//! `cinepilot up`: a thin development launcher. It starts every enabled process as its own OS
+//! process, restarts any that dies (exponential backoff, reset once a process has run for
+//! `stable_after_ms`), stops them all on SIGTERM/SIGINT, and prints one status line per change.
+//! On the drone systemd does the restarting; this stays small on purpose.
+
+use harness::process::ProcessArgs;
+use harness::Bus;
+use rt_config::SystemConfig;
+use shared_types::stats::{name_str, StageStats};
+use std::collections::BTreeMap;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+struct Managed {
+    name: &'static str,
+    child: Option<Child>,
+    started: Instant,
+    restarts: u32,
+    backoff: Duration,
+    restart_at: Option<Instant>,
+}
+
+/// The directory the process binaries live in: beside this executable.
+pub fn bin_dir() -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(|d| d.to_path_buf()))
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// The arguments that hand a child the same configuration as ours.
+pub fn child_args(args: &ProcessArgs) -> Vec<String> {
+    let mut out = Vec::new();
+    match &args.config {
+        Some(p) => {
+            let abs = std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+            out.extend(["--config".to_string(), abs.display().to_string()]);
+        }
+        None => out.extend(["--profile".to_string(), args.profile.clone()]),
+    }
+    if let Some(d) = &args.domain {
+        out.extend(["--domain".to_string(), d.clone()]);
+    }
+    out
+}
+
+struct Clock(Instant);
+impl Clock {
+    fn line(&self, msg: std::fmt::Arguments<'_>) {
+        println!("[{:8.2} s] {msg}", self.0.elapsed().as_secs_f64());
+    }
+}
+
+fn spawn(m: &mut Managed, args: &[String], clock: &Clock) {
+    let exe = bin_dir().join(format!("cinepilot-{}", m.name));
+    let mut cmd = Command::new(&exe);
+    cmd.args(args).stdin(Stdio::null());
+    // Own process group: a Ctrl-C in the terminal reaches the launcher only, which then stops
+    // the children in order instead of racing their deaths with restarts.
+    cmd.process_group(0);
+    // SAFETY: the closure runs in the forked child before exec and only calls prctl, which is
+    // async-signal-safe. If the launcher dies, the children get SIGTERM instead of living on.
+    unsafe {
+        cmd.pre_exec(|| {
+            nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM).map_err(std::io::Error::from)
+        });
+    }
+    match cmd.spawn() {
+        Ok(child) => {
+            let restart = if m.restarts > 0 { format!(" (restart {})", m.restarts) } else { String::new() };
+            clock.line(format_args!("{}: started, pid {}{restart}", m.name, child.id()));
+            m.child = Some(child);
+            m.started = Instant::now();
+        }
+        Err(e) => {
+            clock.line(format_args!("{}: cannot start {}: {e}", m.name, exe.display()));
+            m.restart_at = Some(Instant::now() + m.backoff);
+        }
+    }
+}
+
+fn describe(status: ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(0), _) => "exited normally".into(),
+        (Some(c), _) => format!("exited with code {c}"),
+        (_, Some(s)) => format!("killed by signal {s}"),
+        _ => "ended".into(),
+    }
+}
+
+pub fn run(args: &ProcessArgs, cfg: SystemConfig, duration: Option<f64>) -> Result<ExitCode, String> {
+    let clock = Clock(Instant::now());
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(|e| format!("cannot handle signals: {e}"))?;
+    }
+    let l = &cfg.launcher;
+    let initial = Duration::from_millis(l.restart_initial_ms);
+    let max = Duration::from_millis(l.restart_max_ms);
+    let stable = Duration::from_millis(l.stable_after_ms);
+    let child_args = child_args(args);
+    let bus = Bus::open(&cfg.system.domain, "launcher").map_err(|e| e.to_string())?;
+    let stats = bus
+        .subscriber::<StageStats>(shared_types::topics::STATS.max_queue)
+        .map_err(|e| e.to_string())?;
+    let mut latest: BTreeMap<String, StageStats> = BTreeMap::new();
+
+    let mut managed: Vec<Managed> = cfg
+        .processes()
+        .into_iter()
+        .filter(|(_, c)| c.enabled)
+        .map(|(name, _)| Managed {
+            name,
+            child: None,
+            started: Instant::now(),
+            restarts: 0,
+            backoff: initial,
+            restart_at: Some(Instant::now()),
+        })
+        .collect();
+    if managed.is_empty() {
+        return Err("the configuration enables no process".into());
+    }
+    clock.line(format_args!(
+        "cinepilot up: domain '{}', {} processes",
+        cfg.system.domain,
+        managed.len()
+    ));
+    let deadline = duration.map(|s| Instant::now() + Duration::from_secs_f64(s));
+    while !stop.load(Ordering::Relaxed) && deadline.is_none_or(|d| Instant::now() < d) {
+        for m in managed.iter_mut() {
+            if let Some(child) = m.child.as_mut() {
+                if let Ok(Some(status)) = child.try_wait() {
+                    let ran = m.started.elapsed();
+                    m.child = None;
+                    m.backoff = if ran >= stable { initial } else { (m.backoff * 2).min(max) };
+                    m.restarts += 1;
+                    m.restart_at = Some(Instant::now() + m.backoff);
+                    clock.line(format_args!(
+                        "{}: {} after {:.2} s; restart {} in {} ms",
+                        m.name,
+                        describe(status),
+                        ran.as_secs_f64(),
+                        m.restarts,
+                        m.backoff.as_millis()
+                    ));
+                }
+            }
+            if m.child.is_none() && m.restart_at.is_some_and(|t| Instant::now() >= t) {
+                m.restart_at = None;
+                spawn(m, &child_args, &clock);
+            }
+        }
+        stats.take_each(|st| {
+            latest.insert(name_str(&st.process), *st);
+        });
+        std::thread::sleep(Duration::from_millis(20));
+    }
+
+    clock.line(format_args!("stopping"));
+    let stop_timeout = Duration::from_millis(l.stop_timeout_ms);
+    for m in &managed {
+        if let Some(child) = &m.child {
+            let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGTERM);
+        }
+    }
+    let t0 = Instant::now();
+    for m in managed.iter_mut() {
+        if let Some(mut child) = m.child.take() {
+            loop {
+                if let Ok(Some(status)) = child.try_wait() {
+                    clock.line(format_args!("{}: {}", m.name, describe(status)));
+                    break;
+                }
+                if t0.elapsed() > stop_timeout {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    clock.line(format_args!("{}: killed after {} ms stop timeout", m.name, stop_timeout.as_millis()));
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
+    println!();
+    println!("restarts: {}", managed.iter().map(|m| format!("{} {}", m.name, m.restarts)).collect::<Vec<_>>().join(", "));
+    println!("{}", crate::top::table(&latest));
+    Ok(ExitCode::SUCCESS)
+}

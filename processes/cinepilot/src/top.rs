@@ -1,0 +1,75 @@
+//! `cinepilot top`: a live table of every stage's latency summary, from the stats topic.
+
+use harness::Bus;
+use rt_config::SystemConfig;
+use shared_types::stats::{name_str, StageStats};
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::io::IsTerminal;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// The table of the latest summary of each process.
+pub fn table(latest: &BTreeMap<String, StageStats>) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:<12} {:>7} {:<22} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
+        "process", "pid", "series [us]", "count", "p50", "p90", "p99", "p99.9", "max", "misses", "invalid"
+    );
+    if latest.is_empty() {
+        let _ = writeln!(out, "(no stage has published stats yet)");
+    }
+    for (process, st) in latest {
+        for (i, s) in st.series[..st.n_series as usize].iter().enumerate() {
+            let (p, pid) = if i == 0 { (process.as_str(), st.pid.to_string()) } else { ("", String::new()) };
+            let _ = writeln!(
+                out,
+                "{:<12} {:>7} {:<22} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
+                p,
+                pid,
+                name_str(&s.name),
+                s.count,
+                s.p50_us,
+                s.p90_us,
+                s.p99_us,
+                s.p999_us,
+                s.max_us,
+                s.misses,
+                s.invalid
+            );
+        }
+    }
+    out
+}
+
+pub fn run(cfg: &SystemConfig, count: Option<u64>) -> Result<ExitCode, String> {
+    let bus = Bus::open(&cfg.system.domain, "top").map_err(|e| e.to_string())?;
+    let sub = bus
+        .subscriber::<StageStats>(shared_types::topics::STATS.max_queue)
+        .map_err(|e| e.to_string())?;
+    let tty = std::io::stdout().is_terminal();
+    let mut latest = BTreeMap::new();
+    let mut printed = 0;
+    let mut next = Instant::now() + Duration::from_secs(1);
+    loop {
+        sub.take_each(|st| {
+            latest.insert(name_str(&st.process), *st);
+        });
+        if Instant::now() >= next {
+            next += Duration::from_secs(1);
+            if tty {
+                print!("\x1b[2J\x1b[H");
+            }
+            println!("cinepilot top: domain '{}'", cfg.system.domain);
+            println!("{}", table(&latest));
+            printed += 1;
+            if count.is_some_and(|c| printed >= c) {
+                return Ok(ExitCode::SUCCESS);
+            }
+        }
+        if bus.node().wait(Duration::from_millis(50)).is_err() {
+            return Ok(ExitCode::SUCCESS);
+        }
+    }
+}

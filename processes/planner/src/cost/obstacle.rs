@@ -1,0 +1,88 @@
+//! `J_obs`: CHOMP's obstacle cost (Zucker et al. 2013, eq. 12) on the map's signed distance less
+//! the drone radius, plus the actor as a moving sphere.
+//!
+//! `J = 1/(n-1) Σ_i s_i (c(d(q_i) - r) + c(|q_i - a_i| - r_a - r))`, with `c` the CHOMP penalty
+//! and `s_i` the (floored) speed at point `i` ([`super::SpeedWeight`]).
+//!
+//! The gradient is the exact derivative of this sum. Differentiating the speed weight moves
+//! `c_{i±1} v̂_{i±1} / (2 dt)` onto point `i`, the discrete form of `-d/dt (c v̂)`; together with
+//! `s_i ∇c` that is CHOMP's functional gradient `|q̇| [(I - v̂ v̂^T) ∇c - c κ]` with the
+//! workspace curvature `κ = (I - v̂ v̂^T) q̈ / |q̇|^2`, to which it converges as `dt -> 0`.
+
+use nalgebra::Vector3;
+
+use super::{add_point, chomp_penalty, point, SpeedWeight};
+use crate::sdf::SignedDistanceMap;
+
+#[derive(Debug, Clone, Copy)]
+pub struct ObstacleCost<'a> {
+    pub map: &'a SignedDistanceMap,
+    /// Margin over which the penalty ramps to zero, m.
+    pub epsilon: f64,
+    pub drone_radius: f64,
+    /// Actor positions at the trajectory's times.
+    pub actor: &'a [Vector3<f64>],
+    pub actor_radius: f64,
+    pub speed: SpeedWeight,
+}
+
+impl ObstacleCost<'_> {
+    /// Penalty at `q` for point `i` and its gradient with respect to `q`.
+    #[inline]
+    fn penalty(&self, q: &Vector3<f64>, i: usize) -> (f64, Vector3<f64>) {
+        let (d, grad_d) = self.map.distance_and_gradient(q);
+        let (c, dc) = chomp_penalty(d - self.drone_radius, self.epsilon);
+        let mut grad = grad_d * dc;
+        let offset = q - self.actor[i];
+        let dist = offset.norm();
+        let (ca, dca) = chomp_penalty(dist - self.actor_radius - self.drone_radius, self.epsilon);
+        if dca != 0.0 && dist > 1e-9 {
+            grad += offset * (dca / dist);
+        }
+        (c + ca, grad)
+    }
+
+    pub fn add_value_and_gradient(&self, xi: &[f64], weight: f64, grad: &mut [f64]) -> f64 {
+        let n = self.actor.len();
+        let norm = 1.0 / (n - 1) as f64;
+        let mut value = 0.0;
+        for i in 1..n {
+            let (c, grad_c) = self.penalty(&point(xi, i), i);
+            if c == 0.0 {
+                continue;
+            }
+            let (s, v) = self.speed.at(xi, i, n);
+            value += norm * s * c;
+            add_point(grad, i, &(grad_c * (weight * norm * s)));
+            self.speed.add_gradient(grad, i, n, s, &v, weight * norm * c);
+        }
+        value
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cost::check::{cluttered_map, gradient_error, random_trajectory};
+
+    #[test]
+    fn obstacle_gradient_matches_finite_differences_in_a_cluttered_map() {
+        let map = cluttered_map();
+        for seed in 0..4 {
+            let (xi, actor) = random_trajectory(seed, 25);
+            let c = ObstacleCost {
+                map: &map,
+                epsilon: 1.5,
+                drone_radius: 0.4,
+                actor: &actor,
+                actor_radius: 1.0,
+                speed: SpeedWeight { dt: 0.1, floor: 0.5 },
+            };
+            let mut g = vec![0.0; xi.len()];
+            let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
+            assert!(value > 0.0, "trajectory {seed} misses every obstacle");
+            let err = gradient_error(&mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]), &xi, &g);
+            assert!(err < 1e-4, "seed {seed}: relative error {err}");
+        }
+    }
+}

@@ -1,0 +1,169 @@
+//! `J_occ`: the paper's occlusion cost (eq. 4), the obstacle penalty integrated over the surface
+//! swept by the camera-to-actor segments:
+//!
+//! `J_occ = ∫_t ∫_τ c(p(τ)) |dp/dτ| dτ |q̇(t)| dt`, `p(τ) = (1 - τ) q + τ a`, `|dp/dτ| = |L|`,
+//! `L = a - q`.
+//!
+//! Discretised as `1/(n-1) Σ_i s_i |L_i| (1/K) Σ_k c(d(p_ik))` with the midpoint rule at
+//! `τ_k = (k + 1/2) / K` and `s_i` the floored speed ([`super::SpeedWeight`]); `c` is the
+//! CHOMP penalty of the map's signed distance (no drone radius: the line of sight is thin).
+//!
+//! **The gradient is the exact derivative of this sum**, and it differs from the paper's
+//! equation 5 in one place. Writing the integrand as `F(q, q̇) = |q̇| ∫ c(p) |L| dτ`, the
+//! Euler–Lagrange gradient `∂F/∂q - d/dt ∂F/∂q̇` has the `∇c` term
+//! `|L| |q̇| [(1 - τ) I - (q̂̇ + τ (ȧ/|q̇| - q̂̇)) q̂̇^T] ∇c` (row-vector convention, as the
+//! paper): the identity is scaled by `∂p/∂q = (1 - τ)`, the lever that makes the camera end of
+//! the segment move the sight line more than the actor end. The paper prints `I` without the
+//! `(1 - τ)`; its `c` terms (`L̂`, `L̂^T L̇ q̂̇^T / |q̇|`, `|L| κ`) match. A test below checks that
+//! this discrete gradient converges to the corrected formula and not to the printed one.
+
+use nalgebra::Vector3;
+
+use super::{add_point, chomp_penalty, point, SpeedWeight};
+use crate::sdf::SignedDistanceMap;
+
+#[derive(Debug, Clone, Copy)]
+pub struct OcclusionCost<'a> {
+    pub map: &'a SignedDistanceMap,
+    /// Margin over which the penalty ramps to zero, m.
+    pub epsilon: f64,
+    /// Actor positions at the trajectory's times.
+    pub actor: &'a [Vector3<f64>],
+    /// Quadrature samples `K` along each camera-to-actor segment.
+    pub samples: usize,
+    pub speed: SpeedWeight,
+}
+
+impl OcclusionCost<'_> {
+    /// `(1/K) Σ_k c(p_k)` along the segment `q -> a` and its gradient with respect to `q`
+    /// (holding `|L|` fixed).
+    #[inline]
+    fn segment_penalty(&self, q: &Vector3<f64>, a: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let l = a - q;
+        let inv_k = 1.0 / self.samples as f64;
+        let (mut sum, mut grad) = (0.0, Vector3::zeros());
+        for k in 0..self.samples {
+            let tau = (k as f64 + 0.5) * inv_k;
+            let p = q + l * tau;
+            let (d, grad_d) = self.map.distance_and_gradient(&p);
+            let (c, dc) = chomp_penalty(d, self.epsilon);
+            if dc != 0.0 || c != 0.0 {
+                sum += c;
+                grad += grad_d * (dc * (1.0 - tau));
+            }
+        }
+        (sum * inv_k, grad * inv_k)
+    }
+
+    pub fn add_value_and_gradient(&self, xi: &[f64], weight: f64, grad: &mut [f64]) -> f64 {
+        let n = self.actor.len();
+        let norm = 1.0 / (n - 1) as f64;
+        let mut value = 0.0;
+        for i in 1..n {
+            let q = point(xi, i);
+            let l = self.actor[i] - q;
+            let len = l.norm();
+            let (mean_c, grad_mean) = self.segment_penalty(&q, &self.actor[i]);
+            if mean_c == 0.0 || len < 1e-9 {
+                continue;
+            }
+            let (s, v) = self.speed.at(xi, i, n);
+            let area = len * mean_c;
+            value += norm * s * area;
+            // d(|L| mean_c)/dq = |L| d(mean_c)/dq - L̂ mean_c.
+            let grad_area = grad_mean * len - l * (mean_c / len);
+            add_point(grad, i, &(grad_area * (weight * norm * s)));
+            self.speed.add_gradient(grad, i, n, s, &v, weight * norm * area);
+        }
+        value
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cost::check::{cluttered_map, gradient_error, random_trajectory};
+    use nalgebra::Matrix3;
+
+    #[test]
+    fn occlusion_gradient_matches_finite_differences_in_a_cluttered_map() {
+        let map = cluttered_map();
+        for seed in 0..4 {
+            let (xi, actor) = random_trajectory(seed + 10, 20);
+            let c = OcclusionCost {
+                map: &map,
+                epsilon: 2.0,
+                actor: &actor,
+                samples: 8,
+                speed: SpeedWeight { dt: 0.1, floor: 0.5 },
+            };
+            let mut g = vec![0.0; xi.len()];
+            let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
+            assert!(value > 0.0, "trajectory {seed} is never occluded");
+            let err = gradient_error(&mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]), &xi, &g);
+            assert!(err < 1e-4, "seed {seed}: relative error {err}");
+        }
+    }
+
+    /// The paper's equation 5 at time index `i`, with `lever` = true using the corrected
+    /// `(1 - τ) I` and false the printed `I`. Derivatives by central differences; `τ` by the
+    /// midpoint rule with many samples.
+    fn functional_gradient(map: &SignedDistanceMap, eps: f64, q: &[Vector3<f64>], a: &[Vector3<f64>], dt: f64, i: usize, lever: bool) -> Vector3<f64> {
+        let qd = (q[i + 1] - q[i - 1]) / (2.0 * dt);
+        let qdd = (q[i + 1] - q[i] * 2.0 + q[i - 1]) / (dt * dt);
+        let ad = (a[i + 1] - a[i - 1]) / (2.0 * dt);
+        let speed = qd.norm();
+        let qh = qd / speed;
+        let l = a[i] - q[i];
+        let ld = ad - qd;
+        let lh = l / l.norm();
+        let kappa = (Matrix3::identity() - qh * qh.transpose()) * qdd / (speed * speed);
+        let samples = 400;
+        let mut total = Vector3::zeros();
+        for k in 0..samples {
+            let tau = (k as f64 + 0.5) / samples as f64;
+            let p = q[i] + l * tau;
+            let (d, gd) = map.distance_and_gradient(&p);
+            let (c, dc) = chomp_penalty(d, eps);
+            let grad_c = gd * dc;
+            let pdot = qh + (ad / speed - qh) * tau;
+            let identity = if lever { 1.0 - tau } else { 1.0 };
+            // Row vector ∇c^T [αI - ṗ q̂̇^T] written as a column vector.
+            let term1 = (grad_c * identity - qh * pdot.dot(&grad_c)) * (l.norm() * speed);
+            let term2 = (lh + qh * (lh.dot(&ld) / speed) + kappa * l.norm()) * (c * speed);
+            total += (term1 - term2) / samples as f64;
+        }
+        total
+    }
+
+    #[test]
+    fn discrete_gradient_converges_to_equation_5_with_the_lever_factor_not_as_printed() {
+        let map = cluttered_map();
+        let (n, dt) = (201, 0.01);
+        // A smooth arc past obstacles, filming an actor walking below it.
+        let q: Vec<Vector3<f64>> = (0..n)
+            .map(|i| {
+                let t = i as f64 * dt;
+                Vector3::new(-6.0 + 6.0 * t, 5.0 * (0.8 * t).sin(), 4.0 + 0.5 * t)
+            })
+            .collect();
+        let a: Vec<Vector3<f64>> = (0..n).map(|i| Vector3::new(-5.0 + 5.0 * i as f64 * dt, -4.0, 1.0)).collect();
+        let xi: Vec<f64> = q.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        let cost = OcclusionCost { map: &map, epsilon: 2.0, actor: &a, samples: 400, speed: SpeedWeight { dt, floor: 0.0 } };
+        let mut g = vec![0.0; xi.len()];
+        cost.add_value_and_gradient(&xi, 1.0, &mut g);
+        let (mut err_fixed, mut err_printed, mut scale) = (0.0, 0.0, 0.0_f64);
+        for i in (20..n - 20).step_by(10) {
+            // The discrete gradient of the time average is the functional gradient times dt / t_f.
+            let discrete = Vector3::new(g[3 * i], g[3 * i + 1], g[3 * i + 2]) * (n - 1) as f64;
+            let fixed = functional_gradient(&map, 2.0, &q, &a, dt, i, true);
+            let printed = functional_gradient(&map, 2.0, &q, &a, dt, i, false);
+            err_fixed += (discrete - fixed).norm();
+            err_printed += (discrete - printed).norm();
+            scale += discrete.norm();
+        }
+        assert!(scale > 0.0);
+        assert!(err_fixed < 0.05 * scale, "corrected formula off by {err_fixed} of {scale}");
+        assert!(err_printed > 3.0 * err_fixed, "printed {err_printed} vs corrected {err_fixed}");
+    }
+}

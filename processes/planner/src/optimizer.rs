@@ -1,0 +1,194 @@
+//! Algorithm 1 of the paper: covariant gradient descent (Ratliff et al. 2009) with the metric
+//! `M = A_smooth + λ3 A_shot`, factored once outside the loop:
+//!
+//! ```text
+//! for i = 0..=i_max:
+//!     if (∇J^T M^-1 ∇J)^2 / 2 < ε0  or  J(ξ_{i-1}) - J(ξ_i) < ε1: return ξ_i
+//!     ξ_{i+1} = ξ_i - (1/η) M^-1 ∇J(ξ_i)
+//! ```
+//!
+//! The paper prints the second test as `J(ξ_i) - J(ξ_{i-1}) < ε1`, which any decrease would
+//! satisfy; it is read here as "the cost decreased by less than ε1" (`0 <= decrease < ε1`).
+//! A fixed step can overshoot where the obstacle and occlusion terms are steep, which the paper
+//! leaves open; here a step that *raises* the cost is undone and `η` doubled for the rest of the
+//! plan (a backtracking step that keeps the descent monotone), and it counts as an iteration.
+
+use serde::{Deserialize, Serialize};
+
+use crate::banded::BandedCholesky;
+
+/// Step size and stopping rules.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizerConfig {
+    /// `η`: the step is `1/η` times the covariant gradient (1 = a Newton step on the quadratic
+    /// terms).
+    pub eta: f64,
+    /// `i_max`.
+    pub max_iterations: usize,
+    /// `ε0`, on `(∇J^T M^-1 ∇J)^2 / 2`.
+    pub min_metric_gradient: f64,
+    /// `ε1`, on the decrease of `J` over one iteration.
+    pub min_cost_decrease: f64,
+}
+
+impl Default for OptimizerConfig {
+    fn default() -> Self {
+        Self {
+            eta: 1.0,
+            max_iterations: 100,
+            min_metric_gradient: 1e-10,
+            min_cost_decrease: 1e-5,
+        }
+    }
+}
+
+/// Why the descent stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The covariant gradient norm fell below `ε0`.
+    GradientConverged,
+    /// The cost decreased by less than `ε1`.
+    CostConverged,
+    /// `max_iterations` steps were taken.
+    IterationCap,
+}
+
+/// Working memory of [`covariant_descent`], sized once for a trajectory of `n` points.
+#[derive(Debug, Clone)]
+pub struct DescentBuffers {
+    grad: Vec<f64>,
+    step: Vec<f64>,
+    previous: Vec<f64>,
+}
+
+impl DescentBuffers {
+    pub fn new(n: usize) -> Self {
+        Self {
+            grad: vec![0.0; 3 * n],
+            step: vec![0.0; 3 * n],
+            previous: vec![0.0; 3 * n],
+        }
+    }
+}
+
+/// Result of one descent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DescentOutcome {
+    /// Steps taken (and kept).
+    pub iterations: usize,
+    pub stop: StopReason,
+    /// `J` of the returned trajectory.
+    pub cost: f64,
+}
+
+/// Minimises `objective` (value, and gradient written into its second argument; the first
+/// point's gradient is ignored) from `xi` in place. `metric` is the factor of `M` over the free
+/// points `1..n`, shared by x, y and z.
+pub fn covariant_descent(
+    xi: &mut [f64],
+    metric: &BandedCholesky,
+    config: &OptimizerConfig,
+    buffers: &mut DescentBuffers,
+    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+) -> DescentOutcome {
+    let DescentBuffers {
+        grad,
+        step,
+        previous,
+    } = buffers;
+    let mut cost = evaluate(objective, xi, grad);
+    let mut previous_cost = f64::INFINITY;
+    let mut eta = config.eta;
+    for i in 0..=config.max_iterations {
+        if i > 0 {
+            let decrease = previous_cost - cost;
+            if decrease < 0.0 || !cost.is_finite() {
+                xi.copy_from_slice(previous);
+                cost = evaluate(objective, xi, grad);
+                eta *= 2.0;
+            } else if decrease < config.min_cost_decrease {
+                return DescentOutcome {
+                    iterations: i,
+                    stop: StopReason::CostConverged,
+                    cost,
+                };
+            }
+        }
+        step.copy_from_slice(grad);
+        for axis in 0..3 {
+            metric.solve_strided(&mut step[3 + axis..], 3);
+        }
+        let metric_norm: f64 = grad[3..].iter().zip(&step[3..]).map(|(g, s)| g * s).sum();
+        if metric_norm * metric_norm / 2.0 < config.min_metric_gradient {
+            return DescentOutcome {
+                iterations: i,
+                stop: StopReason::GradientConverged,
+                cost,
+            };
+        }
+        if i == config.max_iterations {
+            break;
+        }
+        previous.copy_from_slice(xi);
+        previous_cost = cost;
+        let inv_eta = 1.0 / eta;
+        for (x, s) in xi[3..].iter_mut().zip(&step[3..]) {
+            *x -= inv_eta * s;
+        }
+        cost = evaluate(objective, xi, grad);
+    }
+    DescentOutcome {
+        iterations: config.max_iterations,
+        stop: StopReason::IterationCap,
+        cost,
+    }
+}
+
+fn evaluate(
+    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+    xi: &[f64],
+    grad: &mut [f64],
+) -> f64 {
+    grad.fill(0.0);
+    objective(xi, grad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::banded::BandedSymmetric;
+
+    /// A quadratic `1/2 Σ_i m_ii (x_i - t_i)^2` with `M` its own metric converges in one step.
+    #[test]
+    fn descent_with_the_exact_hessian_as_metric_converges_in_one_step() {
+        let n = 6;
+        let mut m = BandedSymmetric::zeros(n - 1, 2);
+        for i in 0..n - 1 {
+            m.add(i, i, 2.0 + i as f64);
+        }
+        let metric = BandedCholesky::factor(&m).unwrap();
+        let target: Vec<f64> = (0..3 * n).map(|k| k as f64 * 0.5).collect();
+        let mut xi = vec![0.0; 3 * n];
+        let mut objective = |x: &[f64], g: &mut [f64]| {
+            let mut v = 0.0;
+            for k in 3..x.len() {
+                let w = 2.0 + (k / 3 - 1) as f64;
+                v += 0.5 * w * (x[k] - target[k]).powi(2);
+                g[k] += w * (x[k] - target[k]);
+            }
+            v
+        };
+        let out = covariant_descent(
+            &mut xi,
+            &metric,
+            &OptimizerConfig::default(),
+            &mut DescentBuffers::new(n),
+            &mut objective,
+        );
+        assert!(out.cost < 1e-20, "{out:?}");
+        assert!(out.iterations <= 2, "{out:?}");
+        assert!(xi[..3].iter().all(|&x| x == 0.0), "pinned point moved");
+    }
+}

@@ -1,0 +1,427 @@
+//! The planner the 5 Hz process and the evaluation call: one [`Planner`] per map and
+//! configuration, one [`Planner::plan`] per forecast.
+//!
+//! Everything the descent touches is allocated in [`Planner::new`]; a plan allocates only its
+//! result. The metric `M` depends on the horizon and the weights alone, so it is factored once
+//! when the planner is built and reused by every plan.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::actor::{self, ActorSample};
+use crate::banded::{BandedCholesky, BandedSymmetric};
+use crate::cost::obstacle::ObstacleCost;
+use crate::cost::occlusion::OcclusionCost;
+use crate::cost::shot::ShotCost;
+use crate::cost::smooth::SmoothCost;
+use crate::cost::SpeedWeight;
+use crate::error::PlanError;
+use crate::optimizer::{covariant_descent, DescentBuffers, OptimizerConfig, StopReason};
+use crate::sdf::SignedDistanceMap;
+use crate::shot::{ideal_path, Framing, Shot};
+use crate::trajectory::{DynamicLimits, LimitCheck, Trajectory};
+
+/// `λ1, λ2, λ3` of `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostWeights {
+    pub obstacle: f64,
+    pub occlusion: f64,
+    pub shot: f64,
+}
+
+impl Default for CostWeights {
+    fn default() -> Self {
+        Self {
+            obstacle: 10.0,
+            occlusion: 2.0,
+            shot: 1.0,
+        }
+    }
+}
+
+/// Which optional terms are on (`J_smooth` always is).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnabledCosts {
+    pub obstacle: bool,
+    pub occlusion: bool,
+    pub shot: bool,
+}
+
+impl Default for EnabledCosts {
+    fn default() -> Self {
+        Self {
+            obstacle: true,
+            occlusion: true,
+            shot: true,
+        }
+    }
+}
+
+/// Everything a plan depends on besides the map and the request.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Trajectory points `n`, the first pinned to the drone.
+    pub points: usize,
+    /// Spacing of the points, s.
+    pub dt_s: f64,
+    pub weights: CostWeights,
+    pub costs: EnabledCosts,
+    /// Weight of squared velocity in `J_smooth`. Off by default: it pulls every point toward
+    /// the start, so a camera following a moving actor would lag behind its shot.
+    pub smooth_velocity_weight: f64,
+    /// Weight of squared acceleration in `J_smooth`.
+    pub smooth_acceleration_weight: f64,
+    /// Margin over which the obstacle penalty ramps to zero, m.
+    pub obstacle_epsilon_m: f64,
+    /// Margin for the line of sight, m.
+    pub occlusion_epsilon_m: f64,
+    /// Quadrature samples along each camera-to-actor segment.
+    pub occlusion_samples: usize,
+    pub drone_radius_m: f64,
+    /// Radius of the sphere the drone keeps away from the actor, m.
+    pub actor_radius_m: f64,
+    /// Floor of the speed weighting of `J_obs` and `J_occ`, m/s.
+    pub speed_floor_mps: f64,
+    /// Below this horizontal speed the actor's heading is held, m/s.
+    pub heading_hold_speed_mps: f64,
+    pub framing: Framing,
+    pub optimizer: OptimizerConfig,
+    pub limits: DynamicLimits,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            points: 101,
+            dt_s: 0.1,
+            weights: CostWeights::default(),
+            costs: EnabledCosts::default(),
+            smooth_velocity_weight: 0.0,
+            smooth_acceleration_weight: 1.0,
+            obstacle_epsilon_m: 2.0,
+            occlusion_epsilon_m: 1.5,
+            occlusion_samples: 10,
+            drone_radius_m: 0.5,
+            actor_radius_m: 1.0,
+            speed_floor_mps: 1.0,
+            heading_hold_speed_mps: 0.3,
+            framing: Framing::default(),
+            optimizer: OptimizerConfig::default(),
+            limits: DynamicLimits::default(),
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// Rejects configurations no plan could use, naming the field.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let bad = |field: &str, why: &str| Err(PlanError::Config(format!("{field}: {why}")));
+        if self.points < 4 {
+            return bad("points", "need at least 4");
+        }
+        let positive = [
+            ("dt_s", self.dt_s),
+            ("obstacle_epsilon_m", self.obstacle_epsilon_m),
+            ("occlusion_epsilon_m", self.occlusion_epsilon_m),
+            ("optimizer.eta", self.optimizer.eta),
+            ("framing.actor_height_m", self.framing.actor_height_m),
+            ("framing.vertical_fov_rad", self.framing.vertical_fov_rad),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, "must be a positive number");
+            }
+        }
+        let non_negative = [
+            ("weights.obstacle", self.weights.obstacle),
+            ("weights.occlusion", self.weights.occlusion),
+            ("weights.shot", self.weights.shot),
+            ("smooth_velocity_weight", self.smooth_velocity_weight),
+            ("smooth_acceleration_weight", self.smooth_acceleration_weight),
+            ("drone_radius_m", self.drone_radius_m),
+            ("actor_radius_m", self.actor_radius_m),
+            ("speed_floor_mps", self.speed_floor_mps),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, "must be a non-negative number");
+            }
+        }
+        if self.smooth_velocity_weight == 0.0 && self.smooth_acceleration_weight == 0.0 {
+            return bad("smooth_velocity_weight", "smoothness needs a velocity or acceleration weight");
+        }
+        if self.occlusion_samples == 0 {
+            return bad("occlusion_samples", "need at least 1");
+        }
+        Ok(())
+    }
+
+    /// Horizon length `t_f`, s.
+    pub fn horizon_s(&self) -> f64 {
+        (self.points - 1) as f64 * self.dt_s
+    }
+}
+
+/// The drone's state at the start of the plan.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DroneState {
+    /// m (ENU).
+    pub position: Vector3<f64>,
+    /// m/s.
+    #[serde(default)]
+    pub velocity: Vector3<f64>,
+}
+
+/// One planning problem.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanRequest<'a> {
+    /// Start time of the plan, s (the forecast's clock).
+    pub t0: f64,
+    pub drone: DroneState,
+    pub actor_forecast: &'a [ActorSample],
+    pub shot: &'a Shot,
+}
+
+/// Each term's (unweighted) value and the weighted total `J`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct CostBreakdown {
+    pub smooth: f64,
+    pub obstacle: f64,
+    pub occlusion: f64,
+    pub shot: f64,
+    pub total: f64,
+}
+
+/// A plan and how it was reached.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlanResult {
+    pub trajectory: Trajectory,
+    /// `ξ_shot` at the trajectory's times.
+    pub ideal_path: Vec<Vector3<f64>>,
+    /// Actor positions at the trajectory's times.
+    pub actor_path: Vec<Vector3<f64>>,
+    pub iterations: usize,
+    pub stop: StopReason,
+    pub initial_costs: CostBreakdown,
+    pub final_costs: CostBreakdown,
+    pub limits: LimitCheck,
+    /// Wall-clock time of the plan, s.
+    pub compute_time_s: f64,
+}
+
+/// A planner for one map and configuration, with all working memory preallocated.
+#[derive(Debug)]
+pub struct Planner {
+    map: Arc<SignedDistanceMap>,
+    config: PlannerConfig,
+    metric: BandedCholesky,
+    xi: Vec<f64>,
+    actor: Vec<Vector3<f64>>,
+    actor_velocity: Vec<Vector3<f64>>,
+    headings: Vec<f64>,
+    ideal: Vec<Vector3<f64>>,
+    buffers: DescentBuffers,
+    scratch_grad: Vec<f64>,
+    last_heading: f64,
+}
+
+/// The cost terms of one plan, borrowing the planner's buffers.
+struct Objective<'a> {
+    config: &'a PlannerConfig,
+    smooth: SmoothCost,
+    obstacle: ObstacleCost<'a>,
+    occlusion: OcclusionCost<'a>,
+    shot: ShotCost<'a>,
+}
+
+impl Objective<'_> {
+    /// `J` and its gradient (added into `grad`), with each term's value.
+    fn evaluate(&self, xi: &[f64], grad: &mut [f64]) -> CostBreakdown {
+        let (w, on) = (&self.config.weights, &self.config.costs);
+        let mut c = CostBreakdown {
+            smooth: self.smooth.add_value_and_gradient(xi, 1.0, grad),
+            ..CostBreakdown::default()
+        };
+        if on.obstacle {
+            c.obstacle = self.obstacle.add_value_and_gradient(xi, w.obstacle, grad);
+        }
+        if on.occlusion {
+            c.occlusion = self.occlusion.add_value_and_gradient(xi, w.occlusion, grad);
+        }
+        if on.shot {
+            c.shot = self.shot.add_value_and_gradient(xi, w.shot, grad);
+        }
+        c.total = c.smooth + w.obstacle * c.obstacle + w.occlusion * c.occlusion + w.shot * c.shot;
+        c
+    }
+}
+
+impl Planner {
+    /// Validates `config` and factors the metric `M = A_smooth + λ3 A_shot`.
+    pub fn new(map: Arc<SignedDistanceMap>, config: PlannerConfig) -> Result<Self, PlanError> {
+        config.validate()?;
+        let n = config.points;
+        let smooth = Self::smooth_cost(&config, Vector3::zeros());
+        let mut m: BandedSymmetric = smooth.hessian();
+        if config.costs.shot {
+            let a_shot = ShotCost::hessian(n);
+            for i in 0..n - 1 {
+                m.add(i, i, config.weights.shot * a_shot.get(i, i));
+            }
+        }
+        let metric = BandedCholesky::factor(&m)?;
+        Ok(Self {
+            map,
+            config,
+            metric,
+            xi: vec![0.0; 3 * n],
+            actor: vec![Vector3::zeros(); n],
+            actor_velocity: vec![Vector3::zeros(); n],
+            headings: vec![0.0; n],
+            ideal: vec![Vector3::zeros(); n],
+            buffers: DescentBuffers::new(n),
+            scratch_grad: vec![0.0; 3 * n],
+            last_heading: 0.0,
+        })
+    }
+
+    pub fn config(&self) -> &PlannerConfig {
+        &self.config
+    }
+
+    pub fn map(&self) -> &Arc<SignedDistanceMap> {
+        &self.map
+    }
+
+    fn smooth_cost(config: &PlannerConfig, start_velocity: Vector3<f64>) -> SmoothCost {
+        SmoothCost {
+            n: config.points,
+            dt: config.dt_s,
+            velocity_weight: config.smooth_velocity_weight,
+            acceleration_weight: config.smooth_acceleration_weight,
+            start_velocity,
+        }
+    }
+
+    /// Plans from `request`, starting the descent from `warm_start` (the previous plan) when
+    /// given, else from the ideal path bent to start at the drone.
+    pub fn plan(
+        &mut self,
+        request: &PlanRequest,
+        warm_start: Option<&Trajectory>,
+    ) -> Result<PlanResult, PlanError> {
+        let started = Instant::now();
+        actor::validate(request.actor_forecast)?;
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        if !(request.t0.is_finite() && finite(&request.drone.position) && finite(&request.drone.velocity)) {
+            return Err(PlanError::NotFinite { what: "drone state" });
+        }
+        let (n, dt) = (self.config.points, self.config.dt_s);
+        let times = (0..n).map(|i| request.t0 + i as f64 * dt);
+        for (i, t) in times.clone().enumerate() {
+            (self.actor[i], self.actor_velocity[i]) = actor::interpolate(request.actor_forecast, t);
+        }
+        actor::headings(
+            &self.actor_velocity,
+            self.config.heading_hold_speed_mps,
+            self.last_heading,
+            &mut self.headings,
+        );
+        self.last_heading = self.headings[0];
+        ideal_path(
+            request.shot,
+            &self.config.framing,
+            times,
+            &self.actor,
+            &self.headings,
+            &mut self.ideal,
+        );
+        self.initialise(request, warm_start);
+
+        let speed = SpeedWeight {
+            dt,
+            floor: self.config.speed_floor_mps,
+        };
+        let objective = Objective {
+            config: &self.config,
+            smooth: Self::smooth_cost(&self.config, request.drone.velocity),
+            obstacle: ObstacleCost {
+                map: &self.map,
+                epsilon: self.config.obstacle_epsilon_m,
+                drone_radius: self.config.drone_radius_m,
+                actor: &self.actor,
+                actor_radius: self.config.actor_radius_m,
+                speed,
+            },
+            occlusion: OcclusionCost {
+                map: &self.map,
+                epsilon: self.config.occlusion_epsilon_m,
+                actor: &self.actor,
+                samples: self.config.occlusion_samples,
+                speed,
+            },
+            shot: ShotCost { ideal: &self.ideal },
+        };
+        let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
+        let outcome = covariant_descent(
+            &mut self.xi,
+            &self.metric,
+            &self.config.optimizer,
+            &mut self.buffers,
+            &mut |xi, grad| objective.evaluate(xi, grad).total,
+        );
+        let final_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
+
+        let positions = self.xi.chunks_exact(3).map(Vector3::from_column_slice).collect();
+        let trajectory = Trajectory::from_positions(request.t0, dt, positions);
+        let limits = trajectory.check_limits(&self.config.limits);
+        Ok(PlanResult {
+            trajectory,
+            ideal_path: self.ideal.clone(),
+            actor_path: self.actor.clone(),
+            iterations: outcome.iterations,
+            stop: outcome.stop,
+            initial_costs,
+            final_costs,
+            limits,
+            compute_time_s: started.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The descent's starting trajectory. Warm: the previous plan resampled at the new times,
+    /// then a straight segment from its last point to the ideal path's end for the times it does
+    /// not cover. Cold: the ideal path, offset so it starts at the drone and the offset fading
+    /// out linearly over the horizon. Either way point 0 is the drone's position.
+    fn initialise(&mut self, request: &PlanRequest, warm_start: Option<&Trajectory>) {
+        let (n, dt) = (self.config.points, self.config.dt_s);
+        let start = request.drone.position;
+        let end_time = request.t0 + (n - 1) as f64 * dt;
+        for i in 0..n {
+            let t = request.t0 + i as f64 * dt;
+            let p = match warm_start {
+                Some(prev) if prev.positions.len() >= 2 => {
+                    if t <= prev.end_time() {
+                        prev.position_at(t)
+                    } else {
+                        let from = prev.position_at(prev.end_time());
+                        let span = end_time - prev.end_time();
+                        from.lerp(&self.ideal[n - 1], (t - prev.end_time()) / span)
+                    }
+                }
+                _ => {
+                    let fade = 1.0 - i as f64 / (n - 1) as f64;
+                    self.ideal[i] + (start - self.ideal[0]) * fade
+                }
+            };
+            let p = if i == 0 { start } else { p };
+            self.xi[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
+        }
+    }
+}

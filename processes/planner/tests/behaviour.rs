@@ -1,0 +1,111 @@
+//! Planner behaviour in small worlds built from exact primitives: the map the planner reads is
+//! the voxel distance map, the checks use exact geometry.
+
+use std::f64::consts::FRAC_PI_2;
+use std::sync::Arc;
+
+use cinepilot_planner::geometry::{self, AxisAlignedBox, Primitive, Sphere};
+use cinepilot_planner::{
+    actor, DroneState, GridSpec, PlanRequest, PlanResult, Planner, PlannerConfig, Shot,
+    ShotParams, ShotScale, SignedDistanceMap,
+};
+use nalgebra::Vector3;
+
+const ACTOR_SPEED: f64 = 2.0;
+
+fn map_of(primitives: &[Primitive]) -> Arc<SignedDistanceMap> {
+    let grid = GridSpec::from_bounds(Vector3::new(-10.0, -15.0, -2.0), Vector3::new(40.0, 25.0, 20.0), 0.25).unwrap();
+    Arc::new(SignedDistanceMap::from_primitives(grid, primitives, 5.0).unwrap())
+}
+
+/// A side shot of an actor walking east along y = 0 at 1 m height.
+fn side_shot() -> Shot {
+    Shot::Static {
+        params: ShotParams {
+            scale: ShotScale::Fraction(0.2),
+            phi_rel_rad: FRAC_PI_2,
+            theta_rel_rad: 0.15,
+            screen_x: 0.5,
+            screen_y: 0.5,
+        },
+    }
+}
+
+fn walking_actor() -> Vec<actor::ActorSample> {
+    actor::from_timed_positions(&[(0.0, Vector3::new(0.0, 0.0, 1.0)), (12.0, Vector3::new(12.0 * ACTOR_SPEED, 0.0, 1.0))])
+}
+
+fn plan(map: Arc<SignedDistanceMap>, config: PlannerConfig) -> PlanResult {
+    let forecast = walking_actor();
+    let shot = side_shot();
+    let framing = config.framing;
+    let start = shot.geometry_at(0.0, &framing).camera_position(&forecast[0].position, 0.0);
+    let mut planner = Planner::new(map, config).unwrap();
+    let request = PlanRequest {
+        t0: 0.0,
+        drone: DroneState { position: start, velocity: Vector3::new(ACTOR_SPEED, 0.0, 0.0) },
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    planner.plan(&request, None).unwrap()
+}
+
+fn occluded_segments(result: &PlanResult, obstacles: &[Primitive]) -> usize {
+    result
+        .trajectory
+        .positions
+        .iter()
+        .zip(&result.actor_path)
+        .filter(|(q, a)| !geometry::segment_is_clear(obstacles, q, a))
+        .count()
+}
+
+fn max_deviation(result: &PlanResult) -> f64 {
+    result.trajectory.positions.iter().zip(&result.ideal_path).map(|(q, s)| (q - s).norm()).fold(0.0, f64::max)
+}
+
+#[test]
+fn trajectory_starting_on_the_ideal_shot_without_obstacles_stays_on_it() {
+    let result = plan(map_of(&[]), PlannerConfig::default());
+    assert_eq!(result.final_costs.obstacle, 0.0);
+    assert_eq!(result.final_costs.occlusion, 0.0);
+    let dev = max_deviation(&result);
+    assert!(dev < 0.05, "deviates {dev} m from the ideal shot");
+    assert!(result.limits.within_limits, "{:?}", result.limits);
+}
+
+/// The paper's figure 5: a sphere between the camera path and the actor.
+fn occluder() -> Vec<Primitive> {
+    let cam_y = side_shot().geometry_at(0.0, &PlannerConfig::default().framing).camera_position(&Vector3::zeros(), 0.0).y;
+    vec![Primitive::Sphere(Sphere { center: Vector3::new(10.3, 0.45 * cam_y, 1.6), radius: 1.5 })]
+}
+
+#[test]
+fn planned_path_clears_occluding_sphere_only_with_occlusion_cost() {
+    let obstacles = occluder();
+    let with = plan(map_of(&obstacles), PlannerConfig::default());
+    let mut config = PlannerConfig::default();
+    config.costs.occlusion = false;
+    let without = plan(map_of(&obstacles), config);
+    let (occluded_with, occluded_without) = (occluded_segments(&with, &obstacles), occluded_segments(&without, &obstacles));
+    eprintln!("occluded with {occluded_with} without {occluded_without}; iterations {} {:?}; dev {}", with.iterations, with.stop, max_deviation(&with));
+    assert!(occluded_without >= 10, "the sphere should hide the actor from the ideal path ({occluded_without})");
+    assert_eq!(occluded_with, 0, "occlusion cost left {occluded_with} occluded views");
+    assert!(max_deviation(&without) < 0.05, "without J_occ the far sphere should not move the path");
+}
+
+#[test]
+fn planned_path_goes_around_a_wall_across_the_ideal_path() {
+    let cam_y = side_shot().geometry_at(0.0, &PlannerConfig::default().framing).camera_position(&Vector3::zeros(), 0.0).y;
+    let wall = vec![Primitive::Box(AxisAlignedBox {
+        center: Vector3::new(10.0, cam_y + 6.0, 5.0),
+        half_extents: Vector3::new(1.0, 7.5, 6.0),
+    })];
+    let result = plan(map_of(&wall), PlannerConfig::default());
+    let ideal_blocked = result.ideal_path.iter().any(|p| wall[0].contains(p));
+    assert!(ideal_blocked, "test setup: the wall must cross the ideal path");
+    let p = &result.trajectory.positions;
+    let worst = p.windows(2).map(|w| geometry::segment_clearance(&wall, &w[0], &w[1])).fold(f64::INFINITY, f64::min);
+    eprintln!("wall clearance {worst}, iterations {} {:?}", result.iterations, result.stop);
+    assert!(worst > 0.0, "the path enters the wall ({worst} m)");
+}

@@ -7,8 +7,8 @@
 //! to the fix time and gates the fix on the squared Mahalanobis distance of its innovation.
 //! A rejected fix still advances the prediction (it is treated as a missing fix, so the
 //! covariance and with it the gate widen). After `reinit_after_rejections` consecutive
-//! rejections the filter re-initialises at the newest fix: a persistent disagreement is the
-//! actor, not noise. Every outcome is counted.
+//! rejections the filter re-initialises at the newest fix, with the mean velocity of the
+//! rejected run: a persistent disagreement is the actor, not noise. Every outcome is counted.
 
 use nalgebra::{Matrix3, Vector3};
 

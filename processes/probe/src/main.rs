@@ -1,6 +1,7 @@
 //! cinepilot-probe: subscribes to the topics under `[probe.inputs]`, records end-to-end latency
 //! (published on the stats topic like any stage), reports silences as deadline misses and
-//! recoveries, and optionally appends one JSON line per message to `params.record`, so that
+//! recoveries, and optionally appends one JSON line per message and per missed deadline to
+//! `params.record`, so that
 //! latency-under-load and fault-injection tests can see exactly what arrived when.
 
 use harness::any::AnySubscriber;
@@ -54,6 +55,7 @@ fn main() {
                     n += 1;
                     if let Some(w) = record.as_mut() {
                         let line = serde_json::json!({
+                            "kind": "message",
                             "topic": m.topic,
                             "seq": m.stamp.seq,
                             "t_origin_ns": m.stamp.t_origin_ns,
@@ -72,6 +74,16 @@ fn main() {
                 }
             }
             Wake::Missed(i) => {
+                if let Some(w) = record.as_mut() {
+                    let line = serde_json::json!({
+                        "kind": "deadline_missed",
+                        "topic": topics[i],
+                        "t_rx_ns": shared_types::monotonic_ns(),
+                    });
+                    if let Err(e) = writeln!(w, "{line}") {
+                        tracing::warn!("cannot append to the record file: {e}");
+                    }
+                }
                 if !silent[i] {
                     silent[i] = true;
                     tracing::warn!(topic = %topics[i], "deadline missed: no data");

@@ -1,0 +1,45 @@
+//! The command-line tools a user watches the system with.
+
+use harness::Bus;
+use shared_types::{Message, VehicleState};
+use std::time::Duration;
+use system_tests::*;
+
+#[test]
+fn echo_prints_each_message_with_its_sequence_and_content() {
+    let cfg = TestConfig::new("echo", "");
+    let echo = Proc::spawn(
+        &bin("cinepilot"),
+        &["echo", "vehicle_state", "--config", cfg.path.to_str().unwrap(), "--count", "3", "--timeout", "10"],
+    );
+    let bus = Bus::open(&cfg.domain, "echo_test").unwrap();
+    let publisher = bus.publisher::<VehicleState>().unwrap();
+    let mut msg = VehicleState::zeroed();
+    msg.q_enu_flu = [1.0, 0.0, 0.0, 0.0];
+    msg.pos_enu_m = [1.5, 2.5, 3.5];
+    let line = eventually(Duration::from_secs(10), || {
+        publisher.send(msg, 42).unwrap();
+        echo.lines.recv_timeout(Duration::from_millis(50)).ok()
+    })
+    .expect("echo prints what arrives");
+    assert!(line.starts_with("vehicle_state seq="), "{line}");
+    assert!(line.contains("t_origin_ns=42") && line.contains("pos_enu_m: [1.5, 2.5, 3.5]"), "{line}");
+}
+
+#[test]
+fn bench_ipc_reports_every_case_and_a_machine_readable_last_line() {
+    let out = std::process::Command::new(bin("cinepilot"))
+        .args(["bench", "ipc", "--seconds", "0.5", "--max-rate-messages", "200"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let last = stdout.lines().last().unwrap();
+    let v: serde_json::Value = serde_json::from_str(last).expect("last line is JSON");
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 12, "3 sizes x 2 pacings x 2 transports");
+    for r in rows {
+        assert!(r["count"].as_u64().unwrap() >= 15, "{r}");
+        assert!(r["p99_us"].as_f64().unwrap() > 0.0, "{r}");
+    }
+}

@@ -88,7 +88,9 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
     let d = &cfg.system.domain;
     if d.is_empty()
         || d.len() > 64
-        || !d.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
+        || !d
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
     {
         return Err((
             "system.domain".into(),
@@ -142,7 +144,10 @@ fn process<P>(name: &str, p: &Process<P>) -> Result<(), Bad> {
     if p.rt.priority > 99 {
         return Err((
             format!("{name}.rt.priority"),
-            format!("{} is outside 0..=99 (0 = normal scheduling)", p.rt.priority),
+            format!(
+                "{} is outside 0..=99 (0 = normal scheduling)",
+                p.rt.priority
+            ),
         ));
     }
     for (topic, input) in &p.inputs {
@@ -155,7 +160,10 @@ fn process<P>(name: &str, p: &Process<P>) -> Result<(), Bad> {
         if input.queue == 0 || input.queue > spec.max_queue {
             return Err((
                 format!("{key}.queue"),
-                format!("{} is outside 1..={} for this topic", input.queue, spec.max_queue),
+                format!(
+                    "{} is outside 1..={} for this topic",
+                    input.queue, spec.max_queue
+                ),
             ));
         }
     }
@@ -222,7 +230,11 @@ deadline_ms = 200
     #[test]
     fn wrong_type_names_key_and_line() {
         let e = parse(&GOOD.replace("deadline_ms = 200", "deadline_ms = \"soon\"")).unwrap_err();
-        assert_eq!(e.key.as_deref(), Some("probe.inputs.frames.deadline_ms"), "{e}");
+        assert_eq!(
+            e.key.as_deref(),
+            Some("probe.inputs.frames.deadline_ms"),
+            "{e}"
+        );
         assert_eq!(e.line, Some(10), "{e}");
     }
 

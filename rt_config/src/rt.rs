@@ -9,8 +9,8 @@ use nix::sched::{sched_setaffinity, CpuSet};
 use nix::sys::mman::{mlockall, MlockAllFlags};
 use nix::unistd::Pid;
 use thread_priority::{
-    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
-    ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
+    ThreadPriorityValue, ThreadSchedulePolicy,
 };
 
 /// What took effect and what was refused.
@@ -39,7 +39,9 @@ pub fn apply_rt(rt: &Rt, required: bool) -> Result<RtOutcome, String> {
                 .map_err(|e| format!("{e:?}"))
             });
         match result {
-            Ok(()) => out.applied.push(format!("SCHED_FIFO priority {}", rt.priority)),
+            Ok(()) => out
+                .applied
+                .push(format!("SCHED_FIFO priority {}", rt.priority)),
             Err(e) => out
                 .refused
                 .push(format!("SCHED_FIFO priority {}: {e}", rt.priority)),

@@ -23,12 +23,18 @@ pub struct SystemConfig {
 impl SystemConfig {
     /// Every process section, by name, for the launcher.
     pub fn processes(&self) -> Vec<(&'static str, Common<'_>)> {
-        vec![("camera", self.camera.common()), ("probe", self.probe.common())]
+        vec![
+            ("camera", self.camera.common()),
+            ("probe", self.probe.common()),
+        ]
     }
 
     /// The common settings of the process named `name`.
     pub fn common(&self, name: &str) -> Option<Common<'_>> {
-        self.processes().into_iter().find(|(n, _)| *n == name).map(|(_, c)| c)
+        self.processes()
+            .into_iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, c)| c)
     }
 }
 

@@ -3,7 +3,9 @@
 //! Frames: local ENU in metres (x east, y north, z up) about the configured origin; geodetic only
 //! in [`ActorFix`], converted once by the forecaster. Times: CLOCK_MONOTONIC ns.
 
-use crate::validate::{count, finite, in_range, vec3, Invalid, Message, MAX_ACCEL_M_S2, MAX_LOCAL_M, MAX_SPEED_M_S};
+use crate::validate::{
+    count, finite, in_range, vec3, Invalid, Message, MAX_ACCEL_M_S2, MAX_LOCAL_M, MAX_SPEED_M_S,
+};
 use crate::{message_common, topics, Stamp, MAX_HORIZON_POINTS};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -106,7 +108,10 @@ impl Message for ActorForecast {
     fn validate(&self) -> Result<(), Invalid> {
         count("n", self.n, MAX_HORIZON_POINTS)?;
         if self.n < 2 {
-            return Err(Invalid { field: "n", reason: "a forecast needs at least 2 samples" });
+            return Err(Invalid {
+                field: "n",
+                reason: "a forecast needs at least 2 samples",
+            });
         }
         in_range("dt_s", self.dt_s, 1e-3, 10.0)?;
         let n = self.n as usize;
@@ -156,7 +161,10 @@ impl Message for VehicleState {
             norm2 += c * c;
         }
         if (norm2 - 1.0).abs() > 0.05 {
-            return Err(Invalid { field: "q_enu_flu", reason: "not a unit quaternion" });
+            return Err(Invalid {
+                field: "q_enu_flu",
+                reason: "not a unit quaternion",
+            });
         }
         in_range("yaw_enu_rad", self.yaw_enu_rad, -10.0, 10.0)?;
         Ok(())
@@ -223,16 +231,27 @@ impl Message for Shot {
     fn validate(&self) -> Result<(), Invalid> {
         in_range("distance_m", self.distance_m, 0.5, 500.0)?;
         in_range("phi_rel_rad", self.phi_rel_rad, -10.0, 10.0)?;
-        in_range("theta_rel_rad", self.theta_rel_rad, -core::f64::consts::PI, core::f64::consts::PI)?;
+        in_range(
+            "theta_rel_rad",
+            self.theta_rel_rad,
+            -core::f64::consts::PI,
+            core::f64::consts::PI,
+        )?;
         in_range("sp_x", self.sp_x, 0.0, 1.0)?;
         in_range("sp_y", self.sp_y, 0.0, 1.0)?;
         in_range("rate", self.rate, -100.0, 100.0)?;
         in_range("transition_s", self.transition_s, 0.0, 600.0)?;
         if ShotMotion::from_u8(self.motion).is_none() {
-            return Err(Invalid { field: "motion", reason: "unknown shot motion" });
+            return Err(Invalid {
+                field: "motion",
+                reason: "unknown shot motion",
+            });
         }
         if ActorKind::from_u8(self.actor_kind).is_none() {
-            return Err(Invalid { field: "actor_kind", reason: "unknown actor kind" });
+            return Err(Invalid {
+                field: "actor_kind",
+                reason: "unknown actor kind",
+            });
         }
         Ok(())
     }
@@ -275,7 +294,10 @@ impl Message for Trajectory {
     fn validate(&self) -> Result<(), Invalid> {
         count("n", self.n, MAX_HORIZON_POINTS)?;
         if self.n < 1 {
-            return Err(Invalid { field: "n", reason: "empty trajectory" });
+            return Err(Invalid {
+                field: "n",
+                reason: "empty trajectory",
+            });
         }
         in_range("dt_s", self.dt_s, 1e-3, 10.0)?;
         for i in 0..self.n as usize {
@@ -320,12 +342,19 @@ impl Message for SimTruth {
         finite("t_sim_s", self.t_sim_s)?;
         vec3("drone_pos_enu_m", &self.drone_pos_enu_m, MAX_LOCAL_M)?;
         vec3("actor_pos_enu_m", &self.actor_pos_enu_m, MAX_LOCAL_M)?;
-        for c in self.drone_q_enu_flu.iter().chain(self.camera_q_enu_flu.iter()) {
+        for c in self
+            .drone_q_enu_flu
+            .iter()
+            .chain(self.camera_q_enu_flu.iter())
+        {
             finite("q", *c)?;
         }
         in_range("actor_height_m", self.actor_height_m, 0.0, 20.0)?;
         if ActorKind::from_u8(self.actor_kind).is_none() {
-            return Err(Invalid { field: "actor_kind", reason: "unknown actor kind" });
+            return Err(Invalid {
+                field: "actor_kind",
+                reason: "unknown actor kind",
+            });
         }
         finite("actor_yaw_enu_rad", self.actor_yaw_enu_rad)
     }

@@ -67,16 +67,28 @@ impl FrameHeader {
     /// Checks the header against itself and against the slice it came with.
     pub fn validate(&self, payload_len: usize) -> Result<(), Invalid> {
         let Some(fmt) = PixelFormat::from_u32(self.pixel_format) else {
-            return Err(Invalid { field: "pixel_format", reason: "unknown pixel format" });
+            return Err(Invalid {
+                field: "pixel_format",
+                reason: "unknown pixel format",
+            });
         };
         if self.width == 0 || self.height == 0 || self.width > 16_384 || self.height > 16_384 {
-            return Err(Invalid { field: "width/height", reason: "out of range" });
+            return Err(Invalid {
+                field: "width/height",
+                reason: "out of range",
+            });
         }
         if (self.stride as usize) < self.width as usize * fmt.bytes_per_pixel() {
-            return Err(Invalid { field: "stride", reason: "shorter than a row of pixels" });
+            return Err(Invalid {
+                field: "stride",
+                reason: "shorter than a row of pixels",
+            });
         }
         if self.payload_len() > payload_len {
-            return Err(Invalid { field: "stride*height", reason: "larger than the pixel slice" });
+            return Err(Invalid {
+                field: "stride*height",
+                reason: "larger than the pixel slice",
+            });
         }
         Ok(())
     }

@@ -19,7 +19,12 @@ pub struct TopicSpec {
     pub max_subscribers: usize,
 }
 
-const fn topic(name: &'static str, service: &'static str, max_queue: usize, history: usize) -> TopicSpec {
+const fn topic(
+    name: &'static str,
+    service: &'static str,
+    max_queue: usize,
+    history: usize,
+) -> TopicSpec {
     TopicSpec {
         name,
         service,

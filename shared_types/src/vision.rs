@@ -72,7 +72,10 @@ impl Message for Detections {
             d.bbox.validate("items.bbox")?;
             in_range("items.score", d.score as f64, 0.0, 1.0)?;
             if crate::ActorKind::from_u8(d.class).is_none() {
-                return Err(Invalid { field: "items.class", reason: "unknown class" });
+                return Err(Invalid {
+                    field: "items.class",
+                    reason: "unknown class",
+                });
             }
         }
         Ok(())
@@ -113,7 +116,10 @@ impl Message for Track {
         finite("err_x", self.err_x as f64)?;
         finite("err_y", self.err_y as f64)?;
         if self.status > track_status::COASTING {
-            return Err(Invalid { field: "status", reason: "unknown track status" });
+            return Err(Invalid {
+                field: "status",
+                reason: "unknown track status",
+            });
         }
         Ok(())
     }
@@ -138,7 +144,10 @@ impl Message for GimbalCmd {
     const TOPIC: topics::TopicSpec = topics::GIMBAL_CMD;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
-        for (field, v) in [("yaw_rate_rad_s", self.yaw_rate_rad_s), ("pitch_rate_rad_s", self.pitch_rate_rad_s)] {
+        for (field, v) in [
+            ("yaw_rate_rad_s", self.yaw_rate_rad_s),
+            ("pitch_rate_rad_s", self.pitch_rate_rad_s),
+        ] {
             if !v.is_nan() {
                 in_range(field, v as f64, -10.0, 10.0)?;
             }

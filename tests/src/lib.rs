@@ -14,7 +14,10 @@ use std::time::{Duration, Instant};
 /// A built binary of the workspace, next to the test executable's profile directory.
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps");
     let path = profile_dir.join(name);
     assert!(
         path.is_file(),
@@ -96,7 +99,11 @@ impl Proc {
     }
 
     /// Waits up to `timeout` for a stdout line for which `f` returns Some.
-    pub fn wait_line<T>(&self, timeout: Duration, mut f: impl FnMut(&str) -> Option<T>) -> Option<T> {
+    pub fn wait_line<T>(
+        &self,
+        timeout: Duration,
+        mut f: impl FnMut(&str) -> Option<T>,
+    ) -> Option<T> {
         let end = Instant::now() + timeout;
         while let Some(left) = end.checked_duration_since(Instant::now()) {
             match self.lines.recv_timeout(left) {
@@ -113,7 +120,10 @@ impl Proc {
 
     /// Sends SIGTERM and waits up to `timeout` for the exit; SIGKILL after that.
     pub fn terminate(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
-        let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.pid()), nix::sys::signal::Signal::SIGTERM);
+        let _ = nix::sys::signal::kill(
+            nix::unistd::Pid::from_raw(self.pid()),
+            nix::sys::signal::Signal::SIGTERM,
+        );
         let end = Instant::now() + timeout;
         while Instant::now() < end {
             if let Ok(Some(status)) = self.child.try_wait() {
@@ -149,7 +159,10 @@ pub struct Record {
 
 /// The messages the probe recorded so far (a partially written last line is skipped).
 pub fn read_records(path: &Path) -> Vec<Record> {
-    read_all_records(path).into_iter().filter(|r| r.kind == "message").collect()
+    read_all_records(path)
+        .into_iter()
+        .filter(|r| r.kind == "message")
+        .collect()
 }
 
 /// Every line the probe recorded so far, messages and missed deadlines.
@@ -190,7 +203,9 @@ pub fn ipc_files(domain: &str) -> usize {
     let mut n = 0;
     let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
     while let Some(dir) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
         for e in entries.flatten() {
             let p = e.path();
             if p.is_dir() {

@@ -27,14 +27,22 @@ fn state(i: u64) -> VehicleState {
 
 fn bytes_of(v: &VehicleState) -> &[u8] {
     // SAFETY: VehicleState is repr(C) plain data; zeroed() initialised its padding.
-    unsafe { std::slice::from_raw_parts((v as *const VehicleState).cast::<u8>(), std::mem::size_of::<VehicleState>()) }
+    unsafe {
+        std::slice::from_raw_parts(
+            (v as *const VehicleState).cast::<u8>(),
+            std::mem::size_of::<VehicleState>(),
+        )
+    }
 }
 
 #[test]
 fn message_arrives_in_another_process_with_same_content_sequence_and_timestamps() {
     let cfg = probe_config("roundtrip");
     let record = cfg.file("record.jsonl");
-    let _probe = Proc::spawn(&bin("cinepilot-probe"), &["--config", cfg.path.to_str().unwrap()]);
+    let _probe = Proc::spawn(
+        &bin("cinepilot-probe"),
+        &["--config", cfg.path.to_str().unwrap()],
+    );
     let bus = Bus::open(&cfg.domain, "roundtrip_test").unwrap();
     let publisher = bus.publisher::<VehicleState>().unwrap();
 
@@ -52,22 +60,44 @@ fn message_arrives_in_another_process_with_same_content_sequence_and_timestamps(
     })
     .expect("the probe records messages from another process");
     for r in &got {
-        let msg = sent.get(&r.seq).unwrap_or_else(|| panic!("probe saw seq {} that was never sent", r.seq));
+        let msg = sent
+            .get(&r.seq)
+            .unwrap_or_else(|| panic!("probe saw seq {} that was never sent", r.seq));
         assert_eq!(r.topic, "vehicle_state");
-        assert_eq!(r.t_origin_ns, msg.stamp.t_origin_ns, "origin timestamp survives");
-        assert_eq!(r.t_publish_ns, msg.stamp.t_publish_ns, "publish timestamp survives");
-        assert_eq!(r.checksum, fnv1a(bytes_of(msg)), "content of seq {} survives byte for byte", r.seq);
-        assert!(r.t_rx_ns >= r.t_publish_ns, "received after it was published");
+        assert_eq!(
+            r.t_origin_ns, msg.stamp.t_origin_ns,
+            "origin timestamp survives"
+        );
+        assert_eq!(
+            r.t_publish_ns, msg.stamp.t_publish_ns,
+            "publish timestamp survives"
+        );
+        assert_eq!(
+            r.checksum,
+            fnv1a(bytes_of(msg)),
+            "content of seq {} survives byte for byte",
+            r.seq
+        );
+        assert!(
+            r.t_rx_ns >= r.t_publish_ns,
+            "received after it was published"
+        );
     }
     let seqs: Vec<u64> = got.iter().map(|r| r.seq).collect();
-    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "in order, none lost: {seqs:?}");
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "in order, none lost: {seqs:?}"
+    );
 }
 
 #[test]
 fn invalid_messages_are_dropped_and_counted_and_the_receiver_keeps_going() {
     let cfg = probe_config("invalid");
     let record = cfg.file("record.jsonl");
-    let mut probe = Proc::spawn(&bin("cinepilot-probe"), &["--config", cfg.path.to_str().unwrap()]);
+    let mut probe = Proc::spawn(
+        &bin("cinepilot-probe"),
+        &["--config", cfg.path.to_str().unwrap()],
+    );
     let bus = Bus::open(&cfg.domain, "invalid_test").unwrap();
     let publisher = bus.publisher::<VehicleState>().unwrap();
     let stats = bus.subscriber::<StageStats>(64).unwrap();
@@ -84,7 +114,11 @@ fn invalid_messages_are_dropped_and_counted_and_the_receiver_keeps_going() {
             _ => {}
         }
         let stamp = publisher.send(msg, 1).unwrap();
-        if i % 3 == 0 { &mut good_seqs } else { &mut bad_seqs }.push(stamp.seq);
+        if i.is_multiple_of(3) {
+            good_seqs.push(stamp.seq);
+        } else {
+            bad_seqs.push(stamp.seq);
+        }
         std::thread::sleep(Duration::from_millis(15));
         stats.take_each(|s| {
             if shared_types::stats::name_str(&s.process) == "probe" {
@@ -97,11 +131,25 @@ fn invalid_messages_are_dropped_and_counted_and_the_receiver_keeps_going() {
         });
         (invalid_reported >= 10 && read_records(&record).len() >= 10).then_some(())
     });
-    assert!(ok.is_some(), "probe reported {invalid_reported} invalid messages");
+    assert!(
+        ok.is_some(),
+        "probe reported {invalid_reported} invalid messages"
+    );
     let recorded: Vec<u64> = read_records(&record).iter().map(|r| r.seq).collect();
     for s in &recorded {
-        assert!(good_seqs.contains(s), "seq {s} was invalid but was passed on");
+        assert!(
+            good_seqs.contains(s),
+            "seq {s} was invalid but was passed on"
+        );
     }
-    assert!(probe.child.try_wait().unwrap().is_none(), "the probe is still running");
-    assert!(probe.terminate(Duration::from_secs(5)).is_some_and(|s| s.success()), "and stops cleanly on SIGTERM");
+    assert!(
+        probe.child.try_wait().unwrap().is_none(),
+        "the probe is still running"
+    );
+    assert!(
+        probe
+            .terminate(Duration::from_secs(5))
+            .is_some_and(|s| s.success()),
+        "and stops cleanly on SIGTERM"
+    );
 }

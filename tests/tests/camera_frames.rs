@@ -17,20 +17,34 @@ fn reference_frame(index: u64, w: i32, h: i32) -> Vec<u8> {
         assert!(cap.read(&mut img).unwrap(), "frame {index} exists");
     }
     let mut out = opencv::core::Mat::default();
-    opencv::imgproc::resize(&img, &mut out, opencv::core::Size::new(w, h), 0.0, 0.0, opencv::imgproc::INTER_AREA).unwrap();
+    opencv::imgproc::resize(
+        &img,
+        &mut out,
+        opencv::core::Size::new(w, h),
+        0.0,
+        0.0,
+        opencv::imgproc::INTER_AREA,
+    )
+    .unwrap();
     out.data_bytes().unwrap().to_vec()
 }
 
 #[test]
 fn camera_frame_is_read_in_place_with_the_decoded_video_pixels() {
-    assert!(std::path::Path::new(VTEST).exists(), "{VTEST} missing: install Debian's opencv-doc (.ci/run does)");
+    assert!(
+        std::path::Path::new(VTEST).exists(),
+        "{VTEST} missing: install Debian's opencv-doc (.ci/run does)"
+    );
     let cfg = TestConfig::new(
         "camera",
         &format!("[frames]\nwidth = 320\nheight = 240\n\n[camera]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\n"),
     );
     let bus = Bus::open(&cfg.domain, "camera_test").unwrap();
     let frames = bus.frame_subscriber(2).unwrap();
-    let _camera = Proc::spawn(&bin("cinepilot-camera"), &["--config", cfg.path.to_str().unwrap()]);
+    let _camera = Proc::spawn(
+        &bin("cinepilot-camera"),
+        &["--config", cfg.path.to_str().unwrap()],
+    );
 
     let mut checked = 0;
     let mut seen = Vec::new();
@@ -44,12 +58,23 @@ fn camera_frame_is_read_in_place_with_the_decoded_video_pixels() {
                 let want = reference_frame(h.source_index, 320, 240);
                 let got = frame.pixels();
                 assert_eq!(got.len(), want.len());
-                let differing = got.iter().zip(&want).filter(|(a, b)| a.abs_diff(**b) > 1).count();
-                assert_eq!(differing, 0, "frame {} pixels match the decoded video", h.source_index);
+                let differing = got
+                    .iter()
+                    .zip(&want)
+                    .filter(|(a, b)| a.abs_diff(**b) > 1)
+                    .count();
+                assert_eq!(
+                    differing, 0,
+                    "frame {} pixels match the decoded video",
+                    h.source_index
+                );
                 checked += 1;
             }
         }
         (checked >= 3).then_some(())
     });
-    assert!(done.is_some(), "checked {checked} frames; saw source frames {seen:?}");
+    assert!(
+        done.is_some(),
+        "checked {checked} frames; saw source frames {seen:?}"
+    );
 }

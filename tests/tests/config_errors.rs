@@ -6,7 +6,10 @@ use system_tests::*;
 
 fn run(exe: &str, args: &[&str]) -> (i32, String) {
     let out = Command::new(bin(exe)).args(args).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -15,25 +18,43 @@ fn typo_in_a_key_is_rejected_naming_file_and_key() {
     for exe in ["cinepilot-camera", "cinepilot-probe"] {
         let (code, err) = run(exe, &["--config", cfg.path.to_str().unwrap()]);
         assert_eq!(code, 2, "{exe}: {err}");
-        assert!(err.contains(cfg.path.to_str().unwrap()), "{exe} names the file: {err}");
-        assert!(err.contains("camera.rate_hzz"), "{exe} names the key: {err}");
+        assert!(
+            err.contains(cfg.path.to_str().unwrap()),
+            "{exe} names the file: {err}"
+        );
+        assert!(
+            err.contains("camera.rate_hzz"),
+            "{exe} names the key: {err}"
+        );
     }
     let (code, err) = run("cinepilot", &["up", "--config", cfg.path.to_str().unwrap()]);
     assert_eq!(code, 2, "launcher: {err}");
-    assert!(err.contains("camera.rate_hzz"), "launcher names the key: {err}");
+    assert!(
+        err.contains("camera.rate_hzz"),
+        "launcher names the key: {err}"
+    );
 }
 
 #[test]
 fn negative_rate_is_rejected_naming_the_key() {
     let cfg = TestConfig::new("negrate", "[camera]\nrate_hz = -30.0\n");
-    let (code, err) = run("cinepilot-camera", &["--config", cfg.path.to_str().unwrap()]);
+    let (code, err) = run(
+        "cinepilot-camera",
+        &["--config", cfg.path.to_str().unwrap()],
+    );
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("camera.rate_hz") && err.contains("-30"), "{err}");
+    assert!(
+        err.contains("camera.rate_hz") && err.contains("-30"),
+        "{err}"
+    );
 }
 
 #[test]
 fn missing_config_file_is_rejected_naming_it() {
-    let (code, err) = run("cinepilot-camera", &["--config", "/nonexistent/cinepilot.toml"]);
+    let (code, err) = run(
+        "cinepilot-camera",
+        &["--config", "/nonexistent/cinepilot.toml"],
+    );
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("/nonexistent/cinepilot.toml"), "{err}");
 }
@@ -44,7 +65,13 @@ fn missing_video_file_is_a_clear_start_up_error() {
         "novideo",
         "[camera.params.source]\nkind = \"file\"\npath = \"/nonexistent/clip.avi\"\n",
     );
-    let (code, err) = run("cinepilot-camera", &["--config", cfg.path.to_str().unwrap()]);
+    let (code, err) = run(
+        "cinepilot-camera",
+        &["--config", cfg.path.to_str().unwrap()],
+    );
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("/nonexistent/clip.avi") && err.contains("no such file"), "{err}");
+    assert!(
+        err.contains("/nonexistent/clip.avi") && err.contains("no such file"),
+        "{err}"
+    );
 }

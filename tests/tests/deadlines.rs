@@ -19,10 +19,16 @@ fn missed_input_deadline_is_reported_within_one_period_after_the_publisher_dies(
     let config = cfg.path.to_str().unwrap();
     let _probe = Proc::spawn(&bin("cinepilot-probe"), &["--config", config]);
     let mut camera = Proc::spawn(&bin("cinepilot-camera"), &["--config", config]);
-    eventually(Duration::from_secs(10), || (read_records(&record).len() > 20).then_some(()))
-        .expect("frames flow");
+    eventually(Duration::from_secs(10), || {
+        (read_records(&record).len() > 20).then_some(())
+    })
+    .expect("frames flow");
     let t_kill = shared_types::monotonic_ns();
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(camera.pid()), nix::sys::signal::Signal::SIGKILL).unwrap();
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(camera.pid()),
+        nix::sys::signal::Signal::SIGKILL,
+    )
+    .unwrap();
     let _ = camera.child.wait();
     let miss = eventually(Duration::from_secs(3), || {
         read_all_records(&record)
@@ -31,7 +37,12 @@ fn missed_input_deadline_is_reported_within_one_period_after_the_publisher_dies(
     })
     .expect("the probe is told its input missed the deadline");
     let after = Duration::from_nanos(miss.t_rx_ns - t_kill);
-    eprintln!("deadline miss reported {after:?} after the publisher died (deadline {deadline_ms} ms)");
+    eprintln!(
+        "deadline miss reported {after:?} after the publisher died (deadline {deadline_ms} ms)"
+    );
     // One deadline period, plus scheduling slack on a loaded 2-core machine.
-    assert!(after <= Duration::from_millis(deadline_ms + 100), "reported after {after:?}");
+    assert!(
+        after <= Duration::from_millis(deadline_ms + 100),
+        "reported after {after:?}"
+    );
 }

@@ -22,31 +22,45 @@ fn killed_camera_is_restarted_and_probe_gets_fresh_frames_within_a_second_withou
         ),
     );
     let record = cfg.file("record.jsonl");
-    let up = Proc::spawn(&bin("cinepilot"), &["up", "--config", cfg.path.to_str().unwrap()]);
+    let up = Proc::spawn(
+        &bin("cinepilot"),
+        &["up", "--config", cfg.path.to_str().unwrap()],
+    );
     let mut camera = up
         .wait_line(Duration::from_secs(10), |l| started_pid(l, "camera"))
         .expect("launcher starts the camera");
     let probe = up
         .wait_line(Duration::from_secs(10), |l| started_pid(l, "probe"))
         .expect("launcher starts the probe");
-    eventually(Duration::from_secs(10), || (read_records(&record).len() > 10).then_some(()))
-        .expect("frames flow before the first kill");
+    eventually(Duration::from_secs(10), || {
+        (read_records(&record).len() > 10).then_some(())
+    })
+    .expect("frames flow before the first kill");
     std::thread::sleep(Duration::from_millis(300));
     let baseline_files = ipc_files(&cfg.domain);
-    assert!(baseline_files > 0, "the domain's files are found under /dev/shm and /tmp/iceoryx2");
+    assert!(
+        baseline_files > 0,
+        "the domain's files are found under /dev/shm and /tmp/iceoryx2"
+    );
 
     let mut recoveries = Vec::new();
     let mut files_after = Vec::new();
     for round in 0..20 {
         let t_kill = shared_types::monotonic_ns();
-        nix::sys::signal::kill(nix::unistd::Pid::from_raw(camera), nix::sys::signal::Signal::SIGKILL).unwrap();
+        nix::sys::signal::kill(
+            nix::unistd::Pid::from_raw(camera),
+            nix::sys::signal::Signal::SIGKILL,
+        )
+        .unwrap();
         let new_pid = up
             .wait_line(Duration::from_secs(5), |l| started_pid(l, "camera"))
             .unwrap_or_else(|| panic!("round {round}: camera restarted"));
         assert_ne!(new_pid, camera);
         camera = new_pid;
         let fresh = eventually(Duration::from_secs(5), || {
-            read_records(&record).into_iter().find(|r| r.t_origin_ns > t_kill)
+            read_records(&record)
+                .into_iter()
+                .find(|r| r.t_origin_ns > t_kill)
         })
         .unwrap_or_else(|| panic!("round {round}: no fresh frame after the restart"));
         recoveries.push(Duration::from_nanos(fresh.t_rx_ns - t_kill));
@@ -60,7 +74,10 @@ fn killed_camera_is_restarted_and_probe_gets_fresh_frames_within_a_second_withou
         worst,
         recoveries.iter().sum::<Duration>() / recoveries.len() as u32
     );
-    assert!(*worst < Duration::from_secs(1), "fresh data within 1 s of every kill: {recoveries:?}");
+    assert!(
+        *worst < Duration::from_secs(1),
+        "fresh data within 1 s of every kill: {recoveries:?}"
+    );
     assert!(
         files_after.iter().all(|&n| n <= baseline_files),
         "shared-memory files do not grow: baseline {baseline_files}, after {files_after:?}"
@@ -70,5 +87,8 @@ fn killed_camera_is_restarted_and_probe_gets_fresh_frames_within_a_second_withou
     let seen = up.seen.lock().unwrap().clone();
     let probe_lines: Vec<&String> = seen.iter().filter(|l| l.contains("] probe: ")).collect();
     assert_eq!(probe_lines.len(), 1, "probe changed state: {probe_lines:?}");
-    assert!(std::path::Path::new(&format!("/proc/{probe}")).exists(), "probe {probe} still alive");
+    assert!(
+        std::path::Path::new(&format!("/proc/{probe}")).exists(),
+        "probe {probe} still alive"
+    );
 }

@@ -10,7 +10,16 @@ fn echo_prints_each_message_with_its_sequence_and_content() {
     let cfg = TestConfig::new("echo", "");
     let echo = Proc::spawn(
         &bin("cinepilot"),
-        &["echo", "vehicle_state", "--config", cfg.path.to_str().unwrap(), "--count", "3", "--timeout", "10"],
+        &[
+            "echo",
+            "vehicle_state",
+            "--config",
+            cfg.path.to_str().unwrap(),
+            "--count",
+            "3",
+            "--timeout",
+            "10",
+        ],
     );
     let bus = Bus::open(&cfg.domain, "echo_test").unwrap();
     let publisher = bus.publisher::<VehicleState>().unwrap();
@@ -23,17 +32,31 @@ fn echo_prints_each_message_with_its_sequence_and_content() {
     })
     .expect("echo prints what arrives");
     assert!(line.starts_with("vehicle_state seq="), "{line}");
-    assert!(line.contains("t_origin_ns=42") && line.contains("pos_enu_m: [1.5, 2.5, 3.5]"), "{line}");
+    assert!(
+        line.contains("t_origin_ns=42") && line.contains("pos_enu_m: [1.5, 2.5, 3.5]"),
+        "{line}"
+    );
 }
 
 #[test]
 fn bench_ipc_reports_every_case_and_a_machine_readable_last_line() {
     let out = std::process::Command::new(bin("cinepilot"))
-        .args(["bench", "ipc", "--seconds", "0.5", "--max-rate-messages", "200"])
+        .args([
+            "bench",
+            "ipc",
+            "--seconds",
+            "0.5",
+            "--max-rate-messages",
+            "200",
+        ])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let last = stdout.lines().last().unwrap();
     let v: serde_json::Value = serde_json::from_str(last).expect("last line is JSON");
     let rows = v["rows"].as_array().unwrap();

@@ -35,13 +35,23 @@ impl FileSource {
         if !path.is_file() {
             return Err(open_err("no such file".into()));
         }
-        let cap = VideoCapture::from_file(&name, videoio::CAP_ANY).map_err(|e| open_err(e.to_string()))?;
+        let cap = VideoCapture::from_file(&name, videoio::CAP_ANY)
+            .map_err(|e| open_err(e.to_string()))?;
         if !cap.is_opened().unwrap_or(false) {
-            return Err(open_err("OpenCV cannot decode it (not a video, or no codec)".into()));
+            return Err(open_err(
+                "OpenCV cannot decode it (not a video, or no codec)".into(),
+            ));
         }
         let file_fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
-        let fps = fps.unwrap_or(if file_fps.is_finite() && file_fps > 0.0 { file_fps } else { 30.0 });
-        let frames_in_file = cap.get(videoio::CAP_PROP_FRAME_COUNT).unwrap_or(0.0).max(0.0) as u64;
+        let fps = fps.unwrap_or(if file_fps.is_finite() && file_fps > 0.0 {
+            file_fps
+        } else {
+            30.0
+        });
+        let frames_in_file = cap
+            .get(videoio::CAP_PROP_FRAME_COUNT)
+            .unwrap_or(0.0)
+            .max(0.0) as u64;
         Ok(Self {
             name,
             cap,
@@ -83,7 +93,10 @@ impl FileSource {
     /// Reads the next frame into `self.image`; at the end of the file rewinds or reports the end.
     fn read_next(&mut self) -> Result<u64, SourceError> {
         for attempt in 0..2 {
-            let ok = self.cap.read(&mut self.image).map_err(|e| self.read_err(e.to_string()))?;
+            let ok = self
+                .cap
+                .read(&mut self.image)
+                .map_err(|e| self.read_err(e.to_string()))?;
             if ok && !self.image.empty() {
                 let index = self.next_index;
                 self.next_index += 1;
@@ -156,14 +169,18 @@ mod tests {
 
     #[test]
     fn missing_file_is_a_clear_error() {
-        let e = FileSource::open(Path::new("/nonexistent/clip.avi"), None, true).err().unwrap();
+        let e = FileSource::open(Path::new("/nonexistent/clip.avi"), None, true)
+            .err()
+            .unwrap();
         assert!(e.to_string().contains("/nonexistent/clip.avi"), "{e}");
         assert!(e.to_string().contains("no such file"), "{e}");
     }
 
     #[test]
     fn a_file_that_is_not_video_is_rejected() {
-        let e = FileSource::open(Path::new("Cargo.toml"), None, true).err().unwrap();
+        let e = FileSource::open(Path::new("Cargo.toml"), None, true)
+            .err()
+            .unwrap();
         assert!(e.to_string().contains("Cargo.toml"), "{e}");
     }
 
@@ -171,13 +188,19 @@ mod tests {
     fn pacing_skips_overdue_frames_and_counts_them() {
         let path = Path::new(rt_config::VTEST_AVI);
         if !path.exists() {
-            panic!("{} is missing: install Debian's opencv-doc (.ci/run does)", path.display());
+            panic!(
+                "{} is missing: install Debian's opencv-doc (.ci/run does)",
+                path.display()
+            );
         }
         let mut src = FileSource::open(path, Some(10.0), true).unwrap();
         let t0 = 1_000_000_000;
         assert!(src.due(t0));
         assert_eq!(src.capture(t0).unwrap().source_index, 0);
-        assert!(!src.due(t0 + 50_000_000), "frame 1 is due only after 100 ms");
+        assert!(
+            !src.due(t0 + 50_000_000),
+            "frame 1 is due only after 100 ms"
+        );
         // 350 ms later frames 1 and 2 are overdue: 1 and 2 are skipped, 3 is read.
         assert_eq!(src.capture(t0 + 350_000_000).unwrap().source_index, 3);
         assert_eq!(src.dropped(), 2);

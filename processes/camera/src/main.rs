@@ -26,14 +26,19 @@ fn main() {
             }
         },
     };
-    let publisher = ctx.bus.frame_publisher(geometry.bytes()).unwrap_or_else(|e| {
-        tracing::error!("{e}");
-        std::process::exit(EXIT_STARTUP);
-    });
+    let publisher = ctx
+        .bus
+        .frame_publisher(geometry.bytes())
+        .unwrap_or_else(|e| {
+            tracing::error!("{e}");
+            std::process::exit(EXIT_STARTUP);
+        });
     ctx.apply_rt();
 
     let mut lp = ctx.new_loop();
-    let interval = ctx.interval().unwrap_or(std::time::Duration::from_millis(33));
+    let interval = ctx
+        .interval()
+        .unwrap_or(std::time::Duration::from_millis(33));
     let mut errors = 0u64;
     let mut last_dropped = 0;
     let exit = lp.run(&[], Some(interval), |wake, rec| {
@@ -97,8 +102,11 @@ fn publish_one(
     now: u64,
 ) -> Result<(), PublishError> {
     let captured = source.capture(now).map_err(PublishError::Source)?;
-    let mut loan = publisher.loan(geometry.bytes()).map_err(|e| PublishError::Write(e.to_string()))?;
-    write_into(captured.image, geometry, loan.pixels_mut()).map_err(|e| PublishError::Write(e.to_string()))?;
+    let mut loan = publisher
+        .loan(geometry.bytes())
+        .map_err(|e| PublishError::Write(e.to_string()))?;
+    write_into(captured.image, geometry, loan.pixels_mut())
+        .map_err(|e| PublishError::Write(e.to_string()))?;
     let header = FrameHeader {
         stamp: Stamp {
             t_origin_ns: captured.t_capture_ns,
@@ -110,6 +118,7 @@ fn publish_one(
         pixel_format: geometry.format as u32,
         source_index: captured.source_index,
     };
-    loan.send(header).map_err(|e| PublishError::Write(e.to_string()))?;
+    loan.send(header)
+        .map_err(|e| PublishError::Write(e.to_string()))?;
     Ok(())
 }

@@ -3,8 +3,8 @@
 //! every consumer will read them.
 
 use opencv::core::{Mat, Size, CV_8UC1, CV_8UC3};
-use opencv::prelude::*;
 use opencv::imgproc;
+use opencv::prelude::*;
 use shared_types::PixelFormat;
 
 /// The size and format of frames on the bus.
@@ -33,7 +33,10 @@ pub fn write_into(src: &Mat, geometry: FrameGeometry, dst: &mut [u8]) -> opencv:
     if dst.len() < bytes {
         return Err(opencv::Error::new(
             opencv::core::StsBadSize,
-            format!("loaned slice of {} bytes is smaller than a {bytes}-byte frame", dst.len()),
+            format!(
+                "loaned slice of {} bytes is smaller than a {bytes}-byte frame",
+                dst.len()
+            ),
         ));
     }
     let size = Size::new(geometry.width as i32, geometry.height as i32);
@@ -45,9 +48,19 @@ pub fn write_into(src: &Mat, geometry: FrameGeometry, dst: &mut [u8]) -> opencv:
     // SAFETY: `dst` holds at least stride*height bytes and outlives `out`, which is dropped at
     // the end of this function; OpenCV writes only within rows*step bytes.
     let mut out = unsafe {
-        Mat::new_rows_cols_with_data_unsafe(size.height, size.width, typ, ptr.cast(), geometry.stride())?
+        Mat::new_rows_cols_with_data_unsafe(
+            size.height,
+            size.width,
+            typ,
+            ptr.cast(),
+            geometry.stride(),
+        )?
     };
-    let interpolation = if src.cols() > size.width { imgproc::INTER_AREA } else { imgproc::INTER_LINEAR };
+    let interpolation = if src.cols() > size.width {
+        imgproc::INTER_AREA
+    } else {
+        imgproc::INTER_LINEAR
+    };
     match geometry.format {
         PixelFormat::Bgr8 if src.size()? == size => src.copy_to(&mut out)?,
         PixelFormat::Bgr8 => imgproc::resize(src, &mut out, size, 0.0, 0.0, interpolation)?,
@@ -73,8 +86,14 @@ mod tests {
 
     #[test]
     fn resize_writes_into_the_given_bytes() {
-        let src = Mat::new_rows_cols_with_default(576, 768, CV_8UC3, Scalar::new(10.0, 20.0, 30.0, 0.0)).unwrap();
-        let g = FrameGeometry { width: 640, height: 480, format: PixelFormat::Bgr8 };
+        let src =
+            Mat::new_rows_cols_with_default(576, 768, CV_8UC3, Scalar::new(10.0, 20.0, 30.0, 0.0))
+                .unwrap();
+        let g = FrameGeometry {
+            width: 640,
+            height: 480,
+            format: PixelFormat::Bgr8,
+        };
         let mut buf = vec![0u8; g.bytes()];
         write_into(&src, g, &mut buf).unwrap();
         assert_eq!(&buf[..3], &[10, 20, 30]);
@@ -83,8 +102,18 @@ mod tests {
 
     #[test]
     fn mono_frames_are_grey() {
-        let src = Mat::new_rows_cols_with_default(100, 100, CV_8UC3, Scalar::new(255.0, 255.0, 255.0, 0.0)).unwrap();
-        let g = FrameGeometry { width: 50, height: 40, format: PixelFormat::Mono8 };
+        let src = Mat::new_rows_cols_with_default(
+            100,
+            100,
+            CV_8UC3,
+            Scalar::new(255.0, 255.0, 255.0, 0.0),
+        )
+        .unwrap();
+        let g = FrameGeometry {
+            width: 50,
+            height: 40,
+            format: PixelFormat::Mono8,
+        };
         let mut buf = vec![0u8; g.bytes()];
         write_into(&src, g, &mut buf).unwrap();
         assert!(buf.iter().all(|&b| b == 255));
@@ -93,7 +122,11 @@ mod tests {
     #[test]
     fn too_small_slice_is_an_error() {
         let src = Mat::new_rows_cols_with_default(10, 10, CV_8UC3, Scalar::all(0.0)).unwrap();
-        let g = FrameGeometry { width: 640, height: 480, format: PixelFormat::Bgr8 };
+        let g = FrameGeometry {
+            width: 640,
+            height: 480,
+            format: PixelFormat::Bgr8,
+        };
         let mut buf = vec![0u8; 100];
         assert!(write_into(&src, g, &mut buf).is_err());
     }

@@ -26,7 +26,7 @@ pub const SIZES: [usize; 3] = [64, 640 * 480 * 3, 1920 * 1080 * 3];
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Seconds per 30 Hz case.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
     /// Messages per max-rate case (at most 5 s each).
     #[arg(long, default_value_t = 5000)]
@@ -53,6 +53,10 @@ struct BenchHeader {
 }
 
 const DONE: u32 = u32::MAX;
+/// Set in `case` for warm-up messages: sent and acknowledged but not recorded, so that first
+/// touches of fresh pages and cold caches of each case do not count as its latency.
+const WARMUP: u32 = 1 << 30;
+const WARMUP_MESSAGES: u64 = 20;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
@@ -68,7 +72,10 @@ pub struct Row {
 }
 
 fn cases() -> Vec<(usize, bool)> {
-    SIZES.iter().flat_map(|&s| [(s, false), (s, true)]).collect()
+    SIZES
+        .iter()
+        .flat_map(|&s| [(s, false), (s, true)])
+        .collect()
 }
 
 fn hist() -> Histogram<u64> {
@@ -77,17 +84,31 @@ fn hist() -> Histogram<u64> {
 
 fn services(domain: &str) -> Result<(Node<Svc>, ServiceName, ServiceName), String> {
     let config = harness::bus::domain_config(domain)?;
-    let node = NodeBuilder::new().config(&config).create::<Svc>().map_err(|e| format!("{e:?}"))?;
+    let node = NodeBuilder::new()
+        .config(&config)
+        .create::<Svc>()
+        .map_err(|e| format!("{e:?}"))?;
     let data = ServiceName::new("bench/data").map_err(|e| format!("{e:?}"))?;
     let ack = ServiceName::new("bench/ack").map_err(|e| format!("{e:?}"))?;
     Ok((node, data, ack))
 }
 
-fn event_ports(node: &Node<Svc>, name: &ServiceName) -> Result<(Notifier<Svc>, Listener<Svc>), String> {
-    let svc = node.service_builder(name).event().open_or_create().map_err(|e| format!("{e:?}"))?;
+fn event_ports(
+    node: &Node<Svc>,
+    name: &ServiceName,
+) -> Result<(Notifier<Svc>, Listener<Svc>), String> {
+    let svc = node
+        .service_builder(name)
+        .event()
+        .open_or_create()
+        .map_err(|e| format!("{e:?}"))?;
     Ok((
-        svc.notifier_builder().create().map_err(|e| format!("{e:?}"))?,
-        svc.listener_builder().create().map_err(|e| format!("{e:?}"))?,
+        svc.notifier_builder()
+            .create()
+            .map_err(|e| format!("{e:?}"))?,
+        svc.listener_builder()
+            .create()
+            .map_err(|e| format!("{e:?}"))?,
     ))
 }
 
@@ -95,7 +116,8 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
     let domain = format!("cinepilot_bench_{}", std::process::id());
     let socket = std::env::temp_dir().join(format!("cinepilot-bench-{}.sock", std::process::id()));
     let _ = std::fs::remove_file(&socket);
-    let unix = UnixListener::bind(&socket).map_err(|e| format!("socket {}: {e}", socket.display()))?;
+    let unix =
+        UnixListener::bind(&socket).map_err(|e| format!("socket {}: {e}", socket.display()))?;
 
     let (node, data_name, ack_name) = services(&domain)?;
     let data = node
@@ -129,8 +151,10 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
     let mut rates = Vec::new();
     eprintln!("bench ipc: iceoryx2 ...");
     for (ci, &(bytes, max_rate)) in cases.iter().enumerate() {
-        let rate = paced(&args, max_rate, |seq| {
-            let mut sample = publisher.loan_slice_uninit(bytes).map_err(|e| format!("{e:?}"))?;
+        let rate = paced(&args, max_rate, |seq, warm| {
+            let mut sample = publisher
+                .loan_slice_uninit(bytes)
+                .map_err(|e| format!("{e:?}"))?;
             let fill = (seq % 251) as u8;
             // Write the payload as a camera would: every byte, into the loaned memory.
             let pixels = sample.payload_mut();
@@ -142,7 +166,7 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             *sample.user_header_mut() = BenchHeader {
                 t_send_ns: monotonic_ns(),
                 seq,
-                case: ci as u32,
+                case: ci as u32 | if warm { WARMUP } else { 0 },
                 _pad: 0,
             };
             sample.send().map_err(|e| format!("{e:?}"))?;
@@ -157,7 +181,9 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         })?;
         rates.push(rate);
     }
-    let mut done = publisher.loan_slice_uninit(1).map_err(|e| format!("{e:?}"))?;
+    let mut done = publisher
+        .loan_slice_uninit(1)
+        .map_err(|e| format!("{e:?}"))?;
     done.payload_mut()[0].write(0);
     // SAFETY: the one byte was written.
     let mut done = unsafe { done.assume_init() };
@@ -169,13 +195,14 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
     let mut buf = vec![0u8; *SIZES.last().expect("sizes")];
     let mut ack = [0u8; 1];
     for (ci, &(bytes, max_rate)) in cases.iter().enumerate() {
-        let rate = paced(&args, max_rate, |seq| {
+        let rate = paced(&args, max_rate, |seq, warm| {
             let fill = (seq % 251) as u8;
             buf[..bytes].fill(fill);
             let mut head = [0u8; 24];
             head[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
             head[8..16].copy_from_slice(&seq.to_le_bytes());
-            head[16..20].copy_from_slice(&(ci as u32).to_le_bytes());
+            head[16..20]
+                .copy_from_slice(&(ci as u32 | if warm { WARMUP } else { 0 }).to_le_bytes());
             head[20..24].copy_from_slice(&(bytes as u32).to_le_bytes());
             stream.write_all(&head).map_err(|e| e.to_string())?;
             stream.write_all(&buf[..bytes]).map_err(|e| e.to_string())?;
@@ -192,13 +219,18 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         .map_err(|e| e.to_string())?;
     let _ = peer.wait();
     let _ = std::fs::remove_file(&socket);
-    let peer_rows: Vec<[f64; 5]> = serde_json::from_str(&line).map_err(|e| format!("peer output '{line}': {e}"))?;
+    let peer_rows: Vec<[f64; 5]> =
+        serde_json::from_str(&line).map_err(|e| format!("peer output '{line}': {e}"))?;
 
     let mut rows = Vec::new();
     for (i, r) in peer_rows.iter().enumerate() {
         let (bytes, max_rate) = cases[i % cases.len()];
         rows.push(Row {
-            transport: if i < cases.len() { "iceoryx2" } else { "unix-socket" },
+            transport: if i < cases.len() {
+                "iceoryx2"
+            } else {
+                "unix-socket"
+            },
             bytes,
             pacing: if max_rate { "max" } else { "30Hz" },
             count: r[0] as u64,
@@ -215,13 +247,23 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
 
 /// Sends with `send(seq)` at 30 Hz for `args.seconds`, or back to back (each after the previous
 /// acknowledgement) for `args.max_rate_messages` or 5 s; returns the achieved rate.
-fn paced(args: &Args, max_rate: bool, mut send: impl FnMut(u64) -> Result<(), String>) -> Result<f64, String> {
+fn paced(
+    args: &Args,
+    max_rate: bool,
+    mut send: impl FnMut(u64, bool) -> Result<(), String>,
+) -> Result<f64, String> {
+    for seq in 0..WARMUP_MESSAGES {
+        send(seq, true)?;
+    }
     let t0 = Instant::now();
     let period = Duration::from_secs_f64(1.0 / 30.0);
     let (n, limit) = if max_rate {
         (args.max_rate_messages, Duration::from_secs(5))
     } else {
-        ((args.seconds * 30.0).ceil() as u64, Duration::from_secs_f64(args.seconds + 5.0))
+        (
+            (args.seconds * 30.0).ceil() as u64,
+            Duration::from_secs_f64(args.seconds + 5.0),
+        )
     };
     let mut sent = 0;
     for seq in 0..n {
@@ -231,7 +273,7 @@ fn paced(args: &Args, max_rate: bool, mut send: impl FnMut(u64) -> Result<(), St
                 std::thread::sleep(wait);
             }
         }
-        send(seq)?;
+        send(WARMUP_MESSAGES + seq, false)?;
         sent += 1;
         if t0.elapsed() > limit {
             break;
@@ -243,30 +285,59 @@ fn paced(args: &Args, max_rate: bool, mut send: impl FnMut(u64) -> Result<(), St
 fn print_table(rows: &[Row]) {
     println!(
         "{:<12} {:>10} {:>6} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "transport", "bytes", "pacing", "count", "rate Hz", "p50 us", "p99 us", "p99.9 us", "max us"
+        "transport",
+        "bytes",
+        "pacing",
+        "count",
+        "rate Hz",
+        "p50 us",
+        "p99 us",
+        "p99.9 us",
+        "max us"
     );
     for r in rows {
         println!(
             "{:<12} {:>10} {:>6} {:>7} {:>9.0} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
-            r.transport, r.bytes, r.pacing, r.count, r.rate_hz, r.p50_us, r.p99_us, r.p999_us, r.max_us
+            r.transport,
+            r.bytes,
+            r.pacing,
+            r.count,
+            r.rate_hz,
+            r.p50_us,
+            r.p99_us,
+            r.p999_us,
+            r.max_us
         );
     }
-    let p99 = |t: &str, b: usize| {
+    let p99 = |t: &str, b: usize, pacing: &str| {
         rows.iter()
-            .filter(|r| r.transport == t && r.bytes == b)
-            .map(|r| r.p99_us)
-            .fold(0.0, f64::max)
+            .find(|r| r.transport == t && r.bytes == b && r.pacing == pacing)
+            .map_or(f64::NAN, |r| r.p99_us)
     };
-    let iox: Vec<f64> = SIZES.iter().map(|&b| p99("iceoryx2", b)).collect();
-    let flatness = iox.iter().cloned().fold(0.0, f64::max) / iox.iter().cloned().fold(f64::INFINITY, f64::min);
+    let flatness = |pacing: &str| {
+        let v: Vec<f64> = SIZES.iter().map(|&b| p99("iceoryx2", b, pacing)).collect();
+        v.iter().cloned().fold(0.0, f64::max) / v.iter().cloned().fold(f64::INFINITY, f64::min)
+    };
+    let (flat_30, flat_max) = (flatness("30Hz"), flatness("max"));
     let big = *SIZES.last().expect("sizes");
-    let speedup = p99("unix-socket", big) / p99("iceoryx2", big);
+    let speedup = p99("unix-socket", big, "30Hz") / p99("iceoryx2", big, "30Hz");
+    let speedup_max = p99("unix-socket", big, "max") / p99("iceoryx2", big, "max");
     println!(
-        "iceoryx2 p99 max/min across sizes: {flatness:.2}x (target <= 1.5x); socket/iceoryx2 p99 at {big} B: {speedup:.1}x (target >= 20x)"
+        "iceoryx2 p99 max/min across sizes: {flat_30:.2}x at 30 Hz, {flat_max:.2}x at max rate (target <= 1.5x)"
+    );
+    println!(
+        "unix-socket/iceoryx2 p99 at {big} B: {speedup:.1}x at 30 Hz, {speedup_max:.1}x at max rate (target >= 20x)"
     );
     println!(
         "{}",
-        serde_json::json!({"bench": "ipc", "iceoryx2_p99_flatness": flatness, "socket_over_iceoryx2_p99_6MB": speedup, "rows": rows})
+        serde_json::json!({
+            "bench": "ipc",
+            "iceoryx2_p99_flatness_30hz": flat_30,
+            "iceoryx2_p99_flatness_max": flat_max,
+            "socket_over_iceoryx2_p99_6mb_30hz": speedup,
+            "socket_over_iceoryx2_p99_6mb_max": speedup_max,
+            "rows": rows
+        })
     );
 }
 
@@ -281,7 +352,11 @@ pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
         .subscriber_max_buffer_size(2)
         .open_or_create()
         .map_err(|e| format!("{e:?}"))?;
-    let subscriber = data.subscriber_builder().buffer_size(2).create().map_err(|e| format!("{e:?}"))?;
+    let subscriber = data
+        .subscriber_builder()
+        .buffer_size(2)
+        .create()
+        .map_err(|e| format!("{e:?}"))?;
     let (_, data_listener) = event_ports(&node, &data_name)?;
     let (ack_notifier, _) = event_ports(&node, &ack_name)?;
     let mut stream = UnixStream::connect(&args.socket).map_err(|e| e.to_string())?;
@@ -304,7 +379,9 @@ pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
             if p.first() != Some(&fill) || p.last() != Some(&fill) {
                 bad += 1;
             }
-            let _ = hists[h.case as usize].record(now.saturating_sub(h.t_send_ns).max(1));
+            if h.case & WARMUP == 0 {
+                let _ = hists[h.case as usize].record(now.saturating_sub(h.t_send_ns).max(1));
+            }
             drop(sample);
             ack_notifier.notify().map_err(|e| format!("{e:?}"))?;
         }
@@ -314,15 +391,19 @@ pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
     while stream.read_exact(&mut head).is_ok() {
         let t_send = u64::from_le_bytes(head[..8].try_into().expect("8 bytes"));
         let seq = u64::from_le_bytes(head[8..16].try_into().expect("8 bytes"));
-        let case = u32::from_le_bytes(head[16..20].try_into().expect("4 bytes")) as usize;
+        let case = u32::from_le_bytes(head[16..20].try_into().expect("4 bytes"));
         let len = u32::from_le_bytes(head[20..24].try_into().expect("4 bytes")) as usize;
-        stream.read_exact(&mut buf[..len]).map_err(|e| e.to_string())?;
+        stream
+            .read_exact(&mut buf[..len])
+            .map_err(|e| e.to_string())?;
         let now = monotonic_ns();
         let fill = (seq % 251) as u8;
         if buf[0] != fill || buf[len - 1] != fill {
             bad += 1;
         }
-        let _ = hists[n + case].record(now.saturating_sub(t_send).max(1));
+        if case & WARMUP == 0 {
+            let _ = hists[n + case as usize].record(now.saturating_sub(t_send).max(1));
+        }
         stream.write_all(&[1]).map_err(|e| e.to_string())?;
     }
     if bad > 0 {
@@ -332,9 +413,18 @@ pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
         .iter()
         .map(|h| {
             let q = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
-            [h.len() as f64, q(0.5), q(0.99), q(0.999), h.max() as f64 / 1000.0]
+            [
+                h.len() as f64,
+                q(0.5),
+                q(0.99),
+                q(0.999),
+                h.max() as f64 / 1000.0,
+            ]
         })
         .collect();
-    println!("{}", serde_json::to_string(&rows).map_err(|e| e.to_string())?);
+    println!(
+        "{}",
+        serde_json::to_string(&rows).map_err(|e| e.to_string())?
+    );
     Ok(ExitCode::SUCCESS)
 }

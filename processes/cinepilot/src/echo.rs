@@ -8,9 +8,16 @@ use rt_config::SystemConfig;
 use std::process::ExitCode;
 use std::time::Duration;
 
-pub fn run(cfg: &SystemConfig, topic: &str, count: Option<u64>, timeout_s: f64) -> Result<ExitCode, String> {
+pub fn run(
+    cfg: &SystemConfig,
+    topic: &str,
+    count: Option<u64>,
+    timeout_s: f64,
+) -> Result<ExitCode, String> {
     let bus = Bus::open(&cfg.system.domain, "echo").map_err(|e| e.to_string())?;
-    let spec = shared_types::topics::by_name(topic).map(|t| t.max_queue).unwrap_or(1);
+    let spec = shared_types::topics::by_name(topic)
+        .map(|t| t.max_queue)
+        .unwrap_or(1);
     let sub = AnySubscriber::open(&bus, topic, spec).map_err(|e| e.to_string())?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
@@ -34,7 +41,10 @@ pub fn run(cfg: &SystemConfig, topic: &str, count: Option<u64>, timeout_s: f64) 
             // Interrupted, or nothing for `timeout`. Take anything already queued first.
             sub.take_all(true, |m| {
                 seen += 1;
-                println!("{} seq={} t_origin_ns={} {}", m.topic, m.stamp.seq, m.stamp.t_origin_ns, m.text);
+                println!(
+                    "{} seq={} t_origin_ns={} {}",
+                    m.topic, m.stamp.seq, m.stamp.t_origin_ns, m.text
+                );
             });
             break;
         }
@@ -45,7 +55,10 @@ pub fn run(cfg: &SystemConfig, topic: &str, count: Option<u64>, timeout_s: f64) 
                 return;
             }
             seen += 1;
-            println!("{} seq={} t_origin_ns={} {}", m.topic, m.stamp.seq, m.stamp.t_origin_ns, m.text);
+            println!(
+                "{} seq={} t_origin_ns={} {}",
+                m.topic, m.stamp.seq, m.stamp.t_origin_ns, m.text
+            );
             done = count.is_some_and(|c| seen >= c);
         });
         if done {
@@ -56,5 +69,9 @@ pub fn run(cfg: &SystemConfig, topic: &str, count: Option<u64>, timeout_s: f64) 
     if invalid > 0 {
         eprintln!("cinepilot echo: dropped {invalid} invalid messages on '{topic}'");
     }
-    Ok(if seen > 0 { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    Ok(if seen > 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

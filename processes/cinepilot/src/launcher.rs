@@ -66,18 +66,31 @@ fn spawn(m: &mut Managed, args: &[String], clock: &Clock) {
     // async-signal-safe. If the launcher dies, the children get SIGTERM instead of living on.
     unsafe {
         cmd.pre_exec(|| {
-            nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM).map_err(std::io::Error::from)
+            nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM)
+                .map_err(std::io::Error::from)
         });
     }
     match cmd.spawn() {
         Ok(child) => {
-            let restart = if m.restarts > 0 { format!(" (restart {})", m.restarts) } else { String::new() };
-            clock.line(format_args!("{}: started, pid {}{restart}", m.name, child.id()));
+            let restart = if m.restarts > 0 {
+                format!(" (restart {})", m.restarts)
+            } else {
+                String::new()
+            };
+            clock.line(format_args!(
+                "{}: started, pid {}{restart}",
+                m.name,
+                child.id()
+            ));
             m.child = Some(child);
             m.started = Instant::now();
         }
         Err(e) => {
-            clock.line(format_args!("{}: cannot start {}: {e}", m.name, exe.display()));
+            clock.line(format_args!(
+                "{}: cannot start {}: {e}",
+                m.name,
+                exe.display()
+            ));
             m.restart_at = Some(Instant::now() + m.backoff);
         }
     }
@@ -92,11 +105,16 @@ fn describe(status: ExitStatus) -> String {
     }
 }
 
-pub fn run(args: &ProcessArgs, cfg: SystemConfig, duration: Option<f64>) -> Result<ExitCode, String> {
+pub fn run(
+    args: &ProcessArgs,
+    cfg: SystemConfig,
+    duration: Option<f64>,
+) -> Result<ExitCode, String> {
     let clock = Clock(Instant::now());
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(|e| format!("cannot handle signals: {e}"))?;
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .map_err(|e| format!("cannot handle signals: {e}"))?;
     }
     let l = &cfg.launcher;
     let initial = Duration::from_millis(l.restart_initial_ms);
@@ -137,7 +155,11 @@ pub fn run(args: &ProcessArgs, cfg: SystemConfig, duration: Option<f64>) -> Resu
                 if let Ok(Some(status)) = child.try_wait() {
                     let ran = m.started.elapsed();
                     m.child = None;
-                    m.backoff = if ran >= stable { initial } else { (m.backoff * 2).min(max) };
+                    m.backoff = if ran >= stable {
+                        initial
+                    } else {
+                        (m.backoff * 2).min(max)
+                    };
                     m.restarts += 1;
                     m.restart_at = Some(Instant::now() + m.backoff);
                     clock.line(format_args!(
@@ -165,7 +187,10 @@ pub fn run(args: &ProcessArgs, cfg: SystemConfig, duration: Option<f64>) -> Resu
     let stop_timeout = Duration::from_millis(l.stop_timeout_ms);
     for m in &managed {
         if let Some(child) = &m.child {
-            let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGTERM);
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(child.id() as i32),
+                nix::sys::signal::Signal::SIGTERM,
+            );
         }
     }
     let t0 = Instant::now();
@@ -179,7 +204,11 @@ pub fn run(args: &ProcessArgs, cfg: SystemConfig, duration: Option<f64>) -> Resu
                 if t0.elapsed() > stop_timeout {
                     let _ = child.kill();
                     let _ = child.wait();
-                    clock.line(format_args!("{}: killed after {} ms stop timeout", m.name, stop_timeout.as_millis()));
+                    clock.line(format_args!(
+                        "{}: killed after {} ms stop timeout",
+                        m.name,
+                        stop_timeout.as_millis()
+                    ));
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(10));
@@ -187,7 +216,14 @@ pub fn run(args: &ProcessArgs, cfg: SystemConfig, duration: Option<f64>) -> Resu
         }
     }
     println!();
-    println!("restarts: {}", managed.iter().map(|m| format!("{} {}", m.name, m.restarts)).collect::<Vec<_>>().join(", "));
+    println!(
+        "restarts: {}",
+        managed
+            .iter()
+            .map(|m| format!("{} {}", m.name, m.restarts))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     println!("{}", crate::top::table(&latest));
     Ok(ExitCode::SUCCESS)
 }

@@ -10,7 +10,11 @@ use harness::process::{load_config, ProcessArgs};
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
-#[command(name = "cinepilot", version, about = "CinePilot, the autonomous drone cinematographer")]
+#[command(
+    name = "cinepilot",
+    version,
+    about = "CinePilot, the autonomous drone cinematographer"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -85,9 +89,18 @@ fn main() -> ExitCode {
             launcher::run(&args, cfg, duration)
         }
         Command::Top { args, count } => top::run(&config(&args), count),
-        Command::Echo { topic, args, count, timeout } => echo::run(&config(&args), &topic, count, timeout),
-        Command::Bench { which: Bench::Ipc(a) } => bench_ipc::run(a),
-        Command::Bench { which: Bench::IpcPeer(a) } => bench_ipc::peer(a),
+        Command::Echo {
+            topic,
+            args,
+            count,
+            timeout,
+        } => echo::run(&config(&args), &topic, count, timeout),
+        Command::Bench {
+            which: Bench::Ipc(a),
+        } => bench_ipc::run(a),
+        Command::Bench {
+            which: Bench::IpcPeer(a),
+        } => bench_ipc::peer(a),
     };
     match result {
         Ok(code) => code,

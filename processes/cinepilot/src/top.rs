@@ -15,14 +15,28 @@ pub fn table(latest: &BTreeMap<String, StageStats>) -> String {
     let _ = writeln!(
         out,
         "{:<12} {:>7} {:<22} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
-        "process", "pid", "series [us]", "count", "p50", "p90", "p99", "p99.9", "max", "misses", "invalid"
+        "process",
+        "pid",
+        "series [us]",
+        "count",
+        "p50",
+        "p90",
+        "p99",
+        "p99.9",
+        "max",
+        "misses",
+        "invalid"
     );
     if latest.is_empty() {
         let _ = writeln!(out, "(no stage has published stats yet)");
     }
     for (process, st) in latest {
         for (i, s) in st.series[..st.n_series as usize].iter().enumerate() {
-            let (p, pid) = if i == 0 { (process.as_str(), st.pid.to_string()) } else { ("", String::new()) };
+            let (p, pid) = if i == 0 {
+                (process.as_str(), st.pid.to_string())
+            } else {
+                ("", String::new())
+            };
             let _ = writeln!(
                 out,
                 "{:<12} {:>7} {:<22} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",

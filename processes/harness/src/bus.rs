@@ -48,7 +48,8 @@ impl Bus {
             reason,
         };
         let config = domain_config(domain).map_err(derr)?;
-        let node_name = NodeName::new(process).map_err(|e| derr(format!("node name '{process}': {e:?}")))?;
+        let node_name =
+            NodeName::new(process).map_err(|e| derr(format!("node name '{process}': {e:?}")))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)
@@ -152,7 +153,8 @@ impl Bus {
     fn pubsub<T: Message>(
         &self,
         spec: &TopicSpec,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, BusError> {
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, BusError>
+    {
         self.node
             .service_builder(&Self::service_name(spec)?)
             .publish_subscribe::<T>()
@@ -167,8 +169,10 @@ impl Bus {
 
     fn frames_service(
         &self,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], FrameHeader>, BusError>
-    {
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], FrameHeader>,
+        BusError,
+    > {
         let spec = shared_types::topics::FRAMES;
         self.node
             .service_builder(&Self::service_name(&spec)?)
@@ -183,7 +187,10 @@ impl Bus {
             .map_err(|e| topic_err(&spec, e))
     }
 
-    fn event_service(&self, spec: &TopicSpec) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, BusError> {
+    fn event_service(
+        &self,
+        spec: &TopicSpec,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, BusError> {
         self.node
             .service_builder(&Self::service_name(spec)?)
             .event()
@@ -213,7 +220,8 @@ pub fn domain_config(domain: &str) -> Result<Config, String> {
     // The system TOML is CinePilot's one configuration: iceoryx2 runs on its defaults (no
     // iceoryx2 config file is looked for), with the domain as the prefix of every resource.
     let mut config = Config::default();
-    config.global.prefix = FileName::new(domain.as_bytes()).map_err(|e| format!("not a valid domain name: {e:?}"))?;
+    config.global.prefix =
+        FileName::new(domain.as_bytes()).map_err(|e| format!("not a valid domain name: {e:?}"))?;
     Ok(config)
 }
 
@@ -229,8 +237,14 @@ impl<T: Message> Publisher<T> {
     /// stamp it carried.
     pub fn send(&self, mut msg: T, t_origin_ns: u64) -> Result<shared_types::Stamp, BusError> {
         self.stamp(&mut msg, t_origin_ns);
-        let sample = self.port.loan_uninit().map_err(|e| topic_err(&T::TOPIC, e))?;
-        sample.write_payload(msg).send().map_err(|e| topic_err(&T::TOPIC, e))?;
+        let sample = self
+            .port
+            .loan_uninit()
+            .map_err(|e| topic_err(&T::TOPIC, e))?;
+        sample
+            .write_payload(msg)
+            .send()
+            .map_err(|e| topic_err(&T::TOPIC, e))?;
         self.wake()?;
         Ok(*msg.stamp())
     }
@@ -238,7 +252,10 @@ impl<T: Message> Publisher<T> {
     /// Publishes a message written in place in shared memory (no copy of large messages such as
     /// trajectories): `fill` gets a zeroed message; the stamp is set after it returns.
     pub fn send_with(&self, t_origin_ns: u64, fill: impl FnOnce(&mut T)) -> Result<(), BusError> {
-        let mut sample = self.port.loan_uninit().map_err(|e| topic_err(&T::TOPIC, e))?;
+        let mut sample = self
+            .port
+            .loan_uninit()
+            .map_err(|e| topic_err(&T::TOPIC, e))?;
         // SAFETY: every message is plain data for which all-zero bytes are valid (see
         // `Message::zeroed`); the payload is fully initialised before `assume_init`.
         let mut sample: SampleMut<Svc, T, ()> = unsafe {
@@ -266,7 +283,10 @@ impl<T: Message> Publisher<T> {
     }
 
     fn wake(&self) -> Result<(), BusError> {
-        self.notifier.notify().map(|_| ()).map_err(|e| topic_err(&T::TOPIC, e))
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| topic_err(&T::TOPIC, e))
     }
 }
 
@@ -351,7 +371,11 @@ impl<T: Message> Subscriber<T> {
             Err(e) => {
                 stats.on_invalid();
                 if stats.e2e.invalid.is_power_of_two() {
-                    tracing::warn!(topic = T::TOPIC.name, dropped = stats.e2e.invalid, "dropped invalid message: {e}");
+                    tracing::warn!(
+                        topic = T::TOPIC.name,
+                        dropped = stats.e2e.invalid,
+                        "dropped invalid message: {e}"
+                    );
                 }
                 false
             }
@@ -386,16 +410,25 @@ impl FramePublisher {
         if len > self.max_bytes {
             return Err(BusError::Topic {
                 topic: spec.name,
-                reason: format!("frame of {len} bytes exceeds the configured {} bytes", self.max_bytes),
+                reason: format!(
+                    "frame of {len} bytes exceeds the configured {} bytes",
+                    self.max_bytes
+                ),
             });
         }
-        let sample = self.port.loan_slice_uninit(len).map_err(|e| topic_err(&spec, e))?;
+        let sample = self
+            .port
+            .loan_slice_uninit(len)
+            .map_err(|e| topic_err(&spec, e))?;
         // SAFETY: the slice lies in the publisher's data segment, shared memory that iceoryx2
         // mapped and that is always backed by initialised bytes (zero pages or earlier frames);
         // `u8` has no invalid bit patterns, so viewing it as `[u8]` before the camera overwrites
         // it exposes at most stale pixels, never undefined values.
         let sample = unsafe { sample.assume_init() };
-        Ok(FrameLoan { sample, publisher: self })
+        Ok(FrameLoan {
+            sample,
+            publisher: self,
+        })
     }
 }
 
@@ -421,7 +454,10 @@ impl FrameLoan<'_> {
         header.stamp.t_publish_ns = monotonic_ns();
         *self.sample.user_header_mut() = header;
         self.sample.send().map_err(|e| topic_err(&spec, e))?;
-        self.publisher.notifier.notify().map_err(|e| topic_err(&spec, e))?;
+        self.publisher
+            .notifier
+            .notify()
+            .map_err(|e| topic_err(&spec, e))?;
         Ok(seq)
     }
 }
@@ -456,13 +492,20 @@ impl FrameSubscriber {
                     let mut stats = self.stats.borrow_mut();
                     match header.validate(sample.payload().len()) {
                         Ok(()) => {
-                            stats.on_valid(header.stamp.seq, header.stamp.t_origin_ns, monotonic_ns());
+                            stats.on_valid(
+                                header.stamp.seq,
+                                header.stamp.t_origin_ns,
+                                monotonic_ns(),
+                            );
                             latest = Some(FrameSample(sample));
                         }
                         Err(e) => {
                             stats.on_invalid();
                             if stats.e2e.invalid.is_power_of_two() {
-                                tracing::warn!(dropped = stats.e2e.invalid, "dropped invalid frame: {e}");
+                                tracing::warn!(
+                                    dropped = stats.e2e.invalid,
+                                    "dropped invalid frame: {e}"
+                                );
                             }
                         }
                     }

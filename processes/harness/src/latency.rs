@@ -58,7 +58,11 @@ impl Series {
             p90_us: q(0.9),
             p99_us: q(0.99),
             p999_us: q(0.999),
-            max_us: if self.hist.is_empty() { 0 } else { self.hist.max() / 1000 },
+            max_us: if self.hist.is_empty() {
+                0
+            } else {
+                self.hist.max() / 1000
+            },
         }
     }
 }
@@ -184,10 +188,14 @@ impl Recorder {
         {
             let mut serializer = V2DeflateSerializer::new();
             let mut writer = IntervalLogWriterBuilder::new()
-                .add_comment(&format!("CinePilot {} latency histograms [ns]", self.process))
+                .add_comment(&format!(
+                    "CinePilot {} latency histograms [ns]",
+                    self.process
+                ))
                 .with_max_value_divisor(1e6)
                 .begin_log_with(&mut log_bytes, &mut serializer)?;
-            let uptime = std::time::Duration::from_nanos(shared_types::monotonic_ns() - self.started_ns);
+            let uptime =
+                std::time::Duration::from_nanos(shared_types::monotonic_ns() - self.started_ns);
             for series in self.all(inputs) {
                 let tag = Tag::new(&series.name);
                 writer
@@ -207,7 +215,15 @@ impl Recorder {
             writeln!(
                 f,
                 "{:<28} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
-                series.name, s.count, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us, s.misses, s.invalid
+                series.name,
+                s.count,
+                s.p50_us,
+                s.p90_us,
+                s.p99_us,
+                s.p999_us,
+                s.max_us,
+                s.misses,
+                s.invalid
             )?;
         }
         Ok(vec![hlog, txt])
@@ -250,14 +266,15 @@ mod tests {
         }
         let paths = r.dump(&[input], dir.path()).unwrap();
         let log = std::fs::read(&paths[0]).unwrap();
-        let tags: Vec<String> = hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&log)
-            .filter_map(|e| match e {
-                Ok(hdrhistogram::serialization::interval_log::LogEntry::Interval(h)) => {
-                    h.tag().map(|t| t.as_str().to_string())
-                }
-                _ => None,
-            })
-            .collect();
+        let tags: Vec<String> =
+            hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&log)
+                .filter_map(|e| match e {
+                    Ok(hdrhistogram::serialization::interval_log::LogEntry::Interval(h)) => {
+                        h.tag().map(|t| t.as_str().to_string())
+                    }
+                    _ => None,
+                })
+                .collect();
         assert_eq!(tags, ["cycle", "e2e.frames"]);
         let table = std::fs::read_to_string(&paths[1]).unwrap();
         assert!(table.contains("e2e.frames"), "{table}");

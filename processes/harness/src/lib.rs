@@ -14,7 +14,10 @@ pub mod latency;
 pub mod process;
 pub mod run;
 
-pub use bus::{Bus, BusError, FrameLoan, FramePublisher, FrameSample, FrameSubscriber, Publisher, Subscriber, Waitable};
+pub use bus::{
+    Bus, BusError, FrameLoan, FramePublisher, FrameSample, FrameSubscriber, Publisher, Subscriber,
+    Waitable,
+};
 pub use latency::{InputStats, Recorder};
 pub use process::{ProcessArgs, ProcessContext};
 pub use run::{Control, Exit, Loop, LoopInput, Wake};

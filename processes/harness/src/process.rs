@@ -82,7 +82,9 @@ impl ProcessContext {
 
     /// The loop's interval from `rate_hz`, if the process has one.
     pub fn interval(&self) -> Option<Duration> {
-        self.common().rate_hz.map(|hz| Duration::from_secs_f64(1.0 / hz))
+        self.common()
+            .rate_hz
+            .map(|hz| Duration::from_secs_f64(1.0 / hz))
     }
 
     /// Applies the real-time settings; call after creating ports and buffers. Exits with
@@ -106,7 +108,9 @@ impl ProcessContext {
         Loop::new(
             &self.bus,
             self.name,
-            common.cycle_deadline_ms.map(|ms| Duration::from_secs_f64(ms / 1000.0)),
+            common
+                .cycle_deadline_ms
+                .map(|ms| Duration::from_secs_f64(ms / 1000.0)),
             Duration::from_secs_f64(self.config.system.stats_period_ms / 1000.0),
             Some(self.config.system.stats_dir.clone()),
         )

@@ -106,7 +106,9 @@ impl<'b> Loop<'b> {
             Some(i) => Some(waitset.attach_interval(i).map_err(|e| werr(&e))?),
             None => None,
         };
-        let stats_tick = waitset.attach_interval(self.stats_period).map_err(|e| werr(&e))?;
+        let stats_tick = waitset
+            .attach_interval(self.stats_period)
+            .map_err(|e| werr(&e))?;
 
         let recorder = &mut self.recorder;
         let stats_pub = &self.stats_pub;
@@ -135,8 +137,10 @@ impl<'b> Loop<'b> {
                     control = timed(Wake::Tick, recorder);
                 }
                 if id.has_event_from(&stats_tick) {
-                    let input_stats: Vec<InputStats> =
-                        inputs.iter().map(|i| i.source.stats().borrow().clone()).collect();
+                    let input_stats: Vec<InputStats> = inputs
+                        .iter()
+                        .map(|i| i.source.stats().borrow().clone())
+                        .collect();
                     let summary = recorder.summary(&input_stats);
                     if let Err(e) = stats_pub.send(summary, monotonic_ns()) {
                         tracing::warn!("cannot publish stats: {e}");
@@ -160,7 +164,10 @@ impl<'b> Loop<'b> {
 
     fn write_histograms(&self, inputs: &[LoopInput<'_>]) {
         let Some(dir) = &self.stats_dir else { return };
-        let input_stats: Vec<InputStats> = inputs.iter().map(|i| i.source.stats().borrow().clone()).collect();
+        let input_stats: Vec<InputStats> = inputs
+            .iter()
+            .map(|i| i.source.stats().borrow().clone())
+            .collect();
         match self.recorder.dump(&input_stats, dir) {
             Ok(paths) => tracing::info!(?paths, "wrote latency histograms"),
             Err(e) => tracing::warn!(dir = %dir.display(), "cannot write latency histograms: {e}"),

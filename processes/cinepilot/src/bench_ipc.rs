@@ -93,6 +93,18 @@ fn services(domain: &str) -> Result<(Node<Svc>, ServiceName, ServiceName), Strin
     Ok((node, data, ack))
 }
 
+type DataService =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], BenchHeader>;
+
+fn data_service(node: &Node<Svc>, name: &ServiceName) -> Result<DataService, String> {
+    node.service_builder(name)
+        .publish_subscribe::<[u8]>()
+        .user_header::<BenchHeader>()
+        .subscriber_max_buffer_size(2)
+        .open_or_create()
+        .map_err(|e| format!("{e:?}"))
+}
+
 fn event_ports(
     node: &Node<Svc>,
     name: &ServiceName,
@@ -120,13 +132,7 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         UnixListener::bind(&socket).map_err(|e| format!("socket {}: {e}", socket.display()))?;
 
     let (node, data_name, ack_name) = services(&domain)?;
-    let data = node
-        .service_builder(&data_name)
-        .publish_subscribe::<[u8]>()
-        .user_header::<BenchHeader>()
-        .subscriber_max_buffer_size(2)
-        .open_or_create()
-        .map_err(|e| format!("{e:?}"))?;
+    let data = data_service(&node, &data_name)?;
     let publisher = data
         .publisher_builder()
         .initial_max_slice_len(*SIZES.last().expect("sizes"))
@@ -345,13 +351,7 @@ fn print_table(rows: &[Row]) {
 /// `[count, p50, p99, p99.9, max]` (us) per case.
 pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
     let (node, data_name, ack_name) = services(&args.domain)?;
-    let data = node
-        .service_builder(&data_name)
-        .publish_subscribe::<[u8]>()
-        .user_header::<BenchHeader>()
-        .subscriber_max_buffer_size(2)
-        .open_or_create()
-        .map_err(|e| format!("{e:?}"))?;
+    let data = data_service(&node, &data_name)?;
     let subscriber = data
         .subscriber_builder()
         .buffer_size(2)

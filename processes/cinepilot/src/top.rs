@@ -1,5 +1,6 @@
 //! `cinepilot top`: a live table of every stage's latency summary, from the stats topic.
 
+use harness::latency::{columns, COLUMNS};
 use harness::Bus;
 use rt_config::SystemConfig;
 use shared_types::stats::{name_str, StageStats};
@@ -14,18 +15,8 @@ pub fn table(latest: &BTreeMap<String, StageStats>) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<12} {:>7} {:<22} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
-        "process",
-        "pid",
-        "series [us]",
-        "count",
-        "p50",
-        "p90",
-        "p99",
-        "p99.9",
-        "max",
-        "misses",
-        "invalid"
+        "{:<12} {:>7} {:<22} {COLUMNS}",
+        "process", "pid", "series [us]"
     );
     if latest.is_empty() {
         let _ = writeln!(out, "(no stage has published stats yet)");
@@ -39,18 +30,9 @@ pub fn table(latest: &BTreeMap<String, StageStats>) -> String {
             };
             let _ = writeln!(
                 out,
-                "{:<12} {:>7} {:<22} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
-                p,
-                pid,
+                "{p:<12} {pid:>7} {:<22} {}",
                 name_str(&s.name),
-                s.count,
-                s.p50_us,
-                s.p90_us,
-                s.p99_us,
-                s.p999_us,
-                s.max_us,
-                s.misses,
-                s.invalid
+                columns(s)
             );
         }
     }

@@ -15,6 +15,17 @@ fn new_histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, MAX_TRACKED_NS, 3).expect("static histogram bounds are valid")
 }
 
+/// The column titles that go with [`columns`].
+pub const COLUMNS: &str = "   count      p50      p90      p99    p99.9       max  misses invalid";
+
+/// The numbers of one series as fixed-width table columns (for `top`, reports and dumps).
+pub fn columns(s: &LatencySeries) -> String {
+    format!(
+        "{:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
+        s.count, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us, s.misses, s.invalid
+    )
+}
+
 /// One latency series with its counters.
 #[derive(Debug, Clone)]
 pub struct Series {
@@ -205,26 +216,9 @@ impl Recorder {
         }
         std::fs::write(&hlog, log_bytes)?;
         let mut f = std::fs::File::create(&txt)?;
-        writeln!(
-            f,
-            "{:<28} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
-            "series [us]", "count", "p50", "p90", "p99", "p99.9", "max", "misses", "invalid"
-        )?;
+        writeln!(f, "{:<24} {}", "series [us]", COLUMNS)?;
         for series in self.all(inputs) {
-            let s = series.summary();
-            writeln!(
-                f,
-                "{:<28} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
-                series.name,
-                s.count,
-                s.p50_us,
-                s.p90_us,
-                s.p99_us,
-                s.p999_us,
-                s.max_us,
-                s.misses,
-                s.invalid
-            )?;
+            writeln!(f, "{:<24} {}", series.name, columns(&series.summary()))?;
         }
         Ok(vec![hlog, txt])
     }

@@ -74,8 +74,40 @@ pub fn load_str(text: &str, origin: &Path) -> Result<SystemConfig, ConfigError> 
         let key = (!key.is_empty() && key != ".").then_some(key);
         err(key, line, message)
     })?;
+    let mut cfg = cfg;
+    cfg.source = origin.to_path_buf();
     validate(&cfg).map_err(|(key, message)| err(Some(key), None, message))?;
     Ok(cfg)
+}
+
+/// Deserialises `section.params` into the owning process's type.
+pub(crate) fn typed_params<P: serde::de::DeserializeOwned>(
+    file: &Path,
+    section: &str,
+    table: &toml::Table,
+) -> Result<P, ConfigError> {
+    serde_path_to_error::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
+        let path = e.path().to_string();
+        let message = e.inner().to_string().trim().to_string();
+        let mut key = format!("{section}.params");
+        if !path.is_empty() && path != "." {
+            key = format!("{key}.{path}");
+        }
+        if let Some(field) = message
+            .strip_prefix("unknown field `")
+            .and_then(|rest| rest.split('`').next())
+        {
+            if !key.ends_with(&format!(".{field}")) {
+                key = format!("{key}.{field}");
+            }
+        }
+        ConfigError {
+            file: file.to_path_buf(),
+            key: Some(key),
+            line: None,
+            message,
+        }
+    })
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -118,8 +150,16 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
             format!("'{}' is not one of bgr8, mono8", f.pixel_format),
         ));
     }
+    let o = cfg.system.origin;
+    if !(o.lat_deg.abs() <= 90.0 && o.lon_deg.abs() <= 180.0 && o.alt_m.abs() < 20_000.0) {
+        return Err((
+            "system.origin".into(),
+            format!("{o:?} is not a position on Earth"),
+        ));
+    }
     process("camera", &cfg.camera)?;
     process("probe", &cfg.probe)?;
+    process("forecaster", &cfg.forecaster)?;
     Ok(())
 }
 
@@ -236,6 +276,35 @@ deadline_ms = 200
             "{e}"
         );
         assert_eq!(e.line, Some(10), "{e}");
+    }
+
+    #[test]
+    fn process_params_are_typed_by_the_process_with_keys_named() {
+        #[derive(Debug, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        #[allow(dead_code)]
+        struct Filter {
+            gate: f64,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        #[allow(dead_code)]
+        struct Params {
+            filter: Filter,
+        }
+        let cfg = parse(&format!("{GOOD}\n[forecaster.params.filter]\ngate = 2.0\n")).unwrap();
+        let p: Params = cfg.params("forecaster", &cfg.forecaster.params).unwrap();
+        assert_eq!(p.filter.gate, 2.0);
+        let cfg = parse(&format!("{GOOD}\n[forecaster.params.filter]\ngait = 2.0\n")).unwrap();
+        let e = cfg
+            .params::<Params>("forecaster", &cfg.forecaster.params)
+            .unwrap_err();
+        assert_eq!(
+            e.key.as_deref(),
+            Some("forecaster.params.filter.gait"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("test.toml"), "{e}");
     }
 
     #[test]

@@ -18,14 +18,32 @@ pub struct SystemConfig {
     pub camera: Process<CameraParams>,
     #[serde(default = "Process::disabled")]
     pub probe: Process<ProbeParams>,
+    /// The forecaster's params are its library's `ForecasterConfig`, typed by the process (see
+    /// [`SystemConfig::params`]): this crate does not depend on the algorithm crates.
+    #[serde(default = "Process::disabled")]
+    pub forecaster: Process<toml::Table>,
+    /// The file this configuration was read from, for error messages.
+    #[serde(skip)]
+    pub source: PathBuf,
 }
 
 impl SystemConfig {
+    /// The params table of `section` as the process's own type `P`, with errors that name the
+    /// file and the key (`forecaster.params.filter.gate_chi2`).
+    pub fn params<P: serde::de::DeserializeOwned>(
+        &self,
+        section: &str,
+        table: &toml::Table,
+    ) -> Result<P, crate::ConfigError> {
+        crate::load::typed_params(&self.source, section, table)
+    }
+
     /// Every process section, by name, for the launcher.
     pub fn processes(&self) -> Vec<(&'static str, Common<'_>)> {
         vec![
             ("camera", self.camera.common()),
             ("probe", self.probe.common()),
+            ("forecaster", self.forecaster.common()),
         ]
     }
 
@@ -57,6 +75,31 @@ pub struct System {
     /// `tracing` filter (`info`, `cinepilot_camera=debug`, ...); `RUST_LOG` overrides it.
     #[serde(default = "default_log")]
     pub log: String,
+    /// The origin of the local ENU frame: geodetic positions (GPS fixes) are converted about it,
+    /// once, at the boundary.
+    #[serde(default)]
+    pub origin: Origin,
+}
+
+/// A WGS-84 position: the local frame's origin.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Origin {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// [m] above the WGS-84 ellipsoid.
+    pub alt_m: f64,
+}
+
+impl Default for Origin {
+    /// PX4 SITL's default home, so the simulator and PX4 tools agree out of the box.
+    fn default() -> Self {
+        Self {
+            lat_deg: 47.397742,
+            lon_deg: 8.545594,
+            alt_m: 488.0,
+        }
+    }
 }
 
 fn default_stats_dir() -> PathBuf {

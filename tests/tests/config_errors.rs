@@ -75,3 +75,23 @@ fn missing_video_file_is_a_clear_start_up_error() {
         "{err}"
     );
 }
+
+#[test]
+fn bad_process_params_stop_the_launcher_and_the_process_naming_the_key() {
+    let cfg = TestConfig::new("params", "[forecaster.params.filter]\ngate_chi2 = -3.0\n");
+    let (code, err) = run("cinepilot", &["up", "--config", cfg.path.to_str().unwrap()]);
+    assert_eq!(code, 2, "launcher: {err}");
+    assert!(
+        err.contains("forecaster.params.filter.gate_chi2"),
+        "launcher names the key: {err}"
+    );
+    let (code, err) = run(
+        "cinepilot-forecaster",
+        &["--config", cfg.path.to_str().unwrap()],
+    );
+    assert_eq!(code, 2, "forecaster: {err}");
+    assert!(
+        err.contains("forecaster.params.filter.gate_chi2"),
+        "forecaster names the key: {err}"
+    );
+}

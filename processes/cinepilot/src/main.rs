@@ -3,6 +3,7 @@
 mod bench_ipc;
 mod echo;
 mod launcher;
+mod params;
 mod top;
 
 use clap::{Parser, Subcommand};
@@ -78,6 +79,10 @@ fn main() -> ExitCode {
         });
         if let Some(d) = &args.domain {
             cfg.system.domain = d.clone();
+        }
+        if let Err(e) = params::check(&cfg) {
+            eprintln!("cinepilot: {e}");
+            std::process::exit(rt_config::EXIT_CONFIG);
         }
         harness::process::init_logging(&cfg.system.log);
         iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);

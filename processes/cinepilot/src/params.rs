@@ -1,0 +1,20 @@
+//! The launcher checks every process's own `params` before starting anything, so that a bad
+//! value stops `cinepilot up` at once with the key named, instead of a process dying in a
+//! restart loop.
+
+use rt_config::SystemConfig;
+
+/// Parses and validates the params of every process whose library owns its params type.
+pub fn check(cfg: &SystemConfig) -> Result<(), String> {
+    let forecaster: cinepilot_forecaster::ForecasterConfig = cfg
+        .params("forecaster", &cfg.forecaster.params)
+        .map_err(|e| e.to_string())?;
+    forecaster.validate().map_err(|e| {
+        format!(
+            "config file '{}': key 'forecaster.params.{}': {e}",
+            cfg.source.display(),
+            e.key
+        )
+    })?;
+    Ok(())
+}

@@ -66,3 +66,52 @@ fn bench_ipc_reports_every_case_and_a_machine_readable_last_line() {
         assert!(r["p99_us"].as_f64().unwrap() > 0.0, "{r}");
     }
 }
+
+#[test]
+fn systemd_units_are_generated_for_each_enabled_process_from_the_config() {
+    let cfg = TestConfig::new(
+        "systemd",
+        "[launcher]\nrestart_initial_ms = 250\n\n[camera]\nrate_hz = 30.0\n[camera.rt]\npriority = 50\n\n[probe]\nenabled = false\n",
+    );
+    let out = cfg.file("units");
+    let status = std::process::Command::new(bin("cinepilot"))
+        .args([
+            "systemd",
+            "--config",
+            cfg.path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--user",
+            "pilot",
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let camera = std::fs::read_to_string(out.join("cinepilot-camera.service")).unwrap();
+    let config = std::fs::canonicalize(&cfg.path).unwrap();
+    assert!(
+        camera.contains(&format!("cinepilot-camera --config {}", config.display())),
+        "{camera}"
+    );
+    for line in [
+        "Restart=always",
+        "RestartSec=250ms",
+        "User=pilot",
+        "RemoveIPC=no",
+        "LimitRTPRIO=99",
+    ] {
+        assert!(
+            camera.lines().any(|l| l == line),
+            "camera unit has {line}:\n{camera}"
+        );
+    }
+    assert!(
+        !out.join("cinepilot-probe.service").exists(),
+        "disabled processes get no unit"
+    );
+    let target = std::fs::read_to_string(out.join("cinepilot.target")).unwrap();
+    assert!(
+        target.contains("Wants=cinepilot-camera.service"),
+        "{target}"
+    );
+}

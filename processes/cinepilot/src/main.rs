@@ -4,6 +4,7 @@ mod bench_ipc;
 mod echo;
 mod launcher;
 mod params;
+mod systemd;
 mod top;
 
 use clap::{Parser, Subcommand};
@@ -53,6 +54,21 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         timeout: f64,
     },
+    /// Write one systemd service per enabled process (and `cinepilot.target`) for the drone.
+    Systemd {
+        /// The system configuration the services will read (required: units name its path).
+        #[arg(long)]
+        config: std::path::PathBuf,
+        /// Where to write the units.
+        #[arg(long, default_value = "/etc/systemd/system")]
+        out: std::path::PathBuf,
+        /// Where the CinePilot binaries are installed (default: beside this executable).
+        #[arg(long)]
+        bin_dir: Option<std::path::PathBuf>,
+        /// The one user every process runs as.
+        #[arg(long, default_value = "cinepilot")]
+        user: String,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -100,6 +116,30 @@ fn main() -> ExitCode {
             count,
             timeout,
         } => echo::run(&config(&args), &topic, count, timeout),
+        Command::Systemd {
+            config: path,
+            out,
+            bin_dir,
+            user,
+        } => {
+            let args = ProcessArgs {
+                config: Some(path.clone()),
+                profile: "sim".into(),
+                domain: None,
+            };
+            let cfg = config(&args);
+            let abs = std::fs::canonicalize(&path).unwrap_or(path);
+            let bin_dir = bin_dir.unwrap_or_else(launcher::bin_dir);
+            systemd::write(&cfg, &abs, &bin_dir, &user, &out).map(|paths| {
+                for p in paths {
+                    println!("wrote {}", p.display());
+                }
+                println!(
+                    "then: systemctl daemon-reload && systemctl enable --now cinepilot.target"
+                );
+                ExitCode::SUCCESS
+            })
+        }
         Command::Bench {
             which: Bench::Ipc(a),
         } => bench_ipc::run(a),

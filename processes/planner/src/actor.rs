@@ -118,7 +118,8 @@ mod tests {
 
     #[test]
     fn forecast_is_interpolated_linearly_and_held_at_the_ends() {
-        let f = from_timed_positions(&[(0.0, Vector3::zeros()), (2.0, Vector3::new(4.0, 0.0, 0.0))]);
+        let f =
+            from_timed_positions(&[(0.0, Vector3::zeros()), (2.0, Vector3::new(4.0, 0.0, 0.0))]);
         assert_eq!(interpolate(&f, 1.0).0, Vector3::new(2.0, 0.0, 0.0));
         assert_eq!(interpolate(&f, 1.0).1, Vector3::new(2.0, 0.0, 0.0));
         assert_eq!(interpolate(&f, 9.0).0, Vector3::new(4.0, 0.0, 0.0));
@@ -130,7 +131,10 @@ mod tests {
         assert_eq!(validate(&[]), Err(PlanError::EmptyForecast));
         let mut f = from_timed_positions(&[(0.0, Vector3::zeros()), (1.0, Vector3::x())]);
         f[1].t = 0.0;
-        assert!(matches!(validate(&f), Err(PlanError::UnorderedForecast { index: 1, .. })));
+        assert!(matches!(
+            validate(&f),
+            Err(PlanError::UnorderedForecast { index: 1, .. })
+        ));
         f[1].t = 1.0;
         f[1].position.x = f64::NAN;
         assert!(matches!(validate(&f), Err(PlanError::NotFinite { .. })));

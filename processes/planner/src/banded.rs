@@ -26,18 +26,13 @@ impl BandedSymmetric {
         }
     }
 
-    pub fn size(&self) -> usize {
-        self.n
-    }
-
-    pub fn bandwidth(&self) -> usize {
-        self.bw
-    }
-
     /// Adds `v` to `A[i][j]` and `A[j][i]` (once on the diagonal).
     pub fn add(&mut self, i: usize, j: usize, v: f64) {
         let (r, c) = if i >= j { (i, j) } else { (j, i) };
-        assert!(r - c <= self.bw && r < self.n, "entry ({i}, {j}) outside the band");
+        assert!(
+            r - c <= self.bw && r < self.n,
+            "entry ({i}, {j}) outside the band"
+        );
         self.lower[r * (self.bw + 1) + (r - c)] += v;
     }
 
@@ -149,7 +144,9 @@ mod tests {
         for i in 0..n {
             b[3 * i + 1] = rhs[(i, 0)];
         }
-        BandedCholesky::factor(&a).unwrap().solve_strided(&mut b[1..], 3);
+        BandedCholesky::factor(&a)
+            .unwrap()
+            .solve_strided(&mut b[1..], 3);
         for i in 0..n {
             assert!((b[3 * i + 1] - expected[(i, 0)]).abs() < 1e-12);
         }

@@ -39,20 +39,46 @@ pub fn squared_distance_transform(
     scratch.block.resize(longest * BLOCK, 0.0);
 
     for row in f.chunks_exact_mut(nx) {
-        scratch.line[..nx].copy_from_slice(row);
-        lower_envelope(
-            &scratch.line[..nx],
-            &mut scratch.out[..nx],
-            cap,
-            &mut scratch.roots,
-            &mut scratch.bounds,
-        );
-        row.copy_from_slice(&scratch.out[..nx]);
+        nearest_feature_pass(row, cap);
     }
     for k in 0..nz {
-        strided_pass(&mut f[k * nx * ny..(k + 1) * nx * ny], nx, ny, nx, cap, scratch);
+        strided_pass(
+            &mut f[k * nx * ny..(k + 1) * nx * ny],
+            nx,
+            ny,
+            nx,
+            cap,
+            scratch,
+        );
     }
     strided_pass(f, nx * ny, nz, nx * ny, cap, scratch);
+}
+
+/// The first pass, on a line of binary input (0 at features, `>= cap` elsewhere): the lower
+/// envelope of zero-height parabolas is just the squared distance to the nearest feature, found
+/// by one sweep each way without the envelope's divisions.
+fn nearest_feature_pass(row: &mut [f32], cap: f32) {
+    let mut last: Option<usize> = None;
+    for (q, v) in row.iter_mut().enumerate() {
+        if *v < cap {
+            last = Some(q);
+            *v = 0.0;
+        } else if let Some(p) = last {
+            *v = (((q - p) * (q - p)) as f32).min(cap);
+        }
+    }
+    if last.is_none() {
+        row.fill(cap);
+        return;
+    }
+    let mut next: Option<usize> = None;
+    for (q, v) in row.iter_mut().enumerate().rev() {
+        if *v == 0.0 {
+            next = Some(q);
+        } else if let Some(p) = next {
+            *v = v.min((((p - q) * (p - q)) as f32).min(cap));
+        }
+    }
 }
 
 /// Runs the 1D transform along every line of `len` samples spaced `stride` apart whose first
@@ -73,7 +99,8 @@ fn strided_pass(
             let count = BLOCK.min(width - start);
             for t in 0..len {
                 let src = plane_base + start + t * stride;
-                scratch.block[t * BLOCK..t * BLOCK + count].copy_from_slice(&data[src..src + count]);
+                scratch.block[t * BLOCK..t * BLOCK + count]
+                    .copy_from_slice(&data[src..src + count]);
             }
             for c in 0..count {
                 for t in 0..len {
@@ -92,7 +119,8 @@ fn strided_pass(
             }
             for t in 0..len {
                 let dst = plane_base + start + t * stride;
-                data[dst..dst + count].copy_from_slice(&scratch.block[t * BLOCK..t * BLOCK + count]);
+                data[dst..dst + count]
+                    .copy_from_slice(&scratch.block[t * BLOCK..t * BLOCK + count]);
             }
         }
     }

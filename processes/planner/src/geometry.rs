@@ -321,8 +321,15 @@ mod tests {
                     .map(|k| prim.signed_distance(&(a + (b - a) * (k as f64 / 4000.0))))
                     .fold(f64::INFINITY, f64::min);
                 assert!(clearance <= sampled + 1e-9, "{prim:?}");
-                assert!(clearance >= sampled - 2e-3, "{prim:?} {clearance} {sampled}");
-                assert_eq!(prim.segment_intersects(&a, &b), clearance <= 1e-9, "{prim:?}");
+                assert!(
+                    clearance >= sampled - 2e-3,
+                    "{prim:?} {clearance} {sampled}"
+                );
+                assert_eq!(
+                    prim.segment_intersects(&a, &b),
+                    clearance <= 1e-9,
+                    "{prim:?}"
+                );
             }
         }
     }

@@ -46,7 +46,8 @@ impl GridSpec {
             voxel_size,
             dims,
         };
-        const MAX_VOXELS: usize = 1 << 31;
+        // Three f32 buffers of this size are live while a map is built from occupancy.
+        const MAX_VOXELS: usize = 1 << 28;
         if spec.len() > MAX_VOXELS {
             return Err(MapError::Grid(format!(
                 "{} x {} x {} voxels exceeds the limit of {MAX_VOXELS}; use larger voxels or smaller bounds",

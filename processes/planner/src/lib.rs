@@ -19,6 +19,7 @@ pub mod map;
 pub mod occupancy;
 pub mod optimizer;
 pub mod planner;
+pub mod scenario;
 pub mod sdf;
 pub mod shot;
 pub mod trajectory;
@@ -33,6 +34,7 @@ pub use planner::{
     CostBreakdown, CostWeights, DroneState, EnabledCosts, PlanRequest, PlanResult, Planner,
     PlannerConfig,
 };
+pub use scenario::{plan_scenario, PlanReport, Scenario};
 pub use sdf::SignedDistanceMap;
 pub use shot::{Framing, Shot, ShotParams, ShotScale};
 pub use trajectory::{DynamicLimits, LimitCheck, Trajectory};

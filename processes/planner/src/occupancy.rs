@@ -85,3 +85,49 @@ impl OccupancyGrid {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sdf::SignedDistanceMap;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn height_map_ground_is_solid_and_distance_above_it_is_the_height_difference() {
+        // A plane tilted along x: z = 0.1 x + 1.
+        let (rows, cols) = (21, 21);
+        let terrain = HeightMap {
+            origin: Vector2::new(-5.0, -5.0),
+            cell_size: 0.5,
+            rows,
+            cols,
+            heights: (0..rows * cols)
+                .map(|k| 0.1 * (-5.0 + 0.5 * (k % cols) as f64) + 1.0)
+                .collect(),
+        };
+        let grid = GridSpec::from_bounds(
+            Vector3::new(-5.0, -5.0, -2.0),
+            Vector3::new(5.0, 5.0, 6.0),
+            0.1,
+        )
+        .unwrap();
+        let mut occ = OccupancyGrid::new(grid);
+        occ.insert_height_map(&terrain);
+        let map = SignedDistanceMap::from_occupancy(&occ, 3.0).unwrap();
+        let normal_scale = 1.0 / (1.0_f64 + 0.01).sqrt();
+        for (x, y, z) in [
+            (0.0, 0.0, 2.5),
+            (-2.3, 1.7, 1.2),
+            (3.1, -4.0, 0.2),
+            (1.0, 1.0, 3.0),
+        ] {
+            let surface = 0.1 * x + 1.0;
+            let exact = (z - surface) * normal_scale;
+            let d = map.distance(&Vector3::new(x, y, z));
+            assert!(
+                (d - exact).abs() < 0.75 * grid.voxel_size,
+                "({x}, {y}, {z}): {d} vs {exact}"
+            );
+        }
+    }
+}

@@ -21,8 +21,8 @@ use crate::banded::BandedCholesky;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OptimizerConfig {
-    /// `η`: the step is `1/η` times the covariant gradient (1 = a Newton step on the quadratic
-    /// terms).
+    /// `η`: the step is `1/η` times the covariant gradient (1 would be a Newton step on the
+    /// quadratic terms alone; the obstacle and occlusion terms need shorter steps).
     pub eta: f64,
     /// `i_max`.
     pub max_iterations: usize,
@@ -35,10 +35,10 @@ pub struct OptimizerConfig {
 impl Default for OptimizerConfig {
     fn default() -> Self {
         Self {
-            eta: 1.0,
+            eta: 8.0,
             max_iterations: 100,
             min_metric_gradient: 1e-10,
-            min_cost_decrease: 1e-5,
+            min_cost_decrease: 1e-3,
         }
     }
 }
@@ -183,12 +183,45 @@ mod tests {
         let out = covariant_descent(
             &mut xi,
             &metric,
-            &OptimizerConfig::default(),
+            &OptimizerConfig {
+                eta: 1.0,
+                ..OptimizerConfig::default()
+            },
             &mut DescentBuffers::new(n),
             &mut objective,
         );
         assert!(out.cost < 1e-20, "{out:?}");
         assert!(out.iterations <= 2, "{out:?}");
         assert!(xi[..3].iter().all(|&x| x == 0.0), "pinned point moved");
+    }
+
+    #[test]
+    fn steps_that_raise_the_cost_are_undone_so_the_descent_never_gets_worse() {
+        let n = 5;
+        let mut m = BandedSymmetric::zeros(n - 1, 2);
+        for i in 0..n - 1 {
+            m.add(i, i, 1e-3);
+        }
+        let metric = BandedCholesky::factor(&m).unwrap();
+        // A stiff quartic: the first full steps overshoot wildly.
+        let mut objective = |x: &[f64], g: &mut [f64]| {
+            let mut v = 0.0;
+            for k in 3..x.len() {
+                v += (x[k] - 1.0).powi(4);
+                g[k] += 4.0 * (x[k] - 1.0).powi(3);
+            }
+            v
+        };
+        let mut xi = vec![3.0; 3 * n];
+        let start = objective(&xi, &mut vec![0.0; 3 * n]);
+        let out = covariant_descent(
+            &mut xi,
+            &metric,
+            &OptimizerConfig::default(),
+            &mut DescentBuffers::new(n),
+            &mut objective,
+        );
+        assert!(out.cost < 1e-2 * start, "{out:?}");
+        assert!((objective(&xi, &mut vec![0.0; 3 * n]) - out.cost).abs() < 1e-12);
     }
 }

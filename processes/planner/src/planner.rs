@@ -37,7 +37,7 @@ impl Default for CostWeights {
     fn default() -> Self {
         Self {
             obstacle: 10.0,
-            occlusion: 2.0,
+            occlusion: 10.0,
             shot: 1.0,
         }
     }
@@ -143,7 +143,10 @@ impl PlannerConfig {
             ("weights.occlusion", self.weights.occlusion),
             ("weights.shot", self.weights.shot),
             ("smooth_velocity_weight", self.smooth_velocity_weight),
-            ("smooth_acceleration_weight", self.smooth_acceleration_weight),
+            (
+                "smooth_acceleration_weight",
+                self.smooth_acceleration_weight,
+            ),
             ("drone_radius_m", self.drone_radius_m),
             ("actor_radius_m", self.actor_radius_m),
             ("speed_floor_mps", self.speed_floor_mps),
@@ -154,17 +157,15 @@ impl PlannerConfig {
             }
         }
         if self.smooth_velocity_weight == 0.0 && self.smooth_acceleration_weight == 0.0 {
-            return bad("smooth_velocity_weight", "smoothness needs a velocity or acceleration weight");
+            return bad(
+                "smooth_velocity_weight",
+                "smoothness needs a velocity or acceleration weight",
+            );
         }
         if self.occlusion_samples == 0 {
             return bad("occlusion_samples", "need at least 1");
         }
         Ok(())
-    }
-
-    /// Horizon length `t_f`, s.
-    pub fn horizon_s(&self) -> f64 {
-        (self.points - 1) as f64 * self.dt_s
     }
 }
 
@@ -320,8 +321,13 @@ impl Planner {
         let started = Instant::now();
         actor::validate(request.actor_forecast)?;
         let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
-        if !(request.t0.is_finite() && finite(&request.drone.position) && finite(&request.drone.velocity)) {
-            return Err(PlanError::NotFinite { what: "drone state" });
+        if !(request.t0.is_finite()
+            && finite(&request.drone.position)
+            && finite(&request.drone.velocity))
+        {
+            return Err(PlanError::NotFinite {
+                what: "drone state",
+            });
         }
         let (n, dt) = (self.config.points, self.config.dt_s);
         let times = (0..n).map(|i| request.t0 + i as f64 * dt);
@@ -379,7 +385,11 @@ impl Planner {
         );
         let final_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
 
-        let positions = self.xi.chunks_exact(3).map(Vector3::from_column_slice).collect();
+        let positions = self
+            .xi
+            .chunks_exact(3)
+            .map(Vector3::from_column_slice)
+            .collect();
         let trajectory = Trajectory::from_positions(request.t0, dt, positions);
         let limits = trajectory.check_limits(&self.config.limits);
         Ok(PlanResult {
@@ -396,23 +406,23 @@ impl Planner {
     }
 
     /// The descent's starting trajectory. Warm: the previous plan resampled at the new times,
-    /// then a straight segment from its last point to the ideal path's end for the times it does
-    /// not cover. Cold: the ideal path, offset so it starts at the drone and the offset fading
-    /// out linearly over the horizon. Either way point 0 is the drone's position.
+    /// continued along a straight segment at its final velocity for the times it does not
+    /// cover (snapping the tail to the ideal path instead would put a jump in it that the
+    /// smoothness cost then spends many iterations undoing). Cold: the ideal path, offset so it
+    /// starts at the drone and the offset fading out linearly over the horizon (also used when
+    /// the previous plan does not cover `t0`). Either way point 0 is the drone's position.
     fn initialise(&mut self, request: &PlanRequest, warm_start: Option<&Trajectory>) {
         let (n, dt) = (self.config.points, self.config.dt_s);
         let start = request.drone.position;
-        let end_time = request.t0 + (n - 1) as f64 * dt;
         for i in 0..n {
             let t = request.t0 + i as f64 * dt;
             let p = match warm_start {
-                Some(prev) if prev.positions.len() >= 2 => {
+                Some(prev) if covers(prev, request.t0) => {
                     if t <= prev.end_time() {
                         prev.position_at(t)
                     } else {
-                        let from = prev.position_at(prev.end_time());
-                        let span = end_time - prev.end_time();
-                        from.lerp(&self.ideal[n - 1], (t - prev.end_time()) / span)
+                        let last = prev.positions.len() - 1;
+                        prev.positions[last] + prev.velocities[last] * (t - prev.end_time())
                     }
                 }
                 _ => {
@@ -424,4 +434,10 @@ impl Planner {
             self.xi[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
         }
     }
+}
+
+/// Whether `previous` can warm-start a plan at `t0`: it must have begun by then and not yet
+/// ended (a stale plan extrapolated for seconds would start the descent far from anything).
+fn covers(previous: &Trajectory, t0: f64) -> bool {
+    previous.positions.len() >= 3 && previous.t0 <= t0 && t0 < previous.end_time()
 }

@@ -23,6 +23,8 @@ use crate::occupancy::OccupancyGrid;
 #[derive(Debug, Clone, PartialEq)]
 pub struct SignedDistanceMap {
     grid: GridSpec,
+    /// `1 / voxel_size`, kept to spare a division per lookup.
+    inv_voxel_size: f64,
     truncation: f64,
     values: Vec<f32>,
 }
@@ -54,6 +56,7 @@ impl SignedDistanceMap {
         }
         Ok(Self {
             grid,
+            inv_voxel_size: 1.0 / grid.voxel_size,
             truncation,
             values,
         })
@@ -63,6 +66,9 @@ impl SignedDistanceMap {
     /// occupied voxel (for free voxels) and to the nearest free voxel (for occupied ones). Half a
     /// voxel is subtracted from both so the zero level lies on the faces between free and
     /// occupied voxels, which bounds the error for a flat surface by half a voxel.
+    ///
+    /// Only boundary voxels seed each transform (see `boundary_features`), which keeps both
+    /// transforms sparse without changing a single value.
     pub fn from_occupancy(occupancy: &OccupancyGrid, truncation: f64) -> Result<Self, MapError> {
         check_truncation(truncation)?;
         let grid = *occupancy.grid();
@@ -72,15 +78,8 @@ impl SignedDistanceMap {
         let occupied = occupancy.occupied();
         let mut scratch = EdtScratch::default();
 
-        let mut outside: Vec<f32> = occupied
-            .iter()
-            .map(|&o| if o { 0.0 } else { cap })
-            .collect();
+        let (mut outside, mut inside) = boundary_features(occupied, grid.dims, cap);
         squared_distance_transform(&mut outside, grid.dims, cap, &mut scratch);
-        let mut inside: Vec<f32> = occupied
-            .iter()
-            .map(|&o| if o { cap } else { 0.0 })
-            .collect();
         squared_distance_transform(&mut inside, grid.dims, cap, &mut scratch);
 
         let (t, hf) = (truncation as f32, h as f32);
@@ -94,6 +93,7 @@ impl SignedDistanceMap {
         }
         Ok(Self {
             grid,
+            inv_voxel_size: 1.0 / grid.voxel_size,
             truncation,
             values: outside,
         })
@@ -125,6 +125,7 @@ impl SignedDistanceMap {
         }
         Ok(Self {
             grid,
+            inv_voxel_size: 1.0 / grid.voxel_size,
             truncation,
             values,
         })
@@ -152,6 +153,19 @@ impl SignedDistanceMap {
     /// Interpolated signed distance at `p` (m) and its exact gradient.
     #[inline]
     pub fn distance_and_gradient(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        self.distance_and_gradient_below(p, f64::INFINITY)
+            .unwrap_or((f64::INFINITY, Vector3::zeros()))
+    }
+
+    /// As [`Self::distance_and_gradient`], but `None` when the distance is certainly above
+    /// `limit` (every corner of the cell is): costs that vanish beyond a margin skip the
+    /// interpolation for the free space that most samples fall in.
+    #[inline]
+    pub fn distance_and_gradient_below(
+        &self,
+        p: &Vector3<f64>,
+        limit: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
         let g = &self.grid;
         let lo = g.origin;
         let hi = g.max_center();
@@ -160,28 +174,31 @@ impl SignedDistanceMap {
             p.y.clamp(lo.y, hi.y),
             p.z.clamp(lo.z, hi.z),
         );
-        let (value, mut grad) = self.trilinear(&pc);
+        let (value, mut grad) = self.trilinear(&pc, limit)?;
         let out = p - pc;
         let beyond = out.norm();
         if beyond == 0.0 {
-            return (value, grad);
+            return Some((value, grad));
         }
         for k in 0..3 {
             if out[k] != 0.0 {
                 grad[k] = out[k] / beyond;
             }
         }
-        (value + beyond, grad)
+        Some((value + beyond, grad))
     }
 
-    /// Trilinear interpolation at a point inside the box of voxel centres.
+    /// Trilinear interpolation at a point inside the box of voxel centres; `None` if all eight
+    /// corners exceed `limit`.
     #[inline]
-    fn trilinear(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+    fn trilinear(&self, p: &Vector3<f64>, limit: f64) -> Option<(f64, Vector3<f64>)> {
         let g = &self.grid;
-        let inv_h = 1.0 / g.voxel_size;
+        let inv_h = self.inv_voxel_size;
         let u = (p - g.origin) * inv_h;
+        // `p` is inside the grid, so `u >= 0` (up to rounding, which the saturating cast absorbs)
+        // and truncation is the floor without a libm call.
         let cell = |axis: usize| -> (usize, f64) {
-            let i = (u[axis].floor().max(0.0) as usize).min(g.dims[axis] - 2);
+            let i = (u[axis] as usize).min(g.dims[axis] - 2);
             (i, u[axis] - i as f64)
         };
         let ((i, fx), (j, fy), (k, fz)) = (cell(0), cell(1), cell(2));
@@ -193,6 +210,17 @@ impl SignedDistanceMap {
         let c = |off: usize| v[base + off] as f64;
         let (c000, c100, c010, c110) = (c(0), c(sx), c(sy), c(sx + sy));
         let (c001, c101, c011, c111) = (c(sz), c(sx + sz), c(sy + sz), c(sx + sy + sz));
+        let lowest = c000
+            .min(c100)
+            .min(c010)
+            .min(c110)
+            .min(c001)
+            .min(c101)
+            .min(c011)
+            .min(c111);
+        if lowest > limit {
+            return None;
+        }
         // Interpolate along x, then y, then z, keeping the partial derivatives.
         let c00 = c000 + fx * (c100 - c000);
         let c10 = c010 + fx * (c110 - c010);
@@ -207,8 +235,45 @@ impl SignedDistanceMap {
         let dx = dx0 + fz * (dx1 - dx0);
         let dy = (c10 - c00) + fz * ((c11 - c01) - (c10 - c00));
         let dz = c1 - c0;
-        (value, Vector3::new(dx, dy, dz) * inv_h)
+        Some((value, Vector3::new(dx, dy, dz) * inv_h))
     }
+}
+
+/// Seeds of the two transforms: squared distance 0 at occupied voxels with a free 6-neighbour
+/// (for the distance outside) and at free voxels with an occupied 6-neighbour (inside), `cap`
+/// elsewhere.
+///
+/// This is exact: if the nearest occupied voxel `o` to a free voxel `f` had only occupied
+/// neighbours, its neighbour one step toward `f` along the axis of largest offset would be
+/// occupied, inside the grid and closer to `f`. The same holds with the roles swapped.
+fn boundary_features(occupied: &[bool], dims: [usize; 3], cap: f32) -> (Vec<f32>, Vec<f32>) {
+    let [nx, ny, nz] = dims;
+    let (sy, sz) = (nx, nx * ny);
+    let mut outside = vec![cap; occupied.len()];
+    let mut inside = vec![cap; occupied.len()];
+    for k in 0..nz {
+        for j in 0..ny {
+            let row = j * sy + k * sz;
+            for i in 0..nx {
+                let idx = row + i;
+                let me = occupied[idx];
+                let differs = (i > 0 && occupied[idx - 1] != me)
+                    || (i + 1 < nx && occupied[idx + 1] != me)
+                    || (j > 0 && occupied[idx - sy] != me)
+                    || (j + 1 < ny && occupied[idx + sy] != me)
+                    || (k > 0 && occupied[idx - sz] != me)
+                    || (k + 1 < nz && occupied[idx + sz] != me);
+                if differs {
+                    if me {
+                        outside[idx] = 0.0;
+                    } else {
+                        inside[idx] = 0.0;
+                    }
+                }
+            }
+        }
+    }
+    (outside, inside)
 }
 
 #[cfg(test)]
@@ -269,7 +334,10 @@ mod tests {
                 }
             }
         }
-        assert!(worst <= 0.5 * h + 1e-6, "worst error {worst} m, voxel {h} m");
+        assert!(
+            worst <= 0.5 * h + 1e-6,
+            "worst error {worst} m, voxel {h} m"
+        );
     }
 
     #[test]
@@ -288,7 +356,10 @@ mod tests {
                 worst_edt = worst_edt.max((edt.distance(&p) - exact).abs());
             }
         }
-        assert!(worst_analytic <= 0.5 * h, "analytic: worst {worst_analytic} m");
+        assert!(
+            worst_analytic <= 0.5 * h,
+            "analytic: worst {worst_analytic} m"
+        );
         // The EDT's half-voxel error at the centres and the interpolation error add up.
         assert!(worst_edt <= 0.75 * h, "edt: worst {worst_edt} m");
     }
@@ -307,7 +378,11 @@ mod tests {
                 let mut e = Vector3::zeros();
                 e[k] = 1e-6;
                 let fd = (map.distance(&(p + e)) - map.distance(&(p - e))) / 2e-6;
-                assert!((fd - g[k]).abs() < 1e-5, "axis {k} at {p:?}: {fd} vs {}", g[k]);
+                assert!(
+                    (fd - g[k]).abs() < 1e-5,
+                    "axis {k} at {p:?}: {fd} vs {}",
+                    g[k]
+                );
             }
         }
     }

@@ -273,6 +273,23 @@ mod tests {
     }
 
     #[test]
+    fn crane_raises_the_tilt_at_its_rate_and_stops_short_of_vertical() {
+        let shot = Shot::Dynamic {
+            params: side(ShotScale::Medium),
+            t_start: 0.0,
+            orbit_rate_rad_s: 0.0,
+            dolly_rate_m_s: 0.0,
+            tilt_rate_rad_s: 0.1,
+        };
+        let f = Framing::default();
+        assert!((shot.geometry_at(2.0, &f).theta_rel_rad - 0.2).abs() < 1e-12);
+        let high = shot.geometry_at(100.0, &f);
+        assert!(high.theta_rel_rad < 0.5 * PI);
+        let cam = high.camera_position(&Vector3::zeros(), 0.0);
+        assert!(cam.z > 0.99 * high.distance_m);
+    }
+
+    #[test]
     fn transition_blends_smoothly_along_the_shorter_arc() {
         let mut a = side(ShotScale::Long);
         a.phi_rel_rad = 3.0;

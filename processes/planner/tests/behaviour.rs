@@ -6,15 +6,20 @@ use std::sync::Arc;
 
 use cinepilot_planner::geometry::{self, AxisAlignedBox, Primitive, Sphere};
 use cinepilot_planner::{
-    actor, DroneState, GridSpec, PlanRequest, PlanResult, Planner, PlannerConfig, Shot,
-    ShotParams, ShotScale, SignedDistanceMap,
+    actor, DroneState, GridSpec, PlanRequest, PlanResult, Planner, PlannerConfig, Shot, ShotParams,
+    ShotScale, SignedDistanceMap,
 };
 use nalgebra::Vector3;
 
 const ACTOR_SPEED: f64 = 2.0;
 
 fn map_of(primitives: &[Primitive]) -> Arc<SignedDistanceMap> {
-    let grid = GridSpec::from_bounds(Vector3::new(-10.0, -15.0, -2.0), Vector3::new(40.0, 25.0, 20.0), 0.25).unwrap();
+    let grid = GridSpec::from_bounds(
+        Vector3::new(-10.0, -15.0, -2.0),
+        Vector3::new(40.0, 25.0, 20.0),
+        0.25,
+    )
+    .unwrap();
     Arc::new(SignedDistanceMap::from_primitives(grid, primitives, 5.0).unwrap())
 }
 
@@ -32,18 +37,26 @@ fn side_shot() -> Shot {
 }
 
 fn walking_actor() -> Vec<actor::ActorSample> {
-    actor::from_timed_positions(&[(0.0, Vector3::new(0.0, 0.0, 1.0)), (12.0, Vector3::new(12.0 * ACTOR_SPEED, 0.0, 1.0))])
+    actor::from_timed_positions(&[
+        (0.0, Vector3::new(0.0, 0.0, 1.0)),
+        (12.0, Vector3::new(12.0 * ACTOR_SPEED, 0.0, 1.0)),
+    ])
 }
 
 fn plan(map: Arc<SignedDistanceMap>, config: PlannerConfig) -> PlanResult {
     let forecast = walking_actor();
     let shot = side_shot();
     let framing = config.framing;
-    let start = shot.geometry_at(0.0, &framing).camera_position(&forecast[0].position, 0.0);
+    let start = shot
+        .geometry_at(0.0, &framing)
+        .camera_position(&forecast[0].position, 0.0);
     let mut planner = Planner::new(map, config).unwrap();
     let request = PlanRequest {
         t0: 0.0,
-        drone: DroneState { position: start, velocity: Vector3::new(ACTOR_SPEED, 0.0, 0.0) },
+        drone: DroneState {
+            position: start,
+            velocity: Vector3::new(ACTOR_SPEED, 0.0, 0.0),
+        },
         actor_forecast: &forecast,
         shot: &shot,
     };
@@ -61,7 +74,13 @@ fn occluded_segments(result: &PlanResult, obstacles: &[Primitive]) -> usize {
 }
 
 fn max_deviation(result: &PlanResult) -> f64 {
-    result.trajectory.positions.iter().zip(&result.ideal_path).map(|(q, s)| (q - s).norm()).fold(0.0, f64::max)
+    result
+        .trajectory
+        .positions
+        .iter()
+        .zip(&result.ideal_path)
+        .map(|(q, s)| (q - s).norm())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -76,8 +95,14 @@ fn trajectory_starting_on_the_ideal_shot_without_obstacles_stays_on_it() {
 
 /// The paper's figure 5: a sphere between the camera path and the actor.
 fn occluder() -> Vec<Primitive> {
-    let cam_y = side_shot().geometry_at(0.0, &PlannerConfig::default().framing).camera_position(&Vector3::zeros(), 0.0).y;
-    vec![Primitive::Sphere(Sphere { center: Vector3::new(10.3, 0.45 * cam_y, 1.6), radius: 1.5 })]
+    let cam_y = side_shot()
+        .geometry_at(0.0, &PlannerConfig::default().framing)
+        .camera_position(&Vector3::zeros(), 0.0)
+        .y;
+    vec![Primitive::Sphere(Sphere {
+        center: Vector3::new(10.3, 0.45 * cam_y, 1.6),
+        radius: 1.5,
+    })]
 }
 
 #[test]
@@ -87,25 +112,189 @@ fn planned_path_clears_occluding_sphere_only_with_occlusion_cost() {
     let mut config = PlannerConfig::default();
     config.costs.occlusion = false;
     let without = plan(map_of(&obstacles), config);
-    let (occluded_with, occluded_without) = (occluded_segments(&with, &obstacles), occluded_segments(&without, &obstacles));
-    eprintln!("occluded with {occluded_with} without {occluded_without}; iterations {} {:?}; dev {}", with.iterations, with.stop, max_deviation(&with));
-    assert!(occluded_without >= 10, "the sphere should hide the actor from the ideal path ({occluded_without})");
-    assert_eq!(occluded_with, 0, "occlusion cost left {occluded_with} occluded views");
-    assert!(max_deviation(&without) < 0.05, "without J_occ the far sphere should not move the path");
+    let (occluded_with, occluded_without) = (
+        occluded_segments(&with, &obstacles),
+        occluded_segments(&without, &obstacles),
+    );
+    eprintln!(
+        "occluded with {occluded_with} without {occluded_without}; iterations {} {:?}; dev {}",
+        with.iterations,
+        with.stop,
+        max_deviation(&with)
+    );
+    assert!(
+        occluded_without >= 10,
+        "the sphere should hide the actor from the ideal path ({occluded_without})"
+    );
+    assert_eq!(
+        occluded_with, 0,
+        "occlusion cost left {occluded_with} occluded views"
+    );
+    assert!(
+        max_deviation(&without) < 0.05,
+        "without J_occ the far sphere should not move the path"
+    );
 }
 
 #[test]
 fn planned_path_goes_around_a_wall_across_the_ideal_path() {
-    let cam_y = side_shot().geometry_at(0.0, &PlannerConfig::default().framing).camera_position(&Vector3::zeros(), 0.0).y;
+    let cam_y = side_shot()
+        .geometry_at(0.0, &PlannerConfig::default().framing)
+        .camera_position(&Vector3::zeros(), 0.0)
+        .y;
     let wall = vec![Primitive::Box(AxisAlignedBox {
         center: Vector3::new(10.0, cam_y + 6.0, 5.0),
         half_extents: Vector3::new(1.0, 7.5, 6.0),
     })];
     let result = plan(map_of(&wall), PlannerConfig::default());
     let ideal_blocked = result.ideal_path.iter().any(|p| wall[0].contains(p));
-    assert!(ideal_blocked, "test setup: the wall must cross the ideal path");
+    assert!(
+        ideal_blocked,
+        "test setup: the wall must cross the ideal path"
+    );
     let p = &result.trajectory.positions;
-    let worst = p.windows(2).map(|w| geometry::segment_clearance(&wall, &w[0], &w[1])).fold(f64::INFINITY, f64::min);
-    eprintln!("wall clearance {worst}, iterations {} {:?}", result.iterations, result.stop);
+    let worst = p
+        .windows(2)
+        .map(|w| geometry::segment_clearance(&wall, &w[0], &w[1]))
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "wall clearance {worst}, iterations {} {:?}",
+        result.iterations, result.stop
+    );
     assert!(worst > 0.0, "the path enters the wall ({worst} m)");
+}
+
+#[test]
+fn warm_started_replan_continues_the_previous_plan_in_fewer_iterations() {
+    let obstacles = occluder();
+    let map = map_of(&obstacles);
+    let forecast = walking_actor();
+    let shot = side_shot();
+    let config = PlannerConfig::default();
+    let start = shot
+        .geometry_at(0.0, &config.framing)
+        .camera_position(&forecast[0].position, 0.0);
+    let mut planner = Planner::new(map, config).unwrap();
+    let first = planner
+        .plan(
+            &PlanRequest {
+                t0: 0.0,
+                drone: DroneState {
+                    position: start,
+                    velocity: Vector3::new(ACTOR_SPEED, 0.0, 0.0),
+                },
+                actor_forecast: &forecast,
+                shot: &shot,
+            },
+            None,
+        )
+        .unwrap();
+    let prev = &first.trajectory;
+    let request = PlanRequest {
+        t0: 0.2,
+        drone: DroneState {
+            position: prev.positions[2],
+            velocity: prev.velocities[2],
+        },
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    let warm = planner.plan(&request, Some(prev)).unwrap();
+    let cold = planner.plan(&request, None).unwrap();
+    eprintln!(
+        "iterations: first {}, warm {}, cold {}",
+        first.iterations, warm.iterations, cold.iterations
+    );
+    assert!(
+        warm.iterations < cold.iterations,
+        "warm {} vs cold {}",
+        warm.iterations,
+        cold.iterations
+    );
+    assert_eq!(occluded_segments(&warm, &obstacles), 0);
+    let drift = (0..90)
+        .map(|i| (warm.trajectory.positions[i] - prev.positions[i + 2]).norm())
+        .fold(0.0, f64::max);
+    assert!(
+        drift < 0.5,
+        "replan drifted {drift} m from the previous plan"
+    );
+    assert_eq!(warm.trajectory.t0, 0.2);
+}
+
+#[test]
+fn orbit_shot_in_free_space_is_followed_closely() {
+    let shot = Shot::Dynamic {
+        params: ShotParams {
+            scale: ShotScale::Long,
+            phi_rel_rad: 0.0,
+            theta_rel_rad: 0.3,
+            screen_x: 0.5,
+            screen_y: 0.5,
+        },
+        t_start: 0.0,
+        orbit_rate_rad_s: 0.3,
+        dolly_rate_m_s: 0.0,
+        tilt_rate_rad_s: 0.0,
+    };
+    let config = PlannerConfig::default();
+    let forecast = actor::from_timed_positions(&[
+        (0.0, Vector3::new(0.0, 0.0, 1.0)),
+        (10.0, Vector3::new(5.0, 0.0, 1.0)),
+    ]);
+    let geometry = shot.geometry_at(0.0, &config.framing);
+    let mut planner = Planner::new(map_of(&[]), config).unwrap();
+    let start = geometry.camera_position(&forecast[0].position, 0.0);
+    let orbit_speed = geometry.distance_m * 0.3 * geometry.theta_rel_rad.cos();
+    let request = PlanRequest {
+        t0: 0.0,
+        drone: DroneState {
+            position: start,
+            velocity: Vector3::new(0.5, orbit_speed, 0.0),
+        },
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    let result = planner.plan(&request, None).unwrap();
+    // The free end of the horizon may cut the curve; the part flown before the next replans
+    // must not.
+    let dev = (0..90)
+        .map(|i| (result.trajectory.positions[i] - result.ideal_path[i]).norm())
+        .fold(0.0, f64::max);
+    assert!(dev < 0.3, "orbit deviates {dev} m");
+    assert!(max_deviation(&result) < 1.0);
+    let radius = (result.trajectory.positions[60] - result.actor_path[60]).norm();
+    assert!((radius - geometry.distance_m).abs() < 0.3);
+}
+
+#[test]
+fn planner_rejects_unusable_requests_with_clear_errors() {
+    let mut planner = Planner::new(map_of(&[]), PlannerConfig::default()).unwrap();
+    let shot = side_shot();
+    let forecast = walking_actor();
+    let mut request = PlanRequest {
+        t0: 0.0,
+        drone: DroneState {
+            position: Vector3::new(f64::NAN, 0.0, 0.0),
+            velocity: Vector3::zeros(),
+        },
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    assert_eq!(
+        planner.plan(&request, None).unwrap_err().to_string(),
+        "drone state is not finite"
+    );
+    request.drone.position = Vector3::zeros();
+    request.actor_forecast = &[];
+    assert_eq!(
+        planner.plan(&request, None).unwrap_err().to_string(),
+        "actor forecast is empty"
+    );
+    let config = PlannerConfig {
+        dt_s: 0.0,
+        ..PlannerConfig::default()
+    };
+    let msg = Planner::new(map_of(&[]), config).unwrap_err().to_string();
+    assert!(msg.contains("dt_s"), "{msg}");
 }

@@ -112,7 +112,11 @@ pub(crate) mod check {
         for k in 0..12 {
             let f = k as f64;
             prims.push(Primitive::Sphere(Sphere {
-                center: Vector3::new((f * 2.3).sin() * 7.0, (f * 1.7).cos() * 7.0, 1.0 + (f * 0.9).sin().abs() * 6.0),
+                center: Vector3::new(
+                    (f * 2.3).sin() * 7.0,
+                    (f * 1.7).cos() * 7.0,
+                    1.0 + (f * 0.9).sin().abs() * 6.0,
+                ),
                 radius: 0.8 + (f * 0.61).sin().abs() * 1.5,
             }));
         }
@@ -123,7 +127,12 @@ pub(crate) mod check {
                 half_extents: Vector3::new(1.0 + 0.3 * f, 0.7, 2.0),
             }));
         }
-        let grid = GridSpec::from_bounds(Vector3::new(-10.0, -10.0, -1.0), Vector3::new(10.0, 10.0, 9.0), 0.25).unwrap();
+        let grid = GridSpec::from_bounds(
+            Vector3::new(-10.0, -10.0, -1.0),
+            Vector3::new(10.0, 10.0, 9.0),
+            0.25,
+        )
+        .unwrap();
         SignedDistanceMap::from_primitives(grid, &prims, 4.0).unwrap()
     }
 
@@ -155,7 +164,10 @@ pub(crate) mod check {
     pub fn gradient_error(f: &mut dyn FnMut(&[f64]) -> f64, xi: &[f64], analytic: &[f64]) -> f64 {
         let h = 1e-6;
         let mut x = xi.to_vec();
-        let scale = analytic[3..].iter().fold(0.0_f64, |m, g| m.max(g.abs())).max(1e-12);
+        let scale = analytic[3..]
+            .iter()
+            .fold(0.0_f64, |m, g| m.max(g.abs()))
+            .max(1e-12);
         let mut worst = 0.0_f64;
         for k in 3..x.len() {
             let orig = x[k];
@@ -167,7 +179,10 @@ pub(crate) mod check {
             let fd = (fp - fm) / (2.0 * h);
             worst = worst.max((fd - analytic[k]).abs() / scale);
         }
-        assert!(analytic[..3].iter().all(|&g| g == 0.0), "pinned point has a gradient");
+        assert!(
+            analytic[..3].iter().all(|&g| g == 0.0),
+            "pinned point has a gradient"
+        );
         worst
     }
 }

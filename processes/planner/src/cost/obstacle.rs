@@ -30,9 +30,16 @@ impl ObstacleCost<'_> {
     /// Penalty at `q` for point `i` and its gradient with respect to `q`.
     #[inline]
     fn penalty(&self, q: &Vector3<f64>, i: usize) -> (f64, Vector3<f64>) {
-        let (d, grad_d) = self.map.distance_and_gradient(q);
-        let (c, dc) = chomp_penalty(d - self.drone_radius, self.epsilon);
-        let mut grad = grad_d * dc;
+        let (c, mut grad) = match self
+            .map
+            .distance_and_gradient_below(q, self.epsilon + self.drone_radius)
+        {
+            Some((d, grad_d)) => {
+                let (c, dc) = chomp_penalty(d - self.drone_radius, self.epsilon);
+                (c, grad_d * dc)
+            }
+            None => (0.0, Vector3::zeros()),
+        };
         let offset = q - self.actor[i];
         let dist = offset.norm();
         let (ca, dca) = chomp_penalty(dist - self.actor_radius - self.drone_radius, self.epsilon);
@@ -54,7 +61,8 @@ impl ObstacleCost<'_> {
             let (s, v) = self.speed.at(xi, i, n);
             value += norm * s * c;
             add_point(grad, i, &(grad_c * (weight * norm * s)));
-            self.speed.add_gradient(grad, i, n, s, &v, weight * norm * c);
+            self.speed
+                .add_gradient(grad, i, n, s, &v, weight * norm * c);
         }
         value
     }
@@ -76,13 +84,49 @@ mod tests {
                 drone_radius: 0.4,
                 actor: &actor,
                 actor_radius: 1.0,
-                speed: SpeedWeight { dt: 0.1, floor: 0.5 },
+                speed: SpeedWeight {
+                    dt: 0.1,
+                    floor: 0.5,
+                },
             };
             let mut g = vec![0.0; xi.len()];
             let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
             assert!(value > 0.0, "trajectory {seed} misses every obstacle");
-            let err = gradient_error(&mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]), &xi, &g);
+            let err = gradient_error(
+                &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
+                &xi,
+                &g,
+            );
             assert!(err < 1e-4, "seed {seed}: relative error {err}");
         }
+    }
+
+    #[test]
+    fn actor_sphere_gradient_matches_finite_differences() {
+        let map = cluttered_map();
+        let (xi, _) = random_trajectory(7, 25);
+        // The actor walks right beside the drone, inside the penalty margin of its sphere.
+        let actor: Vec<Vector3<f64>> = (0..25)
+            .map(|i| point(&xi, i) + Vector3::new(1.1, 0.6, -0.4 + 0.05 * i as f64))
+            .collect();
+        let c = ObstacleCost {
+            map: &map,
+            epsilon: 1.5,
+            drone_radius: 0.4,
+            actor: &actor,
+            actor_radius: 1.0,
+            speed: SpeedWeight {
+                dt: 0.1,
+                floor: 0.5,
+            },
+        };
+        let mut g = vec![0.0; xi.len()];
+        c.add_value_and_gradient(&xi, 1.0, &mut g);
+        let err = gradient_error(
+            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
+            &xi,
+            &g,
+        );
+        assert!(err < 1e-4, "relative error {err}");
     }
 }

@@ -45,9 +45,8 @@ impl OcclusionCost<'_> {
         for k in 0..self.samples {
             let tau = (k as f64 + 0.5) * inv_k;
             let p = q + l * tau;
-            let (d, grad_d) = self.map.distance_and_gradient(&p);
-            let (c, dc) = chomp_penalty(d, self.epsilon);
-            if dc != 0.0 || c != 0.0 {
+            if let Some((d, grad_d)) = self.map.distance_and_gradient_below(&p, self.epsilon) {
+                let (c, dc) = chomp_penalty(d, self.epsilon);
                 sum += c;
                 grad += grad_d * (dc * (1.0 - tau));
             }
@@ -73,7 +72,8 @@ impl OcclusionCost<'_> {
             // d(|L| mean_c)/dq = |L| d(mean_c)/dq - L̂ mean_c.
             let grad_area = grad_mean * len - l * (mean_c / len);
             add_point(grad, i, &(grad_area * (weight * norm * s)));
-            self.speed.add_gradient(grad, i, n, s, &v, weight * norm * area);
+            self.speed
+                .add_gradient(grad, i, n, s, &v, weight * norm * area);
         }
         value
     }
@@ -95,12 +95,19 @@ mod tests {
                 epsilon: 2.0,
                 actor: &actor,
                 samples: 8,
-                speed: SpeedWeight { dt: 0.1, floor: 0.5 },
+                speed: SpeedWeight {
+                    dt: 0.1,
+                    floor: 0.5,
+                },
             };
             let mut g = vec![0.0; xi.len()];
             let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
             assert!(value > 0.0, "trajectory {seed} is never occluded");
-            let err = gradient_error(&mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]), &xi, &g);
+            let err = gradient_error(
+                &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
+                &xi,
+                &g,
+            );
             assert!(err < 1e-4, "seed {seed}: relative error {err}");
         }
     }
@@ -108,7 +115,15 @@ mod tests {
     /// The paper's equation 5 at time index `i`, with `lever` = true using the corrected
     /// `(1 - τ) I` and false the printed `I`. Derivatives by central differences; `τ` by the
     /// midpoint rule with many samples.
-    fn functional_gradient(map: &SignedDistanceMap, eps: f64, q: &[Vector3<f64>], a: &[Vector3<f64>], dt: f64, i: usize, lever: bool) -> Vector3<f64> {
+    fn functional_gradient(
+        map: &SignedDistanceMap,
+        eps: f64,
+        q: &[Vector3<f64>],
+        a: &[Vector3<f64>],
+        dt: f64,
+        i: usize,
+        lever: bool,
+    ) -> Vector3<f64> {
         let qd = (q[i + 1] - q[i - 1]) / (2.0 * dt);
         let qdd = (q[i + 1] - q[i] * 2.0 + q[i - 1]) / (dt * dt);
         let ad = (a[i + 1] - a[i - 1]) / (2.0 * dt);
@@ -147,9 +162,17 @@ mod tests {
                 Vector3::new(-6.0 + 6.0 * t, 5.0 * (0.8 * t).sin(), 4.0 + 0.5 * t)
             })
             .collect();
-        let a: Vec<Vector3<f64>> = (0..n).map(|i| Vector3::new(-5.0 + 5.0 * i as f64 * dt, -4.0, 1.0)).collect();
+        let a: Vec<Vector3<f64>> = (0..n)
+            .map(|i| Vector3::new(-5.0 + 5.0 * i as f64 * dt, -4.0, 1.0))
+            .collect();
         let xi: Vec<f64> = q.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-        let cost = OcclusionCost { map: &map, epsilon: 2.0, actor: &a, samples: 400, speed: SpeedWeight { dt, floor: 0.0 } };
+        let cost = OcclusionCost {
+            map: &map,
+            epsilon: 2.0,
+            actor: &a,
+            samples: 400,
+            speed: SpeedWeight { dt, floor: 0.0 },
+        };
         let mut g = vec![0.0; xi.len()];
         cost.add_value_and_gradient(&xi, 1.0, &mut g);
         let (mut err_fixed, mut err_printed, mut scale) = (0.0, 0.0, 0.0_f64);
@@ -163,7 +186,13 @@ mod tests {
             scale += discrete.norm();
         }
         assert!(scale > 0.0);
-        assert!(err_fixed < 0.05 * scale, "corrected formula off by {err_fixed} of {scale}");
-        assert!(err_printed > 3.0 * err_fixed, "printed {err_printed} vs corrected {err_fixed}");
+        assert!(
+            err_fixed < 0.05 * scale,
+            "corrected formula off by {err_fixed} of {scale}"
+        );
+        assert!(
+            err_printed > 3.0 * err_fixed,
+            "printed {err_printed} vs corrected {err_fixed}"
+        );
     }
 }

@@ -42,12 +42,18 @@ mod tests {
 
     #[test]
     fn shot_gradient_matches_finite_differences() {
-        let ideal: Vec<Vector3<f64>> = (0..9).map(|i| Vector3::new(i as f64, (i as f64).cos(), 2.0)).collect();
+        let ideal: Vec<Vector3<f64>> = (0..9)
+            .map(|i| Vector3::new(i as f64, (i as f64).cos(), 2.0))
+            .collect();
         let xi: Vec<f64> = (0..27).map(|k| (k as f64 * 1.3).sin() * 3.0).collect();
         let c = ShotCost { ideal: &ideal };
         let mut g = vec![0.0; xi.len()];
         c.add_value_and_gradient(&xi, 1.0, &mut g);
-        let err = gradient_error(&mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; 27]), &xi, &g);
+        let err = gradient_error(
+            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; 27]),
+            &xi,
+            &g,
+        );
         assert!(err < 1e-8, "relative error {err}");
     }
 }

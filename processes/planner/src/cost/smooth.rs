@@ -45,20 +45,35 @@ impl SmoothCost {
     }
 
     pub fn add_value_and_gradient(&self, xi: &[f64], weight: f64, grad: &mut [f64]) -> f64 {
+        // The same residuals as `residuals()`, unrolled: this runs every iteration.
         let norm = 1.0 / (self.n - 1) as f64;
+        let inv_dt = 1.0 / self.dt;
+        let wv = norm * self.velocity_weight * inv_dt * inv_dt;
+        let wa = norm * self.acceleration_weight * inv_dt.powi(4);
         let mut value = 0.0;
-        for (first, coeffs, w) in self.residuals() {
-            let r: Vector3<f64> = coeffs
-                .iter()
-                .enumerate()
-                .map(|(k, c)| self.point_or_virtual(xi, first + k as isize) * *c)
-                .sum();
-            value += 0.5 * norm * w * r.norm_squared();
-            for (k, c) in coeffs.iter().enumerate() {
-                let idx = first + k as isize;
-                if idx > 0 {
-                    add_point(grad, idx as usize, &(r * (weight * norm * w * c)));
+        if wv != 0.0 {
+            for i in 0..self.n - 1 {
+                let r = point(xi, i + 1) - point(xi, i);
+                value += 0.5 * wv * r.norm_squared();
+                let g = r * (weight * wv);
+                add_point(grad, i + 1, &g);
+                add_point(grad, i, &(-g));
+            }
+        }
+        if wa != 0.0 {
+            let mut prev = self.point_or_virtual(xi, -1);
+            let mut here = point(xi, 0);
+            for i in 0..self.n - 1 {
+                let next = point(xi, i + 1);
+                let r = next - here * 2.0 + prev;
+                value += 0.5 * wa * r.norm_squared();
+                let g = r * (weight * wa);
+                add_point(grad, i + 1, &g);
+                add_point(grad, i, &(g * -2.0));
+                if i >= 1 {
+                    add_point(grad, i - 1, &g);
                 }
+                (prev, here) = (here, next);
             }
         }
         value
@@ -98,7 +113,9 @@ mod tests {
     }
 
     fn trajectory(n: usize) -> Vec<f64> {
-        (0..3 * n).map(|k| (k as f64 * 0.37).sin() * 2.0 + k as f64 * 0.05).collect()
+        (0..3 * n)
+            .map(|k| (k as f64 * 0.37).sin() * 2.0 + k as f64 * 0.05)
+            .collect()
     }
 
     #[test]
@@ -107,7 +124,11 @@ mod tests {
         let xi = trajectory(c.n);
         let mut g = vec![0.0; xi.len()];
         c.add_value_and_gradient(&xi, 1.0, &mut g);
-        let err = gradient_error(&mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]), &xi, &g);
+        let err = gradient_error(
+            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
+            &xi,
+            &g,
+        );
         assert!(err < 1e-6, "relative error {err}");
     }
 
@@ -115,7 +136,15 @@ mod tests {
     fn smooth_hessian_is_the_change_of_gradient_per_unit_step() {
         let c = cost();
         let xi = trajectory(c.n);
-        let step: Vec<f64> = (0..xi.len()).map(|k| if k < 3 { 0.0 } else { ((k * 7) % 5) as f64 - 2.0 }).collect();
+        let step: Vec<f64> = (0..xi.len())
+            .map(|k| {
+                if k < 3 {
+                    0.0
+                } else {
+                    ((k * 7) % 5) as f64 - 2.0
+                }
+            })
+            .collect();
         let moved: Vec<f64> = xi.iter().zip(&step).map(|(a, b)| a + b).collect();
         let (mut g0, mut g1) = (vec![0.0; xi.len()], vec![0.0; xi.len()]);
         c.add_value_and_gradient(&xi, 1.0, &mut g0);
@@ -132,8 +161,13 @@ mod tests {
 
     #[test]
     fn straight_line_at_the_start_velocity_costs_only_its_speed() {
-        let c = SmoothCost { acceleration_weight: 1.0, ..cost() };
-        let xi: Vec<f64> = (0..c.n).flat_map(|i| (c.start_velocity * (i as f64 * c.dt)).data.0[0]).collect();
+        let c = SmoothCost {
+            acceleration_weight: 1.0,
+            ..cost()
+        };
+        let xi: Vec<f64> = (0..c.n)
+            .flat_map(|i| (c.start_velocity * (i as f64 * c.dt)).data.0[0])
+            .collect();
         let mut g = vec![0.0; xi.len()];
         let v = c.add_value_and_gradient(&xi, 1.0, &mut g);
         assert!((v - 0.5 * c.start_velocity.norm_squared()).abs() < 1e-12);

@@ -42,7 +42,7 @@ pub fn source_key(parts: &[&[u8]]) -> u32 {
 }
 
 /// Serialises `map` with its source key.
-pub fn encode(map: &SignedDistanceMap, key: u32) -> Vec<u8> {
+fn encode(map: &SignedDistanceMap, key: u32) -> Vec<u8> {
     let g = map.grid();
     let mut out = Vec::with_capacity(HEADER_BYTES + 4 * g.len() + 4);
     out.extend_from_slice(MAGIC);
@@ -65,9 +65,12 @@ pub fn encode(map: &SignedDistanceMap, key: u32) -> Vec<u8> {
 }
 
 /// Parses a cache file's bytes; `Err` says why they are unusable.
-pub fn decode(bytes: &[u8], key: u32) -> Result<SignedDistanceMap, String> {
+fn decode(bytes: &[u8], key: u32) -> Result<SignedDistanceMap, String> {
     if bytes.len() < HEADER_BYTES + 4 {
-        return Err(format!("file is {} bytes, shorter than the header", bytes.len()));
+        return Err(format!(
+            "file is {} bytes, shorter than the header",
+            bytes.len()
+        ));
     }
     if &bytes[..8] != MAGIC {
         return Err("bad magic".into());
@@ -76,27 +79,43 @@ pub fn decode(bytes: &[u8], key: u32) -> Result<SignedDistanceMap, String> {
     let stored = u32::from_le_bytes(tail.try_into().map_err(|_| "short checksum")?);
     let actual = crc32fast::hash(body);
     if stored != actual {
-        return Err(format!("checksum mismatch (stored {stored:08x}, computed {actual:08x})"));
+        return Err(format!(
+            "checksum mismatch (stored {stored:08x}, computed {actual:08x})"
+        ));
     }
     let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap_or_default());
     let f64_at = |o: usize| f64::from_le_bytes(bytes[o..o + 8].try_into().unwrap_or_default());
     let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().unwrap_or_default());
     let version = u32_at(8);
     if version != FORMAT_VERSION {
-        return Err(format!("format version {version}, expected {FORMAT_VERSION}"));
+        return Err(format!(
+            "format version {version}, expected {FORMAT_VERSION}"
+        ));
     }
     if u32_at(12) != key {
         return Err("cache was built from a different map source".into());
     }
     let origin = Vector3::new(f64_at(16), f64_at(24), f64_at(32));
-    let dims = [u64_at(56) as usize, u64_at(64) as usize, u64_at(72) as usize];
+    let dims = [
+        u64_at(56) as usize,
+        u64_at(64) as usize,
+        u64_at(72) as usize,
+    ];
+    let voxel_size = f64_at(40);
+    if !(voxel_size.is_finite() && voxel_size > 0.0) || origin.iter().any(|v| !v.is_finite()) {
+        return Err(format!(
+            "invalid grid (voxel size {voxel_size}, origin {origin:?})"
+        ));
+    }
     let grid = GridSpec {
         origin,
-        voxel_size: f64_at(40),
+        voxel_size,
         dims,
     };
     let voxels = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
-    if voxels.and_then(|v| v.checked_mul(4)) != Some(body.len() - HEADER_BYTES) || dims.iter().any(|&d| d < 2) {
+    if voxels.and_then(|v| v.checked_mul(4)) != Some(body.len() - HEADER_BYTES)
+        || dims.iter().any(|&d| d < 2)
+    {
         return Err(format!("dims {dims:?} do not match the file size"));
     }
     let values = body[HEADER_BYTES..]
@@ -141,7 +160,8 @@ mod tests {
     use crate::geometry::{Primitive, Sphere};
 
     fn small_map() -> SignedDistanceMap {
-        let grid = GridSpec::from_bounds(Vector3::repeat(-2.0), Vector3::repeat(2.0), 0.25).unwrap();
+        let grid =
+            GridSpec::from_bounds(Vector3::repeat(-2.0), Vector3::repeat(2.0), 0.25).unwrap();
         let s = Primitive::Sphere(Sphere {
             center: Vector3::new(0.1, 0.0, 0.2),
             radius: 1.0,
@@ -183,7 +203,10 @@ mod tests {
             CacheOutcome::Hit => panic!("corrupt cache was trusted"),
         }
         assert_eq!(map, small_map());
-        assert_eq!(load_or_build(&path, key, || panic!()).unwrap().1, CacheOutcome::Hit);
+        assert_eq!(
+            load_or_build(&path, key, || panic!()).unwrap().1,
+            CacheOutcome::Hit
+        );
     }
 
     #[test]
@@ -192,7 +215,9 @@ mod tests {
         let path = dir.path().join("m.sdf");
         load_or_build(&path, source_key(&[b"a"]), || Ok(small_map())).unwrap();
         let (_, outcome) = load_or_build(&path, source_key(&[b"b"]), || Ok(small_map())).unwrap();
-        assert!(matches!(outcome, CacheOutcome::Rebuilt { reason } if reason.contains("different")));
+        assert!(
+            matches!(outcome, CacheOutcome::Rebuilt { reason } if reason.contains("different"))
+        );
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() - 9]).unwrap();
         let (_, outcome) = load_or_build(&path, source_key(&[b"b"]), || Ok(small_map())).unwrap();

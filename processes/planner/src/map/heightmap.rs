@@ -55,15 +55,12 @@ impl HeightMap {
         let c = (u.floor() as usize).min(self.cols.saturating_sub(2));
         let r = (v.floor() as usize).min(self.rows.saturating_sub(2));
         let (fu, fv) = (u - c as f64, v - r as f64);
-        let at = |r: usize, c: usize| self.heights[r.min(self.rows - 1) * self.cols + c.min(self.cols - 1)];
+        let at = |r: usize, c: usize| {
+            self.heights[r.min(self.rows - 1) * self.cols + c.min(self.cols - 1)]
+        };
         let bottom = at(r, c) + fu * (at(r, c + 1) - at(r, c));
         let top = at(r + 1, c) + fu * (at(r + 1, c + 1) - at(r + 1, c));
         Some(bottom + fv * (top - bottom))
-    }
-
-    /// Highest sample, m (to size a map's bounds).
-    pub fn max_height(&self) -> f64 {
-        self.heights.iter().copied().fold(f64::NEG_INFINITY, f64::max)
     }
 
     fn validate(self, path: &Path) -> Result<Self, MapError> {
@@ -112,6 +109,9 @@ pub fn load_text(path: &Path) -> Result<HeightMap, MapError> {
             .split(|c: char| c == ',' || c.is_whitespace())
             .filter(|t| !t.is_empty())
             .collect();
+        if tokens.is_empty() {
+            continue;
+        }
         let number = |t: &str| -> Result<f64, MapError> {
             t.parse::<f64>()
                 .ok()
@@ -204,23 +204,37 @@ pub fn load_pgm(path: &Path, placement: &PgmPlacement) -> Result<HeightMap, MapE
     let binary = match magic.as_str() {
         "P5" => true,
         "P2" => false,
-        other => return Err(bad(0, format!("expected PGM magic 'P2' or 'P5', found '{other}'"))),
+        other => {
+            return Err(bad(
+                0,
+                format!("expected PGM magic 'P2' or 'P5', found '{other}'"),
+            ))
+        }
     };
     let mut header = [0usize; 3];
     for (slot, name) in header.iter_mut().zip(["width", "height", "maxval"]) {
-        let (at, tok) = next_token(&mut pos)
-            .ok_or_else(|| bad(pos, format!("file ends before the {name}")))?;
-        *slot = tok
-            .parse()
-            .ok()
-            .filter(|&v: &usize| v > 0)
-            .ok_or_else(|| bad(at, format!("{name} must be a positive integer, found '{tok}'")))?;
+        let (at, tok) =
+            next_token(&mut pos).ok_or_else(|| bad(pos, format!("file ends before the {name}")))?;
+        *slot = tok.parse().ok().filter(|&v: &usize| v > 0).ok_or_else(|| {
+            bad(
+                at,
+                format!("{name} must be a positive integer, found '{tok}'"),
+            )
+        })?;
     }
     let [cols, rows, maxval] = header;
     if maxval > 65535 {
         return Err(bad(pos, format!("maxval {maxval} exceeds 65535")));
     }
-    let count = cols * rows;
+    let count = cols
+        .checked_mul(rows)
+        .filter(|&c| c <= bytes.len())
+        .ok_or_else(|| {
+            bad(
+                pos,
+                format!("{cols} x {rows} pixels cannot fit in the file"),
+            )
+        })?;
     let mut grey = Vec::with_capacity(count);
     if binary {
         pos += 1; // exactly one whitespace byte separates the header from the raster
@@ -244,7 +258,10 @@ pub fn load_pgm(path: &Path, placement: &PgmPlacement) -> Result<HeightMap, MapE
     } else {
         for index in 0..count {
             let (at, tok) = next_token(&mut pos).ok_or_else(|| {
-                bad(bytes.len(), format!("file ends after {index} of {count} pixels"))
+                bad(
+                    bytes.len(),
+                    format!("file ends after {index} of {count} pixels"),
+                )
             })?;
             grey.push(
                 tok.parse()

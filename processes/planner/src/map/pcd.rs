@@ -58,7 +58,9 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             return Err(text_err(line_no + 1, "header has no 'DATA' line".into()));
         };
         line_no += 1;
-        let line = String::from_utf8_lossy(&bytes[pos..pos + len]).trim().to_string();
+        let line = String::from_utf8_lossy(&bytes[pos..pos + len])
+            .trim()
+            .to_string();
         pos += len + 1;
         if line.is_empty() || line.starts_with('#') {
             continue;
@@ -102,15 +104,16 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             "DATA" => match rest.first().map(String::as_str) {
                 Some("ascii") => break false,
                 Some("binary") => break true,
-                Some("binary_compressed") => {
+                Some("binary_compressed") => return Err(text_err(
+                    line_no,
+                    "DATA binary_compressed is not supported; re-save the cloud as binary or ascii"
+                        .into(),
+                )),
+                other => {
                     return Err(text_err(
                         line_no,
-                        "DATA binary_compressed is not supported; re-save the cloud as binary or ascii"
-                            .into(),
+                        format!("DATA: unknown encoding {other:?}"),
                     ))
-                }
-                other => {
-                    return Err(text_err(line_no, format!("DATA: unknown encoding {other:?}")))
                 }
             },
             other => return Err(text_err(line_no, format!("unknown header key '{other}'"))),
@@ -142,8 +145,13 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
         .collect();
     let count = match (points_declared, width, height) {
         (Some(p), _, _) => p,
-        (None, Some(w), Some(h)) => w * h,
-        _ => return Err(text_err(line_no, "header has no POINTS (or WIDTH and HEIGHT)".into())),
+        (None, Some(w), Some(h)) => w.saturating_mul(h),
+        _ => {
+            return Err(text_err(
+                line_no,
+                "header has no POINTS (or WIDTH and HEIGHT)".into(),
+            ))
+        }
     };
     // Offset of x, y, z within a record, in values (ascii) and in bytes (binary).
     let mut slots = [(0usize, 0usize, 'F', 0usize); 3];
@@ -152,10 +160,13 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
         let mut found = false;
         for f in &fields {
             if f.name == axis {
-                if read_value(f.kind, &vec![0; f.size]).is_none() {
+                if f.size > 8 || read_value(f.kind, &[0; 8][..f.size]).is_none() {
                     return Err(text_err(
                         line_no,
-                        format!("field '{axis}' has unsupported TYPE {} SIZE {}", f.kind, f.size),
+                        format!(
+                            "field '{axis}' has unsupported TYPE {} SIZE {}",
+                            f.kind, f.size
+                        ),
                     ));
                 }
                 *slot = (value_at, byte_at, f.kind, f.size);
@@ -163,23 +174,26 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
                 break;
             }
             value_at += f.count;
-            byte_at += f.size * f.count;
+            byte_at += f.size.saturating_mul(f.count);
         }
         if !found {
             return Err(text_err(line_no, format!("FIELDS has no '{axis}'")));
         }
     }
-    let values_per_record: usize = fields.iter().map(|f| f.count).sum();
-    let record_bytes: usize = fields.iter().map(|f| f.size * f.count).sum();
-    let mut points = Vec::with_capacity(count);
+    let values_per_record = fields.iter().fold(0usize, |a, f| a.saturating_add(f.count));
+    let record_bytes = fields.iter().fold(0usize, |a, f| {
+        a.saturating_add(f.size.saturating_mul(f.count))
+    });
+    // A header may lie about its size: reserve no more than the file could hold.
+    let mut points = Vec::with_capacity(count.min(bytes.len() / 2));
     let mut keep = |p: [f64; 3]| {
         if p.iter().all(|v| !v.is_nan()) {
             points.push(Vector3::from(p));
         }
     };
     if binary {
-        let need = count * record_bytes;
-        if bytes.len() < pos + need {
+        let need = count.saturating_mul(record_bytes);
+        if bytes.len() - pos < need {
             let whole = (bytes.len() - pos) / record_bytes.max(1);
             return Err(MapError::Binary {
                 path: path.into(),
@@ -214,14 +228,23 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             if tokens.len() != values_per_record {
                 return Err(text_err(
                     n,
-                    format!("expected {values_per_record} values, found {}", tokens.len()),
+                    format!(
+                        "expected {values_per_record} values, found {}",
+                        tokens.len()
+                    ),
                 ));
             }
             let mut p = [0.0; 3];
             for (axis, &(at, _, _, _)) in slots.iter().enumerate() {
                 let t = tokens[at];
                 p[axis] = t.parse().map_err(|_| {
-                    text_err(n, format!("field '{}': expected a number, found '{t}'", ["x", "y", "z"][axis]))
+                    text_err(
+                        n,
+                        format!(
+                            "field '{}': expected a number, found '{t}'",
+                            ["x", "y", "z"][axis]
+                        ),
+                    )
                 })?;
             }
             keep(p);
@@ -244,7 +267,10 @@ mod tests {
     fn ascii_pcd_with_rgb_and_nan_point_is_read() {
         let pcd = b"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 3\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n1 2 3 4278190080\nnan nan nan 0\n-1.5 0 2 0\n";
         let pts = parse(Path::new("m.pcd"), pcd).unwrap();
-        assert_eq!(pts, vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(-1.5, 0.0, 2.0)]);
+        assert_eq!(
+            pts,
+            vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(-1.5, 0.0, 2.0)]
+        );
     }
 
     #[test]
@@ -260,6 +286,16 @@ mod tests {
         pcd.pop();
         let msg = parse(Path::new("m.pcd"), &pcd).unwrap_err().to_string();
         assert!(msg.contains("truncated") && msg.contains("byte"), "{msg}");
+    }
+
+    #[test]
+    fn header_claiming_absurd_sizes_fails_cleanly_instead_of_allocating() {
+        let pcd = b"FIELDS x y z\nSIZE 4 4 4000000000000\nTYPE F F F\nPOINTS 99999999999999\nDATA binary\n\0\0";
+        let msg = parse(Path::new("m.pcd"), pcd).unwrap_err().to_string();
+        assert!(msg.contains("unsupported TYPE"), "{msg}");
+        let pcd = b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 99999999999999\nDATA binary\n\0\0";
+        let msg = parse(Path::new("m.pcd"), pcd).unwrap_err().to_string();
+        assert!(msg.contains("truncated"), "{msg}");
     }
 
     #[test]

@@ -111,7 +111,10 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
     let mut elements: Vec<Element> = Vec::new();
     loop {
         let Some(len) = bytes[pos..].iter().position(|&b| b == b'\n') else {
-            return Err(text_err(line_no + 1, "header has no 'end_header' line".into()));
+            return Err(text_err(
+                line_no + 1,
+                "header has no 'end_header' line".into(),
+            ));
         };
         line_no += 1;
         let line = String::from_utf8_lossy(&bytes[pos..pos + len]);
@@ -137,7 +140,10 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             ["element", name, count] => elements.push(Element {
                 name: name.to_string(),
                 count: count.parse().map_err(|_| {
-                    text_err(line_no, format!("element count must be an integer, found '{count}'"))
+                    text_err(
+                        line_no,
+                        format!("element count must be an integer, found '{count}'"),
+                    )
                 })?,
                 properties: Vec::new(),
             }),
@@ -158,11 +164,21 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
                         name: name.to_string(),
                         ty: ty(t)?,
                     },
-                    _ => return Err(text_err(line_no, format!("malformed property line '{line}'"))),
+                    _ => {
+                        return Err(text_err(
+                            line_no,
+                            format!("malformed property line '{line}'"),
+                        ))
+                    }
                 });
             }
             ["end_header"] => break,
-            _ => return Err(text_err(line_no, format!("unexpected header line '{line}'"))),
+            _ => {
+                return Err(text_err(
+                    line_no,
+                    format!("unexpected header line '{line}'"),
+                ))
+            }
         }
     }
     let encoding =
@@ -179,7 +195,8 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             .position(|p| matches!(p, Property::Scalar { name, .. } if name == axis))
             .ok_or_else(|| text_err(line_no, format!("vertex element has no '{axis}' property")))?;
     }
-    let mut points = Vec::with_capacity(elements[vertex].count);
+    // A header may lie about its size: reserve no more than the file could hold.
+    let mut points = Vec::with_capacity(elements[vertex].count.min(bytes.len() / 3));
     match encoding {
         Encoding::Ascii => {
             let body = String::from_utf8_lossy(&bytes[pos..]);
@@ -202,10 +219,16 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
                     let mut values = [0.0; 3];
                     let mut token = |what: &str| -> Result<f64, MapError> {
                         let t = tokens.next().ok_or_else(|| {
-                            text_err(n, format!("'{}' record too short: missing {what}", element.name))
+                            text_err(
+                                n,
+                                format!("'{}' record too short: missing {what}", element.name),
+                            )
                         })?;
                         t.parse::<f64>().map_err(|_| {
-                            text_err(n, format!("property '{what}': expected a number, found '{t}'"))
+                            text_err(
+                                n,
+                                format!("property '{what}': expected a number, found '{t}'"),
+                            )
                         })
                     };
                     for (p_index, prop) in element.properties.iter().enumerate() {
@@ -213,13 +236,20 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
                             Property::Scalar { name, .. } => {
                                 let v = token(name)?;
                                 if e_index == vertex {
-                                    if let Some(axis) = xyz_slots.iter().position(|&s| s == p_index) {
+                                    if let Some(axis) = xyz_slots.iter().position(|&s| s == p_index)
+                                    {
                                         values[axis] = v;
                                     }
                                 }
                             }
                             Property::List { .. } => {
                                 let count = token("list length")?;
+                                if !(count >= 0.0 && count.fract() == 0.0) {
+                                    return Err(text_err(
+                                        n,
+                                        format!("list length must be a non-negative integer, found {count}"),
+                                    ));
+                                }
                                 for _ in 0..count as usize {
                                     token("list item")?;
                                 }
@@ -229,7 +259,10 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
                     if let Some(extra) = tokens.next() {
                         return Err(text_err(
                             n,
-                            format!("unexpected extra value '{extra}' in '{}' record", element.name),
+                            format!(
+                                "unexpected extra value '{extra}' in '{}' record",
+                                element.name
+                            ),
                         ));
                     }
                     if e_index == vertex {
@@ -277,7 +310,8 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
                             Property::Scalar { ty, .. } => {
                                 let v = take(*ty)?;
                                 if e_index == vertex {
-                                    if let Some(axis) = xyz_slots.iter().position(|&s| s == p_index) {
+                                    if let Some(axis) = xyz_slots.iter().position(|&s| s == p_index)
+                                    {
                                         values[axis] = v;
                                     }
                                 }
@@ -321,7 +355,17 @@ mod tests {
     fn ascii_ply_with_extra_properties_and_faces_is_read() {
         let ply = b"ply\nformat ascii 1.0\ncomment x\nelement vertex 2\nproperty float x\nproperty uchar red\nproperty float y\nproperty double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n1 255 2 3\n4 0 5 6.5\n2 0 1\n";
         let pts = parse_str(ply).unwrap();
-        assert_eq!(pts, vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(4.0, 5.0, 6.5)]);
+        assert_eq!(
+            pts,
+            vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(4.0, 5.0, 6.5)]
+        );
+    }
+
+    #[test]
+    fn header_claiming_absurd_counts_fails_cleanly_instead_of_allocating() {
+        let ply = b"ply\nformat binary_little_endian 1.0\nelement vertex 999999999999\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0";
+        let msg = parse_str(ply).unwrap_err().to_string();
+        assert!(msg.contains("truncated"), "{msg}");
     }
 
     #[test]
@@ -330,7 +374,10 @@ mod tests {
         for v in [1.5f64, -2.0, 3.25] {
             ply.extend_from_slice(&v.to_be_bytes());
         }
-        assert_eq!(parse_str(&ply).unwrap(), vec![Vector3::new(1.5, -2.0, 3.25)]);
+        assert_eq!(
+            parse_str(&ply).unwrap(),
+            vec![Vector3::new(1.5, -2.0, 3.25)]
+        );
     }
 
     #[test]
@@ -339,9 +386,10 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(msg.contains("end_header"), "{msg}");
-        let msg = parse_str(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty quad x\nend_header\n")
-            .unwrap_err()
-            .to_string();
+        let msg =
+            parse_str(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty quad x\nend_header\n")
+                .unwrap_err()
+                .to_string();
         assert!(msg.contains("line 4") && msg.contains("quad"), "{msg}");
     }
 }

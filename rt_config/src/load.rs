@@ -160,6 +160,7 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
     process("camera", &cfg.camera)?;
     process("probe", &cfg.probe)?;
     process("forecaster", &cfg.forecaster)?;
+    process("planner", &cfg.planner)?;
     Ok(())
 }
 

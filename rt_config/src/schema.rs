@@ -22,6 +22,9 @@ pub struct SystemConfig {
     /// [`SystemConfig::params`]): this crate does not depend on the algorithm crates.
     #[serde(default = "Process::disabled")]
     pub forecaster: Process<toml::Table>,
+    /// The planner's params are `cinepilot_planner::process::PlannerParams`.
+    #[serde(default = "Process::disabled")]
+    pub planner: Process<toml::Table>,
     /// The file this configuration was read from, for error messages.
     #[serde(skip)]
     pub source: PathBuf,
@@ -44,6 +47,7 @@ impl SystemConfig {
             ("camera", self.camera.common()),
             ("probe", self.probe.common()),
             ("forecaster", self.forecaster.common()),
+            ("planner", self.planner.common()),
         ]
     }
 

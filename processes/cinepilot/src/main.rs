@@ -54,6 +54,14 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         timeout: f64,
     },
+    /// Plan one trajectory offline from a scenario file (JSON; see processes/planner/README.md)
+    /// and write the timed trajectory, ideal shot path, costs, iterations and plan time.
+    Plan {
+        #[arg(long)]
+        scenario: std::path::PathBuf,
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
     /// Write one systemd service per enabled process (and `cinepilot.target`) for the drone.
     Systemd {
         /// The system configuration the services will read (required: units name its path).
@@ -86,6 +94,36 @@ enum Bench {
     IpcPeer(bench_ipc::PeerArgs),
 }
 
+fn plan(scenario: &std::path::Path, out: &std::path::Path) -> Result<ExitCode, String> {
+    let report = cinepilot_planner::plan_scenario(scenario).map_err(|e| e.to_string())?;
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    std::fs::write(out, json).map_err(|e| format!("{}: {e}", out.display()))?;
+    let c = &report.costs_after;
+    println!(
+        "planned {} points in {:.2} ms, {} iterations ({:?}); costs smooth {:.3} obstacle {:.3} occlusion {:.3} shot {:.3}",
+        report.trajectory.len(),
+        report.plan_time_s * 1e3,
+        report.iterations,
+        report.stop,
+        c.smooth,
+        c.obstacle,
+        c.occlusion,
+        c.shot
+    );
+    println!(
+        "actor visible {:.1} %, max speed {:.2} m/s{}; wrote {}",
+        report.actor_visibility * 100.0,
+        report.limits.max_speed_mps,
+        if report.limits.within_limits {
+            ""
+        } else {
+            " (exceeds the vehicle limits)"
+        },
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let config = |args: &ProcessArgs| {
@@ -116,6 +154,7 @@ fn main() -> ExitCode {
             count,
             timeout,
         } => echo::run(&config(&args), &topic, count, timeout),
+        Command::Plan { scenario, out } => plan(&scenario, &out),
         Command::Systemd {
             config: path,
             out,

@@ -16,5 +16,14 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
             e.key
         )
     })?;
+    let planner: cinepilot_planner::process::PlannerParams = cfg
+        .params("planner", &cfg.planner.params)
+        .map_err(|e| e.to_string())?;
+    planner.validate().map_err(|(key, why)| {
+        format!(
+            "config file '{}': key 'planner.params.{key}': {why}",
+            cfg.source.display()
+        )
+    })?;
     Ok(())
 }

@@ -19,6 +19,7 @@ pub mod map;
 pub mod occupancy;
 pub mod optimizer;
 pub mod planner;
+pub mod process;
 pub mod scenario;
 pub mod sdf;
 pub mod shot;

@@ -115,3 +115,38 @@ fn systemd_units_are_generated_for_each_enabled_process_from_the_config() {
         "{target}"
     );
 }
+
+#[test]
+fn eval_table1_prints_the_table_and_writes_its_files() {
+    let cfg = TestConfig::new("eval", "");
+    let out = cfg.file("eval");
+    let run = std::process::Command::new(bin("cinepilot"))
+        .args([
+            "eval",
+            "table1",
+            "--configs",
+            "2",
+            "--seed",
+            "7",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(stdout.contains("visibility"), "{stdout}");
+    for f in [
+        "single_table1.md",
+        "single_runs.csv",
+        "single_runs.json",
+        "single_visibility.png",
+        "single_spheres40_top.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} written");
+    }
+}

@@ -2,6 +2,7 @@
 
 mod bench_ipc;
 mod echo;
+mod eval;
 mod launcher;
 mod params;
 mod systemd;
@@ -62,6 +63,11 @@ enum Command {
         #[arg(long)]
         out: std::path::PathBuf,
     },
+    /// Evaluations of the planner.
+    Eval {
+        #[command(subcommand)]
+        which: Eval,
+    },
     /// Write one systemd service per enabled process (and `cinepilot.target`) for the drone.
     Systemd {
         /// The system configuration the services will read (required: units name its path).
@@ -82,6 +88,13 @@ enum Command {
         #[command(subcommand)]
         which: Bench,
     },
+}
+
+#[derive(Debug, Subcommand)]
+enum Eval {
+    /// Reproduce the paper's Table 1: visibility, distance to the shot, collisions, clearance and
+    /// plan time with and without the occlusion cost, for 1, 20 and 40 random spheres.
+    Table1(eval::Table1Args),
 }
 
 #[derive(Debug, Subcommand)]
@@ -155,6 +168,9 @@ fn main() -> ExitCode {
             timeout,
         } => echo::run(&config(&args), &topic, count, timeout),
         Command::Plan { scenario, out } => plan(&scenario, &out),
+        Command::Eval {
+            which: Eval::Table1(a),
+        } => eval::table1(a),
         Command::Systemd {
             config: path,
             out,

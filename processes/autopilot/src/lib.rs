@@ -1,1 +1,18 @@
-//! The autopilot link (MAVLink).
+//! The autopilot link: CinePilot's trajectories and gimbal commands to a PX4 (OFFBOARD) or
+//! ArduPilot (GUIDED) flight controller over MAVLink, and the vehicle's state and the actor's
+//! GPS fixes back to the bus.
+//!
+//! [`AutopilotLink::open`] + [`AutopilotLink::tick`] is all `main.rs` needs; the protocol
+//! itself is [`link::Session`], testable on an explicit clock. See the README for the rules
+//! (hold when the trajectory runs out, stream before asking for offboard).
+
+pub mod config;
+pub mod convert;
+pub mod gimbal;
+pub mod link;
+pub mod offboard;
+pub mod setpoint;
+pub mod telemetry;
+
+pub use config::{AutopilotKind, AutopilotParams, ConfigError};
+pub use link::{AutopilotLink, LinkCounters, LinkError, LinkOutput, Session};

@@ -6,6 +6,7 @@ pub mod actor;
 pub mod angle;
 pub mod gimbal;
 pub mod gps;
+pub mod mavlink_server;
 pub mod modes;
 pub mod vehicle;
 pub mod world;

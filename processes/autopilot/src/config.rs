@@ -1,0 +1,234 @@
+//! The link's configuration (`[autopilot]`), checked once at start with errors naming the key.
+
+use serde::Deserialize;
+
+/// Which flight stack is on the other end; selects the offboard mode and the type masks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AutopilotKind {
+    /// PX4: OFFBOARD mode (custom main mode 6).
+    #[default]
+    Px4,
+    /// ArduPilot Copter: GUIDED mode (custom mode 4).
+    Ardupilot,
+}
+
+/// Autopilot-link configuration; every key optional, unknown keys refused.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutopilotParams {
+    /// MAVLink connection: `udpin:ADDR:PORT` (listen, reply to the last sender; PX4 SITL's
+    /// offboard port 14540), `udpout:ADDR:PORT`, `tcpout:ADDR:PORT`, `serial:DEVICE:BAUD`.
+    pub connection: String,
+    /// Our MAVLink system id (an onboard computer shares its vehicle's system id).
+    pub system_id: u8,
+    /// Our component id: 191 = MAV_COMP_ID_ONBOARD_COMPUTER.
+    pub component_id: u8,
+    /// The flight controller's system id.
+    pub target_system: u8,
+    /// The flight controller's component id (1 = MAV_COMP_ID_AUTOPILOT1); also the gimbal
+    /// manager's, as PX4 and ArduPilot run the manager in the autopilot.
+    pub target_component: u8,
+    pub autopilot: AutopilotKind,
+    /// [Hz] SET_POSITION_TARGET_LOCAL_NED stream rate; PX4 needs >= 2 Hz, the design >= 20.
+    pub setpoint_rate_hz: f64,
+    /// [s] how long the setpoint stream must run before OFFBOARD/GUIDED is requested (> 1 s:
+    /// PX4 refuses offboard without an established stream).
+    pub offboard_request_delay_s: f64,
+    /// [s] first retry delay after a refused or unanswered mode request; doubles per failure
+    /// up to 8x.
+    pub mode_retry_s: f64,
+    /// Ask for OFFBOARD/GUIDED again after the flight controller left it (failsafe). Turn off
+    /// when a pilot's mode switch must win for good.
+    pub reengage_offboard: bool,
+    /// The actor's GPS module's system id: GLOBAL_POSITION_INT from it becomes `actor_fix`;
+    /// from any other system it is counted and dropped.
+    pub actor_gps_system_id: u8,
+    /// Drive the gimbal through the gimbal protocol v2 manager.
+    pub gimbal_manager: bool,
+    /// Gimbal device id in gimbal-manager messages (0 = all gimbals).
+    pub gimbal_device_id: u8,
+    /// [s] a `gimbal_cmd` older than this is replaced by zero rates (the gimbal holds).
+    pub max_gimbal_cmd_age_s: f64,
+    /// [s] a trajectory whose first point is older than this is not flown (the planner is
+    /// gone): the link holds position.
+    pub max_trajectory_age_s: f64,
+    /// [s] without a HEARTBEAT from the flight controller for this long, the link counts it
+    /// lost and re-establishes the stream before asking for the mode again.
+    pub heartbeat_timeout_s: f64,
+    /// Simulator scenarios only: arm and take off by command, then ask for offboard. A real
+    /// flight is armed by the pilot.
+    pub arm_and_takeoff: bool,
+    /// [m] takeoff altitude above ground for `arm_and_takeoff` (ArduPilot's NAV_TAKEOFF
+    /// param7; PX4 uses its own MIS_TAKEOFF_ALT).
+    pub takeoff_altitude_m: f64,
+}
+
+impl Default for AutopilotParams {
+    fn default() -> Self {
+        Self {
+            connection: "udpin:127.0.0.1:14540".into(),
+            system_id: 1,
+            component_id: 191,
+            target_system: 1,
+            target_component: 1,
+            autopilot: AutopilotKind::Px4,
+            setpoint_rate_hz: 30.0,
+            offboard_request_delay_s: 1.5,
+            mode_retry_s: 0.5,
+            reengage_offboard: true,
+            actor_gps_system_id: 42,
+            gimbal_manager: true,
+            gimbal_device_id: 0,
+            max_gimbal_cmd_age_s: 0.3,
+            max_trajectory_age_s: 1.0,
+            heartbeat_timeout_s: 3.0,
+            arm_and_takeoff: false,
+            takeoff_altitude_m: 5.0,
+        }
+    }
+}
+
+/// A configuration value that cannot work.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("autopilot config: `{key}`: {reason}")]
+pub struct ConfigError {
+    pub key: &'static str,
+    pub reason: String,
+}
+
+fn check(ok: bool, key: &'static str, reason: impl Into<String>) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError {
+            key,
+            reason: reason.into(),
+        })
+    }
+}
+
+impl AutopilotParams {
+    /// Refuses values the link cannot work with.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let known = [
+            "udpin:",
+            "udpout:",
+            "udpbcast:",
+            "tcpin:",
+            "tcpout:",
+            "serial:",
+        ];
+        check(
+            known.iter().any(|p| self.connection.starts_with(p)),
+            "connection",
+            format!(
+                "'{}' must start with one of {}",
+                self.connection,
+                known.join(" ")
+            ),
+        )?;
+        for (key, id) in [
+            ("system_id", self.system_id),
+            ("component_id", self.component_id),
+            ("target_system", self.target_system),
+            ("target_component", self.target_component),
+            ("actor_gps_system_id", self.actor_gps_system_id),
+        ] {
+            check(id != 0, key, "0 is the broadcast id, not an address")?;
+        }
+        check(
+            self.actor_gps_system_id != self.target_system,
+            "actor_gps_system_id",
+            "must differ from target_system (the drone's own GPS is not the actor)",
+        )?;
+        check(
+            (20.0..=200.0).contains(&self.setpoint_rate_hz),
+            "setpoint_rate_hz",
+            format!("{} is outside 20..=200 Hz", self.setpoint_rate_hz),
+        )?;
+        check(
+            self.offboard_request_delay_s > 1.0 && self.offboard_request_delay_s <= 30.0,
+            "offboard_request_delay_s",
+            "must be over 1 s (PX4 needs an established stream) and at most 30 s",
+        )?;
+        let positive = [
+            ("mode_retry_s", self.mode_retry_s),
+            ("max_gimbal_cmd_age_s", self.max_gimbal_cmd_age_s),
+            ("max_trajectory_age_s", self.max_trajectory_age_s),
+            ("heartbeat_timeout_s", self.heartbeat_timeout_s),
+            ("takeoff_altitude_m", self.takeoff_altitude_m),
+        ];
+        for (key, v) in positive {
+            check(
+                v.is_finite() && v > 0.0,
+                key,
+                format!("{v} must be positive"),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// [ns] setpoint period.
+    pub fn setpoint_period_ns(&self) -> u64 {
+        (1e9 / self.setpoint_rate_hz) as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_target_px4_sitl() {
+        let p = AutopilotParams::default();
+        p.validate().unwrap();
+        assert_eq!(p.connection, "udpin:127.0.0.1:14540");
+        assert_eq!((p.system_id, p.component_id), (1, 191));
+        assert_eq!(p.setpoint_rate_hz, 30.0);
+        assert!(!p.arm_and_takeoff);
+    }
+
+    #[test]
+    fn config_parses_from_toml_and_refuses_unknown_keys() {
+        let p: AutopilotParams = toml::from_str(
+            "connection = \"serial:/dev/ttyACM0:921600\"\nautopilot = \"ardupilot\"\n\
+             setpoint_rate_hz = 50.0\n",
+        )
+        .unwrap();
+        assert_eq!(p.autopilot, AutopilotKind::Ardupilot);
+        assert_eq!(p.setpoint_rate_hz, 50.0);
+        p.validate().unwrap();
+        assert!(toml::from_str::<AutopilotParams>("rate = 30\n").is_err());
+        assert!(toml::from_str::<AutopilotParams>("autopilot = \"inav\"\n").is_err());
+    }
+
+    #[test]
+    fn bad_values_are_refused_naming_the_key() {
+        let slow = AutopilotParams {
+            setpoint_rate_hz: 10.0,
+            ..Default::default()
+        };
+        assert_eq!(slow.validate().unwrap_err().key, "setpoint_rate_hz");
+        let hasty = AutopilotParams {
+            offboard_request_delay_s: 0.5,
+            ..Default::default()
+        };
+        assert_eq!(
+            hasty.validate().unwrap_err().key,
+            "offboard_request_delay_s"
+        );
+        let bad_url = AutopilotParams {
+            connection: "udp://:14540".into(),
+            ..Default::default()
+        };
+        let e = bad_url.validate().unwrap_err();
+        assert_eq!(e.key, "connection");
+        assert!(e.to_string().contains("udp://:14540"), "{e}");
+        let same = AutopilotParams {
+            actor_gps_system_id: 1,
+            ..Default::default()
+        };
+        assert_eq!(same.validate().unwrap_err().key, "actor_gps_system_id");
+    }
+}

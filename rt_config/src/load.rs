@@ -161,6 +161,7 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
     process("probe", &cfg.probe)?;
     process("forecaster", &cfg.forecaster)?;
     process("planner", &cfg.planner)?;
+    process("autopilot", &cfg.autopilot)?;
     Ok(())
 }
 

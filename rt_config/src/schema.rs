@@ -25,6 +25,9 @@ pub struct SystemConfig {
     /// The planner's params are `cinepilot_planner::process::PlannerParams`.
     #[serde(default = "Process::disabled")]
     pub planner: Process<toml::Table>,
+    /// The autopilot link's params are `autopilot::AutopilotParams`.
+    #[serde(default = "Process::disabled")]
+    pub autopilot: Process<toml::Table>,
     /// The file this configuration was read from, for error messages.
     #[serde(skip)]
     pub source: PathBuf,
@@ -48,6 +51,7 @@ impl SystemConfig {
             ("probe", self.probe.common()),
             ("forecaster", self.forecaster.common()),
             ("planner", self.planner.common()),
+            ("autopilot", self.autopilot.common()),
         ]
     }
 

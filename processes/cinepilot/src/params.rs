@@ -25,5 +25,16 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
             cfg.source.display()
         )
     })?;
+    let autopilot: autopilot::AutopilotParams = cfg
+        .params("autopilot", &cfg.autopilot.params)
+        .map_err(|e| e.to_string())?;
+    autopilot.validate().map_err(|e| {
+        format!(
+            "config file '{}': key 'autopilot.params.{}': {}",
+            cfg.source.display(),
+            e.key,
+            e.reason
+        )
+    })?;
     Ok(())
 }

@@ -24,13 +24,15 @@ pub struct Table1Args {
 }
 
 pub fn table1(args: Table1Args) -> Result<ExitCode, String> {
-    let mut options = Table1Options::default();
-    options.configs = args.configs;
-    options.seed = args.seed;
-    options.mode = args
-        .mode
-        .parse::<Mode>()
-        .map_err(|e| format!("--mode: {e}"))?;
+    let options = Table1Options {
+        configs: args.configs,
+        seed: args.seed,
+        mode: args
+            .mode
+            .parse::<Mode>()
+            .map_err(|e| format!("--mode: {e}"))?,
+        ..Table1Options::default()
+    };
     let bar = ProgressBar::new((options.configs * options.levels.len()) as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} worlds, {elapsed} elapsed, eta {eta}")

@@ -162,6 +162,7 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
     process("forecaster", &cfg.forecaster)?;
     process("planner", &cfg.planner)?;
     process("autopilot", &cfg.autopilot)?;
+    process("sim", &cfg.sim)?;
     Ok(())
 }
 

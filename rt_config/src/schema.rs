@@ -28,6 +28,9 @@ pub struct SystemConfig {
     /// The autopilot link's params are `autopilot::AutopilotParams`.
     #[serde(default = "Process::disabled")]
     pub autopilot: Process<toml::Table>,
+    /// The simulator's params are `cinepilot_sim::process::SimParams`.
+    #[serde(default = "Process::disabled")]
+    pub sim: Process<toml::Table>,
     /// The file this configuration was read from, for error messages.
     #[serde(skip)]
     pub source: PathBuf,
@@ -52,6 +55,7 @@ impl SystemConfig {
             ("forecaster", self.forecaster.common()),
             ("planner", self.planner.common()),
             ("autopilot", self.autopilot.common()),
+            ("sim", self.sim.common()),
         ]
     }
 

@@ -155,6 +155,15 @@ pub fn run(
                 if let Ok(Some(status)) = child.try_wait() {
                     let ran = m.started.elapsed();
                     m.child = None;
+                    if status.code() == Some(rt_config::EXIT_CONFIG) {
+                        // A configuration error does not fix itself: restarting would only spin.
+                        clock.line(format_args!(
+                            "{}: refused its configuration (exit code 2, see its message); not restarting",
+                            m.name
+                        ));
+                        m.restart_at = None;
+                        continue;
+                    }
                     m.backoff = if ran >= stable {
                         initial
                     } else {

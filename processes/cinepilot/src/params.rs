@@ -36,5 +36,14 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
             e.reason
         )
     })?;
+    let sim: cinepilot_sim::process::SimParams = cfg
+        .params("sim", &cfg.sim.params)
+        .map_err(|e| e.to_string())?;
+    sim.server_config().map_err(|(key, why)| {
+        format!(
+            "config file '{}': key 'sim.params.{key}': {why}",
+            cfg.source.display()
+        )
+    })?;
     Ok(())
 }

@@ -1,0 +1,105 @@
+//! cinepilot-sim: the simulated PX4-like vehicle, gimbal, actor and the actor's GPS module behind
+//! a MAVLink server (the autopilot link talks to it as to a real flight controller), stepped at
+//! 100 Hz against the wall clock, with ground truth on `sim_truth`.
+
+use cinepilot_sim::mavlink_server::MavlinkServer;
+use cinepilot_sim::process::SimParams;
+use harness::process::{ProcessContext, EXIT_STARTUP};
+use harness::{Control, Wake};
+use shared_types::{monotonic_ns, ActorKind, SimTruth};
+use std::time::Duration;
+
+fn main() {
+    let ctx = ProcessContext::init("sim");
+    let source = ctx.config.source.clone();
+    let mut params: SimParams = ctx
+        .config
+        .params("sim", &ctx.config.sim.params)
+        .unwrap_or_else(|e| config_exit(e));
+    let server_config = params.server_config().unwrap_or_else(|(key, why)| {
+        config_exit(format!(
+            "config file '{}': key 'sim.params.{key}': {why}",
+            source.display()
+        ))
+    });
+    let o = ctx.config.system.origin;
+    params.world.origin = cinepilot_forecaster::geodetic::Geodetic {
+        lat_deg: o.lat_deg,
+        lon_deg: o.lon_deg,
+        alt_m: o.alt_m,
+    };
+    let actor_kind = actor_kind(&params);
+    let mut server = MavlinkServer::new(server_config, &params.world, Box::new(|_, _| 0.0))
+        .unwrap_or_else(|e| {
+            tracing::error!("{e}");
+            std::process::exit(EXIT_STARTUP)
+        });
+    let truth = ctx.bus.publisher::<SimTruth>().unwrap_or_else(|e| exit(e));
+    ctx.apply_rt();
+
+    let truth_period_ns = (1e9 / params.truth_rate_hz) as u64;
+    let mut next_truth_ns = 0;
+    let interval = ctx.interval().unwrap_or(Duration::from_millis(10));
+    let mut lp = ctx.new_loop();
+    let result = lp.run(&[], Some(interval), |wake, _| {
+        if wake != Wake::Tick {
+            return Control::Continue;
+        }
+        let now = monotonic_ns();
+        server.step(now as f64 * 1e-9);
+        if now >= next_truth_ns {
+            next_truth_ns = now + truth_period_ns;
+            let sim = server.sim();
+            let v = sim.vehicle().state();
+            let a = sim.actor().state();
+            let cam = sim.gimbal().camera_attitude(v.yaw_rad);
+            let q = |q: &nalgebra::UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
+            let sent = truth.send_with(now, |m| {
+                m.t_sim_s = sim.t_s();
+                m.drone_pos_enu_m = v.pos_enu_m.into();
+                m.drone_q_enu_flu = q(&v.attitude);
+                m.camera_q_enu_flu = q(&cam);
+                m.actor_pos_enu_m = a.pos_enu_m.into();
+                m.actor_yaw_enu_rad = a.heading_rad;
+                m.actor_height_m = actor_height(actor_kind);
+                m.actor_kind = actor_kind as u8;
+            });
+            if let Err(e) = sent {
+                tracing::warn!("cannot publish sim truth: {e}");
+            }
+        }
+        Control::Continue
+    });
+    if let Err(e) = result {
+        exit(e)
+    }
+}
+
+fn actor_kind(params: &SimParams) -> ActorKind {
+    use cinepilot_sim::actor::ActorKind as Sim;
+    match params.world.actor.kind {
+        Sim::Walk | Sim::Run => ActorKind::Person,
+        Sim::Bicycle => ActorKind::Bicycle,
+        Sim::Car => ActorKind::Car,
+    }
+}
+
+/// [m] a typical height of the actor, for framing and the rendered view.
+fn actor_height(kind: ActorKind) -> f64 {
+    match kind {
+        ActorKind::Person => 1.8,
+        ActorKind::Bicycle | ActorKind::Motorcycle => 1.7,
+        ActorKind::Car => 1.5,
+    }
+}
+
+fn config_exit(e: impl std::fmt::Display) -> ! {
+    tracing::error!("{e}");
+    eprintln!("cinepilot-sim: {e}");
+    std::process::exit(rt_config::EXIT_CONFIG)
+}
+
+fn exit(e: impl std::fmt::Display) -> ! {
+    tracing::error!("{e}");
+    std::process::exit(EXIT_STARTUP)
+}

@@ -1,0 +1,108 @@
+//! The simulator process's params in the system TOML (`[sim.params]`): where its MAVLink
+//! server listens and whom it sends to, its system ids, how often it publishes ground truth, and
+//! the simulated world.
+
+use serde::Deserialize;
+use std::net::SocketAddr;
+
+use crate::mavlink_server::ServerConfig;
+use crate::SimConfig;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimParams {
+    /// UDP address the simulated flight controller binds.
+    #[serde(default = "default_bind")]
+    pub bind: String,
+    /// Address it sends to before anyone has sent to it: the autopilot link listening
+    /// (`udpin`) on its port, as a companion computer listens for PX4.
+    #[serde(default = "default_udpout")]
+    pub udpout: Option<String>,
+    #[serde(default = "one")]
+    pub system_id: u8,
+    /// System id of the actor's GPS module (the autopilot link accepts fixes from it only).
+    #[serde(default = "default_actor_id")]
+    pub actor_gps_system_id: u8,
+    /// [Hz] ground truth on `sim_truth` (the simulated camera renders from it).
+    #[serde(default = "default_truth_rate")]
+    pub truth_rate_hz: f64,
+    /// The vehicle, its modes, the gimbal, the actor's GPS and the actor's script. Its origin is
+    /// replaced by `system.origin`, the system's one local frame.
+    #[serde(default)]
+    pub world: SimConfig,
+}
+
+fn default_bind() -> String {
+    "127.0.0.1:14580".into()
+}
+fn default_udpout() -> Option<String> {
+    Some("127.0.0.1:14540".into())
+}
+fn one() -> u8 {
+    1
+}
+fn default_actor_id() -> u8 {
+    42
+}
+fn default_truth_rate() -> f64 {
+    30.0
+}
+
+impl SimParams {
+    /// The server configuration, or the key below `sim.params` that is wrong and why.
+    pub fn server_config(&self) -> Result<ServerConfig, (String, String)> {
+        let addr = |key: &str, v: &str| -> Result<SocketAddr, (String, String)> {
+            v.parse().map_err(|e| {
+                (
+                    key.to_string(),
+                    format!("'{v}' is not an address:port: {e}"),
+                )
+            })
+        };
+        if !(self.truth_rate_hz.is_finite()
+            && self.truth_rate_hz > 0.0
+            && self.truth_rate_hz <= 1000.0)
+        {
+            return Err((
+                "truth_rate_hz".into(),
+                format!("{} is outside (0, 1000]", self.truth_rate_hz),
+            ));
+        }
+        if self.system_id == self.actor_gps_system_id {
+            return Err((
+                "actor_gps_system_id".into(),
+                "must differ from system_id".into(),
+            ));
+        }
+        Ok(ServerConfig {
+            bind: addr("bind", &self.bind)?,
+            udpout: self
+                .udpout
+                .as_deref()
+                .map(|u| addr("udpout", u))
+                .transpose()?,
+            system_id: self.system_id,
+            actor_gps_system_id: self.actor_gps_system_id,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_params_make_a_server_that_talks_to_the_default_link_port() {
+        let p: SimParams = toml::from_str("").unwrap();
+        let s = p.server_config().unwrap();
+        assert_eq!(s.udpout, Some("127.0.0.1:14540".parse().unwrap()));
+    }
+
+    #[test]
+    fn bad_addresses_and_ids_are_named() {
+        let p: SimParams = toml::from_str("bind = \"nowhere\"").unwrap();
+        assert_eq!(p.server_config().unwrap_err().0, "bind");
+        let p: SimParams = toml::from_str("actor_gps_system_id = 1").unwrap();
+        assert_eq!(p.server_config().unwrap_err().0, "actor_gps_system_id");
+    }
+}

@@ -1,6 +1,7 @@
 //! The flight loop closed through real processes: the simulator (a PX4-like vehicle and the
 //! actor's GPS over MAVLink/UDP), the autopilot link, the forecaster and the planner, each its own
-//! OS process under the launcher, talking over iceoryx2.
+//! OS process under the launcher, talking over iceoryx2. The planner keeps the ideal shot above
+//! 4 m (`min_altitude_m`): the actor's GPS altitude is off by metres.
 
 use harness::Bus;
 use shared_types::{SimTruth, Trajectory};
@@ -16,9 +17,6 @@ fn free_udp_port() -> u16 {
 }
 
 #[test]
-#[ignore = "known failure, issue 5: the actor's GPS altitude noise (3 m white + 3 m bias) passes \
-            through the forecast into the shot's ideal path, which then flies the drone as low as \
-            0.8 m; run with --ignored while fixing it"]
 fn drone_takes_off_and_follows_a_walking_actor_through_the_whole_process_set() {
     let (sim_port, link_port) = (free_udp_port(), free_udp_port());
     let cfg = TestConfig::new(
@@ -28,7 +26,7 @@ fn drone_takes_off_and_follows_a_walking_actor_through_the_whole_process_set() {
              [sim.params.world.actor]\nkind = \"walk\"\nstart_enu_m = [0.0, 12.0]\nheading_deg = 0.0\npattern = {{ type = \"straight\" }}\n\n\
              [autopilot]\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{link_port}\"\narm_and_takeoff = true\ntakeoff_altitude_m = 4.0\n\n\
              [forecaster]\n[forecaster.inputs.actor_fix]\ndeadline_ms = 1000\nqueue = 8\n\n\
-             [planner]\nrate_hz = 5.0\ncycle_deadline_ms = 200.0\n"
+             [planner]\nrate_hz = 5.0\ncycle_deadline_ms = 200.0\n[planner.params.planner]\nmin_altitude_m = 4.0\n"
         ),
     );
     let bus = Bus::open(&cfg.domain, "flight_test").unwrap();

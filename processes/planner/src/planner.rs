@@ -90,6 +90,11 @@ pub struct PlannerConfig {
     pub speed_floor_mps: f64,
     /// Below this horizontal speed the actor's heading is held, m/s.
     pub heading_hold_speed_mps: f64,
+    /// Lowest altitude (ENU z, m) the ideal shot path may ask for. A ground actor's GPS altitude
+    /// is noisy by metres; without a floor the shot's tilt above that noise can put the ideal
+    /// camera position near or below the ground. None: no floor.
+    #[serde(default)]
+    pub min_altitude_m: Option<f64>,
     pub framing: Framing,
     pub optimizer: OptimizerConfig,
     pub limits: DynamicLimits,
@@ -111,6 +116,7 @@ impl Default for PlannerConfig {
             actor_radius_m: 1.0,
             speed_floor_mps: 1.0,
             heading_hold_speed_mps: 0.3,
+            min_altitude_m: None,
             framing: Framing::default(),
             optimizer: OptimizerConfig::default(),
             limits: DynamicLimits::default(),
@@ -164,6 +170,9 @@ impl PlannerConfig {
         }
         if self.occlusion_samples == 0 {
             return bad("occlusion_samples", "need at least 1");
+        }
+        if self.min_altitude_m.is_some_and(|z| !z.is_finite()) {
+            return bad("min_altitude_m", "must be a finite number");
         }
         Ok(())
     }
@@ -349,6 +358,11 @@ impl Planner {
             &self.headings,
             &mut self.ideal,
         );
+        if let Some(floor) = self.config.min_altitude_m {
+            for p in &mut self.ideal {
+                p.z = p.z.max(floor);
+            }
+        }
         self.initialise(request, warm_start);
 
         let speed = SpeedWeight {

@@ -298,3 +298,43 @@ fn planner_rejects_unusable_requests_with_clear_errors() {
     let msg = Planner::new(map_of(&[]), config).unwrap_err().to_string();
     assert!(msg.contains("dt_s"), "{msg}");
 }
+
+#[test]
+fn ideal_shot_path_never_goes_below_the_minimum_altitude() {
+    // An actor whose (GPS) altitude reads 4 m below ground: the side shot's tilt alone would put
+    // the ideal camera position near the ground.
+    let forecast = actor::from_timed_positions(&[
+        (0.0, Vector3::new(0.0, 0.0, -4.0)),
+        (12.0, Vector3::new(12.0 * ACTOR_SPEED, 0.0, -4.0)),
+    ]);
+    let shot = side_shot();
+    let config = PlannerConfig {
+        min_altitude_m: Some(3.0),
+        ..PlannerConfig::default()
+    };
+    let mut planner = Planner::new(map_of(&[]), config).unwrap();
+    let request = PlanRequest {
+        t0: 0.0,
+        drone: DroneState {
+            position: Vector3::new(0.0, -10.0, 3.0),
+            velocity: Vector3::zeros(),
+        },
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    let result = planner.plan(&request, None).unwrap();
+    assert!(
+        result.ideal_path.iter().all(|p| p.z >= 3.0),
+        "ideal path respects the floor"
+    );
+    let lowest = result
+        .trajectory
+        .positions
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        lowest > 2.5,
+        "the planned path follows it: lowest point {lowest:.2} m"
+    );
+}

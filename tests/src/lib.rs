@@ -27,6 +27,14 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// A UDP port on loopback that was free a moment ago (for MAVLink peers in tests).
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("a free loopback UDP port")
+        .port()
+}
+
 /// A domain name no other test (or run) uses.
 pub fn unique_domain(test: &str) -> String {
     static COUNTER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);

@@ -10,14 +10,6 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::*;
 
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// A plan from the vehicle's position eastward at 1 m/s, starting now.
 fn plan(now: u64) -> Trajectory {
     let mut t = Trajectory::zeroed();

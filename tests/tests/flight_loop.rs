@@ -8,14 +8,6 @@ use shared_types::{SimTruth, Trajectory};
 use std::time::{Duration, Instant};
 use system_tests::*;
 
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[test]
 fn drone_takes_off_and_follows_a_walking_actor_through_the_whole_process_set() {
     let (sim_port, link_port) = (free_udp_port(), free_udp_port());

@@ -4,32 +4,23 @@
 //! publishes `vehicle_state` and the actor's `actor_fix` from what the link received.
 
 use autopilot::{AutopilotLink, AutopilotParams};
-use harness::process::{ProcessContext, EXIT_STARTUP};
+use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
 use shared_types::{ActorFix, GimbalCmd, Trajectory, VehicleState};
 use std::time::Duration;
 
 fn main() {
     let ctx = ProcessContext::init("autopilot");
-    let source = ctx.config.source.clone();
-    let params: AutopilotParams = ctx
-        .config
-        .params("autopilot", &ctx.config.autopilot.params)
-        .unwrap_or_else(|e| config_exit(e));
+    let params: AutopilotParams = ctx.params(&ctx.config.autopilot.params);
     if let Err(e) = params.validate() {
-        config_exit(format!(
-            "config file '{}': key 'autopilot.params.{}': {}",
-            source.display(),
-            e.key,
-            e.reason
-        ));
+        ctx.bad_param(e.key, e.reason);
     }
     let bus = &ctx.bus;
-    let trajectories = bus.subscriber::<Trajectory>(1).unwrap_or_else(|e| exit(e));
-    let gimbal = bus.subscriber::<GimbalCmd>(1).unwrap_or_else(|e| exit(e));
-    let states = bus.publisher::<VehicleState>().unwrap_or_else(|e| exit(e));
-    let fixes = bus.publisher::<ActorFix>().unwrap_or_else(|e| exit(e));
-    let mut link = AutopilotLink::open(&params).unwrap_or_else(|e| exit(e));
+    let trajectories = bus.subscriber::<Trajectory>(1).unwrap_or_else(|e| fail(e));
+    let gimbal = bus.subscriber::<GimbalCmd>(1).unwrap_or_else(|e| fail(e));
+    let states = bus.publisher::<VehicleState>().unwrap_or_else(|e| fail(e));
+    let fixes = bus.publisher::<ActorFix>().unwrap_or_else(|e| fail(e));
+    let mut link = AutopilotLink::open(&params).unwrap_or_else(|e| fail(e));
     ctx.apply_rt();
 
     // The trajectory's own deadline: the link holds by itself when it runs out; this only
@@ -88,17 +79,6 @@ fn main() {
         Control::Continue
     });
     if let Err(e) = result {
-        exit(e)
+        fail(e)
     }
-}
-
-fn config_exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    eprintln!("cinepilot-autopilot: {e}");
-    std::process::exit(rt_config::EXIT_CONFIG)
-}
-
-fn exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    std::process::exit(EXIT_STARTUP)
 }

@@ -2,29 +2,22 @@
 
 use cinepilot_forecaster::geodetic::{Geodetic, LocalFrame};
 use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig};
-use harness::process::{ProcessContext, EXIT_STARTUP};
+use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
 use shared_types::{ActorFix, ActorForecast, MAX_HORIZON_POINTS};
 
 fn main() {
     let ctx = ProcessContext::init("forecaster");
-    let params: ForecasterConfig = ctx
-        .config
-        .params("forecaster", &ctx.config.forecaster.params)
-        .unwrap_or_else(|e| config_exit(e));
+    let params: ForecasterConfig = ctx.params(&ctx.config.forecaster.params);
     if let Err(e) = params.validate() {
-        config_exit(format!(
-            "config file '{}': key 'forecaster.params.{}': {e}",
-            ctx.config.source.display(),
-            e.key
-        ));
+        ctx.bad_param(e.key, &e);
     }
     if !(2..=MAX_HORIZON_POINTS).contains(&params.forecast.samples) {
-        config_exit(format!(
-            "config file '{}': key 'forecaster.params.forecast.samples': {} is outside 2..={MAX_HORIZON_POINTS}",
-            ctx.config.source.display(),
-            params.forecast.samples
-        ));
+        let n = params.forecast.samples;
+        ctx.bad_param(
+            "forecast.samples",
+            format!("{n} is outside 2..={MAX_HORIZON_POINTS}"),
+        );
     }
     let params = &params;
     let o = ctx.config.system.origin;
@@ -40,11 +33,11 @@ fn main() {
     let fixes = ctx
         .bus
         .subscriber::<ActorFix>(ctx.input_queue("actor_fix"))
-        .unwrap_or_else(|e| exit(e));
+        .unwrap_or_else(|e| fail(e));
     let forecasts = ctx
         .bus
         .publisher::<ActorForecast>()
-        .unwrap_or_else(|e| exit(e));
+        .unwrap_or_else(|e| fail(e));
     let mut filter = Forecaster::new(params);
     let mut samples = vec![ForecastSample::default(); params.forecast.samples];
     ctx.apply_rt();
@@ -93,7 +86,7 @@ fn main() {
         Control::Continue
     });
     if let Err(e) = result {
-        exit(e)
+        fail(e)
     }
 }
 
@@ -110,15 +103,4 @@ fn fill(m: &mut ActorForecast, t0_ns: u64, dt_s: f64, samples: &[ForecastSample]
             s.pos_cov_m2[(2, 2)],
         ];
     }
-}
-
-fn config_exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    eprintln!("cinepilot-forecaster: {e}");
-    std::process::exit(rt_config::EXIT_CONFIG)
-}
-
-fn exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    std::process::exit(EXIT_STARTUP)
 }

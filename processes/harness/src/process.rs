@@ -60,6 +60,29 @@ impl ProcessContext {
         Self { name, config, bus }
     }
 
+    /// This process's own `params` table as its library's type; on an error prints it (naming
+    /// the file and key) and exits with code 2.
+    pub fn params<P: serde::de::DeserializeOwned>(&self, table: &toml::Table) -> P {
+        self.config
+            .params(self.name, table)
+            .unwrap_or_else(|e| self.exit_config(e))
+    }
+
+    /// Reports a bad value of `key` under this process's `params` and exits with code 2.
+    pub fn bad_param(&self, key: &str, why: impl std::fmt::Display) -> ! {
+        self.exit_config(format!(
+            "config file '{}': key '{}.params.{key}': {why}",
+            self.config.source.display(),
+            self.name
+        ))
+    }
+
+    fn exit_config(&self, e: impl std::fmt::Display) -> ! {
+        tracing::error!("{e}");
+        eprintln!("cinepilot-{}: {e}", self.name);
+        std::process::exit(EXIT_CONFIG)
+    }
+
     /// This process's common settings.
     pub fn common(&self) -> Common<'_> {
         self.config
@@ -119,6 +142,12 @@ impl ProcessContext {
             std::process::exit(EXIT_STARTUP);
         })
     }
+}
+
+/// Logs a start-up failure (bus, device, file, link) and exits with [`EXIT_STARTUP`].
+pub fn fail(e: impl std::fmt::Display) -> ! {
+    tracing::error!("{e}");
+    std::process::exit(EXIT_STARTUP)
 }
 
 /// The configuration named by the arguments: the file, or else the embedded profile.

@@ -6,7 +6,7 @@ use cinepilot_planner::process::{
     fill_hold, fill_message, forecast_samples, shot_from_message, transition, PlannerParams,
 };
 use cinepilot_planner::{ActorSample, DroneState, PlanRequest, Planner, Shot};
-use harness::process::{ProcessContext, EXIT_STARTUP};
+use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
 use shared_types::{monotonic_ns, ActorForecast, Trajectory, VehicleState};
 use std::sync::Arc;
@@ -25,21 +25,12 @@ enum Hold {
 fn main() {
     let ctx = ProcessContext::init("planner");
     let source = ctx.config.source.clone();
-    let params: PlannerParams = ctx
-        .config
-        .params("planner", &ctx.config.planner.params)
-        .unwrap_or_else(|e| config_exit(e));
+    let params: PlannerParams = ctx.params(&ctx.config.planner.params);
     if let Err((key, why)) = params.validate() {
-        config_exit(format!(
-            "config file '{}': key 'planner.params.{key}': {why}",
-            source.display()
-        ));
+        ctx.bad_param(&key, why);
     }
     let t0 = std::time::Instant::now();
-    let map = params.build_map(&source).unwrap_or_else(|e| {
-        tracing::error!("{e}");
-        std::process::exit(EXIT_STARTUP)
-    });
+    let map = params.build_map(&source).unwrap_or_else(|e| fail(e));
     tracing::info!(build_s = t0.elapsed().as_secs_f64(), "map ready");
     let cfg = params.planner;
     let mut planner = Planner::new(Arc::new(map), cfg).unwrap_or_else(|e| {
@@ -49,14 +40,14 @@ fn main() {
     let bus = &ctx.bus;
     let forecasts = bus
         .subscriber::<ActorForecast>(1)
-        .unwrap_or_else(|e| exit(e));
+        .unwrap_or_else(|e| fail(e));
     let states = bus
         .subscriber::<VehicleState>(1)
-        .unwrap_or_else(|e| exit(e));
+        .unwrap_or_else(|e| fail(e));
     let shots = bus
         .subscriber::<shared_types::Shot>(1)
-        .unwrap_or_else(|e| exit(e));
-    let trajectories = bus.publisher::<Trajectory>().unwrap_or_else(|e| exit(e));
+        .unwrap_or_else(|e| fail(e));
+    let trajectories = bus.publisher::<Trajectory>().unwrap_or_else(|e| fail(e));
     let mut samples: Vec<ActorSample> = Vec::with_capacity(cfg.points * 2);
     ctx.apply_rt();
 
@@ -173,17 +164,6 @@ fn main() {
         Control::Continue
     });
     if let Err(e) = result {
-        exit(e)
+        fail(e)
     }
-}
-
-fn config_exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    eprintln!("cinepilot-planner: {e}");
-    std::process::exit(rt_config::EXIT_CONFIG)
-}
-
-fn exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    std::process::exit(EXIT_STARTUP)
 }

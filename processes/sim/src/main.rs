@@ -4,24 +4,17 @@
 
 use cinepilot_sim::mavlink_server::MavlinkServer;
 use cinepilot_sim::process::SimParams;
-use harness::process::{ProcessContext, EXIT_STARTUP};
+use harness::process::{fail, ProcessContext};
 use harness::{Control, Wake};
 use shared_types::{monotonic_ns, ActorKind, SimTruth};
 use std::time::Duration;
 
 fn main() {
     let ctx = ProcessContext::init("sim");
-    let source = ctx.config.source.clone();
-    let mut params: SimParams = ctx
-        .config
-        .params("sim", &ctx.config.sim.params)
-        .unwrap_or_else(|e| config_exit(e));
-    let server_config = params.server_config().unwrap_or_else(|(key, why)| {
-        config_exit(format!(
-            "config file '{}': key 'sim.params.{key}': {why}",
-            source.display()
-        ))
-    });
+    let mut params: SimParams = ctx.params(&ctx.config.sim.params);
+    let server_config = params
+        .server_config()
+        .unwrap_or_else(|(key, why)| ctx.bad_param(&key, why));
     let o = ctx.config.system.origin;
     params.world.origin = cinepilot_forecaster::geodetic::Geodetic {
         lat_deg: o.lat_deg,
@@ -30,11 +23,8 @@ fn main() {
     };
     let actor_kind = actor_kind(&params);
     let mut server = MavlinkServer::new(server_config, &params.world, Box::new(|_, _| 0.0))
-        .unwrap_or_else(|e| {
-            tracing::error!("{e}");
-            std::process::exit(EXIT_STARTUP)
-        });
-    let truth = ctx.bus.publisher::<SimTruth>().unwrap_or_else(|e| exit(e));
+        .unwrap_or_else(|e| fail(e));
+    let truth = ctx.bus.publisher::<SimTruth>().unwrap_or_else(|e| fail(e));
     ctx.apply_rt();
 
     let truth_period_ns = (1e9 / params.truth_rate_hz) as u64;
@@ -71,7 +61,7 @@ fn main() {
         Control::Continue
     });
     if let Err(e) = result {
-        exit(e)
+        fail(e)
     }
 }
 
@@ -91,15 +81,4 @@ fn actor_height(kind: ActorKind) -> f64 {
         ActorKind::Bicycle | ActorKind::Motorcycle => 1.7,
         ActorKind::Car => 1.5,
     }
-}
-
-fn config_exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    eprintln!("cinepilot-sim: {e}");
-    std::process::exit(rt_config::EXIT_CONFIG)
-}
-
-fn exit(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    std::process::exit(EXIT_STARTUP)
 }

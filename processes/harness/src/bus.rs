@@ -35,7 +35,6 @@ fn topic_err(topic: &TopicSpec, e: impl core::fmt::Debug) -> BusError {
 /// A process's connection to the bus of one iceoryx2 domain.
 pub struct Bus {
     node: Node<Svc>,
-    domain: String,
 }
 
 impl Bus {
@@ -64,14 +63,7 @@ impl Bus {
                 "cleaned resources of dead nodes"
             );
         }
-        Ok(Self {
-            node,
-            domain: domain.to_string(),
-        })
-    }
-
-    pub fn domain(&self) -> &str {
-        &self.domain
+        Ok(Self { node })
     }
 
     pub fn node(&self) -> &Node<Svc> {
@@ -268,11 +260,6 @@ impl<T: Message> Publisher<T> {
         self.wake()
     }
 
-    /// Sequence number the next message will carry.
-    pub fn next_seq(&self) -> u64 {
-        self.seq.get()
-    }
-
     fn stamp(&self, msg: &mut T, t_origin_ns: u64) {
         let seq = self.seq.get();
         self.seq.set(seq + 1);
@@ -337,26 +324,6 @@ impl<T: Message> Subscriber<T> {
     pub fn take_latest(&self) -> Option<T> {
         let mut latest = None;
         self.take_each(|m| latest = Some(*m));
-        latest
-    }
-
-    /// The newest valid message, read in place in shared memory (for large messages).
-    pub fn take_latest_sample(&self) -> Option<Sample<Svc, T, ()>> {
-        let mut latest = None;
-        loop {
-            match self.port.receive() {
-                Ok(Some(sample)) => {
-                    if self.account(sample.payload()) {
-                        latest = Some(sample);
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    tracing::warn!(topic = T::TOPIC.name, "receive failed: {e:?}");
-                    break;
-                }
-            }
-        }
         latest
     }
 

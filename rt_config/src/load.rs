@@ -159,6 +159,8 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
     }
     process("camera", &cfg.camera)?;
     process("probe", &cfg.probe)?;
+    process("detector", &cfg.detector)?;
+    process("tracker", &cfg.tracker)?;
     process("forecaster", &cfg.forecaster)?;
     process("planner", &cfg.planner)?;
     process("autopilot", &cfg.autopilot)?;

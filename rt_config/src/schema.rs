@@ -18,6 +18,12 @@ pub struct SystemConfig {
     pub camera: Process<CameraParams>,
     #[serde(default = "Process::disabled")]
     pub probe: Process<ProbeParams>,
+    /// The detector's params are typed by `cinepilot_detector` (model, thresholds, classes).
+    #[serde(default = "Process::disabled")]
+    pub detector: Process<toml::Table>,
+    /// The tracker + gimbal PD's params are typed by `cinepilot_tracker`.
+    #[serde(default = "Process::disabled")]
+    pub tracker: Process<toml::Table>,
     /// The forecaster's params are its library's `ForecasterConfig`, typed by the process (see
     /// [`SystemConfig::params`]): this crate does not depend on the algorithm crates.
     #[serde(default = "Process::disabled")]
@@ -52,6 +58,8 @@ impl SystemConfig {
         vec![
             ("camera", self.camera.common()),
             ("probe", self.probe.common()),
+            ("detector", self.detector.common()),
+            ("tracker", self.tracker.common()),
             ("forecaster", self.forecaster.common()),
             ("planner", self.planner.common()),
             ("autopilot", self.autopilot.common()),

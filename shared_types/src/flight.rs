@@ -313,13 +313,17 @@ impl Message for Trajectory {
 /// The simulator's ground truth at one physics step.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("cinepilot.SimTruth.v1")]
+#[type_name("cinepilot.SimTruth.v2")]
 pub struct SimTruth {
     pub stamp: Stamp,
     /// [s] simulated time since the start of the scenario.
     pub t_sim_s: f64,
     /// [m] drone position, ENU.
     pub drone_pos_enu_m: [f64; 3],
+    /// [m/s] drone velocity, ENU.
+    pub drone_vel_enu_m_s: [f64; 3],
+    /// [m/s²] drone acceleration, ENU.
+    pub drone_acc_enu_m_s2: [f64; 3],
     /// Drone attitude body(FLU) -> ENU, [w, x, y, z].
     pub drone_q_enu_flu: [f64; 4],
     /// Camera attitude camera(FLU) -> ENU, [w, x, y, z] (gimbal included).
@@ -341,6 +345,12 @@ impl Message for SimTruth {
     fn validate(&self) -> Result<(), Invalid> {
         finite("t_sim_s", self.t_sim_s)?;
         vec3("drone_pos_enu_m", &self.drone_pos_enu_m, MAX_LOCAL_M)?;
+        vec3("drone_vel_enu_m_s", &self.drone_vel_enu_m_s, MAX_SPEED_M_S)?;
+        vec3(
+            "drone_acc_enu_m_s2",
+            &self.drone_acc_enu_m_s2,
+            MAX_ACCEL_M_S2,
+        )?;
         vec3("actor_pos_enu_m", &self.actor_pos_enu_m, MAX_LOCAL_M)?;
         for c in self
             .drone_q_enu_flu

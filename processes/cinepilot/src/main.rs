@@ -3,8 +3,11 @@
 mod bench_ipc;
 mod echo;
 mod eval;
+mod flight_plots;
+mod flight_scenario;
 mod launcher;
 mod params;
+mod sim;
 mod systemd;
 mod top;
 
@@ -34,6 +37,11 @@ enum Command {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// Fly a filming scenario in simulation: the simulator and every flight process, each its
+    /// own OS process in a domain of its own; progress while it flies; a flight report (scores
+    /// from ground truth, every stage's latency and deadline misses) printed and written as
+    /// JSON with PNG views.
+    Sim(sim::SimArgs),
     /// A live table of every stage's latency summary.
     Top {
         #[command(flatten)]
@@ -160,6 +168,7 @@ fn main() -> ExitCode {
             let cfg = config(&args);
             launcher::run(&args, cfg, duration)
         }
+        Command::Sim(a) => sim::run(a),
         Command::Top { args, count } => top::run(&config(&args), count),
         Command::Echo {
             topic,

@@ -22,6 +22,8 @@ pub enum MotionModel {
 pub struct ForecasterConfig {
     pub filter: FilterConfig,
     pub forecast: ForecastConfig,
+    /// Where the forecast's height comes from: GPS, or the ground under the actor.
+    pub altitude: crate::ground::ActorAltitude,
 }
 
 /// The Kalman filter (`[forecaster.filter]`).
@@ -162,6 +164,15 @@ impl ForecasterConfig {
                 value: 0.0,
                 reason: "must be >= 1",
             });
+        }
+        if let crate::ground::ActorAltitude::Ground { above_ground_m, .. } = self.altitude {
+            if !(above_ground_m.is_finite() && (0.0..=10.0).contains(&above_ground_m)) {
+                return Err(ConfigError {
+                    key: "altitude.above_ground_m",
+                    value: above_ground_m,
+                    reason: "must be between 0 and 10 m",
+                });
+            }
         }
         Ok(())
     }

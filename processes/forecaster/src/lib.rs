@@ -9,6 +9,7 @@
 pub mod config;
 mod forecaster;
 pub mod geodetic;
+pub mod ground;
 mod kalman;
 
 pub use config::{ConfigError, FilterConfig, ForecastConfig, ForecasterConfig, MotionModel};

@@ -1,7 +1,9 @@
 //! cinepilot-forecaster: `actor_fix` in, `actor_forecast` out on every accepted fix.
 
 use cinepilot_forecaster::geodetic::{Geodetic, LocalFrame};
+use cinepilot_forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
 use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig};
+use cinepilot_planner::map::heightmap;
 use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
 use shared_types::{ActorFix, ActorForecast, MAX_HORIZON_POINTS};
@@ -38,6 +40,29 @@ fn main() {
         .bus
         .publisher::<ActorForecast>()
         .unwrap_or_else(|e| fail(e));
+    // A ground actor's height comes from the terrain, not from the GPS altitude.
+    let ground = match &params.altitude {
+        ActorAltitude::Gps => None,
+        ActorAltitude::Ground {
+            height_map,
+            above_ground_m,
+        } => {
+            let map = height_map.as_ref().map(|hm| {
+                let base = ctx
+                    .config
+                    .source
+                    .parent()
+                    .unwrap_or(std::path::Path::new("."));
+                let path = base.join(&hm.file);
+                match &hm.pgm {
+                    Some(p) => heightmap::load_pgm(&path, p),
+                    None => heightmap::load_text(&path),
+                }
+                .unwrap_or_else(|e| fail(e))
+            });
+            Some((map, *above_ground_m))
+        }
+    };
     let mut filter = Forecaster::new(params);
     let mut samples = vec![ForecastSample::default(); params.forecast.samples];
     ctx.apply_rt();
@@ -65,6 +90,13 @@ fn main() {
                     };
                     match filter.on_fix(&fix) {
                         Ok(outcome) if outcome.advanced() && filter.forecast_into(&mut samples) => {
+                            if let Some((map, above)) = &ground {
+                                follow_ground(
+                                    &mut samples,
+                                    &|x, y| terrain_height(map.as_ref(), x, y),
+                                    *above,
+                                );
+                            }
                             let sent = forecasts.send_with(f.stamp.t_origin_ns, |m| {
                                 fill(m, f.stamp.t_origin_ns, params.forecast.dt_s, &samples)
                             });

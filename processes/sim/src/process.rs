@@ -30,6 +30,18 @@ pub struct SimParams {
     /// replaced by `system.origin`, the system's one local frame.
     #[serde(default)]
     pub world: SimConfig,
+    /// The obstacles and terrain (the planner's map format; relative paths from the config
+    /// file). The ground follows its height map; the simulator warns and counts when the drone
+    /// comes within `drone_radius_m` of an obstacle. Absent: flat ground, no obstacle.
+    #[serde(default)]
+    pub map: Option<cinepilot_planner::scenario::MapSpec>,
+    /// [m] the drone's body radius for the collision watch.
+    #[serde(default = "default_radius")]
+    pub drone_radius_m: f64,
+}
+
+fn default_radius() -> f64 {
+    0.5
 }
 
 fn default_bind() -> String {
@@ -66,6 +78,15 @@ impl SimParams {
             return Err((
                 "truth_rate_hz".into(),
                 format!("{} is outside (0, 1000]", self.truth_rate_hz),
+            ));
+        }
+        if !(self.drone_radius_m.is_finite() && self.drone_radius_m > 0.0) {
+            return Err((
+                "drone_radius_m".into(),
+                format!(
+                    "must be a positive number of metres, got {}",
+                    self.drone_radius_m
+                ),
             ));
         }
         if self.system_id == self.actor_gps_system_id {

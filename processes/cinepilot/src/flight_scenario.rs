@@ -1,0 +1,360 @@
+//! Filming scenarios for `cinepilot sim`: a TOML file with the world (the planner's map format),
+//! the actor's script, the shot, the drone's start and the flight's length; and the system
+//! configuration a scenario becomes (the sim profile with the scenario injected into the
+//! simulator, the forecaster and the planner, in a domain and on ports of its own).
+//!
+//! Schema (every table refuses unknown keys; errors name the file and the key):
+//!
+//! ```toml
+//! name = "walker, side shot"          # required
+//! description = "..."                 # optional
+//! duration_s = 60.0                   # flight length (`--duration` overrides)
+//! settle_s = 10.0                     # scoring starts this long after the first plan
+//! [drone]                             # where the drone stands at start
+//! start_enu_m = [0.0, 0.0]
+//! start_yaw_deg = 90.0
+//! [actor]                             # the simulator's actor script (kind, start, pattern, ...)
+//! [shot]                              # the planner's shot (static, dynamic or transition)
+//! [map]                               # the planner's map: bounds, voxel size, primitives, height map
+//! [gps]                               # optional: the actor's GPS noise model
+//! [planner]                           # optional: overrides of `[planner.params.planner]`
+//! [forecaster]                        # optional: overrides of `[forecaster.params]` (e.g.
+//!                                     #   `filter.accel_psd_h` for an agile actor)
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use cinepilot_planner::scenario::MapSpec;
+use cinepilot_planner::{PlannerConfig, Shot};
+use cinepilot_sim::actor::ActorScript;
+use cinepilot_sim::gps::GpsConfig;
+use serde::Deserialize;
+
+/// The scenario `cinepilot sim` flies without `--scenario`.
+pub const DEFAULT_SCENARIO: &str = include_str!("../../sim/examples/walker_side_shot.toml");
+/// Its name in messages and reports.
+pub const DEFAULT_SCENARIO_NAME: &str = "processes/sim/examples/walker_side_shot.toml (built in)";
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DroneStart {
+    #[serde(default)]
+    pub start_enu_m: [f64; 2],
+    #[serde(default)]
+    pub start_yaw_deg: f64,
+}
+
+/// A scenario, typed (for checking and for the report); the config is built from the raw tables,
+/// so the actor, shot and GPS sections are parsed here only to refuse a bad one early.
+#[derive(Debug, Clone, Deserialize)]
+#[allow(dead_code)]
+#[serde(deny_unknown_fields)]
+pub struct FlightScenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    #[serde(default = "default_settle")]
+    pub settle_s: f64,
+    #[serde(default)]
+    pub drone: DroneStart,
+    pub actor: ActorScript,
+    pub shot: Shot,
+    #[serde(default)]
+    pub map: Option<MapSpec>,
+    #[serde(default)]
+    pub gps: Option<GpsConfig>,
+    #[serde(default)]
+    pub planner: Option<toml::Table>,
+    #[serde(default)]
+    pub forecaster: Option<cinepilot_forecaster::ForecasterConfig>,
+}
+
+fn default_duration() -> f64 {
+    60.0
+}
+fn default_settle() -> f64 {
+    10.0
+}
+
+/// A loaded scenario: typed, raw, and where relative paths start from.
+pub struct Loaded {
+    pub scenario: FlightScenario,
+    pub raw: toml::Table,
+    /// For messages: the file, or the built-in default's name.
+    pub name: String,
+    /// Relative map paths are resolved against this directory.
+    pub base: PathBuf,
+}
+
+/// Reads and checks a scenario file (`None`: the built-in default).
+pub fn load(path: Option<&Path>) -> Result<Loaded, String> {
+    let (text, name, base) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p)
+                .map_err(|e| format!("scenario file '{}': {e}", p.display()))?,
+            p.display().to_string(),
+            p.parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_else(|| PathBuf::from(".")),
+        ),
+        None => (
+            DEFAULT_SCENARIO.to_string(),
+            DEFAULT_SCENARIO_NAME.to_string(),
+            PathBuf::from("."),
+        ),
+    };
+    let raw: toml::Table =
+        toml::from_str(&text).map_err(|e| format!("scenario file '{name}': {e}"))?;
+    let scenario: FlightScenario =
+        serde_path_to_error::deserialize(toml::Value::Table(raw.clone())).map_err(|e| {
+            let key = e.path().to_string();
+            format!(
+                "scenario file '{name}': key '{key}': {}",
+                e.inner().to_string().trim()
+            )
+        })?;
+    let bad = |key: &str, why: String| Err(format!("scenario file '{name}': key '{key}': {why}"));
+    if !(scenario.duration_s.is_finite() && scenario.duration_s > 0.0) {
+        return bad(
+            "duration_s",
+            format!("must be positive, got {}", scenario.duration_s),
+        );
+    }
+    if !(scenario.settle_s.is_finite() && scenario.settle_s >= 0.0) {
+        return bad(
+            "settle_s",
+            format!("must be >= 0, got {}", scenario.settle_s),
+        );
+    }
+    if let Some(f) = &scenario.forecaster {
+        if let Err(e) = f.validate() {
+            return bad(&format!("forecaster.{}", e.key), e.to_string());
+        }
+    }
+    if let Some(p) = &scenario.planner {
+        let merged: PlannerConfig = serde_path_to_error::deserialize(toml::Value::Table(p.clone()))
+            .map_err(|e| {
+                format!(
+                    "scenario file '{name}': key 'planner.{}': {}",
+                    e.path(),
+                    e.inner().to_string().trim()
+                )
+            })?;
+        if let Err(e) = merged.validate() {
+            return bad("planner", e.to_string());
+        }
+    }
+    Ok(Loaded {
+        scenario,
+        raw,
+        name,
+        base,
+    })
+}
+
+/// Ports and places of one simulated flight.
+pub struct Placement<'a> {
+    pub domain: &'a str,
+    pub out_dir: &'a Path,
+    pub sim_port: u16,
+    pub link_port: u16,
+}
+
+/// The system configuration of a flight: `base` (a system TOML) with the scenario injected.
+pub fn system_config(
+    base: &str,
+    loaded: &Loaded,
+    at: &Placement<'_>,
+) -> Result<toml::Table, String> {
+    let mut cfg: toml::Table =
+        toml::from_str(base).map_err(|e| format!("base configuration: {e}"))?;
+    let raw = &loaded.raw;
+    let s = &loaded.scenario;
+    set(&mut cfg, &["system", "domain"], at.domain.into());
+    set(
+        &mut cfg,
+        &["system", "stats_dir"],
+        at.out_dir.join("stats").display().to_string().into(),
+    );
+    set(
+        &mut cfg,
+        &["sim", "params", "bind"],
+        format!("127.0.0.1:{}", at.sim_port).into(),
+    );
+    set(
+        &mut cfg,
+        &["sim", "params", "udpout"],
+        format!("127.0.0.1:{}", at.link_port).into(),
+    );
+    set(
+        &mut cfg,
+        &["autopilot", "params", "connection"],
+        format!("udpin:127.0.0.1:{}", at.link_port).into(),
+    );
+    let world = ["sim", "params", "world"];
+    set(
+        &mut cfg,
+        &[&world[..], &["actor"]].concat(),
+        raw["actor"].clone(),
+    );
+    set(
+        &mut cfg,
+        &[&world[..], &["vehicle_start_enu_m"]].concat(),
+        toml::Value::try_from(s.drone.start_enu_m).expect("numbers"),
+    );
+    set(
+        &mut cfg,
+        &[&world[..], &["vehicle_start_yaw_deg"]].concat(),
+        s.drone.start_yaw_deg.into(),
+    );
+    if let Some(gps) = raw.get("gps") {
+        set(&mut cfg, &[&world[..], &["gps"]].concat(), gps.clone());
+    }
+    set(
+        &mut cfg,
+        &["planner", "params", "shot"],
+        raw["shot"].clone(),
+    );
+    if let Some(p) = raw.get("planner").and_then(toml::Value::as_table) {
+        for (k, v) in p {
+            set(&mut cfg, &["planner", "params", "planner", k], v.clone());
+        }
+    }
+    if let Some(f) = raw.get("forecaster").and_then(toml::Value::as_table) {
+        merge(&mut cfg, &["forecaster", "params"], f);
+    }
+    let mut altitude = toml::Table::new();
+    altitude.insert("source".into(), "ground".into());
+    if let Some(map) = raw.get("map").and_then(toml::Value::as_table) {
+        let map = absolute_paths(map, &loaded.base);
+        set(&mut cfg, &["sim", "params", "map"], map.clone().into());
+        set(&mut cfg, &["planner", "params", "map"], map.clone().into());
+        if let Some(hm) = map.get("height_map") {
+            altitude.insert("height_map".into(), hm.clone());
+        }
+    }
+    // A ground actor's height comes from the terrain, not from its GPS altitude.
+    set(
+        &mut cfg,
+        &["forecaster", "params", "altitude"],
+        altitude.into(),
+    );
+    Ok(cfg)
+}
+
+/// The map table with every file path made absolute (the config is written elsewhere).
+fn absolute_paths(map: &toml::Table, base: &Path) -> toml::Table {
+    let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
+    let abs = |v: &toml::Value| match v.as_str() {
+        Some(p) => toml::Value::String(base.join(p).display().to_string()),
+        None => v.clone(),
+    };
+    let mut out = map.clone();
+    if let Some(toml::Value::Array(clouds)) = out.get_mut("point_clouds") {
+        for c in clouds.iter_mut() {
+            *c = abs(c);
+        }
+    }
+    if let Some(toml::Value::Table(hm)) = out.get_mut("height_map") {
+        if let Some(f) = hm.get("file").map(abs) {
+            hm.insert("file".into(), f);
+        }
+    }
+    if let Some(c) = out.get("cache").map(abs) {
+        out.insert("cache".into(), c);
+    }
+    out
+}
+
+/// Merges `from` into the table at `path`, key by key and table by table.
+fn merge(cfg: &mut toml::Table, path: &[&str], from: &toml::Table) {
+    for (k, v) in from {
+        match v.as_table() {
+            Some(t) => {
+                let mut p = path.to_vec();
+                p.push(k);
+                merge(cfg, &p, t);
+            }
+            None => {
+                let mut p = path.to_vec();
+                p.push(k);
+                set(cfg, &p, v.clone());
+            }
+        }
+    }
+}
+
+/// Sets `value` at the dotted `path`, creating tables on the way.
+fn set(table: &mut toml::Table, path: &[&str], value: toml::Value) {
+    let (last, parents) = path.split_last().expect("a non-empty path");
+    let mut t = table;
+    for key in parents {
+        let entry = t
+            .entry(key.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if !entry.is_table() {
+            *entry = toml::Value::Table(toml::Table::new());
+        }
+        t = entry.as_table_mut().expect("just made a table");
+    }
+    t.insert(last.to_string(), value);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_in_scenario_loads_and_becomes_a_valid_system_configuration() {
+        let loaded = load(None).unwrap();
+        assert!(loaded.scenario.map.is_some());
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = system_config(
+            rt_config::profile("sim").unwrap(),
+            &loaded,
+            &Placement {
+                domain: "t_sim",
+                out_dir: dir.path(),
+                sim_port: 15000,
+                link_port: 15001,
+            },
+        )
+        .unwrap();
+        let text = toml::to_string(&cfg).unwrap();
+        let path = dir.path().join("config.toml");
+        std::fs::write(&path, &text).unwrap();
+        let sys = rt_config::load(&path).unwrap();
+        assert_eq!(sys.system.domain, "t_sim");
+        crate::params::check(&sys).unwrap();
+        assert!(text.contains("udpin:127.0.0.1:15001"), "{text}");
+    }
+
+    #[test]
+    fn a_typo_in_a_scenario_names_the_file_and_the_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.toml");
+        let text = DEFAULT_SCENARIO.replace("settle_s", "setle_s");
+        std::fs::write(&path, text).unwrap();
+        let e = load(Some(&path)).err().unwrap();
+        assert!(e.contains("bad.toml") && e.contains("setle_s"), "{e}");
+        let text = DEFAULT_SCENARIO.replace("phi_rel_rad", "phi_rel");
+        std::fs::write(&path, text).unwrap();
+        let e = load(Some(&path)).err().unwrap();
+        assert!(e.contains("shot"), "{e}");
+    }
+
+    #[test]
+    fn relative_map_files_are_found_from_the_scenario_directory() {
+        let mut map = toml::Table::new();
+        let mut hm = toml::Table::new();
+        hm.insert("file".into(), "hill.csv".into());
+        map.insert("height_map".into(), hm.into());
+        let out = absolute_paths(&map, Path::new("/srv/scenarios"));
+        assert_eq!(
+            out["height_map"]["file"].as_str(),
+            Some("/srv/scenarios/hill.csv")
+        );
+    }
+}

@@ -1,0 +1,628 @@
+//! `cinepilot sim`: flies a scenario in simulation with the whole process set, each process its
+//! own OS process under the launcher in a domain of its own, records the ground truth and the
+//! plans from the bus, and at the end prints and writes the flight report (scores from truth in
+//! exact geometry, every stage's latency and deadline misses, fault-injection outcomes) as JSON
+//! and PNG views.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use cinepilot_planner::{Framing, PlannerConfig, Shot};
+use cinepilot_sim::score::{self, FlightScore, ScoreConfig, TruthSample};
+use cinepilot_sim::world_map::WorldMap;
+use harness::process::ProcessArgs;
+use harness::Bus;
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Vector3;
+use serde::Serialize;
+use shared_types::stats::name_str;
+use shared_types::{ActorForecast, SimTruth, Trajectory};
+
+use crate::flight_scenario::{self, Placement};
+use crate::launcher::Launcher;
+
+#[derive(Debug, clap::Args)]
+pub struct SimArgs {
+    /// Scenario file (TOML; examples in processes/sim/examples/). Default: the built-in walker
+    /// filmed from the side among trees and a building.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Flight length in seconds (default: the scenario's).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Where the report, the plots, the configuration and the latency histograms go.
+    #[arg(long, default_value = "sim-out")]
+    pub out: PathBuf,
+    /// The system configuration the scenario is injected into (default: the embedded sim
+    /// profile).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Fault injection, repeatable: `NAME@T` kills process NAME with SIGKILL T seconds into the
+    /// flight; `NAME@T+D` also keeps it down D seconds before the launcher restarts it.
+    #[arg(long, value_parser = parse_kill)]
+    pub kill: Vec<Kill>,
+}
+
+/// One fault to inject.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Kill {
+    pub process: String,
+    pub at_s: f64,
+    pub down_s: f64,
+}
+
+fn parse_kill(s: &str) -> Result<Kill, String> {
+    let (process, rest) = s
+        .split_once('@')
+        .ok_or_else(|| format!("'{s}': expected NAME@SECONDS[+DOWN_SECONDS]"))?;
+    let (at, down) = rest.split_once('+').unwrap_or((rest, "0"));
+    let num = |v: &str, what: &str| {
+        v.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite() && *x >= 0.0)
+            .ok_or_else(|| format!("'{s}': {what} '{v}' is not a number of seconds >= 0"))
+    };
+    Ok(Kill {
+        process: process.to_string(),
+        at_s: num(at, "time")?,
+        down_s: num(down, "down time")?,
+    })
+}
+
+/// A trajectory as received, reduced to what the report and the plots need.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlanRecord {
+    /// [s] flight time it arrived.
+    pub received_s: f64,
+    /// [s] flight time of its first point.
+    pub t_start_s: f64,
+    pub hold: bool,
+    /// Its points, every 0.5 s (for the plots).
+    pub points: Vec<[f64; 3]>,
+}
+
+/// What the fault did and how the flight loop coped.
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultOutcome {
+    pub kill: Kill,
+    /// [s] when the kill was sent (None: the process was not running).
+    pub killed_at_s: Option<f64>,
+    /// [s] arrival of the last trajectory before the kill.
+    pub last_trajectory_s: Option<f64>,
+    /// [s] when the autopilot link stops flying it: arrival + `max_trajectory_age_s`.
+    pub trajectory_expiry_s: Option<f64>,
+    /// [s] first trajectory after the kill (the process is back).
+    pub resumed_s: Option<f64>,
+    /// [m/s] largest drone speed from 1 s after the expiry until the resume.
+    pub max_speed_while_holding_m_s: Option<f64>,
+    /// [m] largest distance from the position 1 s after the expiry until the resume.
+    pub drift_while_holding_m: Option<f64>,
+    /// [m] how far the drone moved in the 5 s after the resume.
+    pub moved_after_resume_m: Option<f64>,
+}
+
+/// One latency series of one stage.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageLatency {
+    pub process: String,
+    pub series: String,
+    pub count: u64,
+    pub p50_us: u64,
+    pub p99_us: u64,
+    pub max_us: u64,
+    pub deadline_misses: u64,
+    pub invalid: u64,
+}
+
+/// The flight report (`report.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct FlightReport {
+    pub scenario: String,
+    pub name: String,
+    pub description: String,
+    pub domain: String,
+    pub duration_s: f64,
+    /// [s] flight time the scores start (first plan + settle).
+    pub scored_from_s: Option<f64>,
+    /// Over the scored window.
+    pub score: Option<FlightScore>,
+    /// Over the whole flight (collisions count from the take-off).
+    pub whole_flight: FlightScore,
+    pub score_config: ScoreConfig,
+    pub plans: usize,
+    pub holds: usize,
+    pub restarts: Vec<(String, u32)>,
+    pub faults: Vec<FaultOutcome>,
+    pub latency: Vec<StageLatency>,
+    /// Point clouds in the map are scored through the planner's distance map, not exactly.
+    pub approximate_geometry: bool,
+    pub files: Vec<PathBuf>,
+    /// Each process's log, `<name>.log`.
+    pub logs: PathBuf,
+}
+
+/// Everything recorded from the bus.
+#[derive(Default)]
+pub struct Recording {
+    /// Flight time of each truth sample, with the message.
+    pub truth: Vec<(f64, SimTruth)>,
+    pub plans: Vec<PlanRecord>,
+    /// Forecast positions every 1 s of forecast, one forecast every 5 s of flight.
+    pub forecasts: Vec<Vec<[f64; 3]>>,
+    /// Monotonic time of flight time 0, s.
+    pub t0_mono_s: f64,
+}
+
+pub fn run(args: SimArgs) -> Result<ExitCode, String> {
+    let loaded = flight_scenario::load(args.scenario.as_deref())?;
+    let s = &loaded.scenario;
+    let duration = args.duration.unwrap_or(s.duration_s);
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(format!(
+            "--duration {duration}: must be a positive number of seconds"
+        ));
+    }
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("--out '{}': {e}", args.out.display()))?;
+    let out = std::fs::canonicalize(&args.out).unwrap_or(args.out.clone());
+    let base = match &args.config {
+        Some(p) => {
+            std::fs::read_to_string(p).map_err(|e| format!("--config '{}': {e}", p.display()))?
+        }
+        None => rt_config::profile("sim").expect("embedded").to_string(),
+    };
+    let domain = format!("cinepilot_sim_{}", std::process::id());
+    let (sim_port, link_port) = (free_udp_port()?, free_udp_port()?);
+    let table = flight_scenario::system_config(
+        &base,
+        &loaded,
+        &Placement {
+            domain: &domain,
+            out_dir: &out,
+            sim_port,
+            link_port,
+        },
+    )?;
+    let config_path = out.join("config.toml");
+    let text = toml::to_string(&table).map_err(|e| format!("configuration: {e}"))?;
+    std::fs::write(
+        &config_path,
+        format!(
+            "# The system configuration of this flight: the base configuration with scenario\n# '{}' injected. Run it again with `cinepilot up --config {}`.\n{text}",
+            loaded.name,
+            config_path.display()
+        ),
+    )
+    .map_err(|e| format!("{}: {e}", config_path.display()))?;
+    let cfg = rt_config::load(&config_path).map_err(|e| e.to_string())?;
+    crate::params::check(&cfg)?;
+    for k in &args.kill {
+        if cfg.common(&k.process).is_none_or(|c| !c.enabled) {
+            return Err(format!(
+                "--kill {}: no enabled process of that name",
+                k.process
+            ));
+        }
+    }
+    harness::process::init_logging(&cfg.system.log);
+    let world = match &s.map {
+        Some(spec) => {
+            // Relative map paths start from the scenario's directory.
+            let scenario_file = loaded.base.join("scenario.toml");
+            WorldMap::from_spec(spec, &scenario_file).map_err(|e| format!("scenario map: {e}"))?
+        }
+        None => WorldMap::default(),
+    };
+    let planner: cinepilot_planner::process::PlannerParams = cfg
+        .params("planner", &cfg.planner.params)
+        .map_err(|e| e.to_string())?;
+    let autopilot: autopilot::AutopilotParams = cfg
+        .params("autopilot", &cfg.autopilot.params)
+        .map_err(|e| e.to_string())?;
+
+    println!(
+        "cinepilot sim: '{}' ({}), {duration:.0} s, domain '{domain}', output in {}",
+        s.name,
+        loaded.name,
+        out.display()
+    );
+    let bar = ProgressBar::new((duration * 10.0) as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {elapsed:>4} of {len}ds  {msg}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
+    let printer_bar = bar.clone();
+    let process_args = ProcessArgs {
+        config: Some(config_path.clone()),
+        profile: "sim".into(),
+        domain: None,
+    };
+    let stop = crate::launcher::stop_flag()?;
+    let mut launcher = Launcher::start(
+        &process_args,
+        &cfg,
+        Box::new(move |l| printer_bar.println(l)),
+        Some(out.join("logs")),
+    )?;
+    let (recording, kills) = fly(&mut launcher, &cfg, duration, &args.kill, &bar, &stop)?;
+    bar.finish_and_clear();
+    let outcome = launcher.stop();
+
+    let report = report(
+        &loaded,
+        &domain,
+        &world,
+        &recording,
+        &planner.shot,
+        &planner.planner,
+        autopilot.max_trajectory_age_s,
+        &args.kill,
+        &kills,
+        &outcome,
+        duration,
+    );
+    let mut report = report;
+    report.files = crate::flight_plots::write(&out, &world, &recording, &planner, s)?;
+    report.logs = out.join("logs");
+    let json_path = out.join("report.json");
+    report.files.push(json_path.clone());
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    std::fs::write(&json_path, json).map_err(|e| format!("{}: {e}", json_path.display()))?;
+    print_report(&report);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn free_udp_port() -> Result<u16, String> {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| format!("cannot find a free UDP port: {e}"))
+}
+
+/// Runs the flight: polls the launcher, records the bus, injects the faults, shows progress.
+fn fly(
+    launcher: &mut Launcher,
+    cfg: &rt_config::SystemConfig,
+    duration: f64,
+    kills: &[Kill],
+    bar: &ProgressBar,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<(Recording, Vec<Option<f64>>), String> {
+    let bus = Bus::open(&cfg.system.domain, "sim-recorder").map_err(|e| e.to_string())?;
+    let truth = bus
+        .subscriber::<SimTruth>(shared_types::topics::SIM_TRUTH.max_queue)
+        .map_err(|e| e.to_string())?;
+    let trajectories = bus
+        .subscriber::<Trajectory>(shared_types::topics::TRAJECTORY.max_queue)
+        .map_err(|e| e.to_string())?;
+    let forecasts = bus
+        .subscriber::<ActorForecast>(shared_types::topics::ACTOR_FORECAST.max_queue)
+        .map_err(|e| e.to_string())?;
+    let started = Instant::now();
+    let mono = |ns: u64| ns as f64 * 1e-9;
+    let mut rec = Recording {
+        t0_mono_s: mono(shared_types::monotonic_ns()),
+        ..Recording::default()
+    };
+    let t0 = rec.t0_mono_s;
+    let mut killed: Vec<Option<f64>> = vec![None; kills.len()];
+    let mut pending: Vec<bool> = vec![true; kills.len()];
+    let mut next_forecast_s = 0.0;
+    while started.elapsed().as_secs_f64() < duration && !stop.load(Ordering::Relaxed) {
+        launcher.poll();
+        let now_s = started.elapsed().as_secs_f64();
+        for (i, k) in kills.iter().enumerate() {
+            if pending[i] && now_s >= k.at_s {
+                pending[i] = false;
+                killed[i] = launcher
+                    .kill(&k.process, Duration::from_secs_f64(k.down_s))
+                    .map(|_| now_s);
+            }
+        }
+        truth.take_each(|t| rec.truth.push((mono(t.stamp.t_origin_ns) - t0, *t)));
+        trajectories.take_each(|t| {
+            let n = (t.n as usize).min(t.pos_enu_m.len());
+            let step = ((0.5 / t.dt_s).round() as usize).max(1);
+            rec.plans.push(PlanRecord {
+                received_s: now_s,
+                t_start_s: mono(t.t_start_ns) - t0,
+                hold: t.hold != 0,
+                points: t.pos_enu_m[..n].iter().step_by(step).copied().collect(),
+            });
+        });
+        forecasts.take_each(|f| {
+            let t = mono(f.t0_ns) - t0;
+            if t >= next_forecast_s {
+                next_forecast_s = t + 5.0;
+                let n = (f.n as usize).min(f.pos_enu_m.len());
+                let step = ((1.0 / f.dt_s).round() as usize).max(1);
+                rec.forecasts
+                    .push(f.pos_enu_m[..n].iter().step_by(step).copied().collect());
+            }
+        });
+        if let Some((_, t)) = rec.truth.last() {
+            let d: f64 = (0..3)
+                .map(|i| (t.drone_pos_enu_m[i] - t.actor_pos_enu_m[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            bar.set_message(format!(
+                "drone {:5.1} m from the actor, {:3.1} m up; {} plans",
+                d,
+                t.drone_pos_enu_m[2],
+                rec.plans.len()
+            ));
+        }
+        bar.set_position((now_s * 10.0) as u64);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok((rec, killed))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report(
+    loaded: &flight_scenario::Loaded,
+    domain: &str,
+    world: &WorldMap,
+    rec: &Recording,
+    shot: &Shot,
+    planner: &PlannerConfig,
+    max_trajectory_age_s: f64,
+    kill_specs: &[Kill],
+    kills: &[Option<f64>],
+    outcome: &crate::launcher::Outcome,
+    duration: f64,
+) -> FlightReport {
+    let samples = truth_samples(rec);
+    let ideal = ideal_positions(rec, shot, &planner.framing, planner.min_altitude_m);
+    let config = ScoreConfig {
+        drone_radius_m: planner.drone_radius_m,
+        ..ScoreConfig::default()
+    };
+    let whole = score::score(world, &samples, &ideal, &config);
+    let first_plan = rec.plans.iter().find(|p| !p.hold).map(|p| p.received_s);
+    let scored_from = first_plan.map(|t| t + loaded.scenario.settle_s);
+    let scored = scored_from.and_then(|from| {
+        let i = samples.iter().position(|s| s.t_s >= from)?;
+        Some(score::score(world, &samples[i..], &ideal[i..], &config))
+    });
+    let faults = fault_outcomes(rec, &samples, kill_specs, kills, max_trajectory_age_s);
+    let mut latency = Vec::new();
+    for (process, st) in &outcome.latest {
+        for s in &st.series[..st.n_series as usize] {
+            latency.push(StageLatency {
+                process: process.clone(),
+                series: name_str(&s.name),
+                count: s.count,
+                p50_us: s.p50_us,
+                p99_us: s.p99_us,
+                max_us: s.max_us,
+                deadline_misses: s.misses,
+                invalid: s.invalid,
+            });
+        }
+    }
+    FlightReport {
+        scenario: loaded.name.clone(),
+        name: loaded.scenario.name.clone(),
+        description: loaded.scenario.description.clone(),
+        domain: domain.to_string(),
+        duration_s: duration,
+        scored_from_s: scored_from,
+        score: scored,
+        whole_flight: whole,
+        score_config: config,
+        plans: rec.plans.iter().filter(|p| !p.hold).count(),
+        holds: rec.plans.iter().filter(|p| p.hold).count(),
+        restarts: outcome
+            .restarts
+            .iter()
+            .map(|(n, r)| (n.to_string(), *r))
+            .collect(),
+        faults,
+        latency,
+        approximate_geometry: world.clouds.is_some(),
+        files: Vec::new(),
+        logs: PathBuf::new(),
+    }
+}
+
+/// Truth as scoring samples; the actor's centre is its ground point raised by half its height.
+pub fn truth_samples(rec: &Recording) -> Vec<TruthSample> {
+    rec.truth
+        .iter()
+        .map(|(t, m)| TruthSample {
+            t_s: *t,
+            drone_m: m.drone_pos_enu_m.into(),
+            drone_vel_m_s: m.drone_vel_enu_m_s.into(),
+            drone_acc_m_s2: m.drone_acc_enu_m_s2.into(),
+            actor_centre_m: actor_centre(m),
+        })
+        .collect()
+}
+
+pub fn actor_centre(m: &SimTruth) -> Vector3<f64> {
+    Vector3::from(m.actor_pos_enu_m) + Vector3::new(0.0, 0.0, 0.5 * m.actor_height_m)
+}
+
+/// The ideal shot position at each truth sample, as the planner defines it (on the planner's
+/// clock, from the actor's true centre and heading, with its altitude floor).
+pub fn ideal_positions(
+    rec: &Recording,
+    shot: &Shot,
+    framing: &Framing,
+    min_altitude_m: Option<f64>,
+) -> Vec<Vector3<f64>> {
+    rec.truth
+        .iter()
+        .map(|(t, m)| {
+            let mut p = shot
+                .geometry_at(rec.t0_mono_s + t, framing)
+                .camera_position(&actor_centre(m), m.actor_yaw_enu_rad);
+            if let Some(floor) = min_altitude_m {
+                p.z = p.z.max(floor);
+            }
+            p
+        })
+        .collect()
+}
+
+/// How the flight loop coped with each injected fault, from the plans and the truth.
+fn fault_outcomes(
+    rec: &Recording,
+    samples: &[TruthSample],
+    specs: &[Kill],
+    killed: &[Option<f64>],
+    max_age_s: f64,
+) -> Vec<FaultOutcome> {
+    specs
+        .iter()
+        .zip(killed)
+        .map(|(kill, &killed_at)| {
+            let mut f = FaultOutcome {
+                kill: kill.clone(),
+                killed_at_s: killed_at,
+                last_trajectory_s: None,
+                trajectory_expiry_s: None,
+                resumed_s: None,
+                max_speed_while_holding_m_s: None,
+                drift_while_holding_m: None,
+                moved_after_resume_m: None,
+            };
+            let Some(at) = killed_at else { return f };
+            f.last_trajectory_s = rec
+                .plans
+                .iter()
+                .rev()
+                .find(|p| !p.hold && p.received_s <= at)
+                .map(|p| p.received_s);
+            f.trajectory_expiry_s = f.last_trajectory_s.map(|t| t + max_age_s);
+            f.resumed_s = rec
+                .plans
+                .iter()
+                .find(|p| !p.hold && p.received_s > at)
+                .map(|p| p.received_s);
+            let end = f.resumed_s.unwrap_or(f64::INFINITY);
+            if let Some(expiry) = f.trajectory_expiry_s {
+                let held: Vec<&TruthSample> = samples
+                    .iter()
+                    .filter(|s| s.t_s >= expiry + 1.0 && s.t_s <= end)
+                    .collect();
+                if let Some(first) = held.first() {
+                    f.max_speed_while_holding_m_s =
+                        held.iter().map(|s| s.drone_vel_m_s.norm()).reduce(f64::max);
+                    f.drift_while_holding_m = held
+                        .iter()
+                        .map(|s| (s.drone_m - first.drone_m).norm())
+                        .reduce(f64::max);
+                }
+            }
+            if let Some(resumed) = f.resumed_s {
+                let at_resume = samples.iter().find(|s| s.t_s >= resumed);
+                let later = samples.iter().find(|s| s.t_s >= resumed + 5.0);
+                if let (Some(a), Some(b)) = (at_resume, later) {
+                    f.moved_after_resume_m = Some((b.drone_m - a.drone_m).norm());
+                }
+            }
+            f
+        })
+        .collect()
+}
+
+fn print_report(r: &FlightReport) {
+    println!();
+    println!("Flight report: {} ({})", r.name, r.scenario);
+    let line = |label: &str, s: &FlightScore| {
+        println!(
+            "  {label}: {:.0} s, collisions {} (min clearance {}), actor visible {:.1} %, \
+             distance to the ideal shot median {:.2} m / p90 {:.2} m (where the shot is free: median {:.2} m, {:.0} % of the time), \
+             on the shot (< {:.0} m) {:.0} %",
+            s.duration_s,
+            s.collisions,
+            s.min_clearance_m
+                .map_or("none: no obstacle".to_string(), |c| format!("{c:.2} m")),
+            100.0 * s.visibility,
+            s.distance_to_shot_m.median,
+            s.distance_to_shot_m.p90,
+            s.distance_to_free_shot_m.median,
+            100.0 * s.shot_free,
+            r.score_config.on_shot_m,
+            100.0 * s.on_shot,
+        );
+        println!(
+            "      speed mean {:.2} / max {:.2} m/s, acceleration p90 {:.2} / max {:.2} m/s², jerk p90 {:.1} / max {:.1} m/s³",
+            s.speed_m_s.mean,
+            s.speed_m_s.max,
+            s.acceleration_m_s2.p90,
+            s.acceleration_m_s2.max,
+            s.jerk_m_s3.p90,
+            s.jerk_m_s3.max
+        );
+    };
+    match (&r.score, r.scored_from_s) {
+        (Some(s), Some(from)) => line(&format!("filming (from {from:.1} s)"), s),
+        _ => println!("  filming: no plan arrived, nothing to score"),
+    }
+    line("whole flight", &r.whole_flight);
+    println!(
+        "  plans {}, hold trajectories {}, restarts: {}",
+        r.plans,
+        r.holds,
+        r.restarts
+            .iter()
+            .map(|(n, k)| format!("{n} {k}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for f in &r.faults {
+        println!(
+            "  fault {}@{:.1}+{:.1}: {f:?}",
+            f.kill.process, f.kill.at_s, f.kill.down_s
+        );
+    }
+    println!();
+    println!(
+        "  {:<12} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "stage", "series", "count", "p50 us", "p99 us", "max us", "misses", "invalid"
+    );
+    for l in &r.latency {
+        println!(
+            "  {:<12} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
+            l.process,
+            l.series,
+            l.count,
+            l.p50_us,
+            l.p99_us,
+            l.max_us,
+            l.deadline_misses,
+            l.invalid
+        );
+    }
+    println!();
+    for f in &r.files {
+        println!("  wrote {}", f.display());
+    }
+    println!("  process logs in {}", r.logs.display());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kill_specs_parse_and_bad_ones_say_why() {
+        assert_eq!(
+            parse_kill("planner@20+3").unwrap(),
+            Kill {
+                process: "planner".into(),
+                at_s: 20.0,
+                down_s: 3.0
+            }
+        );
+        assert_eq!(parse_kill("camera@5").unwrap().down_s, 0.0);
+        assert!(parse_kill("planner").unwrap_err().contains("NAME@SECONDS"));
+        assert!(parse_kill("planner@soon").unwrap_err().contains("soon"));
+    }
+}

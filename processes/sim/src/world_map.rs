@@ -1,0 +1,159 @@
+//! The obstacles and the terrain of a scenario, read from the same map specification the planner
+//! reads (`cinepilot_planner::scenario::MapSpec`), in exact geometry for the simulator's ground,
+//! its collision watch and the flight's scoring.
+//!
+//! Primitives are exact. The height map is the terrain (bilinear, flat at 0 m outside it and when
+//! there is none). Point clouds have no exact surface: they are scored through the planner's
+//! signed distance map built from the same spec (its voxel size is the error), and said so in
+//! the report.
+
+use std::path::Path;
+
+use cinepilot_planner::geometry::{self, Primitive};
+use cinepilot_planner::map::heightmap::{self, HeightMap};
+use cinepilot_planner::scenario::MapSpec;
+use cinepilot_planner::{ScenarioError, SignedDistanceMap};
+use nalgebra::Vector3;
+
+/// Step along a segment when testing it against the terrain and point clouds, m.
+const SEGMENT_STEP_M: f64 = 0.1;
+
+/// A scenario's world in exact geometry.
+#[derive(Debug, Clone, Default)]
+pub struct WorldMap {
+    pub primitives: Vec<Primitive>,
+    pub terrain: Option<HeightMap>,
+    /// Only when the spec has point clouds.
+    pub clouds: Option<std::sync::Arc<SignedDistanceMap>>,
+}
+
+impl WorldMap {
+    /// The world of `spec`; relative paths are resolved against `file` (the scenario or
+    /// config file), errors name `map.<field>` and the file.
+    pub fn from_spec(spec: &MapSpec, file: &Path) -> Result<Self, ScenarioError> {
+        let base = file.parent().unwrap_or(Path::new("."));
+        let primitives = spec.primitives(file)?;
+        let terrain = match &spec.height_map {
+            None => None,
+            Some(hm) => {
+                let path = base.join(&hm.file);
+                Some(match &hm.pgm {
+                    Some(placement) => heightmap::load_pgm(&path, placement)?,
+                    None => heightmap::load_text(&path)?,
+                })
+            }
+        };
+        let clouds = if spec.point_clouds.is_empty() {
+            None
+        } else {
+            let only_clouds = MapSpec {
+                primitives: Vec::new(),
+                height_map: None,
+                cache: None,
+                ..spec.clone()
+            };
+            Some(std::sync::Arc::new(only_clouds.build(file)?.0))
+        };
+        Ok(Self {
+            primitives,
+            terrain,
+            clouds,
+        })
+    }
+
+    /// Ground height at `(x, y)`, m.
+    pub fn ground(&self, x: f64, y: f64) -> f64 {
+        self.terrain
+            .as_ref()
+            .and_then(|t| t.height_at(x, y))
+            .unwrap_or(0.0)
+    }
+
+    /// Distance from `p` to the nearest obstacle (primitives and point clouds; not the ground),
+    /// negative inside one, m. Infinity in an empty world.
+    pub fn obstacle_distance(&self, p: &Vector3<f64>) -> f64 {
+        let d = geometry::signed_distance(&self.primitives, p);
+        match &self.clouds {
+            Some(c) => d.min(c.distance(p)),
+            None => d,
+        }
+    }
+
+    /// Height of `p` above the ground, m.
+    pub fn height_above_ground(&self, p: &Vector3<f64>) -> f64 {
+        p.z - self.ground(p.x, p.y)
+    }
+
+    /// Whether the segment `a`–`b` meets no obstacle and stays above the ground (the ground is
+    /// checked every 0.1 m; the segment's ends themselves may touch it).
+    pub fn segment_is_clear(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        if !geometry::segment_is_clear(&self.primitives, a, b) {
+            return false;
+        }
+        if self.terrain.is_none() && self.clouds.is_none() {
+            return true;
+        }
+        let d = b - a;
+        let n = (d.norm() / SEGMENT_STEP_M).ceil().max(1.0) as usize;
+        (1..n).all(|i| {
+            let p = a + d * (i as f64 / n as f64);
+            self.height_above_ground(&p) > 0.0
+                && self.clouds.as_ref().is_none_or(|c| c.distance(&p) > 0.0)
+        })
+    }
+
+    /// Whether the world is empty (no primitive, terrain or point cloud).
+    pub fn is_empty(&self) -> bool {
+        self.primitives.is_empty() && self.terrain.is_none() && self.clouds.is_none()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(json: &str) -> MapSpec {
+        serde_json::from_str(json).unwrap()
+    }
+
+    #[test]
+    fn a_box_blocks_the_line_of_sight_and_is_at_its_distance() {
+        let m = WorldMap::from_spec(
+            &spec(
+                r#"{"bounds":{"min":[-10,-10,0],"max":[10,10,10]},"voxel_size_m":0.5,
+                "primitives":[{"type":"box","center":[0,0,2],"half_extents":[1,1,2]}]}"#,
+            ),
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let (a, b) = (Vector3::new(-5.0, 0.0, 1.0), Vector3::new(5.0, 0.0, 1.0));
+        assert!(!m.segment_is_clear(&a, &b));
+        assert!(m.segment_is_clear(&a, &Vector3::new(-5.0, 5.0, 1.0)));
+        assert!((m.obstacle_distance(&a) - 4.0).abs() < 1e-9);
+        assert_eq!(m.ground(3.0, 3.0), 0.0);
+    }
+
+    #[test]
+    fn a_hill_of_the_height_map_raises_the_ground_and_hides_what_is_behind_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let hm = dir.path().join("hill.txt");
+        // 3 x 3 samples 10 m apart, 8 m high in the middle.
+        std::fs::write(&hm, "cell_size 10\norigin -10 -10\n0 0 0\n0 8 0\n0 0 0\n").unwrap();
+        let file = dir.path().join("scenario.toml");
+        let m = WorldMap::from_spec(
+            &spec(&format!(
+                r#"{{"bounds":{{"min":[-10,-10,0],"max":[10,10,10]}},"voxel_size_m":0.5,
+                "height_map":{{"file":"{}"}}}}"#,
+                hm.display()
+            )),
+            &file,
+        )
+        .unwrap();
+        assert!((m.ground(0.0, 0.0) - 8.0).abs() < 1e-9);
+        assert!((m.ground(-5.0, 0.0) - 4.0).abs() < 1e-9);
+        let (a, b) = (Vector3::new(-9.0, 0.0, 1.0), Vector3::new(9.0, 0.0, 1.0));
+        assert!(!m.segment_is_clear(&a, &b), "the hill hides b from a");
+        let (a, b) = (Vector3::new(-9.0, 0.0, 12.0), Vector3::new(9.0, 0.0, 12.0));
+        assert!(m.segment_is_clear(&a, &b));
+    }
+}

@@ -1,0 +1,163 @@
+//! `cinepilot sim`, the main job: the simulator and every flight process, each its own OS
+//! process in a domain of its own, fly a scenario; the flight report (from ground truth, exact
+//! geometry) is what a user reads, so these tests read it too.
+
+use serde_json::Value;
+use std::path::Path;
+use std::time::{Duration, Instant};
+use system_tests::*;
+
+/// Runs `cinepilot sim` with `args` into `out` and returns the parsed report.
+fn fly(out: &Path, args: &[&str], timeout: Duration) -> (Value, Vec<String>) {
+    let out_s = out.display().to_string();
+    let mut all = vec!["sim", "--out", out_s.as_str()];
+    all.extend_from_slice(args);
+    let mut sim = Proc::spawn(&bin("cinepilot"), &all);
+    let start = Instant::now();
+    let status = loop {
+        if let Ok(Some(status)) = sim.child.try_wait() {
+            break status;
+        }
+        assert!(
+            start.elapsed() < timeout,
+            "cinepilot sim did not finish within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    // Let the reader thread drain the last lines.
+    std::thread::sleep(Duration::from_millis(200));
+    let lines = sim.seen.lock().unwrap().clone();
+    assert!(status.success(), "cinepilot sim failed: {lines:#?}");
+    let report: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("report.json")).expect("report.json written"),
+    )
+    .expect("report.json is JSON");
+    (report, lines)
+}
+
+fn f(v: &Value, path: &str) -> f64 {
+    path.split('.')
+        .fold(v, |v, k| &v[k])
+        .as_f64()
+        .unwrap_or_else(|| panic!("report field {path} is not a number: {v:#}"))
+}
+
+#[test]
+fn default_scenario_flies_a_minute_without_collision_near_the_shot_with_the_actor_in_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let (r, lines) = fly(dir.path(), &["--duration", "60"], Duration::from_secs(180));
+    let score = &r["score"];
+    assert!(score.is_object(), "the flight was scored: {r:#}");
+    assert_eq!(f(score, "collisions"), 0.0, "{score:#}");
+    assert_eq!(f(&r, "whole_flight.collisions"), 0.0);
+    assert!(
+        f(score, "min_clearance_m") > 0.5,
+        "clearance above the drone's radius: {score:#}"
+    );
+    assert!(
+        f(score, "visibility") >= 0.9,
+        "actor visible from truth {:.3}",
+        f(score, "visibility")
+    );
+    // Where no obstacle forbids the ideal shot, the drone stays within a few metres of it (the
+    // actor's GPS alone is off by about 2 m).
+    let free_median = f(score, "distance_to_free_shot_m.median");
+    assert!(
+        free_median < 4.5,
+        "median distance to the free shot {free_median:.2} m"
+    );
+    assert!(f(score, "shot_free") > 0.5);
+    assert!(f(score, "duration_s") > 40.0, "scored most of the minute");
+    assert!(
+        f(&r, "plans") > 200.0,
+        "about 5 plans a second: {}",
+        r["plans"]
+    );
+    // Every process's latency and deadline misses are in the report.
+    let latency = r["latency"].as_array().unwrap();
+    for process in [
+        "sim",
+        "autopilot",
+        "forecaster",
+        "planner",
+        "camera",
+        "probe",
+    ] {
+        let rows: Vec<&Value> = latency.iter().filter(|l| l["process"] == process).collect();
+        assert!(!rows.is_empty(), "{process} missing from {latency:#?}");
+        assert!(rows.iter().all(|l| l["deadline_misses"].is_u64()));
+    }
+    let plan = latency
+        .iter()
+        .find(|l| l["process"] == "planner" && l["series"] == "plan")
+        .expect("the planner's plan time");
+    assert!(f(plan, "count") > 200.0);
+    for (_, restarts) in r["restarts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].clone(), p[1].as_u64().unwrap()))
+    {
+        assert_eq!(restarts, 0, "no process died: {lines:#?}");
+    }
+    for file in [
+        "top.png",
+        "side.png",
+        "timeline.png",
+        "report.json",
+        "config.toml",
+    ] {
+        let len = std::fs::metadata(dir.path().join(file))
+            .unwrap_or_else(|e| panic!("{file}: {e}"))
+            .len();
+        assert!(len > 1000, "{file} has {len} bytes");
+    }
+    assert!(
+        lines.iter().any(|l| l.contains("Flight report")),
+        "the report is printed: {lines:#?}"
+    );
+}
+
+#[test]
+fn killing_the_planner_mid_flight_makes_the_drone_hold_then_follow_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let (r, lines) = fly(
+        dir.path(),
+        &["--duration", "42", "--kill", "planner@22+4"],
+        Duration::from_secs(150),
+    );
+    let fault = &r["faults"][0];
+    let killed = f(fault, "killed_at_s");
+    assert!((22.0..23.0).contains(&killed), "{fault:#}");
+    let expiry = f(fault, "trajectory_expiry_s");
+    assert!(
+        expiry <= killed + 1.3,
+        "the last trajectory came just before the kill: {fault:#}"
+    );
+    // From one second after the last trajectory's expiry until the planner is back, the drone
+    // holds still.
+    let speed = f(fault, "max_speed_while_holding_m_s");
+    let drift = f(fault, "drift_while_holding_m");
+    assert!(speed < 0.5, "holding: max speed {speed:.2} m/s: {fault:#}");
+    assert!(drift < 1.0, "holding: drift {drift:.2} m: {fault:#}");
+    let resumed = f(fault, "resumed_s");
+    assert!(
+        resumed > killed + 4.0 && resumed < killed + 8.0,
+        "the planner came back after its 4 s down: {fault:#}"
+    );
+    // The actor walked on meanwhile: once plans arrive again, the drone follows.
+    let moved = f(fault, "moved_after_resume_m");
+    assert!(
+        moved > 2.0,
+        "moved {moved:.1} m in 5 s after the resume: {fault:#}"
+    );
+    assert_eq!(f(&r, "whole_flight.collisions"), 0.0);
+    let planner_restarts = r["restarts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p[0] == "planner")
+        .map(|p| p[1].as_u64().unwrap());
+    assert_eq!(planner_restarts, Some(1), "{lines:#?}");
+    assert!(lines.iter().any(|l| l.contains("fault injection: SIGKILL")));
+}

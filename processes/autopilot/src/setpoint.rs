@@ -4,7 +4,9 @@
 //! The rule that keeps the drone safe when the planner dies: a trajectory is flown only while
 //! `now` lies within its own horizon (`t_start_ns ..= t_end_ns`) and its first point is younger
 //! than `max_trajectory_age_s`. Otherwise — and before any trajectory has arrived — the link
-//! holds: position only (velocity zero), at the position the vehicle had when the hold began.
+//! holds: position only (velocity zero), at the point where the vehicle comes to rest when it
+//! brakes from the velocity it had when the hold began (so it stops there instead of
+//! overshooting a point it has already passed and flying back).
 //! A setpoint from an expired trajectory is never produced.
 
 use shared_types::{Invalid, Message, Trajectory};
@@ -74,11 +76,26 @@ pub fn sample_trajectory(traj: &Trajectory, t_ns: u64) -> SetpointEnu {
     }
 }
 
-/// The vehicle's position and heading, for holds.
+/// The vehicle's position, velocity and heading, for holds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
     pub pos_enu_m: [f64; 3],
+    pub vel_enu_m_s: [f64; 3],
     pub yaw_enu_rad: f64,
+}
+
+/// [m/s²] the deceleration a hold plans to stop with: gentler than a multirotor's limit, so the
+/// position controller reaches the hold point without overshoot.
+pub const HOLD_BRAKING_M_S2: f64 = 2.0;
+
+impl Pose {
+    /// Where braking at [`HOLD_BRAKING_M_S2`] from the current velocity comes to rest.
+    pub fn stopping_point(&self) -> [f64; 3] {
+        let v = self.vel_enu_m_s;
+        let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let k = speed / (2.0 * HOLD_BRAKING_M_S2);
+        std::array::from_fn(|i| self.pos_enu_m[i] + v[i] * k)
+    }
 }
 
 /// Keeps the latest valid trajectory and turns it into setpoints under the rule above.
@@ -139,8 +156,13 @@ impl SetpointSource {
                     Some(p) => p,
                     None => {
                         let p = vehicle?;
-                        self.hold_at = Some(p);
-                        p
+                        let stop = Pose {
+                            pos_enu_m: p.stopping_point(),
+                            vel_enu_m_s: [0.0; 3],
+                            ..p
+                        };
+                        self.hold_at = Some(stop);
+                        stop
                     }
                 };
                 Some(SetpointEnu {
@@ -191,6 +213,7 @@ pub(crate) mod tests {
     fn pose() -> Pose {
         Pose {
             pos_enu_m: [1.0, 2.0, 3.0],
+            vel_enu_m_s: [0.0; 3],
             yaw_enu_rad: 0.5,
         }
     }
@@ -270,11 +293,29 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_hold_begun_at_speed_stops_where_braking_ends_not_behind_the_vehicle() {
+        let mut src = SetpointSource::new(1.0);
+        let moving = Pose {
+            pos_enu_m: [0.0, 0.0, 5.0],
+            vel_enu_m_s: [4.0, 0.0, 0.0],
+            yaw_enu_rad: 0.0,
+        };
+        let sp = src.sample(S, Some(moving)).unwrap();
+        assert!(sp.is_hold());
+        // 4 m/s braking at 2 m/s² stops after 16 / 4 = 4 m.
+        assert!((sp.pos_enu_m[0] - 4.0).abs() < 1e-9, "{:?}", sp.pos_enu_m);
+        assert_eq!(sp.vel_enu_m_s, [0.0; 3]);
+        let later = src.sample(2 * S, Some(pose())).unwrap();
+        assert_eq!(later.pos_enu_m, sp.pos_enu_m, "the hold point stays put");
+    }
+
+    #[test]
     fn hold_keeps_the_position_where_it_began() {
         let mut src = SetpointSource::new(1.0);
         src.sample(0, Some(pose()));
         let drifted = Pose {
             pos_enu_m: [5.0, 5.0, 5.0],
+            vel_enu_m_s: [0.0; 3],
             yaw_enu_rad: 1.0,
         };
         assert_eq!(

@@ -103,6 +103,7 @@ impl Telemetry {
         let q = self.latest.q_enu_flu?;
         Some(Pose {
             pos_enu_m: pos,
+            vel_enu_m_s: self.latest.vel_enu_m_s,
             yaw_enu_rad: q.euler_angles().2,
         })
     }

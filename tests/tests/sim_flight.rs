@@ -134,12 +134,19 @@ fn killing_the_planner_mid_flight_makes_the_drone_hold_then_follow_again() {
         expiry <= killed + 1.3,
         "the last trajectory came just before the kill: {fault:#}"
     );
-    // From one second after the last trajectory's expiry until the planner is back, the drone
-    // holds still.
-    let speed = f(fault, "max_speed_while_holding_m_s");
-    let drift = f(fault, "drift_while_holding_m");
+    // At the last trajectory's expiry the link brakes the drone (3 m/s²) to a hold: it is at
+    // rest soon after (braking from a walking shot's 1-2 m/s takes well under a second; the
+    // bound allows the 4 m/s this scenario flies at its fastest) and stays put until the
+    // planner is back.
+    let rest = f(fault, "at_rest_after_expiry_s");
+    assert!(
+        rest < 1.8,
+        "at rest {rest:.2} s after the expiry: {fault:#}"
+    );
+    let speed = f(fault, "max_speed_after_rest_m_s");
+    let drift = f(fault, "drift_after_rest_m");
     assert!(speed < 0.5, "holding: max speed {speed:.2} m/s: {fault:#}");
-    assert!(drift < 1.0, "holding: drift {drift:.2} m: {fault:#}");
+    assert!(drift < 0.5, "holding: drift {drift:.2} m: {fault:#}");
     let resumed = f(fault, "resumed_s");
     assert!(
         resumed > killed + 4.0 && resumed < killed + 8.0,

@@ -4,9 +4,10 @@
 //! The rule that keeps the drone safe when the planner dies: a trajectory is flown only while
 //! `now` lies within its own horizon (`t_start_ns ..= t_end_ns`) and its first point is younger
 //! than `max_trajectory_age_s`. Otherwise — and before any trajectory has arrived — the link
-//! holds: position only (velocity zero), at the point where the vehicle comes to rest when it
-//! brakes from the velocity it had when the hold began (so it stops there instead of
-//! overshooting a point it has already passed and flying back).
+//! holds: a braking profile from the position and velocity the vehicle had when the hold began
+//! (constant deceleration along its velocity, position and velocity streamed), then the point
+//! where it came to rest — so it stops within about a second instead of overshooting a point
+//! it has already passed and flying back.
 //! A setpoint from an expired trajectory is never produced.
 
 use shared_types::{Invalid, Message, Trajectory};
@@ -84,17 +85,40 @@ pub struct Pose {
     pub yaw_enu_rad: f64,
 }
 
-/// [m/s²] the deceleration a hold plans to stop with: gentler than a multirotor's limit, so the
-/// position controller reaches the hold point without overshoot.
-pub const HOLD_BRAKING_M_S2: f64 = 2.0;
+/// [m/s²] the deceleration a hold brakes with: below a multirotor's limit (4 m/s² in the
+/// simulator, more on most airframes), so the vehicle can follow the profile.
+pub const HOLD_BRAKING_M_S2: f64 = 3.0;
+
+/// [m/s] below this the vehicle counts as at rest (the hold point is fixed where it is).
+pub const REST_SPEED_M_S: f64 = 0.3;
 
 impl Pose {
-    /// Where braking at [`HOLD_BRAKING_M_S2`] from the current velocity comes to rest.
-    pub fn stopping_point(&self) -> [f64; 3] {
+    /// [m/s]
+    pub fn speed(&self) -> f64 {
+        let v = self.vel_enu_m_s;
+        (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    }
+
+    /// [s] how long braking from this pose takes.
+    pub fn braking_time_s(&self) -> f64 {
+        self.speed() / HOLD_BRAKING_M_S2
+    }
+
+    /// Position and velocity `t` seconds into braking at [`HOLD_BRAKING_M_S2`] from this pose;
+    /// at rest at the stopping point once the braking time has passed.
+    pub fn braking(&self, t: f64) -> ([f64; 3], [f64; 3]) {
         let v = self.vel_enu_m_s;
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        let k = speed / (2.0 * HOLD_BRAKING_M_S2);
-        std::array::from_fn(|i| self.pos_enu_m[i] + v[i] * k)
+        if speed < 1e-6 {
+            return (self.pos_enu_m, [0.0; 3]);
+        }
+        let t = t.clamp(0.0, speed / HOLD_BRAKING_M_S2);
+        // Speed falls linearly: s(t) = speed - a t; distance = speed t - a t² / 2.
+        let now_speed = speed - HOLD_BRAKING_M_S2 * t;
+        let distance = speed * t - 0.5 * HOLD_BRAKING_M_S2 * t * t;
+        let pos = std::array::from_fn(|i| self.pos_enu_m[i] + v[i] / speed * distance);
+        let vel = std::array::from_fn(|i| v[i] / speed * now_speed);
+        (pos, vel)
     }
 }
 
@@ -102,8 +126,8 @@ impl Pose {
 pub struct SetpointSource {
     max_age_ns: u64,
     trajectory: Option<Box<Trajectory>>,
-    /// Where the current hold began; cleared when a trajectory is flown again.
-    hold_at: Option<Pose>,
+    /// Where and when the current hold began; cleared when a trajectory is flown again.
+    hold_at: Option<(Pose, u64)>,
 }
 
 impl SetpointSource {
@@ -152,22 +176,39 @@ impl SetpointSource {
                 Some(sp)
             }
             Err(reason) => {
-                let at = match self.hold_at {
-                    Some(p) => p,
+                let (at, since_ns) = match self.hold_at {
+                    Some(h) => h,
                     None => {
-                        let p = vehicle?;
-                        let stop = Pose {
-                            pos_enu_m: p.stopping_point(),
-                            vel_enu_m_s: [0.0; 3],
-                            ..p
-                        };
-                        self.hold_at = Some(stop);
-                        stop
+                        let h = (vehicle?, now_ns);
+                        self.hold_at = Some(h);
+                        h
                     }
                 };
+                let t = now_ns.saturating_sub(since_ns) as f64 * 1e-9;
+                // Once the braking profile has ended and the vehicle has come to rest, hold
+                // where it is: a vehicle that braked less hard than planned stays where it
+                // stopped instead of flying back to the profile's end.
+                if t >= at.braking_time_s() && at.speed() > 0.0 {
+                    if let Some(v) = vehicle.filter(|v| v.speed() < REST_SPEED_M_S) {
+                        let rest = Pose {
+                            vel_enu_m_s: [0.0; 3],
+                            yaw_enu_rad: at.yaw_enu_rad,
+                            ..v
+                        };
+                        self.hold_at = Some((rest, now_ns));
+                        return Some(SetpointEnu {
+                            pos_enu_m: rest.pos_enu_m,
+                            vel_enu_m_s: [0.0; 3],
+                            acc_enu_m_s2: None,
+                            yaw_enu_rad: rest.yaw_enu_rad,
+                            kind: SetpointKind::Hold(reason),
+                        });
+                    }
+                }
+                let (pos, vel) = at.braking(t);
                 Some(SetpointEnu {
-                    pos_enu_m: at.pos_enu_m,
-                    vel_enu_m_s: [0.0; 3],
+                    pos_enu_m: pos,
+                    vel_enu_m_s: vel,
                     acc_enu_m_s2: None,
                     yaw_enu_rad: at.yaw_enu_rad,
                     kind: SetpointKind::Hold(reason),
@@ -300,13 +341,49 @@ pub(crate) mod tests {
             vel_enu_m_s: [4.0, 0.0, 0.0],
             yaw_enu_rad: 0.0,
         };
-        let sp = src.sample(S, Some(moving)).unwrap();
-        assert!(sp.is_hold());
-        // 4 m/s braking at 2 m/s² stops after 16 / 4 = 4 m.
-        assert!((sp.pos_enu_m[0] - 4.0).abs() < 1e-9, "{:?}", sp.pos_enu_m);
-        assert_eq!(sp.vel_enu_m_s, [0.0; 3]);
-        let later = src.sample(2 * S, Some(pose())).unwrap();
-        assert_eq!(later.pos_enu_m, sp.pos_enu_m, "the hold point stays put");
+        let first = src.sample(S, Some(moving)).unwrap();
+        assert!(first.is_hold());
+        assert_eq!(first.pos_enu_m, moving.pos_enu_m);
+        assert_eq!(
+            first.vel_enu_m_s,
+            [4.0, 0.0, 0.0],
+            "braking starts from its speed"
+        );
+        // Half a second in: 4 - 3 * 0.5 = 2.5 m/s, 4 * 0.5 - 1.5 * 0.25 = 1.625 m on.
+        let half = src.sample(S + S / 2, Some(pose())).unwrap();
+        assert!(
+            (half.vel_enu_m_s[0] - 2.5).abs() < 1e-9,
+            "{:?}",
+            half.vel_enu_m_s
+        );
+        assert!(
+            (half.pos_enu_m[0] - 1.625).abs() < 1e-9,
+            "{:?}",
+            half.pos_enu_m
+        );
+        // 4 m/s braking at 3 m/s² stops after 4/3 s and 16 / 6 m, and stays there while the
+        // vehicle is still moving.
+        let still_moving = Pose {
+            vel_enu_m_s: [0.5, 0.0, 0.0],
+            ..pose()
+        };
+        let stopped = src.sample(3 * S, Some(still_moving)).unwrap();
+        assert!((stopped.pos_enu_m[0] - 16.0 / 6.0).abs() < 1e-9);
+        assert_eq!(stopped.vel_enu_m_s, [0.0; 3]);
+        // A vehicle that overshot the profile and has come to rest is held where it is.
+        let overshot = Pose {
+            pos_enu_m: [3.5, 0.0, 5.0],
+            vel_enu_m_s: [0.1, 0.0, 0.0],
+            yaw_enu_rad: 0.0,
+        };
+        let rest = src.sample(4 * S, Some(overshot)).unwrap();
+        assert_eq!(rest.pos_enu_m, overshot.pos_enu_m);
+        assert_eq!(rest.vel_enu_m_s, [0.0; 3]);
+        let later = src.sample(9 * S, Some(pose())).unwrap();
+        assert_eq!(
+            later.pos_enu_m, overshot.pos_enu_m,
+            "the hold point stays put"
+        );
     }
 
     #[test]

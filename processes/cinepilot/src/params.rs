@@ -45,5 +45,27 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
             cfg.source.display()
         )
     })?;
+    let detector: cinepilot_detector::DetectorParams = cfg
+        .params("detector", &cfg.detector.params)
+        .map_err(|e| e.to_string())?;
+    detector.validate().map_err(|e| {
+        format!(
+            "config file '{}': key 'detector.params.{}': {}",
+            cfg.source.display(),
+            e.key,
+            e.why
+        )
+    })?;
+    let tracker: cinepilot_tracker::params::TrackerParams = cfg
+        .params("tracker", &cfg.tracker.params)
+        .map_err(|e| e.to_string())?;
+    tracker.validate().map_err(|e| {
+        format!(
+            "config file '{}': key 'tracker.params.{}': {}",
+            cfg.source.display(),
+            e.key,
+            e.why
+        )
+    })?;
     Ok(())
 }

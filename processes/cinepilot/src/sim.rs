@@ -10,7 +10,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use cinepilot_planner::{Framing, PlannerConfig, Shot};
-use cinepilot_sim::score::{self, FlightScore, ScoreConfig, TruthSample};
+use cinepilot_sim::score::{self, FlightScore, FramingScore, Pinhole, ScoreConfig, TruthSample};
 use cinepilot_sim::world_map::WorldMap;
 use harness::process::ProcessArgs;
 use harness::Bus;
@@ -95,10 +95,14 @@ pub struct FaultOutcome {
     pub trajectory_expiry_s: Option<f64>,
     /// [s] first trajectory after the kill (the process is back).
     pub resumed_s: Option<f64>,
+    /// [s] from the expiry until the drone is at rest (speed below 0.3 m/s).
+    pub at_rest_after_expiry_s: Option<f64>,
     /// [m/s] largest drone speed from 1 s after the expiry until the resume.
     pub max_speed_while_holding_m_s: Option<f64>,
-    /// [m] largest distance from the position 1 s after the expiry until the resume.
-    pub drift_while_holding_m: Option<f64>,
+    /// [m/s] largest drone speed from coming to rest until the resume.
+    pub max_speed_after_rest_m_s: Option<f64>,
+    /// [m] largest distance from where it came to rest until the resume.
+    pub drift_after_rest_m: Option<f64>,
     /// [m] how far the drone moved in the 5 s after the resume.
     pub moved_after_resume_m: Option<f64>,
 }
@@ -130,6 +134,10 @@ pub struct FlightReport {
     pub score: Option<FlightScore>,
     /// Over the whole flight (collisions count from the take-off).
     pub whole_flight: FlightScore,
+    /// The camera's framing of the actor over the scored window, from truth (the actor's true
+    /// centre projected with the camera's true pose against the shot's screen position).
+    pub framing: Option<FramingScore>,
+    pub camera: Pinhole,
     pub score_config: ScoreConfig,
     pub plans: usize,
     pub holds: usize,
@@ -263,9 +271,13 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
         &kills,
         &outcome,
         duration,
+        (cfg.frames.width, cfg.frames.height),
     );
     let mut report = report;
     report.files = crate::flight_plots::write(&out, &world, &recording, &planner, s)?;
+    report
+        .files
+        .push(write_truth_csv(&out, &world, &recording, &planner)?);
     report.logs = out.join("logs");
     let json_path = out.join("report.json");
     report.files.push(json_path.clone());
@@ -273,6 +285,51 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     std::fs::write(&json_path, json).map_err(|e| format!("{}: {e}", json_path.display()))?;
     print_report(&report);
     Ok(ExitCode::SUCCESS)
+}
+
+/// Every truth sample with the ideal shot position, the clearance and the visibility, as CSV.
+fn write_truth_csv(
+    out: &std::path::Path,
+    world: &WorldMap,
+    rec: &Recording,
+    planner: &cinepilot_planner::process::PlannerParams,
+) -> Result<PathBuf, String> {
+    use std::fmt::Write as _;
+    let ideal = ideal_positions(
+        rec,
+        &planner.shot,
+        &planner.planner.framing,
+        planner.planner.min_altitude_m,
+    );
+    let mut csv = String::from(
+        "t_s,drone_x_m,drone_y_m,drone_z_m,drone_vx_m_s,drone_vy_m_s,drone_vz_m_s,actor_x_m,actor_y_m,actor_z_m,ideal_x_m,ideal_y_m,ideal_z_m,clearance_m,actor_visible\n",
+    );
+    for (s, g) in truth_samples(rec).iter().zip(&ideal) {
+        let c = world.obstacle_distance(&s.drone_m);
+        let _ =
+            writeln!(
+            csv,
+            "{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{}",
+            s.t_s,
+            s.drone_m.x,
+            s.drone_m.y,
+            s.drone_m.z,
+            s.drone_vel_m_s.x,
+            s.drone_vel_m_s.y,
+            s.drone_vel_m_s.z,
+            s.actor_centre_m.x,
+            s.actor_centre_m.y,
+            s.actor_centre_m.z,
+            g.x,
+            g.y,
+            g.z,
+            if c.is_finite() { format!("{c:.3}") } else { String::new() },
+            world.segment_is_clear(&s.drone_m, &s.actor_centre_m) as u8
+        );
+    }
+    let path = out.join("truth.csv");
+    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(path)
 }
 
 fn free_udp_port() -> Result<u16, String> {
@@ -374,6 +431,7 @@ fn report(
     kills: &[Option<f64>],
     outcome: &crate::launcher::Outcome,
     duration: f64,
+    frames: (u32, u32),
 ) -> FlightReport {
     let samples = truth_samples(rec);
     let ideal = ideal_positions(rec, shot, &planner.framing, planner.min_altitude_m);
@@ -387,6 +445,30 @@ fn report(
     let scored = scored_from.and_then(|from| {
         let i = samples.iter().position(|s| s.t_s >= from)?;
         Some(score::score(world, &samples[i..], &ideal[i..], &config))
+    });
+    let camera = Pinhole {
+        width_px: frames.0 as f64,
+        height_px: frames.1 as f64,
+        vertical_fov_rad: planner.framing.vertical_fov_rad,
+    };
+    let framing = scored_from.map(|from| {
+        let views: Vec<_> = rec
+            .truth
+            .iter()
+            .filter(|(t, _)| *t >= from)
+            .map(|(_, m)| {
+                let [w, x, y, z] = m.camera_q_enu_flu;
+                (
+                    Vector3::from(m.drone_pos_enu_m),
+                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                        w, x, y, z,
+                    )),
+                    actor_centre(m),
+                )
+            })
+            .collect();
+        let g = shot.geometry_at(rec.t0_mono_s + from, &planner.framing);
+        score::framing(&camera, &views, (g.screen_x, g.screen_y))
     });
     let faults = fault_outcomes(rec, &samples, kill_specs, kills, max_trajectory_age_s);
     let mut latency = Vec::new();
@@ -413,6 +495,8 @@ fn report(
         scored_from_s: scored_from,
         score: scored,
         whole_flight: whole,
+        framing,
+        camera,
         score_config: config,
         plans: rec.plans.iter().filter(|p| !p.hold).count(),
         holds: rec.plans.iter().filter(|p| p.hold).count(),
@@ -487,8 +571,10 @@ fn fault_outcomes(
                 last_trajectory_s: None,
                 trajectory_expiry_s: None,
                 resumed_s: None,
+                at_rest_after_expiry_s: None,
                 max_speed_while_holding_m_s: None,
-                drift_while_holding_m: None,
+                max_speed_after_rest_m_s: None,
+                drift_after_rest_m: None,
                 moved_after_resume_m: None,
             };
             let Some(at) = killed_at else { return f };
@@ -506,16 +592,21 @@ fn fault_outcomes(
                 .map(|p| p.received_s);
             let end = f.resumed_s.unwrap_or(f64::INFINITY);
             if let Some(expiry) = f.trajectory_expiry_s {
-                let held: Vec<&TruthSample> = samples
-                    .iter()
-                    .filter(|s| s.t_s >= expiry + 1.0 && s.t_s <= end)
-                    .collect();
-                if let Some(first) = held.first() {
-                    f.max_speed_while_holding_m_s =
-                        held.iter().map(|s| s.drone_vel_m_s.norm()).reduce(f64::max);
-                    f.drift_while_holding_m = held
+                let window = |from: f64| {
+                    samples
                         .iter()
-                        .map(|s| (s.drone_m - first.drone_m).norm())
+                        .filter(move |s| s.t_s >= from && s.t_s <= end)
+                };
+                f.max_speed_while_holding_m_s = window(expiry + 1.0)
+                    .map(|s| s.drone_vel_m_s.norm())
+                    .reduce(f64::max);
+                if let Some(rest) = window(expiry).find(|s| s.drone_vel_m_s.norm() < 0.3) {
+                    f.at_rest_after_expiry_s = Some(rest.t_s - expiry);
+                    f.max_speed_after_rest_m_s = window(rest.t_s)
+                        .map(|s| s.drone_vel_m_s.norm())
+                        .reduce(f64::max);
+                    f.drift_after_rest_m = window(rest.t_s)
+                        .map(|s| (s.drone_m - rest.drone_m).norm())
                         .reduce(f64::max);
                 }
             }
@@ -566,6 +657,15 @@ fn print_report(r: &FlightReport) {
         _ => println!("  filming: no plan arrived, nothing to score"),
     }
     line("whole flight", &r.whole_flight);
+    if let Some(f) = &r.framing {
+        println!(
+            "  framing (truth): actor in the image {:.1} % of {} samples; error from the shot's screen position median {:.1} % / p90 {:.1} % of the image width",
+            100.0 * f.in_image,
+            f.frames,
+            100.0 * f.error_of_width.median,
+            100.0 * f.error_of_width.p90
+        );
+    }
     println!(
         "  plans {}, hold trajectories {}, restarts: {}",
         r.plans,

@@ -313,6 +313,15 @@ deadline_ms = 200
     }
 
     #[test]
+    fn camera_params_are_left_for_the_camera_library_to_type() {
+        let cfg = parse(&format!(
+            "{GOOD}\n[camera.params.source]\nkind = \"sim\"\nrate_hz = 30.0\n"
+        ))
+        .unwrap();
+        assert_eq!(cfg.camera.params["source"]["kind"].as_str(), Some("sim"));
+    }
+
+    #[test]
     fn missing_file_is_named() {
         let e = load(Path::new("/nonexistent/cinepilot.toml")).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/cinepilot.toml"), "{e}");

@@ -14,8 +14,10 @@ pub struct SystemConfig {
     pub launcher: Launcher,
     #[serde(default)]
     pub frames: Frames,
+    /// The camera's params are typed by `camera::CameraParams` (the source: file, V4L2,
+    /// GStreamer or the simulator's view).
     #[serde(default = "Process::disabled")]
-    pub camera: Process<CameraParams>,
+    pub camera: Process<toml::Table>,
     #[serde(default = "Process::disabled")]
     pub probe: Process<ProbeParams>,
     /// The detector's params are typed by `cinepilot_detector` (model, thresholds, classes).
@@ -280,40 +282,8 @@ fn one() -> usize {
     1
 }
 
-/// Where the camera's frames come from.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
-pub enum CameraSource {
-    /// A video file read with OpenCV, paced in real time.
-    File {
-        path: PathBuf,
-        /// Start again at the end instead of stopping.
-        #[serde(default = "yes", rename = "loop")]
-        looping: bool,
-        /// [Hz] pacing; absent: the file's own frame rate.
-        fps: Option<f64>,
-    },
-}
-
-impl Default for CameraSource {
-    fn default() -> Self {
-        Self::File {
-            path: PathBuf::from(VTEST_AVI),
-            looping: true,
-            fps: None,
-        }
-    }
-}
-
 /// OpenCV's sample pedestrian footage, from Debian's `opencv-doc`.
 pub const VTEST_AVI: &str = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
-
-/// The camera process's own settings.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CameraParams {
-    pub source: CameraSource,
-}
 
 /// The latency probe: a consumer that subscribes to topics and records what arrives.
 #[derive(Debug, Clone, Default, Deserialize)]

@@ -1,10 +1,10 @@
 //! cinepilot-camera: publishes `frames` from the configured source at the configured size.
+//! With the sim view it also subscribes to `sim_truth` and renders the latest truth each frame.
 
-use camera::{write_into, FileSource, FrameGeometry, FrameSource};
+use camera::{open_source, write_into, CameraParams, FrameGeometry, FrameSource};
 use harness::process::{ProcessContext, EXIT_STARTUP};
 use harness::{Control, Wake};
-use rt_config::CameraSource;
-use shared_types::{monotonic_ns, FrameHeader, PixelFormat, Stamp};
+use shared_types::{monotonic_ns, FrameHeader, PixelFormat, SimTruth, Stamp};
 
 fn main() {
     let ctx = ProcessContext::init("camera");
@@ -14,18 +14,25 @@ fn main() {
         height: frames.height,
         format: PixelFormat::parse(&frames.pixel_format).expect("validated at load"),
     };
-    let mut source: Box<dyn FrameSource> = match &ctx.config.camera.params.source {
-        CameraSource::File { path, looping, fps } => match FileSource::open(path, *fps, *looping) {
-            Ok(s) => {
-                tracing::info!(file = %path.display(), fps = s.fps(), frames = s.frames_in_file(), "file source open");
-                Box::new(s)
-            }
-            Err(e) => {
-                tracing::error!("{e}");
-                std::process::exit(EXIT_STARTUP);
-            }
-        },
-    };
+    let params: CameraParams = ctx.params(&ctx.config.camera.params);
+    if let Err((key, why)) = params.validate() {
+        ctx.bad_param(&key, why);
+    }
+    let mut source = open_source(
+        &params.source,
+        geometry.width,
+        geometry.height,
+        &ctx.config.source,
+    )
+    .unwrap_or_else(|e| {
+        tracing::error!("{e}");
+        std::process::exit(EXIT_STARTUP);
+    });
+    let truth = source.wants_truth().then(|| {
+        ctx.bus
+            .subscriber::<SimTruth>(1)
+            .unwrap_or_else(|e| harness::process::fail(e))
+    });
     let publisher = ctx
         .bus
         .frame_publisher(geometry.bytes())
@@ -40,10 +47,24 @@ fn main() {
         .interval()
         .unwrap_or(std::time::Duration::from_millis(33));
     let mut errors = 0u64;
-    let mut last_dropped = 0;
+    let (mut last_dropped, mut last_late) = (0, 0);
+    let (mut truth_seen, mut waiting_logged) = (false, false);
     let exit = lp.run(&[], Some(interval), |wake, rec| {
         if wake != Wake::Tick {
             return Control::Continue;
+        }
+        if let Some(sub) = &truth {
+            match sub.take_latest() {
+                Some(t) => {
+                    source.set_truth(&t);
+                    truth_seen = true;
+                }
+                None if !truth_seen && !waiting_logged => {
+                    tracing::info!("no sim_truth yet: rendering nothing until it arrives");
+                    waiting_logged = true;
+                }
+                None => {}
+            }
         }
         let now = monotonic_ns();
         if !source.due(now) {
@@ -55,6 +76,11 @@ fn main() {
             rec.series("dropped_frames").misses = dropped;
             last_dropped = dropped;
         }
+        let late = source.late();
+        if late > last_late {
+            rec.series("late_frames").misses = late;
+            last_late = late;
+        }
         match result {
             Ok(()) => Control::Continue,
             Err(e) => {
@@ -63,7 +89,7 @@ fn main() {
                     tracing::warn!(errors, "frame not published: {e}");
                 }
                 if matches!(e, PublishError::Source(camera::SourceError::End { .. })) {
-                    tracing::info!("end of the video file; stopping");
+                    tracing::info!("end of the stream; stopping");
                     return Control::Stop;
                 }
                 Control::Continue

@@ -45,5 +45,14 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
             cfg.source.display()
         )
     })?;
+    let camera: camera::CameraParams = cfg
+        .params("camera", &cfg.camera.params)
+        .map_err(|e| e.to_string())?;
+    camera.validate().map_err(|(key, why)| {
+        format!(
+            "config file '{}': key 'camera.params.{key}': {why}",
+            cfg.source.display()
+        )
+    })?;
     Ok(())
 }

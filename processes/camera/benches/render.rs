@@ -1,0 +1,164 @@
+//! Render time of the simulated view at 640x480 on one core, with a default-like scene: 10 trees
+//! (trunk + crown), one building, the actor walking 10 m from an orbiting camera.
+//!
+//! `cargo bench -p cinepilot-camera --bench render` prints p50 / p99 / max over 600 frames, of
+//! the wall time and of the thread's CPU time (which leaves out time the thread spent descheduled
+//! on a shared machine); the target is p99 < 25 ms on one core (a 30 Hz frame period leaves the
+//! rest for the copy into shared memory). Also: flat ground only, and the scene on a height map.
+
+use camera::sim::{Palette, Renderer, Scene, SpriteSet};
+use camera::{SimViewParams, VTEST_AVI};
+use cinepilot_planner::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
+use shared_types::{SimTruth, Stamp};
+use std::sync::Arc;
+use std::time::Instant;
+
+fn look_at(eye: Vector3<f64>, target: Vector3<f64>) -> [f64; 4] {
+    let f = (target - eye).normalize();
+    let left = Vector3::z().cross(&f).normalize();
+    let up = f.cross(&left);
+    let m = Matrix3::from_columns(&[f, left, up]);
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
+    [q.w, q.i, q.j, q.k]
+}
+
+fn scene() -> Vec<Primitive> {
+    let mut p = Vec::new();
+    for i in 0..10 {
+        let a = i as f64 * 0.628 + 0.3;
+        let r = 9.0 + 3.0 * (i % 3) as f64;
+        let (x, y) = (r * a.cos(), r * a.sin());
+        p.push(Primitive::Cylinder(VerticalCylinder {
+            center_xy: Vector2::new(x, y),
+            radius: 0.25,
+            z_min: 0.0,
+            z_max: 3.0,
+        }));
+        p.push(Primitive::Sphere(Sphere {
+            center: Vector3::new(x, y, 4.5),
+            radius: 2.0,
+        }));
+    }
+    p.push(Primitive::Box(AxisAlignedBox {
+        center: Vector3::new(-25.0, 5.0, 8.0),
+        half_extents: Vector3::new(6.0, 10.0, 8.0),
+    }));
+    p
+}
+
+/// [ms] CPU time of this thread.
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
+
+/// Wall and CPU render times [ms] of 600 frames (after 60 warm-up frames) of the orbit.
+fn orbit(r: &mut Renderer) -> (Vec<f64>, Vec<f64>) {
+    let mut times = Vec::new();
+    let mut cpu = Vec::new();
+    for k in 0..660 {
+        let t = k as f64 / 30.0;
+        let actor = Vector3::new(1.4 * t - 10.0, 0.0, 0.0);
+        let bearing = 0.2 * t;
+        let eye = actor + Vector3::new(10.0 * bearing.cos(), 10.0 * bearing.sin(), 4.0);
+        let truth = SimTruth {
+            stamp: Stamp::default(),
+            t_sim_s: t,
+            drone_pos_enu_m: eye.into(),
+            drone_q_enu_flu: [1.0, 0.0, 0.0, 0.0],
+            camera_q_enu_flu: look_at(eye, actor + Vector3::new(0.0, 0.0, 1.0)),
+            actor_pos_enu_m: actor.into(),
+            actor_yaw_enu_rad: 0.0,
+            actor_height_m: 1.8,
+            actor_kind: 0,
+            _pad: [0; 7],
+        };
+        let (started, cpu0) = (Instant::now(), thread_cpu_ms());
+        r.render(&truth).unwrap();
+        if k >= 60 {
+            times.push(started.elapsed().as_secs_f64() * 1e3);
+            cpu.push(thread_cpu_ms() - cpu0);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (times, cpu)
+}
+
+fn report(label: &str, (wall, cpu): &(Vec<f64>, Vec<f64>)) {
+    for (kind, times) in [("wall", wall), ("cpu", cpu)] {
+        let q = |p: f64| times[((times.len() - 1) as f64 * p) as usize];
+        println!(
+            "{label:<44} {kind:<4} {} frames: p50 {:6.2} ms, p99 {:6.2} ms, max {:6.2} ms",
+            times.len(),
+            q(0.5),
+            q(0.99),
+            times[times.len() - 1]
+        );
+    }
+}
+
+/// A rolling 100 m x 100 m height map (1 m cells, up to 4 m high).
+fn hills() -> cinepilot_planner::map::heightmap::HeightMap {
+    let n = 101;
+    let heights = (0..n * n)
+        .map(|i| {
+            let (x, y) = ((i % n) as f64 - 50.0, (i / n) as f64 - 50.0);
+            2.0 + 2.0 * (0.11 * x).sin() * (0.07 * y).cos() - 2.0 * (-(x * x + y * y) / 200.0).exp()
+        })
+        .collect();
+    cinepilot_planner::map::heightmap::HeightMap {
+        origin: nalgebra::Vector2::new(-50.0, -50.0),
+        cell_size: 1.0,
+        rows: n,
+        cols: n,
+        heights,
+    }
+}
+
+fn main() {
+    let sprites =
+        Arc::new(SpriteSet::load_or_extract(std::path::Path::new(VTEST_AVI)).expect("vtest.avi"));
+    let params: SimViewParams = toml::from_str("").unwrap();
+    let (w, h) = (640, 480);
+    let palette = Palette {
+        sky_zenith_rgb: params.sky_zenith_rgb,
+        sky_horizon_rgb: params.sky_horizon_rgb,
+        ground_rgb: params.ground_rgb,
+    };
+    let make = |scene| {
+        Renderer::new(
+            w,
+            h,
+            params.intrinsics(w, h),
+            palette,
+            scene,
+            Arc::clone(&sprites),
+        )
+        .unwrap()
+    };
+    let mut default_like = make(Scene {
+        primitives: scene(),
+        terrain: None,
+    });
+    report(
+        "640x480, 10 trees + building + actor at 10 m:",
+        &orbit(&mut default_like),
+    );
+    let mut empty = make(Scene::default());
+    report("640x480, flat ground + actor only:", &orbit(&mut empty));
+    let mut terrain = make(Scene {
+        primitives: scene(),
+        terrain: Some(hills()),
+    });
+    report(
+        "640x480, the same on a 101x101 height map:",
+        &orbit(&mut terrain),
+    );
+}

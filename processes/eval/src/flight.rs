@@ -107,6 +107,12 @@ pub struct Flight {
     pub iterations: Vec<usize>,
     /// Whether every plan stayed within the planner's dynamic limits.
     pub within_limits: bool,
+    /// Plans whose descent came within the safety margin of the map, so that the planner's
+    /// safety pass raised the obstacle weight.
+    pub safety_passes: usize,
+    /// Plans the planner itself reported as not collision-free against its map. The planner
+    /// process refuses them and holds position; receding mode does the same.
+    pub refused_plans: usize,
 }
 
 /// Everything a flight shares between its cost settings.
@@ -186,6 +192,8 @@ pub fn single_plan(
         plan_times_s: vec![result.compute_time_s],
         iterations: vec![result.iterations],
         within_limits: result.limits.within_limits,
+        safety_passes: usize::from(result.safety_rounds > 0),
+        refused_plans: usize::from(!result.collision_free),
     })
 }
 
@@ -238,6 +246,8 @@ pub fn receding_horizon(
         plan_times_s: Vec::with_capacity(replans),
         iterations: Vec::with_capacity(replans),
         within_limits: true,
+        safety_passes: 0,
+        refused_plans: 0,
     };
     let mut next_fix = 0.0;
     let mut drone = scene.start_state();
@@ -276,7 +286,16 @@ pub fn receding_horizon(
         flight.plan_times_s.push(result.compute_time_s);
         flight.iterations.push(result.iterations);
         flight.within_limits &= result.limits.within_limits;
-        let tr = result.trajectory;
+        flight.safety_passes += usize::from(result.safety_rounds > 0);
+        // As the planner process: a plan that is not collision-free is refused, and the drone
+        // holds where it is (and the next plan starts cold).
+        let refused = !result.collision_free;
+        let tr = if refused {
+            flight.refused_plans += 1;
+            hold(&result.trajectory, drone.position)
+        } else {
+            result.trajectory
+        };
         let t_next = t + replan_dt;
         let flown_until = if k + 1 == replans {
             t_next + 1e-9
@@ -294,9 +313,14 @@ pub fn receding_horizon(
             position: tr.position_at(t_next),
             velocity: velocity_at(&tr, t_next),
         };
-        previous = Some(tr);
+        previous = (!refused).then_some(tr);
     }
     Ok(flight)
+}
+
+/// A trajectory that stays at `position` over the times of `plan`.
+fn hold(plan: &Trajectory, position: Vector3<f64>) -> Trajectory {
+    Trajectory::from_positions(plan.t0, plan.dt, vec![position; plan.positions.len()])
 }
 
 /// Velocity of `tr` at `t` by linear interpolation of its sampled velocities.

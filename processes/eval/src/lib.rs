@@ -104,17 +104,17 @@ impl Default for Table1Options {
     }
 }
 
-/// The planner configuration the evaluation runs with: the planner's defaults except three
+/// The planner configuration the evaluation runs with: the planner's defaults except two
 /// values, chosen on seed 2018 with 100 configurations per level (see the README's tuning log):
-/// - obstacle weight 50 (default 10): at 10, a `J_obs`-only plan through the 40-sphere worlds
-///   settled inside a sphere in 10 % of runs, the shot cost pulling it back against CHOMP's
-///   linear penalty;
 /// - `ε1` 1e-5 (default 1e-3): every term is a time average over 100 points, so one point's
 ///   escape from a sphere lowers `J` by less than 1e-3 and the descent stopped mid-way;
-/// - at most 300 iterations (default 100), which the smaller `ε1` needs (worst plan ~60 ms).
+/// - at most 300 iterations (default 100), which the smaller `ε1` needs.
+///
+/// The obstacle weight is the default 10 again: 50 was chosen to stop `J_obs`-only plans from
+/// settling inside spheres, which the planner's safety pass now prevents point by point; 10 keeps
+/// plans closer to `ξ_shot` and sees the actor more often with `J_occ`.
 pub fn evaluation_planner_config() -> PlannerConfig {
     let mut config = PlannerConfig::default();
-    config.weights.obstacle = 50.0;
     config.optimizer.min_cost_decrease = 1e-5;
     config.optimizer.max_iterations = 300;
     config
@@ -252,6 +252,7 @@ fn record(
         setting,
         visibility_pct: 100.0 * m.visibility,
         mean_shot_distance_m: m.mean_shot_distance_m,
+        forced_shot_distance_m: m.forced_shot_distance_m,
         min_clearance_m: m.min_clearance_m,
         collision: m.collision,
         plan_time_ms_mean: 1e3 * flight.plan_times_s.iter().sum::<f64>() / plans as f64,
@@ -259,5 +260,7 @@ fn record(
         iterations_mean: flight.iterations.iter().sum::<usize>() as f64 / plans as f64,
         plans,
         within_limits: flight.within_limits,
+        safety_passes: flight.safety_passes,
+        refused_plans: flight.refused_plans,
     }
 }

@@ -33,6 +33,10 @@ pub struct PathMetrics {
     pub min_clearance_m: f64,
     /// Whether the drone's body (a ball of the drone radius) touched an obstacle.
     pub collision: bool,
+    /// Mean over samples of the distance from `ξ_shot` to the nearest point where the drone's
+    /// body fits ([`distance_to_free_space`]), m: the part of the shot distance that no
+    /// collision-free path can avoid, however it is optimised.
+    pub forced_shot_distance_m: f64,
 }
 
 /// Whether the actor is visible from `drone`: the closed segment from the camera to the actor's
@@ -68,7 +72,46 @@ pub fn score(obstacles: &[Primitive], samples: &[PathSample], drone_radius_m: f6
         mean_shot_distance_m,
         min_clearance_m,
         collision: min_clearance_m < drone_radius_m,
+        forced_shot_distance_m: samples
+            .iter()
+            .map(|s| distance_to_free_space(obstacles, &s.ideal, drone_radius_m))
+            .sum::<f64>()
+            / n,
     }
+}
+
+/// Ray directions of [`distance_to_free_space`] (a Fibonacci sphere, about 0.11 rad apart).
+const FREE_SPACE_RAYS: usize = 1000;
+
+/// Distance from `p` to the nearest point at which a ball of `radius` touches no obstacle
+/// (signed distance >= `radius`), m; 0 if `p` is such a point. The least, over
+/// [`FREE_SPACE_RAYS`] directions, of how far the ray from `p` runs before it first leaves the
+/// inflated obstacles: so an upper bound, close to the exact value for rays this dense. Each
+/// ray steps by `radius - d(x)`, which the 1-Lipschitz signed distance cannot make up in less,
+/// so it never steps over the first exit.
+pub fn distance_to_free_space(obstacles: &[Primitive], p: &Vector3<f64>, radius: f64) -> f64 {
+    let shortfall = |x: &Vector3<f64>| radius - geometry::signed_distance(obstacles, x);
+    if shortfall(p) <= 0.0 {
+        return 0.0;
+    }
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let mut best = f64::INFINITY;
+    for k in 0..FREE_SPACE_RAYS {
+        let z = 1.0 - (2 * k + 1) as f64 / FREE_SPACE_RAYS as f64;
+        let rho = (1.0 - z * z).sqrt();
+        let phi = golden * k as f64;
+        let dir = Vector3::new(rho * phi.cos(), rho * phi.sin(), z);
+        let mut t = 0.0;
+        loop {
+            let gap = shortfall(&(p + dir * t));
+            if gap <= 1e-4 || t >= best {
+                break;
+            }
+            t += gap;
+        }
+        best = best.min(t);
+    }
+    best
 }
 
 #[cfg(test)]
@@ -134,6 +177,27 @@ mod tests {
             &drone,
             &Vector3::new(10.0, 0.0, 1.0)
         ));
+    }
+
+    #[test]
+    fn shot_inside_a_sphere_is_forced_out_to_its_inflated_surface() {
+        let obstacles = ball(0.0, 0.0, 0.0, 2.0);
+        let at = |x: f64| distance_to_free_space(&obstacles, &Vector3::new(x, 0.0, 0.0), 0.5);
+        assert!((at(0.0) - 2.5).abs() < 1e-3, "{}", at(0.0));
+        assert!((at(1.5) - 1.0).abs() < 1e-2, "{}", at(1.5));
+        assert!((at(2.2) - 0.3).abs() < 1e-2, "{}", at(2.2));
+        assert_eq!(at(2.6), 0.0);
+    }
+
+    #[test]
+    fn free_space_between_two_overlapping_spheres_is_found_around_both() {
+        // Two unit spheres 1 m apart along x; inflated by 0.5 they overlap. From the midpoint
+        // the nearest place the drone fits is sideways, beyond the pinch (sqrt(1.5² - 0.5²)).
+        let mut obstacles = ball(-0.5, 0.0, 0.0, 1.0);
+        obstacles.extend(ball(0.5, 0.0, 0.0, 1.0));
+        let d = distance_to_free_space(&obstacles, &Vector3::zeros(), 0.5);
+        let exact = (1.5f64.powi(2) - 0.25).sqrt();
+        assert!(d >= exact - 1e-3 && d < exact + 0.02, "{d} vs {exact}");
     }
 
     #[test]

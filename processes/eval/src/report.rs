@@ -57,7 +57,12 @@ pub fn markdown(outcome: &Table1Outcome) -> String {
          came closer than its radius ({radius} m) to a sphere anywhere on the path. Wall time \
          {wall:.1} s.\n\n\
          Planner: drone radius {pr} m, weights obstacle {wo}, occlusion {wc}, shot {ws}; ε_obs {eo} m, ε_occ {ec} m; \
-         η {eta}, at most {iters} iterations; {points} points at {dt} s.\n\n{mode_note}\n\n\
+         η {eta}, at most {iters} iterations; {points} points at {dt} s; safety pass when a \
+         plan comes within {margin} m of touching the map: the obstacle weight of its points \
+         that do ×{factor}, up to \
+         {rounds} rounds of {round_iters} iterations. A plan the planner reports as colliding \
+         with its map is refused (receding mode holds position, as the planner process does).\n\n\
+         {mode_note}\n\n\
          {table}\n## The paper's Table 1\n\n{PAPER_TABLE}",
         mode = o.mode.label(),
         configs = o.configs,
@@ -74,6 +79,10 @@ pub fn markdown(outcome: &Table1Outcome) -> String {
         iters = p.optimizer.max_iterations,
         points = p.points,
         dt = p.dt_s,
+        margin = p.safety.margin_m,
+        factor = p.safety.weight_factor,
+        rounds = p.safety.rounds,
+        round_iters = p.safety.iterations,
         mode_note = mode_note(o),
         table = outcome.table.to_markdown(),
     )
@@ -100,24 +109,29 @@ fn mode_note(o: &Table1Options) -> String {
 /// One line per run.
 pub fn csv(runs: &[RunRecord]) -> String {
     let mut s = String::from(
-        "spheres,config,setting,visibility_pct,mean_shot_distance_m,min_clearance_m,collision,\
-         plan_time_ms_mean,plan_time_ms_max,iterations_mean,plans,within_limits\n",
+        "spheres,config,setting,visibility_pct,mean_shot_distance_m,forced_shot_distance_m,\
+         min_clearance_m,collision,\
+         plan_time_ms_mean,plan_time_ms_max,iterations_mean,plans,within_limits,safety_passes,\
+         refused_plans\n",
     );
     for r in runs {
         s += &format!(
-            "{},{},{},{:.4},{:.6},{:.6},{},{:.4},{:.4},{:.2},{},{}\n",
+            "{},{},{},{:.4},{:.6},{:.6},{:.6},{},{:.4},{:.4},{:.2},{},{},{},{}\n",
             r.spheres,
             r.config,
             r.setting.label(),
             r.visibility_pct,
             r.mean_shot_distance_m,
+            r.forced_shot_distance_m,
             r.min_clearance_m,
             r.collision,
             r.plan_time_ms_mean,
             r.plan_time_ms_max,
             r.iterations_mean,
             r.plans,
-            r.within_limits
+            r.within_limits,
+            r.safety_passes,
+            r.refused_plans
         );
     }
     s

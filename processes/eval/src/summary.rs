@@ -14,6 +14,8 @@ pub struct RunRecord {
     /// Share of samples with the actor visible, %.
     pub visibility_pct: f64,
     pub mean_shot_distance_m: f64,
+    /// Mean distance from `ξ_shot` to where the drone fits (the unavoidable part), m.
+    pub forced_shot_distance_m: f64,
     pub min_clearance_m: f64,
     pub collision: bool,
     /// Mean and worst wall-clock plan time over the run's plans, ms.
@@ -22,6 +24,10 @@ pub struct RunRecord {
     pub iterations_mean: f64,
     pub plans: usize,
     pub within_limits: bool,
+    /// Plans that needed the planner's safety pass (see [`crate::flight::Flight`]).
+    pub safety_passes: usize,
+    /// Plans the planner reported as colliding with its map (refused).
+    pub refused_plans: usize,
 }
 
 /// Mean and sample standard deviation (n - 1 in the denominator; 0 for a single value).
@@ -59,6 +65,7 @@ pub struct Cell {
     pub runs: usize,
     pub visibility_pct: Stats,
     pub mean_shot_distance_m: Stats,
+    pub forced_shot_distance_m: Stats,
     pub min_clearance_m: Stats,
     /// Runs in which the drone's body touched an obstacle.
     pub collisions: usize,
@@ -68,6 +75,11 @@ pub struct Cell {
     pub iterations: Stats,
     /// Runs whose plans all stayed within the planner's dynamic limits.
     pub within_limits: usize,
+    /// Plans over the cell's runs: all, those that needed the planner's safety pass, and those
+    /// the planner flagged as colliding with its map (refused).
+    pub plans: usize,
+    pub safety_passes: usize,
+    pub refused_plans: usize,
 }
 
 /// The table: one cell per sphere count and cost setting.
@@ -95,12 +107,16 @@ impl Table {
                     runs: of().count(),
                     visibility_pct: Stats::of(of().map(|r| r.visibility_pct)),
                     mean_shot_distance_m: Stats::of(of().map(|r| r.mean_shot_distance_m)),
+                    forced_shot_distance_m: Stats::of(of().map(|r| r.forced_shot_distance_m)),
                     min_clearance_m: Stats::of(of().map(|r| r.min_clearance_m)),
                     collisions: of().filter(|r| r.collision).count(),
                     plan_time_ms: Stats::of(of().map(|r| r.plan_time_ms_mean)),
                     plan_time_ms_max: of().map(|r| r.plan_time_ms_max).fold(0.0, f64::max),
                     iterations: Stats::of(of().map(|r| r.iterations_mean)),
                     within_limits: of().filter(|r| r.within_limits).count(),
+                    plans: of().map(|r| r.plans).sum(),
+                    safety_passes: of().map(|r| r.safety_passes).sum(),
+                    refused_plans: of().map(|r| r.refused_plans).sum(),
                 });
             }
         }
@@ -126,7 +142,7 @@ impl Table {
         s += &"---|".repeat(self.levels.len());
         s += "\n";
         type Format = fn(&Cell) -> String;
-        let rows: [(&str, Format); 6] = [
+        let rows: [(&str, Format); 8] = [
             ("Actor visibility along trajectory, %", |c| {
                 format!("{:.1} ± {:.1}", c.visibility_pct.mean, c.visibility_pct.sd)
             }),
@@ -134,6 +150,12 @@ impl Table {
                 format!(
                     "{:.2} ± {:.2}",
                     c.mean_shot_distance_m.mean, c.mean_shot_distance_m.sd
+                )
+            }),
+            ("Avg. dist. from ξ_shot to where the drone fits, m", |c| {
+                format!(
+                    "{:.2} ± {:.2}",
+                    c.forced_shot_distance_m.mean, c.forced_shot_distance_m.sd
                 )
             }),
             ("Runs with a collision", |c| {
@@ -144,6 +166,9 @@ impl Table {
                     "{:.2} ± {:.2} ({:.2})",
                     c.min_clearance_m.mean, c.min_clearance_m.sd, c.min_clearance_m.min
                 )
+            }),
+            ("Plans: safety pass / refused / all", |c| {
+                format!("{} / {} / {}", c.safety_passes, c.refused_plans, c.plans)
             }),
             ("Plan time, ms (worst)", |c| {
                 format!(

@@ -184,6 +184,7 @@ fn costs(c: &mut Criterion) {
         actor: &plan.actor_path,
         actor_radius: config.actor_radius_m,
         speed,
+        point_weights: None,
     };
     let occlusion = OcclusionCost {
         map: &map,

@@ -1,6 +1,7 @@
 //! cinepilot-planner: re-plans the drone's trajectory every 200 ms (5 Hz) over the horizon from
 //! the latest actor forecast, vehicle state and shot; publishes `trajectory`. With no fresh
-//! forecast or state it publishes a hold-position trajectory and says why, once.
+//! forecast or state, or when the plan would collide with the map, it publishes a hold-position
+//! trajectory and says why, once.
 
 use cinepilot_planner::process::{
     fill_hold, fill_message, forecast_samples, shot_from_message, transition, PlannerParams,
@@ -20,6 +21,9 @@ enum Hold {
     NoForecast,
     StaleForecast,
     PlanFailed,
+    /// The plan comes closer to the map than the drone's radius (after the planner's safety
+    /// pass); flying it would collide, holding does not.
+    PlanCollides,
 }
 
 fn main() {
@@ -120,6 +124,15 @@ fn main() {
                         shot: &shot,
                     };
                     match planner.plan(&request, previous.as_ref()) {
+                        Ok(plan) if !plan.collision_free => {
+                            rec.series("plan")
+                                .record_ns((plan.compute_time_s * 1e9) as u64);
+                            tracing::debug!(
+                                clearance_m = plan.min_clearance_m,
+                                "plan refused: it collides with the map"
+                            );
+                            why = Some(Hold::PlanCollides);
+                        }
                         Ok(plan) => {
                             rec.series("plan")
                                 .record_ns((plan.compute_time_s * 1e9) as u64);

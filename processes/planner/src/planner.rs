@@ -17,7 +17,7 @@ use crate::cost::obstacle::ObstacleCost;
 use crate::cost::occlusion::OcclusionCost;
 use crate::cost::shot::ShotCost;
 use crate::cost::smooth::SmoothCost;
-use crate::cost::SpeedWeight;
+use crate::cost::{point, SpeedWeight};
 use crate::error::PlanError;
 use crate::optimizer::{covariant_descent, DescentBuffers, OptimizerConfig, StopReason};
 use crate::sdf::SignedDistanceMap;
@@ -62,6 +62,44 @@ impl Default for EnabledCosts {
     }
 }
 
+/// The safety pass after the descent (see [`Planner::plan`]).
+///
+/// CHOMP's penalty is linear inside an (inflated) obstacle, so `J_obs` pulls a point out with a
+/// force bounded by `λ1 s_i / (n-1)` however deep it is; where `J_occ` (shortening a blocked
+/// sight line) and `J_shot` push harder, the descent settles inside the drone's radius. That
+/// penalty is an exact penalty of each point's constraint "clearance >= drone radius": beyond a
+/// finite weight (the force the other terms exert there) its minimum is feasible. So while the
+/// plan comes within `margin_m` of touching the map, the obstacle weight of the points that do
+/// (both ends of each segment too close) is multiplied by `weight_factor` and the descent
+/// resumed from the plan for at most `iterations` steps, up to `rounds` times. Only those
+/// points' weights rise, so the rest of the plan keeps its trade-offs (raising `λ1` for the
+/// whole plan pushed it away from every obstacle within `ε_obs` and lost visibility).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Clearance beyond the drone radius a plan must keep from the map, or it is re-optimised
+    /// with a larger obstacle weight, m. The default covers the map's own error (half a voxel
+    /// of the default 0.25 m grid, more between voxel centres).
+    pub margin_m: f64,
+    /// Times the weights are raised at most (0: no safety pass, only the report).
+    pub rounds: usize,
+    /// Factor on a too-close point's obstacle weight per round.
+    pub weight_factor: f64,
+    /// Descent iterations per round at most.
+    pub iterations: usize,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            margin_m: 0.25,
+            rounds: 8,
+            weight_factor: 4.0,
+            iterations: 25,
+        }
+    }
+}
+
 /// Everything a plan depends on besides the map and the request.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -98,6 +136,7 @@ pub struct PlannerConfig {
     pub framing: Framing,
     pub optimizer: OptimizerConfig,
     pub limits: DynamicLimits,
+    pub safety: SafetyConfig,
 }
 
 impl Default for PlannerConfig {
@@ -120,6 +159,7 @@ impl Default for PlannerConfig {
             framing: Framing::default(),
             optimizer: OptimizerConfig::default(),
             limits: DynamicLimits::default(),
+            safety: SafetyConfig::default(),
         }
     }
 }
@@ -156,6 +196,7 @@ impl PlannerConfig {
             ("drone_radius_m", self.drone_radius_m),
             ("actor_radius_m", self.actor_radius_m),
             ("speed_floor_mps", self.speed_floor_mps),
+            ("safety.margin_m", self.safety.margin_m),
         ];
         for (field, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -167,6 +208,9 @@ impl PlannerConfig {
                 "smooth_velocity_weight",
                 "smoothness needs a velocity or acceleration weight",
             );
+        }
+        if !(self.safety.weight_factor.is_finite() && self.safety.weight_factor > 1.0) {
+            return bad("safety.weight_factor", "must be a number above 1");
         }
         if self.occlusion_samples == 0 {
             return bad("occlusion_samples", "need at least 1");
@@ -222,6 +266,15 @@ pub struct PlanResult {
     pub initial_costs: CostBreakdown,
     pub final_costs: CostBreakdown,
     pub limits: LimitCheck,
+    /// Smallest distance from the drone's centre to an obstacle of the map anywhere along the
+    /// plan (its points and the straight segments between them, sampled at half a voxel), m.
+    /// The actor's sphere is not counted.
+    pub min_clearance_m: f64,
+    /// Whether the drone's body (`drone_radius_m`) stays clear of the map along the whole plan
+    /// (`min_clearance_m >= drone_radius_m`). A plan that is not must not be flown.
+    pub collision_free: bool,
+    /// Rounds of the safety pass that ran (0: the descent's plan kept its clearance margin).
+    pub safety_rounds: usize,
     /// Wall-clock time of the plan, s.
     pub compute_time_s: f64,
 }
@@ -239,6 +292,8 @@ pub struct Planner {
     ideal: Vec<Vector3<f64>>,
     buffers: DescentBuffers,
     scratch_grad: Vec<f64>,
+    /// The safety pass's multipliers of each point's obstacle term.
+    point_weights: Vec<f64>,
     last_heading: f64,
 }
 
@@ -274,6 +329,43 @@ impl Objective<'_> {
 }
 
 impl Planner {
+    /// The cost terms of a plan: `point_weights` are the safety pass's multipliers of the
+    /// obstacle term (`None` outside it).
+    fn objective<'a>(
+        config: &'a PlannerConfig,
+        map: &'a SignedDistanceMap,
+        actor: &'a [Vector3<f64>],
+        ideal: &'a [Vector3<f64>],
+        start_velocity: Vector3<f64>,
+        point_weights: Option<&'a [f64]>,
+    ) -> Objective<'a> {
+        let speed = SpeedWeight {
+            dt: config.dt_s,
+            floor: config.speed_floor_mps,
+        };
+        Objective {
+            config,
+            smooth: Self::smooth_cost(config, start_velocity),
+            obstacle: ObstacleCost {
+                map,
+                epsilon: config.obstacle_epsilon_m,
+                drone_radius: config.drone_radius_m,
+                actor,
+                actor_radius: config.actor_radius_m,
+                speed,
+                point_weights,
+            },
+            occlusion: OcclusionCost {
+                map,
+                epsilon: config.occlusion_epsilon_m,
+                actor,
+                samples: config.occlusion_samples,
+                speed,
+            },
+            shot: ShotCost { ideal },
+        }
+    }
+
     /// Validates `config` and factors the metric `M = A_smooth + λ3 A_shot`.
     pub fn new(map: Arc<SignedDistanceMap>, config: PlannerConfig) -> Result<Self, PlanError> {
         config.validate()?;
@@ -298,6 +390,7 @@ impl Planner {
             ideal: vec![Vector3::zeros(); n],
             buffers: DescentBuffers::new(n),
             scratch_grad: vec![0.0; 3 * n],
+            point_weights: vec![1.0; n],
             last_heading: 0.0,
         })
     }
@@ -365,38 +458,61 @@ impl Planner {
         }
         self.initialise(request, warm_start);
 
-        let speed = SpeedWeight {
-            dt,
-            floor: self.config.speed_floor_mps,
-        };
-        let objective = Objective {
-            config: &self.config,
-            smooth: Self::smooth_cost(&self.config, request.drone.velocity),
-            obstacle: ObstacleCost {
-                map: &self.map,
-                epsilon: self.config.obstacle_epsilon_m,
-                drone_radius: self.config.drone_radius_m,
-                actor: &self.actor,
-                actor_radius: self.config.actor_radius_m,
-                speed,
-            },
-            occlusion: OcclusionCost {
-                map: &self.map,
-                epsilon: self.config.occlusion_epsilon_m,
-                actor: &self.actor,
-                samples: self.config.occlusion_samples,
-                speed,
-            },
-            shot: ShotCost { ideal: &self.ideal },
-        };
+        let v0 = request.drone.velocity;
+        let objective =
+            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None);
         let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
-        let outcome = covariant_descent(
+        let mut outcome = covariant_descent(
             &mut self.xi,
             &self.metric,
             &self.config.optimizer,
             &mut self.buffers,
             &mut |xi, grad| objective.evaluate(xi, grad).total,
         );
+        let mut iterations = outcome.iterations;
+
+        // Safety pass: raise the obstacle weight of the points too close to the map until the
+        // plan clears it by the drone radius plus the margin (or by as much as its pinned
+        // start does, if that is less).
+        let safety = self.config.safety;
+        let start_clearance = self.map.distance(&request.drone.position);
+        let needed = (self.config.drone_radius_m + safety.margin_m).min(start_clearance);
+        let mut clearance = path_clearance(&self.map, &self.xi);
+        let mut safety_rounds = 0;
+        let round = OptimizerConfig {
+            max_iterations: safety.iterations,
+            ..self.config.optimizer
+        };
+        self.point_weights.fill(1.0);
+        while self.config.costs.obstacle && clearance < needed && safety_rounds < safety.rounds {
+            safety_rounds += 1;
+            raise_weights_near_the_map(
+                &self.map,
+                &self.xi,
+                needed,
+                safety.weight_factor,
+                &mut self.point_weights,
+            );
+            let objective = Self::objective(
+                &self.config,
+                &self.map,
+                &self.actor,
+                &self.ideal,
+                v0,
+                Some(&self.point_weights),
+            );
+            outcome = covariant_descent(
+                &mut self.xi,
+                &self.metric,
+                &round,
+                &mut self.buffers,
+                &mut |xi, grad| objective.evaluate(xi, grad).total,
+            );
+            iterations += outcome.iterations;
+            clearance = path_clearance(&self.map, &self.xi);
+        }
+        let objective =
+            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None);
         let final_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
 
         let positions = self
@@ -410,11 +526,14 @@ impl Planner {
             trajectory,
             ideal_path: self.ideal.clone(),
             actor_path: self.actor.clone(),
-            iterations: outcome.iterations,
+            iterations,
             stop: outcome.stop,
             initial_costs,
             final_costs,
             limits,
+            min_clearance_m: clearance,
+            collision_free: clearance >= self.config.drone_radius_m,
+            safety_rounds,
             compute_time_s: started.elapsed().as_secs_f64(),
         })
     }
@@ -450,8 +569,78 @@ impl Planner {
     }
 }
 
+/// Smallest map distance along the piecewise-linear path through the points of `xi`, each
+/// segment sampled at most half a voxel apart (the interpolated map is smooth within a voxel,
+/// so a closer pass between samples is off by a small fraction of the voxel).
+fn path_clearance(map: &SignedDistanceMap, xi: &[f64]) -> f64 {
+    let start = map.distance(&point(xi, 0));
+    (0..xi.len() / 3 - 1)
+        .map(|i| segment_clearance(map, &point(xi, i), &point(xi, i + 1)))
+        .fold(start, f64::min)
+}
+
+/// Smallest map distance on the segment `a`-`b` (excluding `a`), sampled at half a voxel.
+fn segment_clearance(map: &SignedDistanceMap, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let step = 0.5 * map.grid().voxel_size;
+    let samples = ((b - a).norm() / step).ceil().max(1.0) as usize;
+    (1..=samples)
+        .map(|k| map.distance(&a.lerp(b, k as f64 / samples as f64)))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Multiplies by `factor` the obstacle weight of both ends of every segment that comes closer
+/// than `needed` to the map (the pinned start has no weight to raise).
+fn raise_weights_near_the_map(
+    map: &SignedDistanceMap,
+    xi: &[f64],
+    needed: f64,
+    factor: f64,
+    weights: &mut [f64],
+) {
+    let mut raised_last = false;
+    for i in 0..weights.len() - 1 {
+        if segment_clearance(map, &point(xi, i), &point(xi, i + 1)) < needed {
+            if i > 0 && !raised_last {
+                weights[i] *= factor;
+            }
+            weights[i + 1] *= factor;
+            raised_last = true;
+        } else {
+            raised_last = false;
+        }
+    }
+}
+
 /// Whether `previous` can warm-start a plan at `t0`: it must have begun by then and not yet
 /// ended (a stale plan extrapolated for seconds would start the descent far from anything).
 fn covers(previous: &Trajectory, t0: f64) -> bool {
     previous.positions.len() >= 3 && previous.t0 <= t0 && t0 < previous.end_time()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Primitive, Sphere};
+    use crate::grid::GridSpec;
+
+    #[test]
+    fn clearance_counts_a_sphere_cut_between_two_plan_points() {
+        let grid = GridSpec::from_bounds(
+            Vector3::new(-5.0, -5.0, -5.0),
+            Vector3::new(5.0, 5.0, 5.0),
+            0.25,
+        )
+        .unwrap();
+        let sphere = Primitive::Sphere(Sphere {
+            center: Vector3::zeros(),
+            radius: 1.0,
+        });
+        let map = SignedDistanceMap::from_primitives(grid, &[sphere], 5.0).unwrap();
+        // Both points are 2 m from the surface; the segment between them passes 0.2 m from it.
+        let (a, b) = (Vector3::new(-2.7, 1.2, 0.0), Vector3::new(2.7, 1.2, 0.0));
+        assert!(map.distance(&a) > 1.9 && map.distance(&b) > 1.9);
+        let xi: Vec<f64> = [a, b].iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        let clearance = path_clearance(&map, &xi);
+        assert!((clearance - 0.2).abs() < 0.1, "clearance {clearance}");
+    }
 }

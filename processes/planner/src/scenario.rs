@@ -349,6 +349,11 @@ pub struct PlanReport {
     pub stop: StopReason,
     pub plan_time_s: f64,
     pub limits: LimitCheck,
+    /// The planner's own check against its map: smallest clearance along the plan (m), whether
+    /// the drone's body stays clear, and the safety-pass rounds that ran.
+    pub map_clearance_m: f64,
+    pub collision_free: bool,
+    pub safety_rounds: usize,
     /// Fraction of camera-to-actor segments that no primitive blocks (exact geometry; point
     /// clouds and height maps are not counted).
     pub actor_visibility: f64,
@@ -447,6 +452,9 @@ pub fn plan_scenario(path: &Path) -> Result<PlanReport, ScenarioError> {
         stop: result.stop,
         plan_time_s: result.compute_time_s,
         limits: result.limits,
+        map_clearance_m: result.min_clearance_m,
+        collision_free: result.collision_free,
+        safety_rounds: result.safety_rounds,
         actor_visibility: visible as f64 / tr.positions.len() as f64,
         min_primitive_clearance_m: clearance,
     })

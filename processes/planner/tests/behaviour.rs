@@ -338,3 +338,70 @@ fn ideal_shot_path_never_goes_below_the_minimum_altitude() {
         "the planned path follows it: lowest point {lowest:.2} m"
     );
 }
+
+/// A sphere sitting on the ideal camera path at t = 5 s, with a shot weight that outweighs the
+/// obstacle weight: CHOMP's penalty pulls out of an obstacle with a bounded force, so the shot
+/// term holds the descent's plan inside the drone's radius.
+fn sphere_on_the_ideal_path() -> (Vec<Primitive>, PlannerConfig) {
+    let framing = PlannerConfig::default().framing;
+    let actor_at_5s = Vector3::new(5.0 * ACTOR_SPEED, 0.0, 1.0);
+    let center = side_shot()
+        .geometry_at(5.0, &framing)
+        .camera_position(&actor_at_5s, 0.0);
+    let mut config = PlannerConfig::default();
+    config.weights.obstacle = 1.0;
+    config.weights.shot = 50.0;
+    let sphere = Primitive::Sphere(Sphere {
+        center,
+        radius: 1.5,
+    });
+    (vec![sphere], config)
+}
+
+/// Exact clearance of the plan's piecewise-linear path from `obstacles`, m.
+fn exact_clearance(result: &PlanResult, obstacles: &[Primitive]) -> f64 {
+    result
+        .trajectory
+        .positions
+        .windows(2)
+        .map(|w| geometry::segment_clearance(obstacles, &w[0], &w[1]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn plan_keeps_the_drone_body_out_of_a_sphere_the_shot_pulls_it_into() {
+    let (obstacles, config) = sphere_on_the_ideal_path();
+    let result = plan(map_of(&obstacles), config);
+    let clearance = exact_clearance(&result, &obstacles);
+    eprintln!(
+        "clearance {clearance:.3} m (map {:.3}), safety rounds {}, iterations {}",
+        result.min_clearance_m, result.safety_rounds, result.iterations
+    );
+    assert!(
+        clearance >= config.drone_radius_m,
+        "the plan passes {clearance:.3} m from the sphere's surface"
+    );
+    assert!(result.collision_free);
+    assert!(
+        result.safety_rounds > 0,
+        "the weak weight alone kept it clear"
+    );
+}
+
+#[test]
+fn plan_that_cuts_into_a_sphere_is_reported_as_not_collision_free() {
+    let (obstacles, mut config) = sphere_on_the_ideal_path();
+    config.safety.rounds = 0;
+    let result = plan(map_of(&obstacles), config);
+    let clearance = exact_clearance(&result, &obstacles);
+    assert!(
+        clearance < config.drone_radius_m,
+        "without the safety pass the plan should touch the sphere, clearance {clearance:.3} m"
+    );
+    assert!(!result.collision_free);
+    assert!(
+        (result.min_clearance_m - clearance).abs() < 0.1,
+        "the planner reports {:.3} m, the exact clearance is {clearance:.3} m",
+        result.min_clearance_m
+    );
+}

@@ -2,7 +2,9 @@
 //! the drone radius, plus the actor as a moving sphere.
 //!
 //! `J = 1/(n-1) Σ_i s_i (c(d(q_i) - r) + c(|q_i - a_i| - r_a - r))`, with `c` the CHOMP penalty
-//! and `s_i` the (floored) speed at point `i` ([`super::SpeedWeight`]).
+//! and `s_i` the (floored) speed at point `i` ([`super::SpeedWeight`]). The planner's safety
+//! pass may scale single points' terms by `b_i >= 1` ([`ObstacleCost::point_weights`]): each
+//! point's clearance is its own constraint, with its own penalty weight.
 //!
 //! The gradient is the exact derivative of this sum. Differentiating the speed weight moves
 //! `c_{i±1} v̂_{i±1} / (2 dt)` onto point `i`, the discrete form of `-d/dt (c v̂)`; together with
@@ -24,6 +26,9 @@ pub struct ObstacleCost<'a> {
     pub actor: &'a [Vector3<f64>],
     pub actor_radius: f64,
     pub speed: SpeedWeight,
+    /// Multipliers `b_i` of each point's term (length `n`), raised by the safety pass where the
+    /// plan is too close to the map; `None`: all 1.
+    pub point_weights: Option<&'a [f64]>,
 }
 
 impl ObstacleCost<'_> {
@@ -59,10 +64,11 @@ impl ObstacleCost<'_> {
                 continue;
             }
             let (s, v) = self.speed.at(xi, i, n);
-            value += norm * s * c;
-            add_point(grad, i, &(grad_c * (weight * norm * s)));
+            let b = self.point_weights.map_or(1.0, |w| w[i]);
+            value += norm * b * s * c;
+            add_point(grad, i, &(grad_c * (weight * norm * b * s)));
             self.speed
-                .add_gradient(grad, i, n, s, &v, weight * norm * c);
+                .add_gradient(grad, i, n, s, &v, weight * norm * b * c);
         }
         value
     }
@@ -88,6 +94,7 @@ mod tests {
                     dt: 0.1,
                     floor: 0.5,
                 },
+                point_weights: None,
             };
             let mut g = vec![0.0; xi.len()];
             let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
@@ -119,9 +126,42 @@ mod tests {
                 dt: 0.1,
                 floor: 0.5,
             },
+            point_weights: None,
         };
         let mut g = vec![0.0; xi.len()];
         c.add_value_and_gradient(&xi, 1.0, &mut g);
+        let err = gradient_error(
+            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
+            &xi,
+            &g,
+        );
+        assert!(err < 1e-4, "relative error {err}");
+    }
+
+    #[test]
+    fn gradient_with_per_point_weights_matches_finite_differences() {
+        let map = cluttered_map();
+        let (xi, actor) = random_trajectory(3, 25);
+        let weights: Vec<f64> = (0..25).map(|i| 1.0 + (i % 4) as f64 * 3.0).collect();
+        let c = ObstacleCost {
+            map: &map,
+            epsilon: 1.5,
+            drone_radius: 0.4,
+            actor: &actor,
+            actor_radius: 1.0,
+            speed: SpeedWeight {
+                dt: 0.1,
+                floor: 0.5,
+            },
+            point_weights: Some(&weights),
+        };
+        let mut g = vec![0.0; xi.len()];
+        let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
+        let plain = ObstacleCost {
+            point_weights: None,
+            ..c
+        };
+        assert!(value > plain.add_value_and_gradient(&xi, 1.0, &mut vec![0.0; xi.len()]));
         let err = gradient_error(
             &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
             &xi,

@@ -1,0 +1,65 @@
+//! The one world of the seed-2018 table in which the occlusion-aware plan used to cut into a
+//! sphere (40 spheres, configuration 79, with the obstacle weight 50 the table then used): the
+//! occlusion and shot terms pushed the plan 0.34 m into the drone's body, where CHOMP's bounded
+//! pull out of the obstacle could not win.
+
+use std::sync::Arc;
+
+use cinepilot_eval::flight::{single_plan, Flight, Scene};
+use cinepilot_eval::{evaluation_planner_config, metrics, world, CostSetting, Table1Options};
+use cinepilot_planner::PlannerConfig;
+
+/// The evaluation's planner with the obstacle weight of the table that collided.
+fn weight_50() -> PlannerConfig {
+    let mut planner = evaluation_planner_config();
+    planner.weights.obstacle = 50.0;
+    planner
+}
+
+fn fly_world_79(planner: &PlannerConfig) -> (Flight, metrics::PathMetrics) {
+    let options = Table1Options::default();
+    let shot = world::table1_shot();
+    let framing = planner.framing;
+    let w = world::generate(options.seed, 40, 79, 10.0, &shot, &framing).unwrap();
+    let scene = Scene {
+        world: &w,
+        map: Arc::new(
+            w.distance_map(options.voxel_size_m, options.truncation_m)
+                .unwrap(),
+        ),
+        shot: &shot,
+        framing: &framing,
+    };
+    let flight = single_plan(&scene, CostSetting::OcclusionAndObstacle, planner).unwrap();
+    let m = metrics::score(&w.primitives(), &flight.samples, options.drone_radius_m);
+    (flight, m)
+}
+
+#[test]
+fn occlusion_aware_plan_through_the_densest_world_keeps_the_drone_body_clear() {
+    let (flight, m) = fly_world_79(&weight_50());
+    assert!(
+        !m.collision,
+        "the plan passes {:.3} m from a sphere's surface",
+        m.min_clearance_m
+    );
+    assert_eq!(
+        flight.safety_passes, 1,
+        "the descent alone already kept clear"
+    );
+    assert_eq!(flight.refused_plans, 0);
+    assert!(m.visibility > 0.9, "visibility {}", m.visibility);
+}
+
+#[test]
+fn without_the_safety_pass_the_planner_flags_its_colliding_plan() {
+    let mut planner = weight_50();
+    planner.safety.rounds = 0;
+    let (flight, m) = fly_world_79(&planner);
+    assert!(
+        m.collision,
+        "test premise: the descent alone collides here (clearance {:.3} m)",
+        m.min_clearance_m
+    );
+    assert_eq!(flight.refused_plans, 1, "a colliding plan was not flagged");
+}

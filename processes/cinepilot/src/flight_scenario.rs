@@ -231,6 +231,20 @@ pub fn system_config(
         let map = absolute_paths(map, &loaded.base);
         set(&mut cfg, &["sim", "params", "map"], map.clone().into());
         set(&mut cfg, &["planner", "params", "map"], map.clone().into());
+        if cfg
+            .get("camera")
+            .and_then(|c| c.get("params"))
+            .and_then(|p| p.get("source"))
+            .and_then(|s| s.get("kind"))
+            .and_then(toml::Value::as_str)
+            == Some("sim")
+        {
+            set(
+                &mut cfg,
+                &["camera", "params", "source", "map"],
+                map.clone().into(),
+            );
+        }
         if let Some(hm) = map.get("height_map") {
             altitude.insert("height_map".into(), hm.clone());
         }

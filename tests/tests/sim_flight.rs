@@ -123,7 +123,7 @@ fn killing_the_planner_mid_flight_makes_the_drone_hold_then_follow_again() {
     let dir = tempfile::tempdir().unwrap();
     let (r, lines) = fly(
         dir.path(),
-        &["--duration", "42", "--kill", "planner@22+4"],
+        &["--duration", "42", "--kill", "planner@22+4", "--no-video"],
         Duration::from_secs(150),
     );
     let fault = &r["faults"][0];

@@ -89,7 +89,12 @@ impl VideoRecorder {
             self.writer = Some(writer);
         }
         let rect = |b: &shared_types::BoxPx| {
-            Rect::new(b.x as i32, b.y as i32, b.w.max(1.0) as i32, b.h.max(1.0) as i32)
+            Rect::new(
+                b.x as i32,
+                b.y as i32,
+                b.w.max(1.0) as i32,
+                b.h.max(1.0) as i32,
+            )
         };
         if let Some(d) = &self.detections {
             for item in &d.items[..(d.n as usize).min(d.items.len())] {

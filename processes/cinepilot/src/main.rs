@@ -5,6 +5,7 @@ mod echo;
 mod eval;
 mod flight_plots;
 mod flight_scenario;
+mod flight_video;
 mod launcher;
 mod params;
 mod sim;

@@ -18,7 +18,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector3;
 use serde::Serialize;
 use shared_types::stats::name_str;
-use shared_types::{ActorForecast, SimTruth, Trajectory};
+use shared_types::{track_status, ActorForecast, Detections, SimTruth, Track, Trajectory};
 
 use crate::flight_scenario::{self, Placement};
 use crate::launcher::Launcher;
@@ -39,6 +39,9 @@ pub struct SimArgs {
     /// profile).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Do not write the annotated camera video (`camera.avi`).
+    #[arg(long)]
+    pub no_video: bool,
     /// Fault injection, repeatable: `NAME@T` kills process NAME with SIGKILL T seconds into the
     /// flight; `NAME@T+D` also keeps it down D seconds before the launcher restarts it.
     #[arg(long, value_parser = parse_kill)]
@@ -149,6 +152,30 @@ pub struct FlightReport {
     pub files: Vec<PathBuf>,
     /// Each process's log, `<name>.log`.
     pub logs: PathBuf,
+    /// The vision loop, from its messages checked against truth.
+    pub vision: VisionScore,
+    /// Frames written to the annotated video.
+    pub video_frames: u64,
+}
+
+/// The vision loop's record: detector rate, whether it found the actor where it could be seen,
+/// and the tracker's losses.
+#[derive(Debug, Clone, Serialize)]
+pub struct VisionScore {
+    pub detection_messages: usize,
+    pub detections_per_s: f64,
+    /// [px] the actor's projected height from which detection is scored.
+    pub min_actor_height_px: f64,
+    /// Detector frames in which the actor was in the image, unoccluded (its head, centre and
+    /// feet in view of the camera) and at least `min_actor_height_px` tall.
+    pub frames_actor_detectable: usize,
+    /// Share of those with a detection box around the actor's projected centre.
+    pub detected_when_detectable: f64,
+    pub track_frames: usize,
+    /// Share of tracked frames with a target (tracking or coasting).
+    pub tracking_share: f64,
+    /// Transitions from tracking or coasting to lost.
+    pub track_losses: usize,
 }
 
 /// Everything recorded from the bus.
@@ -161,6 +188,10 @@ pub struct Recording {
     pub forecasts: Vec<Vec<[f64; 3]>>,
     /// Monotonic time of flight time 0, s.
     pub t0_mono_s: f64,
+    /// Every `detections` message.
+    pub detections: Vec<Detections>,
+    /// Every `track` message's frame time and status.
+    pub tracks: Vec<(u64, u8)>,
 }
 
 pub fn run(args: SimArgs) -> Result<ExitCode, String> {
@@ -255,7 +286,24 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
         Box::new(move |l| printer_bar.println(l)),
         Some(out.join("logs")),
     )?;
-    let (recording, kills) = fly(&mut launcher, &cfg, duration, &args.kill, &bar, &stop)?;
+    let desired = {
+        let g = planner.shot.geometry_at(0.0, &planner.planner.framing);
+        (g.screen_x, g.screen_y)
+    };
+    let mut video = (!args.no_video)
+        .then(|| crate::flight_video::VideoRecorder::new(&out.join("camera.avi"), 30.0, desired));
+    let (recording, kills) = fly(
+        &mut launcher,
+        &cfg,
+        duration,
+        &args.kill,
+        &bar,
+        &stop,
+        video.as_mut(),
+    )?;
+    if let Some(v) = video.as_mut() {
+        v.finish();
+    }
     bar.finish_and_clear();
     let outcome = launcher.stop();
 
@@ -278,6 +326,12 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     report
         .files
         .push(write_truth_csv(&out, &world, &recording, &planner)?);
+    if let Some(v) = &video {
+        if v.frames > 0 {
+            report.files.push(v.path().to_path_buf());
+        }
+        report.video_frames = v.frames;
+    }
     report.logs = out.join("logs");
     let json_path = out.join("report.json");
     report.files.push(json_path.clone());
@@ -347,6 +401,7 @@ fn fly(
     kills: &[Kill],
     bar: &ProgressBar,
     stop: &std::sync::atomic::AtomicBool,
+    mut video: Option<&mut crate::flight_video::VideoRecorder>,
 ) -> Result<(Recording, Vec<Option<f64>>), String> {
     let bus = Bus::open(&cfg.system.domain, "sim-recorder").map_err(|e| e.to_string())?;
     let truth = bus
@@ -358,6 +413,16 @@ fn fly(
     let forecasts = bus
         .subscriber::<ActorForecast>(shared_types::topics::ACTOR_FORECAST.max_queue)
         .map_err(|e| e.to_string())?;
+    let detections = bus
+        .subscriber::<Detections>(shared_types::topics::DETECTIONS.max_queue)
+        .map_err(|e| e.to_string())?;
+    let tracks = bus
+        .subscriber::<Track>(shared_types::topics::TRACK.max_queue)
+        .map_err(|e| e.to_string())?;
+    let frames = match video {
+        Some(_) => Some(bus.frame_subscriber(1).map_err(|e| e.to_string())?),
+        None => None,
+    };
     let started = Instant::now();
     let mono = |ns: u64| ns as f64 * 1e-9;
     let mut rec = Recording {
@@ -380,6 +445,23 @@ fn fly(
             }
         }
         truth.take_each(|t| rec.truth.push((mono(t.stamp.t_origin_ns) - t0, *t)));
+        detections.take_each(|d| {
+            rec.detections.push(*d);
+            if let Some(v) = video.as_deref_mut() {
+                v.on_detections(d);
+            }
+        });
+        tracks.take_each(|t| {
+            rec.tracks.push((t.stamp.t_origin_ns, t.status));
+            if let Some(v) = video.as_deref_mut() {
+                v.on_track(t);
+            }
+        });
+        if let (Some(f), Some(v)) = (&frames, video.as_deref_mut()) {
+            if let Some(frame) = f.take_latest() {
+                v.on_frame(frame.header(), frame.pixels());
+            }
+        }
         trajectories.take_each(|t| {
             let n = (t.n as usize).min(t.pos_enu_m.len());
             let step = ((0.5 / t.dt_s).round() as usize).max(1);
@@ -510,6 +592,86 @@ fn report(
         approximate_geometry: world.clouds.is_some(),
         files: Vec::new(),
         logs: PathBuf::new(),
+        vision: vision_score(rec, world, &camera, duration),
+        video_frames: 0,
+    }
+}
+
+/// [px] the actor's projected height from which the detector is expected to find it.
+const DETECTABLE_HEIGHT_PX: f64 = 60.0;
+
+/// Scores the detector and the tracker against truth: each detections message is matched to the
+/// truth it was rendered from (the sim view stamps frames with the truth's origin time).
+fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f64) -> VisionScore {
+    let by_time: std::collections::HashMap<u64, &SimTruth> = rec
+        .truth
+        .iter()
+        .map(|(_, m)| (m.stamp.t_origin_ns, m))
+        .collect();
+    let (mut detectable, mut detected) = (0usize, 0usize);
+    for d in &rec.detections {
+        let Some(m) = by_time.get(&d.stamp.t_origin_ns) else {
+            continue;
+        };
+        let eye = Vector3::from(m.drone_pos_enu_m);
+        let [w, x, y, z] = m.camera_q_enu_flu;
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let foot = Vector3::from(m.actor_pos_enu_m) + Vector3::new(0.0, 0.0, 0.05);
+        let head = foot + Vector3::new(0.0, 0.0, m.actor_height_m - 0.1);
+        let centre = actor_centre(m);
+        let inside = |p: &(f64, f64)| {
+            (0.0..camera.width_px).contains(&p.0) && (0.0..camera.height_px).contains(&p.1)
+        };
+        let (Some(pf), Some(ph), Some(pc)) = (
+            camera.project(&eye, &q, &foot),
+            camera.project(&eye, &q, &head),
+            camera.project(&eye, &q, &centre),
+        ) else {
+            continue;
+        };
+        let clear = [foot, head, centre]
+            .iter()
+            .all(|p| world.segment_is_clear(&eye, p));
+        if !(inside(&pf) && inside(&ph) && clear && (pf.1 - ph.1).abs() >= DETECTABLE_HEIGHT_PX) {
+            continue;
+        }
+        detectable += 1;
+        let hit = d.items[..(d.n as usize).min(d.items.len())]
+            .iter()
+            .any(|b| {
+                let b = &b.bbox;
+                let (u, v) = (pc.0 as f32, pc.1 as f32);
+                u >= b.x - 5.0 && u <= b.x + b.w + 5.0 && v >= b.y - 5.0 && v <= b.y + b.h + 5.0
+            });
+        detected += hit as usize;
+    }
+    let with_target = rec
+        .tracks
+        .iter()
+        .filter(|(_, s)| *s != track_status::LOST)
+        .count();
+    let losses = rec
+        .tracks
+        .windows(2)
+        .filter(|w| w[0].1 != track_status::LOST && w[1].1 == track_status::LOST)
+        .count();
+    VisionScore {
+        detection_messages: rec.detections.len(),
+        detections_per_s: rec.detections.len() as f64 / duration.max(1e-9),
+        min_actor_height_px: DETECTABLE_HEIGHT_PX,
+        frames_actor_detectable: detectable,
+        detected_when_detectable: if detectable == 0 {
+            0.0
+        } else {
+            detected as f64 / detectable as f64
+        },
+        track_frames: rec.tracks.len(),
+        tracking_share: if rec.tracks.is_empty() {
+            0.0
+        } else {
+            with_target as f64 / rec.tracks.len() as f64
+        },
+        track_losses: losses,
     }
 }
 
@@ -666,6 +828,18 @@ fn print_report(r: &FlightReport) {
             100.0 * f.error_of_width.p90
         );
     }
+    let v = &r.vision;
+    println!(
+        "  vision: {:.1} detections/s; actor detected in {:.1} % of {} frames where it was unoccluded and >= {:.0} px tall; a target in {:.1} % of {} tracker frames, {} track losses; {} video frames",
+        v.detections_per_s,
+        100.0 * v.detected_when_detectable,
+        v.frames_actor_detectable,
+        v.min_actor_height_px,
+        100.0 * v.tracking_share,
+        v.track_frames,
+        v.track_losses,
+        r.video_frames
+    );
     println!(
         "  plans {}, hold trajectories {}, restarts: {}",
         r.plans,

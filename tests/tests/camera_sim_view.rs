@@ -12,6 +12,8 @@ fn truth() -> SimTruth {
         stamp: Default::default(),
         t_sim_s: 0.0,
         drone_pos_enu_m: [0.0, 0.0, 0.9],
+        drone_vel_enu_m_s: [0.0; 3],
+        drone_acc_enu_m_s2: [0.0; 3],
         drone_q_enu_flu: [1.0, 0.0, 0.0, 0.0],
         // Level, looking east: the horizon across the middle of the image.
         camera_q_enu_flu: [1.0, 0.0, 0.0, 0.0],

@@ -71,6 +71,8 @@ fn orbit(r: &mut Renderer) -> (Vec<f64>, Vec<f64>) {
             stamp: Stamp::default(),
             t_sim_s: t,
             drone_pos_enu_m: eye.into(),
+            drone_vel_enu_m_s: [0.0; 3],
+            drone_acc_enu_m_s2: [0.0; 3],
             drone_q_enu_flu: [1.0, 0.0, 0.0, 0.0],
             camera_q_enu_flu: look_at(eye, actor + Vector3::new(0.0, 0.0, 1.0)),
             actor_pos_enu_m: actor.into(),

@@ -72,6 +72,8 @@ fn truth(eye: [f64; 3], q: [f64; 4], actor: [f64; 3], yaw: f64) -> SimTruth {
         },
         t_sim_s: 0.0,
         drone_pos_enu_m: eye,
+        drone_vel_enu_m_s: [0.0; 3],
+        drone_acc_enu_m_s2: [0.0; 3],
         drone_q_enu_flu: q,
         camera_q_enu_flu: q,
         actor_pos_enu_m: actor,

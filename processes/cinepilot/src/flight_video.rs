@@ -76,7 +76,7 @@ impl VideoRecorder {
         if self.writer.is_none() {
             let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').map_err(msg)?;
             let writer = videoio::VideoWriter::new(
-                &self.path.display().to_string(),
+                &self.path.to_string_lossy(),
                 fourcc,
                 self.fps,
                 Size::new(w, h),

@@ -283,7 +283,15 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     let mut launcher = Launcher::start(
         &process_args,
         &cfg,
-        Box::new(move |l| printer_bar.println(l)),
+        // Above the bar on a terminal; plain lines when the output is piped (the bar is
+        // hidden then, and so would be anything printed through it).
+        Box::new(move |l| {
+            if printer_bar.is_hidden() {
+                println!("{l}");
+            } else {
+                printer_bar.println(l);
+            }
+        }),
         Some(out.join("logs")),
     )?;
     let desired = {

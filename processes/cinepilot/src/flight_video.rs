@@ -75,14 +75,9 @@ impl VideoRecorder {
         let (w, h) = (header.width as i32, header.height as i32);
         if self.writer.is_none() {
             let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').map_err(msg)?;
-            let writer = videoio::VideoWriter::new(
-                &self.path.to_string_lossy(),
-                fourcc,
-                self.fps,
-                Size::new(w, h),
-                true,
-            )
-            .map_err(msg)?;
+            let writer =
+                videoio::VideoWriter::new(&self.path, fourcc, self.fps, Size::new(w, h), true)
+                    .map_err(msg)?;
             if !writer.is_opened().map_err(msg)? {
                 return Err("OpenCV cannot open the video for writing".into());
             }

@@ -222,6 +222,11 @@ impl PlannerConfig {
     }
 }
 
+/// [m] how much deeper than its start a plan of a drone that starts inside its radius of the map
+/// may go and still count as collision-free (the start point is pinned; the map's interpolation
+/// varies by about this between neighbouring samples).
+const START_TOLERANCE_M: f64 = 0.05;
+
 /// The drone's state at the start of the plan.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -271,7 +276,9 @@ pub struct PlanResult {
     /// The actor's sphere is not counted.
     pub min_clearance_m: f64,
     /// Whether the drone's body (`drone_radius_m`) stays clear of the map along the whole plan
-    /// (`min_clearance_m >= drone_radius_m`). A plan that is not must not be flown.
+    /// (`min_clearance_m >= drone_radius_m`), or, for a drone that starts closer than that (on
+    /// the ground, before take-off), whether the plan goes no deeper than its start (5 cm
+    /// tolerance). A plan that is not must not be flown.
     pub collision_free: bool,
     /// Rounds of the safety pass that ran (0: the descent's plan kept its clearance margin).
     pub safety_rounds: usize,
@@ -532,7 +539,11 @@ impl Planner {
             final_costs,
             limits,
             min_clearance_m: clearance,
-            collision_free: clearance >= self.config.drone_radius_m,
+            collision_free: clearance
+                >= self
+                    .config
+                    .drone_radius_m
+                    .min(start_clearance - START_TOLERANCE_M),
             safety_rounds,
             compute_time_s: started.elapsed().as_secs_f64(),
         })

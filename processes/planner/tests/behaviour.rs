@@ -405,3 +405,46 @@ fn plan_that_cuts_into_a_sphere_is_reported_as_not_collision_free() {
         result.min_clearance_m
     );
 }
+
+#[test]
+fn a_drone_taking_off_from_the_ground_gets_a_flyable_plan_that_climbs_away() {
+    // The ground as an obstacle (a slab below z = 0), the drone standing on it below the ideal
+    // shot: its start is inside its own radius of the map, which no plan can change.
+    let ground = vec![Primitive::Box(AxisAlignedBox {
+        center: Vector3::new(15.0, 5.0, -1.0),
+        half_extents: Vector3::new(30.0, 25.0, 1.0),
+    })];
+    let forecast = walking_actor();
+    let shot = side_shot();
+    let config = PlannerConfig::default();
+    let ideal = shot
+        .geometry_at(0.0, &config.framing)
+        .camera_position(&forecast[0].position, 0.0);
+    let mut planner = Planner::new(map_of(&ground), config).unwrap();
+    let request = PlanRequest {
+        t0: 0.0,
+        drone: DroneState {
+            position: Vector3::new(ideal.x, ideal.y, 0.05),
+            velocity: Vector3::zeros(),
+        },
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    let result = planner.plan(&request, None).unwrap();
+    assert!(
+        result.min_clearance_m < config.drone_radius_m,
+        "the start is within the radius: {:.2} m",
+        result.min_clearance_m
+    );
+    assert!(
+        result.collision_free,
+        "a plan that goes no deeper than its start is flyable (clearance {:.2} m)",
+        result.min_clearance_m
+    );
+    let end = result.trajectory.positions.last().unwrap();
+    assert!(
+        end.z > 1.0,
+        "the plan climbs away from the ground: ends at {:.2} m",
+        end.z
+    );
+}

@@ -3,7 +3,6 @@
 use cinepilot_forecaster::geodetic::{Geodetic, LocalFrame};
 use cinepilot_forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
 use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig};
-use cinepilot_planner::map::heightmap;
 use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
 use shared_types::{ActorFix, ActorForecast, MAX_HORIZON_POINTS};
@@ -47,19 +46,14 @@ fn main() {
             height_map,
             above_ground_m,
         } => {
-            let map = height_map.as_ref().map(|hm| {
-                let base = ctx
-                    .config
-                    .source
-                    .parent()
-                    .unwrap_or(std::path::Path::new("."));
-                let path = base.join(&hm.file);
-                match &hm.pgm {
-                    Some(p) => heightmap::load_pgm(&path, p),
-                    None => heightmap::load_text(&path),
-                }
-                .unwrap_or_else(|e| fail(e))
-            });
+            let base = ctx
+                .config
+                .source
+                .parent()
+                .unwrap_or(std::path::Path::new("."));
+            let map = height_map
+                .as_ref()
+                .map(|hm| hm.load(base).unwrap_or_else(|e| fail(e)));
             Some((map, *above_ground_m))
         }
     };

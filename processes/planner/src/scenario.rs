@@ -162,6 +162,17 @@ pub struct HeightMapSpec {
     pub pgm: Option<PgmPlacement>,
 }
 
+impl HeightMapSpec {
+    /// Reads the height map; `base` is the directory relative paths start from.
+    pub fn load(&self, base: &Path) -> Result<heightmap::HeightMap, MapError> {
+        let path = base.join(&self.file);
+        match &self.pgm {
+            Some(placement) => heightmap::load_pgm(&path, placement),
+            None => heightmap::load_text(&path),
+        }
+    }
+}
+
 /// Everything needed to build a distance map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -247,12 +258,7 @@ impl MapSpec {
                 occ.insert_points(&crate::map::load_point_cloud(&base.join(cloud))?);
             }
             if let Some(hm) = &self.height_map {
-                let path = base.join(&hm.file);
-                let terrain = match &hm.pgm {
-                    Some(placement) => heightmap::load_pgm(&path, placement)?,
-                    None => heightmap::load_text(&path)?,
-                };
-                occ.insert_height_map(&terrain);
+                occ.insert_height_map(&hm.load(base)?);
             }
             occupied = Some(occ.count_occupied());
             SignedDistanceMap::from_occupancy(&occ, self.truncation_m)

@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use cinepilot_planner::geometry::{self, Primitive};
-use cinepilot_planner::map::heightmap::{self, HeightMap};
+use cinepilot_planner::map::heightmap::HeightMap;
 use cinepilot_planner::scenario::MapSpec;
 use cinepilot_planner::{ScenarioError, SignedDistanceMap};
 use nalgebra::Vector3;
@@ -33,16 +33,11 @@ impl WorldMap {
     pub fn from_spec(spec: &MapSpec, file: &Path) -> Result<Self, ScenarioError> {
         let base = file.parent().unwrap_or(Path::new("."));
         let primitives = spec.primitives(file)?;
-        let terrain = match &spec.height_map {
-            None => None,
-            Some(hm) => {
-                let path = base.join(&hm.file);
-                Some(match &hm.pgm {
-                    Some(placement) => heightmap::load_pgm(&path, placement)?,
-                    None => heightmap::load_text(&path)?,
-                })
-            }
-        };
+        let terrain = spec
+            .height_map
+            .as_ref()
+            .map(|hm| hm.load(base))
+            .transpose()?;
         let clouds = if spec.point_clouds.is_empty() {
             None
         } else {

@@ -15,7 +15,6 @@ pub use sprites::SpriteSet;
 
 use crate::params::SimViewParams;
 use crate::{Captured, FrameSource, SourceError};
-use cinepilot_planner::map::heightmap;
 use shared_types::SimTruth;
 use std::path::Path;
 use std::sync::Arc;
@@ -37,12 +36,7 @@ pub fn load_scene(params: &SimViewParams, config_file: &Path) -> Result<Scene, S
         None => None,
         Some(hm) => {
             let base = config_file.parent().unwrap_or(Path::new("."));
-            let path = base.join(&hm.file);
-            let loaded = match &hm.pgm {
-                Some(placement) => heightmap::load_pgm(&path, placement),
-                None => heightmap::load_text(&path),
-            };
-            Some(loaded.map_err(|e| err(e.to_string()))?)
+            Some(hm.load(base).map_err(|e| err(e.to_string()))?)
         }
     };
     Ok(Scene {

@@ -12,6 +12,8 @@ use cinepilot_sim::world_map::WorldMap;
 use nalgebra::{Vector2, Vector3};
 use plotters::prelude::*;
 
+use cinepilot_eval::figures::equal_aspect;
+
 use crate::flight_scenario::FlightScenario;
 use crate::sim::{ideal_positions, truth_samples, Recording};
 
@@ -180,17 +182,6 @@ fn convex_hull(mut pts: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
         hull.pop();
     }
     hull
-}
-
-fn equal_aspect(lo: (f64, f64), hi: (f64, f64), aspect: f64) -> ((f64, f64), (f64, f64)) {
-    let (w, h) = ((hi.0 - lo.0).max(1.0), (hi.1 - lo.1).max(1.0));
-    let (cx, cy) = (0.5 * (lo.0 + hi.0), 0.5 * (lo.1 + hi.1));
-    let (w, h) = if w / h > aspect {
-        (w, w / aspect)
-    } else {
-        (h * aspect, h)
-    };
-    ((cx - 0.5 * w, cx + 0.5 * w), (cy - 0.5 * h, cy + 0.5 * h))
 }
 
 fn draw_view(

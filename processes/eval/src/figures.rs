@@ -241,9 +241,9 @@ fn draw_world(showcase: &Showcase, view: View, mode: &str, path: &Path) -> Resul
 }
 
 /// Grows the shorter side of the box `lo`..`hi` so one metre is as long on both axes of a plot
-/// area `aspect` (width / height) wide.
-fn equal_aspect(lo: (f64, f64), hi: (f64, f64), aspect: f64) -> ((f64, f64), (f64, f64)) {
-    let (w, h) = (hi.0 - lo.0, hi.1 - lo.1);
+/// area `aspect` (width / height) wide. Sides shorter than 1 m count as 1 m.
+pub fn equal_aspect(lo: (f64, f64), hi: (f64, f64), aspect: f64) -> ((f64, f64), (f64, f64)) {
+    let (w, h) = ((hi.0 - lo.0).max(1.0), (hi.1 - lo.1).max(1.0));
     let (cx, cy) = (0.5 * (lo.0 + hi.0), 0.5 * (lo.1 + hi.1));
     let (w, h) = if w / h > aspect {
         (w, w / aspect)

@@ -176,7 +176,7 @@ impl SetpointSource {
                 Some(sp)
             }
             Err(reason) => {
-                let (at, since_ns) = match self.hold_at {
+                let (mut at, mut since_ns) = match self.hold_at {
                     Some(h) => h,
                     None => {
                         let h = (vehicle?, now_ns);
@@ -184,28 +184,23 @@ impl SetpointSource {
                         h
                     }
                 };
-                let t = now_ns.saturating_sub(since_ns) as f64 * 1e-9;
                 // Once the braking profile has ended and the vehicle has come to rest, hold
                 // where it is: a vehicle that braked less hard than planned stays where it
-                // stopped instead of flying back to the profile's end.
-                if t >= at.braking_time_s() && at.speed() > 0.0 {
+                // stopped instead of flying back to the profile's end. (A pose at rest brakes
+                // to itself.)
+                let braked = now_ns.saturating_sub(since_ns) as f64 * 1e-9 >= at.braking_time_s();
+                if braked && at.speed() > 0.0 {
                     if let Some(v) = vehicle.filter(|v| v.speed() < REST_SPEED_M_S) {
-                        let rest = Pose {
+                        at = Pose {
                             vel_enu_m_s: [0.0; 3],
                             yaw_enu_rad: at.yaw_enu_rad,
                             ..v
                         };
-                        self.hold_at = Some((rest, now_ns));
-                        return Some(SetpointEnu {
-                            pos_enu_m: rest.pos_enu_m,
-                            vel_enu_m_s: [0.0; 3],
-                            acc_enu_m_s2: None,
-                            yaw_enu_rad: rest.yaw_enu_rad,
-                            kind: SetpointKind::Hold(reason),
-                        });
+                        since_ns = now_ns;
+                        self.hold_at = Some((at, since_ns));
                     }
                 }
-                let (pos, vel) = at.braking(t);
+                let (pos, vel) = at.braking(now_ns.saturating_sub(since_ns) as f64 * 1e-9);
                 Some(SetpointEnu {
                     pos_enu_m: pos,
                     vel_enu_m_s: vel,

@@ -7,7 +7,6 @@
 use std::path::{Path, PathBuf};
 
 use cinepilot_planner::geometry::Primitive;
-use cinepilot_planner::process::PlannerParams;
 use cinepilot_sim::world_map::WorldMap;
 use nalgebra::{Vector2, Vector3};
 use plotters::prelude::*;
@@ -15,7 +14,7 @@ use plotters::prelude::*;
 use cinepilot_eval::figures::equal_aspect;
 
 use crate::flight_scenario::FlightScenario;
-use crate::sim::{ideal_positions, truth_samples, Recording};
+use crate::sim::{Flown, Recording};
 
 const ACTOR: RGBColor = RGBColor(128, 0, 160);
 const IDEAL: RGBColor = RGBColor(30, 90, 220);
@@ -34,27 +33,23 @@ pub fn write(
     out: &Path,
     world: &WorldMap,
     rec: &Recording,
-    planner: &PlannerParams,
+    flown: &Flown,
+    drone_radius_m: f64,
     scenario: &FlightScenario,
 ) -> Result<Vec<PathBuf>, String> {
     if rec.truth.is_empty() {
         return Ok(Vec::new());
     }
-    let ideal = ideal_positions(
-        rec,
-        &planner.shot,
-        &planner.planner.framing,
-        planner.planner.min_altitude_m,
-    );
+    let ideal = &flown.ideal;
     let mut written = Vec::new();
     for view in [View::Top, View::Side] {
         let path = out.join(format!("{}.png", view.name()));
-        draw_view(view, world, rec, &ideal, scenario, &path)
+        draw_view(view, world, rec, ideal, scenario, &path)
             .map_err(|e| format!("{}: {e}", path.display()))?;
         written.push(path);
     }
     let path = out.join("timeline.png");
-    draw_timeline(world, rec, &ideal, planner.planner.drone_radius_m, &path)
+    draw_timeline(world, flown, drone_radius_m, &path)
         .map_err(|e| format!("{}: {e}", path.display()))?;
     written.push(path);
     Ok(written)
@@ -355,12 +350,11 @@ fn draw_view(
 
 fn draw_timeline(
     world: &WorldMap,
-    rec: &Recording,
-    ideal: &[Vector3<f64>],
+    flown: &Flown,
     drone_radius_m: f64,
     path: &Path,
 ) -> Result<(), String> {
-    let samples = truth_samples(rec);
+    let (samples, ideal) = (&flown.samples, &flown.ideal);
     let t_end = samples.last().map_or(1.0, |s| s.t_s).max(1.0);
     let dist: Vec<(f64, f64)> = samples
         .iter()

@@ -315,11 +315,13 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     bar.finish_and_clear();
     let outcome = launcher.stop();
 
+    let flown = Flown::of(&recording, &planner);
     let report = report(
         &loaded,
         &domain,
         &world,
         &recording,
+        &flown,
         &planner.shot,
         &planner.planner,
         autopilot.max_trajectory_age_s,
@@ -330,10 +332,15 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
         (cfg.frames.width, cfg.frames.height),
     );
     let mut report = report;
-    report.files = crate::flight_plots::write(&out, &world, &recording, &planner, s)?;
-    report
-        .files
-        .push(write_truth_csv(&out, &world, &recording, &planner)?);
+    report.files = crate::flight_plots::write(
+        &out,
+        &world,
+        &recording,
+        &flown,
+        planner.planner.drone_radius_m,
+        s,
+    )?;
+    report.files.push(write_truth_csv(&out, &world, &flown)?);
     if let Some(v) = &video {
         if v.frames > 0 {
             report.files.push(v.path().to_path_buf());
@@ -353,20 +360,13 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
 fn write_truth_csv(
     out: &std::path::Path,
     world: &WorldMap,
-    rec: &Recording,
-    planner: &cinepilot_planner::process::PlannerParams,
+    flown: &Flown,
 ) -> Result<PathBuf, String> {
     use std::fmt::Write as _;
-    let ideal = ideal_positions(
-        rec,
-        &planner.shot,
-        &planner.planner.framing,
-        planner.planner.min_altitude_m,
-    );
     let mut csv = String::from(
         "t_s,drone_x_m,drone_y_m,drone_z_m,drone_vx_m_s,drone_vy_m_s,drone_vz_m_s,actor_x_m,actor_y_m,actor_z_m,ideal_x_m,ideal_y_m,ideal_z_m,clearance_m,actor_visible\n",
     );
-    for (s, g) in truth_samples(rec).iter().zip(&ideal) {
+    for (s, g) in flown.samples.iter().zip(&flown.ideal) {
         let c = world.obstacle_distance(&s.drone_m);
         let _ =
             writeln!(
@@ -514,6 +514,7 @@ fn report(
     domain: &str,
     world: &WorldMap,
     rec: &Recording,
+    flown: &Flown,
     shot: &Shot,
     planner: &PlannerConfig,
     max_trajectory_age_s: f64,
@@ -523,13 +524,12 @@ fn report(
     duration: f64,
     frames: (u32, u32),
 ) -> FlightReport {
-    let samples = truth_samples(rec);
-    let ideal = ideal_positions(rec, shot, &planner.framing, planner.min_altitude_m);
+    let (samples, ideal) = (&flown.samples, &flown.ideal);
     let config = ScoreConfig {
         drone_radius_m: planner.drone_radius_m,
         ..ScoreConfig::default()
     };
-    let whole = score::score(world, &samples, &ideal, &config);
+    let whole = score::score(world, samples, ideal, &config);
     let first_plan = rec.plans.iter().find(|p| !p.hold).map(|p| p.received_s);
     let scored_from = first_plan.map(|t| t + loaded.scenario.settle_s);
     let scored = scored_from.and_then(|from| {
@@ -547,20 +547,14 @@ fn report(
             .iter()
             .filter(|(t, _)| *t >= from)
             .map(|(_, m)| {
-                let [w, x, y, z] = m.camera_q_enu_flu;
-                (
-                    Vector3::from(m.drone_pos_enu_m),
-                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                        w, x, y, z,
-                    )),
-                    actor_centre(m),
-                )
+                let (eye, q) = camera_pose(m);
+                (eye, q, actor_centre(m))
             })
             .collect();
         let g = shot.geometry_at(rec.t0_mono_s + from, &planner.framing);
         score::framing(&camera, &views, (g.screen_x, g.screen_y))
     });
-    let faults = fault_outcomes(rec, &samples, kill_specs, kills, max_trajectory_age_s);
+    let faults = fault_outcomes(rec, samples, kill_specs, kills, max_trajectory_age_s);
     let mut latency = Vec::new();
     for (process, st) in &outcome.latest {
         for s in &st.series[..st.n_series as usize] {
@@ -621,9 +615,7 @@ fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f
         let Some(m) = by_time.get(&d.stamp.t_origin_ns) else {
             continue;
         };
-        let eye = Vector3::from(m.drone_pos_enu_m);
-        let [w, x, y, z] = m.camera_q_enu_flu;
-        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let (eye, q) = camera_pose(m);
         let foot = Vector3::from(m.actor_pos_enu_m) + Vector3::new(0.0, 0.0, 0.05);
         let head = foot + Vector3::new(0.0, 0.0, m.actor_height_m - 0.1);
         let centre = actor_centre(m);
@@ -683,8 +675,38 @@ fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f
     }
 }
 
+/// The flight's truth as scoring samples and the ideal shot position at each, computed once
+/// for the report, the plots and `truth.csv`.
+pub struct Flown {
+    pub samples: Vec<TruthSample>,
+    pub ideal: Vec<Vector3<f64>>,
+}
+
+impl Flown {
+    pub fn of(rec: &Recording, planner: &cinepilot_planner::process::PlannerParams) -> Self {
+        Self {
+            samples: truth_samples(rec),
+            ideal: ideal_positions(
+                rec,
+                &planner.shot,
+                &planner.planner.framing,
+                planner.planner.min_altitude_m,
+            ),
+        }
+    }
+}
+
+/// The camera's true position and attitude (camera FLU -> ENU).
+fn camera_pose(m: &SimTruth) -> (Vector3<f64>, nalgebra::UnitQuaternion<f64>) {
+    let [w, x, y, z] = m.camera_q_enu_flu;
+    (
+        Vector3::from(m.drone_pos_enu_m),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+    )
+}
+
 /// Truth as scoring samples; the actor's centre is its ground point raised by half its height.
-pub fn truth_samples(rec: &Recording) -> Vec<TruthSample> {
+fn truth_samples(rec: &Recording) -> Vec<TruthSample> {
     rec.truth
         .iter()
         .map(|(t, m)| TruthSample {
@@ -703,7 +725,7 @@ pub fn actor_centre(m: &SimTruth) -> Vector3<f64> {
 
 /// The ideal shot position at each truth sample, as the planner defines it (on the planner's
 /// clock, from the actor's true centre and heading, with its altitude floor).
-pub fn ideal_positions(
+fn ideal_positions(
     rec: &Recording,
     shot: &Shot,
     framing: &Framing,

@@ -6,7 +6,7 @@
 use crate::validate::{
     count, finite, in_range, vec3, Invalid, Message, MAX_ACCEL_M_S2, MAX_LOCAL_M, MAX_SPEED_M_S,
 };
-use crate::{message_common, topics, Stamp, MAX_HORIZON_POINTS};
+use crate::{message_common, Stamp, MAX_HORIZON_POINTS};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// A GPS fix of the actor (from the actor's GPS module, via the autopilot link).
@@ -36,7 +36,6 @@ pub struct ActorFix {
 }
 
 impl Message for ActorFix {
-    const TOPIC: topics::TopicSpec = topics::ACTOR_FIX;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         in_range("lat_deg", self.lat_deg, -90.0, 90.0)?;
@@ -103,7 +102,6 @@ pub struct ActorForecast {
 }
 
 impl Message for ActorForecast {
-    const TOPIC: topics::TopicSpec = topics::ACTOR_FORECAST;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         count("n", self.n, MAX_HORIZON_POINTS)?;
@@ -150,7 +148,6 @@ pub struct VehicleState {
 }
 
 impl Message for VehicleState {
-    const TOPIC: topics::TopicSpec = topics::VEHICLE_STATE;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         vec3("pos_enu_m", &self.pos_enu_m, MAX_LOCAL_M)?;
@@ -226,7 +223,6 @@ pub struct Shot {
 }
 
 impl Message for Shot {
-    const TOPIC: topics::TopicSpec = topics::SHOT;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         in_range("distance_m", self.distance_m, 0.5, 500.0)?;
@@ -289,7 +285,6 @@ impl Trajectory {
 }
 
 impl Message for Trajectory {
-    const TOPIC: topics::TopicSpec = topics::TRAJECTORY;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         count("n", self.n, MAX_HORIZON_POINTS)?;
@@ -340,7 +335,6 @@ pub struct SimTruth {
 }
 
 impl Message for SimTruth {
-    const TOPIC: topics::TopicSpec = topics::SIM_TRUTH;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         finite("t_sim_s", self.t_sim_s)?;

@@ -24,7 +24,7 @@ pub use frame::*;
 pub use stats::*;
 pub use time::{monotonic_ns, Stamp};
 pub use topics::{TopicSpec, ALL_TOPICS};
-pub use validate::{Invalid, Message};
+pub use validate::{Invalid, Message, Topic};
 pub use vision::*;
 
 /// Longest trajectory or forecast a message can carry (the default horizon uses 101 points).

@@ -1,7 +1,7 @@
 //! Latency summaries each process publishes about once a second (for `cinepilot top`).
 
 use crate::validate::{count, Invalid, Message};
-use crate::{message_common, topics, Stamp};
+use crate::{message_common, Stamp};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Most series one summary carries (cycle time plus one end-to-end series per input).
@@ -59,7 +59,6 @@ pub struct StageStats {
 }
 
 impl Message for StageStats {
-    const TOPIC: topics::TopicSpec = topics::STATS;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         count("n_series", self.n_series, MAX_SERIES)?;

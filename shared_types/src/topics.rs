@@ -1,7 +1,11 @@
-//! Service names and the queue settings every port of a service must agree on.
+//! Every topic of the bus, in one table: its short name, its message type, its iceoryx2 service
+//! name and the queue settings every port of the service must agree on.
 //!
 //! iceoryx2 refuses to open a service whose settings differ from the ones it was created with, so
 //! the settings live here, next to the name, and both sides of a topic read them from one place.
+//! [`for_each_topic!`] hands the table to a macro, so the constants below, [`ALL_TOPICS`], each
+//! message type's [`crate::Topic`] impl and the harness's run-time subscriber (`cinepilot echo`,
+//! the probe) are all generated from the same rows: adding a topic is adding one row.
 
 /// A topic: its iceoryx2 service name and its queueing contract.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -17,70 +21,100 @@ pub struct TopicSpec {
     pub history: usize,
     pub max_publishers: usize,
     pub max_subscribers: usize,
+    /// Published by every process's loop (latency summaries), so it is never declared as an
+    /// output in the system configuration.
+    pub implicit: bool,
 }
 
-const fn topic(
-    name: &'static str,
-    service: &'static str,
-    max_queue: usize,
-    history: usize,
-) -> TopicSpec {
-    TopicSpec {
-        name,
-        service,
-        max_queue,
-        history,
-        max_publishers: 2,
-        max_subscribers: 8,
-    }
+/// The topic table. `for_each_topic!(m)` expands to `m! { rows }`, one row per topic:
+///
+/// `CONST: name, Type, max_queue, history, max_publishers, max_subscribers, implicit; "doc"`
+///
+/// The frames topic carries a pixel slice with a [`crate::FrameHeader`] user header, so its row
+/// names the header type; every other row names a [`crate::Message`] type.
+#[macro_export]
+macro_rules! for_each_topic {
+    ($m:ident) => {
+        $m! {
+            FRAMES: frames, FrameHeader, 2, 0, 2, 8, false;
+                "Camera images (slices of pixels with a `FrameHeader`), 30 Hz.";
+            DETECTIONS: detections, Detections, 4, 0, 2, 8, false;
+                "Detector boxes for one frame.";
+            TRACK: track, Track, 4, 0, 2, 8, false;
+                "The tracker's current box.";
+            GIMBAL_CMD: gimbal_cmd, GimbalCmd, 4, 0, 2, 8, false;
+                "Gimbal rate command from the tracker's PD loop.";
+            ACTOR_FIX: actor_fix, ActorFix, 8, 0, 2, 8, false;
+                "A GPS fix of the actor, as received from its module.";
+            ACTOR_FORECAST: actor_forecast, ActorForecast, 2, 1, 2, 8, false;
+                "The forecaster's prediction of the actor over the horizon.";
+            VEHICLE_STATE: vehicle_state, VehicleState, 8, 1, 2, 8, false;
+                "The drone's state from the flight controller, ENU.";
+            SHOT: shot, Shot, 2, 1, 2, 8, false;
+                "The shot to film (changes rarely; history so that a restarted planner gets it at once).";
+            TRAJECTORY: trajectory, Trajectory, 2, 1, 2, 8, false;
+                "The planner's trajectory for the drone.";
+            SIM_TRUTH: sim_truth, SimTruth, 4, 1, 2, 8, false;
+                "The simulator's ground truth (drone pose, gimbal, actor) for the simulated camera and scoring.";
+            STATS: stats, StageStats, 64, 0, 32, 8, true;
+                "Once-a-second latency summaries from every process.";
+        }
+    };
 }
 
-/// Camera images (slices of pixels with a [`crate::FrameHeader`]), 30 Hz.
-pub const FRAMES: TopicSpec = topic("frames", "cinepilot/frames", 2, 0);
-/// Detector boxes for one frame.
-pub const DETECTIONS: TopicSpec = topic("detections", "cinepilot/detections", 4, 0);
-/// The tracker's current box.
-pub const TRACK: TopicSpec = topic("track", "cinepilot/track", 4, 0);
-/// Gimbal rate command from the tracker's PD loop.
-pub const GIMBAL_CMD: TopicSpec = topic("gimbal_cmd", "cinepilot/gimbal_cmd", 4, 0);
-/// A GPS fix of the actor, as received from its module.
-pub const ACTOR_FIX: TopicSpec = topic("actor_fix", "cinepilot/actor_fix", 8, 0);
-/// The forecaster's prediction of the actor over the horizon.
-pub const ACTOR_FORECAST: TopicSpec = topic("actor_forecast", "cinepilot/actor_forecast", 2, 1);
-/// The drone's state from the flight controller, ENU.
-pub const VEHICLE_STATE: TopicSpec = topic("vehicle_state", "cinepilot/vehicle_state", 8, 1);
-/// The shot to film (changes rarely; history so that a restarted planner gets it at once).
-pub const SHOT: TopicSpec = topic("shot", "cinepilot/shot", 2, 1);
-/// The planner's trajectory for the drone.
-pub const TRAJECTORY: TopicSpec = topic("trajectory", "cinepilot/trajectory", 2, 1);
-/// The simulator's ground truth (drone pose, gimbal, actor) for the simulated camera and scoring.
-pub const SIM_TRUTH: TopicSpec = topic("sim_truth", "cinepilot/sim_truth", 4, 1);
-/// Once-a-second latency summaries from every process.
-pub const STATS: TopicSpec = TopicSpec {
-    name: "stats",
-    service: "cinepilot/stats",
-    max_queue: 64,
-    history: 0,
-    max_publishers: 32,
-    max_subscribers: 8,
-};
+macro_rules! define_topics {
+    ($($c:ident: $name:ident, $ty:ident, $q:expr, $h:expr, $p:expr, $s:expr, $imp:expr; $doc:literal;)*) => {
+        $(
+            #[doc = $doc]
+            pub const $c: TopicSpec = TopicSpec {
+                name: stringify!($name),
+                service: concat!("cinepilot/", stringify!($name)),
+                max_queue: $q,
+                history: $h,
+                max_publishers: $p,
+                max_subscribers: $s,
+                implicit: $imp,
+            };
+            impl $crate::Topic for $crate::$ty {
+                const TOPIC: TopicSpec = $c;
+            }
+        )*
+        /// Every topic, in the table's order, for `cinepilot echo`, `cinepilot graph` and config
+        /// validation.
+        pub const ALL_TOPICS: &[TopicSpec] = &[$($c),*];
+    };
+}
 
-/// Every topic, for `cinepilot echo` and config validation.
-pub const ALL_TOPICS: &[TopicSpec] = &[
-    FRAMES,
-    DETECTIONS,
-    TRACK,
-    GIMBAL_CMD,
-    ACTOR_FIX,
-    ACTOR_FORECAST,
-    VEHICLE_STATE,
-    SHOT,
-    TRAJECTORY,
-    SIM_TRUTH,
-    STATS,
-];
+for_each_topic!(define_topics);
 
 /// The topic with this short name.
 pub fn by_name(name: &str) -> Option<TopicSpec> {
     ALL_TOPICS.iter().copied().find(|t| t.name == name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Message, Topic};
+
+    #[test]
+    fn every_topic_has_a_unique_name_and_a_service_under_cinepilot() {
+        for (i, t) in ALL_TOPICS.iter().enumerate() {
+            assert_eq!(t.service, format!("cinepilot/{}", t.name));
+            assert!(
+                ALL_TOPICS[i + 1..].iter().all(|u| u.name != t.name),
+                "{}",
+                t.name
+            );
+            assert_eq!(by_name(t.name), Some(*t));
+        }
+    }
+
+    #[test]
+    fn message_types_know_their_topic_from_the_table() {
+        assert_eq!(<crate::Shot as Topic>::TOPIC.name, "shot");
+        assert_eq!(<crate::Trajectory as Message>::zeroed().stamp().seq, 0);
+        assert_eq!(<crate::FrameHeader as Topic>::TOPIC, FRAMES);
+        assert!(STATS.implicit && !TRAJECTORY.implicit);
+    }
 }

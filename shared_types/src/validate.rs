@@ -20,10 +20,15 @@ impl fmt::Display for Invalid {
 
 impl std::error::Error for Invalid {}
 
-/// A message that crosses process boundaries on a fixed topic.
-pub trait Message: fmt::Debug + Copy + ZeroCopySend + 'static {
-    /// The service this message type is published on.
+/// A type that travels on one fixed topic; implemented for every row of the topic table
+/// ([`crate::for_each_topic!`]), nowhere else.
+pub trait Topic {
+    /// The service this type is published on.
     const TOPIC: TopicSpec;
+}
+
+/// A message that crosses process boundaries on a fixed topic.
+pub trait Message: Topic + fmt::Debug + Copy + ZeroCopySend + 'static {
     fn stamp(&self) -> &Stamp;
     fn stamp_mut(&mut self) -> &mut Stamp;
     /// Finite numbers and sane ranges; receivers drop (and count) what fails.

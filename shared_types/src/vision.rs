@@ -4,7 +4,7 @@
 //! y down; `stamp.t_origin_ns` is that frame's capture time.
 
 use crate::validate::{count, finite, in_range, Invalid, Message};
-use crate::{message_common, topics, Stamp};
+use crate::{message_common, Stamp};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Most boxes one detections message carries (after NMS).
@@ -64,7 +64,6 @@ pub struct Detections {
 }
 
 impl Message for Detections {
-    const TOPIC: topics::TopicSpec = topics::DETECTIONS;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         count("n", self.n, MAX_DETECTIONS)?;
@@ -109,7 +108,6 @@ pub struct Track {
 }
 
 impl Message for Track {
-    const TOPIC: topics::TopicSpec = topics::TRACK;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         self.bbox.validate("bbox")?;
@@ -141,7 +139,6 @@ pub struct GimbalCmd {
 }
 
 impl Message for GimbalCmd {
-    const TOPIC: topics::TopicSpec = topics::GIMBAL_CMD;
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         for (field, v) in [

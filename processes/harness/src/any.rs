@@ -17,21 +17,6 @@ pub struct Received {
     pub text: String,
 }
 
-/// A subscriber of a topic chosen at run time.
-pub enum AnySubscriber {
-    Frames(FrameSubscriber),
-    Detections(Subscriber<Detections>),
-    Track(Subscriber<Track>),
-    GimbalCmd(Subscriber<GimbalCmd>),
-    ActorFix(Subscriber<ActorFix>),
-    ActorForecast(Subscriber<ActorForecast>),
-    VehicleState(Subscriber<VehicleState>),
-    Shot(Subscriber<Shot>),
-    Trajectory(Subscriber<Trajectory>),
-    SimTruth(Subscriber<SimTruth>),
-    Stats(Subscriber<StageStats>),
-}
-
 /// FNV-1a over `bytes`.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
@@ -45,79 +30,70 @@ fn bytes_of<T: Copy>(v: &T) -> &[u8] {
     unsafe { core::slice::from_raw_parts((v as *const T).cast::<u8>(), core::mem::size_of::<T>()) }
 }
 
-macro_rules! dispatch {
-    ($self:expr, $s:ident => $body:expr, frames $f:ident => $fbody:expr) => {
-        match $self {
-            AnySubscriber::Frames($f) => $fbody,
-            AnySubscriber::Detections($s) => $body,
-            AnySubscriber::Track($s) => $body,
-            AnySubscriber::GimbalCmd($s) => $body,
-            AnySubscriber::ActorFix($s) => $body,
-            AnySubscriber::ActorForecast($s) => $body,
-            AnySubscriber::VehicleState($s) => $body,
-            AnySubscriber::Shot($s) => $body,
-            AnySubscriber::Trajectory($s) => $body,
-            AnySubscriber::SimTruth($s) => $body,
-            AnySubscriber::Stats($s) => $body,
+/// Generates [`AnySubscriber`] from the topic table: frames (the first row) get the zero-copy
+/// frame subscriber, every other row a typed [`Subscriber`] of its message.
+macro_rules! any_subscriber {
+    (FRAMES: frames, FrameHeader, $($fx:expr),*; $fdoc:literal;
+     $($c:ident: $name:ident, $ty:ident, $($x:expr),*; $doc:literal;)*) => {
+        /// A subscriber of a topic chosen at run time.
+        pub enum AnySubscriber {
+            Frames(FrameSubscriber),
+            $($ty(Subscriber<$ty>),)*
+        }
+
+        impl AnySubscriber {
+            /// Subscribes to the topic with short name `topic` (see [`shared_types::ALL_TOPICS`]).
+            pub fn open(bus: &Bus, topic: &str, queue: usize) -> Result<Self, BusError> {
+                Ok(match topic {
+                    "frames" => Self::Frames(bus.frame_subscriber(queue)?),
+                    $(stringify!($name) => Self::$ty(bus.subscriber(queue)?),)*
+                    other => {
+                        let known: Vec<_> = ALL_TOPICS.iter().map(|t| t.name).collect();
+                        return Err(BusError::Topic {
+                            topic: "?",
+                            reason: format!("unknown topic '{other}'; known: {}", known.join(", ")),
+                        });
+                    }
+                })
+            }
+
+            pub fn waitable(&self) -> &dyn Waitable {
+                match self {
+                    Self::Frames(f) => f,
+                    $(Self::$ty(s) => s,)*
+                }
+            }
+
+            /// Takes every queued valid message; `with_text` adds the debug rendering.
+            pub fn take_all(&self, with_text: bool, mut f: impl FnMut(Received)) {
+                let topic = self.waitable().topic();
+                match self {
+                    Self::Frames(fs) => {
+                        while let Some(frame) = fs.take_latest() {
+                            f(Received {
+                                topic,
+                                stamp: frame.header().stamp,
+                                t_rx_ns: monotonic_ns(),
+                                checksum: fnv1a(frame.pixels()),
+                                text: if with_text { format!("{:?}", frame.header()) } else { String::new() },
+                            });
+                        }
+                    }
+                    $(Self::$ty(s) => {
+                        s.take_each(|m| {
+                            f(Received {
+                                topic,
+                                stamp: *m.stamp(),
+                                t_rx_ns: monotonic_ns(),
+                                checksum: fnv1a(bytes_of(m)),
+                                text: if with_text { format!("{m:?}") } else { String::new() },
+                            })
+                        });
+                    })*
+                }
+            }
         }
     };
 }
 
-impl AnySubscriber {
-    /// Subscribes to the topic with short name `topic` (see [`shared_types::ALL_TOPICS`]).
-    pub fn open(bus: &Bus, topic: &str, queue: usize) -> Result<Self, BusError> {
-        Ok(match topic {
-            "frames" => Self::Frames(bus.frame_subscriber(queue)?),
-            "detections" => Self::Detections(bus.subscriber(queue)?),
-            "track" => Self::Track(bus.subscriber(queue)?),
-            "gimbal_cmd" => Self::GimbalCmd(bus.subscriber(queue)?),
-            "actor_fix" => Self::ActorFix(bus.subscriber(queue)?),
-            "actor_forecast" => Self::ActorForecast(bus.subscriber(queue)?),
-            "vehicle_state" => Self::VehicleState(bus.subscriber(queue)?),
-            "shot" => Self::Shot(bus.subscriber(queue)?),
-            "trajectory" => Self::Trajectory(bus.subscriber(queue)?),
-            "sim_truth" => Self::SimTruth(bus.subscriber(queue)?),
-            "stats" => Self::Stats(bus.subscriber(queue)?),
-            other => {
-                let known: Vec<_> = ALL_TOPICS.iter().map(|t| t.name).collect();
-                return Err(BusError::Topic {
-                    topic: "?",
-                    reason: format!("unknown topic '{other}'; known: {}", known.join(", ")),
-                });
-            }
-        })
-    }
-
-    pub fn waitable(&self) -> &dyn Waitable {
-        dispatch!(self, s => s as &dyn Waitable, frames f => f as &dyn Waitable)
-    }
-
-    /// Takes every queued valid message; `with_text` adds the debug rendering.
-    pub fn take_all(&self, with_text: bool, mut f: impl FnMut(Received)) {
-        let topic = self.waitable().topic();
-        dispatch!(self,
-            s => {
-                s.take_each(|m| {
-                    f(Received {
-                        topic,
-                        stamp: *m.stamp(),
-                        t_rx_ns: monotonic_ns(),
-                        checksum: fnv1a(bytes_of(m)),
-                        text: if with_text { format!("{m:?}") } else { String::new() },
-                    })
-                });
-            },
-            frames fs => {
-                while let Some(frame) = fs.take_latest() {
-                    f(Received {
-                        topic,
-                        stamp: frame.header().stamp,
-                        t_rx_ns: monotonic_ns(),
-                        checksum: fnv1a(frame.pixels()),
-                        text: if with_text { format!("{:?}", frame.header()) } else { String::new() },
-                    });
-                }
-            }
-        )
-    }
-}
+shared_types::for_each_topic!(any_subscriber);

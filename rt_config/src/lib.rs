@@ -5,6 +5,7 @@
 //! minute. It is typed and validated at start-up; an unknown key or a bad value is an error that
 //! names the file and the key, and processes exit with [`EXIT_CONFIG`].
 
+pub mod graph;
 pub mod load;
 pub mod rt;
 pub mod schema;

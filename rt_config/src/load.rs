@@ -1,6 +1,6 @@
 //! Reading and validating the system configuration, with errors that name the file and key.
 
-use crate::schema::{Process, SystemConfig};
+use crate::schema::{Common, SystemConfig};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -77,6 +77,13 @@ pub fn load_str(text: &str, origin: &Path) -> Result<SystemConfig, ConfigError> 
     let mut cfg = cfg;
     cfg.source = origin.to_path_buf();
     validate(&cfg).map_err(|(key, message)| err(Some(key), None, message))?;
+    cfg.graph().check().map_err(|e| {
+        let line = match e.key.rsplit_once('.') {
+            Some((_, "outputs")) => crate::graph::line_of_key(text, &e.key, Some(&e.topic)),
+            _ => crate::graph::line_of_key(text, &e.key, None),
+        };
+        err(Some(e.key), line, e.message)
+    })?;
     Ok(cfg)
 }
 
@@ -157,14 +164,9 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
             format!("{o:?} is not a position on Earth"),
         ));
     }
-    process("camera", &cfg.camera)?;
-    process("probe", &cfg.probe)?;
-    process("detector", &cfg.detector)?;
-    process("tracker", &cfg.tracker)?;
-    process("forecaster", &cfg.forecaster)?;
-    process("planner", &cfg.planner)?;
-    process("autopilot", &cfg.autopilot)?;
-    process("sim", &cfg.sim)?;
+    for (name, common) in cfg.processes() {
+        process(name, &common)?;
+    }
     Ok(())
 }
 
@@ -176,7 +178,7 @@ fn positive(key: &str, v: f64) -> Result<(), Bad> {
     }
 }
 
-fn process<P>(name: &str, p: &Process<P>) -> Result<(), Bad> {
+fn process(name: &str, p: &Common<'_>) -> Result<(), Bad> {
     if let Some(r) = p.rate_hz {
         positive(&format!("{name}.rate_hz"), r)?;
         if r > 10_000.0 {
@@ -195,13 +197,15 @@ fn process<P>(name: &str, p: &Process<P>) -> Result<(), Bad> {
             ),
         ));
     }
-    for (topic, input) in &p.inputs {
+    for (topic, input) in p.inputs {
         let key = format!("{name}.inputs.{topic}");
         let Some(spec) = shared_types::topics::by_name(topic) else {
             let known: Vec<_> = shared_types::ALL_TOPICS.iter().map(|t| t.name).collect();
             return Err((key, format!("unknown topic; known: {}", known.join(", "))));
         };
-        positive(&format!("{key}.deadline_ms"), input.deadline_ms)?;
+        if let Some(d) = input.deadline_ms {
+            positive(&format!("{key}.deadline_ms"), d)?;
+        }
         if input.queue == 0 || input.queue > spec.max_queue {
             return Err((
                 format!("{key}.queue"),
@@ -225,6 +229,7 @@ domain = "cinepilot_test"
 
 [camera]
 rate_hz = 30.0
+outputs = ["frames"]
 
 [probe]
 [probe.inputs.frames]
@@ -280,7 +285,7 @@ deadline_ms = 200
             Some("probe.inputs.frames.deadline_ms"),
             "{e}"
         );
-        assert_eq!(e.line, Some(10), "{e}");
+        assert_eq!(e.line, Some(11), "{e}");
     }
 
     #[test]

@@ -5,43 +5,68 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-/// The whole system.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SystemConfig {
-    pub system: System,
-    #[serde(default)]
-    pub launcher: Launcher,
-    #[serde(default)]
-    pub frames: Frames,
+/// Declares the process sections once: the [`SystemConfig`] fields, [`PROCESS_NAMES`] and
+/// [`SystemConfig::processes`] all come from this one list (a process is added here, nowhere
+/// else in this crate).
+macro_rules! system_config {
+    ($($(#[$doc:meta])* $name:ident: $params:ty,)*) => {
+        /// The whole system.
+        #[derive(Debug, Clone, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct SystemConfig {
+            pub system: System,
+            #[serde(default)]
+            pub launcher: Launcher,
+            #[serde(default)]
+            pub frames: Frames,
+            /// Topics published from outside the process set (a test driver, a ground-station
+            /// bridge), so that the graph check accepts inputs that read them.
+            #[serde(default)]
+            pub external: External,
+            $(
+                $(#[$doc])*
+                #[serde(default = "Process::disabled")]
+                pub $name: Process<$params>,
+            )*
+            /// The file this configuration was read from, for error messages.
+            #[serde(skip)]
+            pub source: PathBuf,
+        }
+
+        /// Every process section's name, in the order of the configuration's schema (the
+        /// binary of process `x` is `cinepilot-x`).
+        pub const PROCESS_NAMES: &[&str] = &[$(stringify!($name)),*];
+
+        impl SystemConfig {
+            /// Every process section, by name, for the launcher, the graph and the units.
+            pub fn processes(&self) -> Vec<(&'static str, Common<'_>)> {
+                vec![$((stringify!($name), self.$name.common())),*]
+            }
+        }
+    };
+}
+
+system_config! {
     /// The camera's params are typed by `camera::CameraParams` (the source: file, V4L2,
     /// GStreamer or the simulator's view).
-    #[serde(default = "Process::disabled")]
-    pub camera: Process<toml::Table>,
-    #[serde(default = "Process::disabled")]
-    pub probe: Process<ProbeParams>,
+    camera: toml::Table,
+    /// The latency probe: subscribes to its inputs and records what arrives.
+    probe: ProbeParams,
     /// The detector's params are typed by `cinepilot_detector` (model, thresholds, classes).
-    #[serde(default = "Process::disabled")]
-    pub detector: Process<toml::Table>,
+    detector: toml::Table,
     /// The tracker + gimbal PD's params are typed by `cinepilot_tracker`.
-    #[serde(default = "Process::disabled")]
-    pub tracker: Process<toml::Table>,
+    tracker: toml::Table,
     /// The forecaster's params are its library's `ForecasterConfig`, typed by the process (see
     /// [`SystemConfig::params`]): this crate does not depend on the algorithm crates.
-    #[serde(default = "Process::disabled")]
-    pub forecaster: Process<toml::Table>,
+    forecaster: toml::Table,
+    /// The director publishes the shot to film (`cinepilot_director::DirectorParams`).
+    director: toml::Table,
     /// The planner's params are `cinepilot_planner::process::PlannerParams`.
-    #[serde(default = "Process::disabled")]
-    pub planner: Process<toml::Table>,
+    planner: toml::Table,
     /// The autopilot link's params are `autopilot::AutopilotParams`.
-    #[serde(default = "Process::disabled")]
-    pub autopilot: Process<toml::Table>,
+    autopilot: toml::Table,
     /// The simulator's params are `cinepilot_sim::process::SimParams`.
-    #[serde(default = "Process::disabled")]
-    pub sim: Process<toml::Table>,
-    /// The file this configuration was read from, for error messages.
-    #[serde(skip)]
-    pub source: PathBuf,
+    sim: toml::Table,
 }
 
 impl SystemConfig {
@@ -55,20 +80,6 @@ impl SystemConfig {
         crate::load::typed_params(&self.source, section, table)
     }
 
-    /// Every process section, by name, for the launcher.
-    pub fn processes(&self) -> Vec<(&'static str, Common<'_>)> {
-        vec![
-            ("camera", self.camera.common()),
-            ("probe", self.probe.common()),
-            ("detector", self.detector.common()),
-            ("tracker", self.tracker.common()),
-            ("forecaster", self.forecaster.common()),
-            ("planner", self.planner.common()),
-            ("autopilot", self.autopilot.common()),
-            ("sim", self.sim.common()),
-        ]
-    }
-
     /// The common settings of the process named `name`.
     pub fn common(&self, name: &str) -> Option<Common<'_>> {
         self.processes()
@@ -76,6 +87,19 @@ impl SystemConfig {
             .find(|(n, _)| *n == name)
             .map(|(_, c)| c)
     }
+
+    /// The dataflow this configuration declares: who publishes and who reads each topic.
+    pub fn graph(&self) -> crate::graph::Graph<'_> {
+        crate::graph::Graph::of(self)
+    }
+}
+
+/// `[external]`: topics that programs outside the process set publish.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct External {
+    /// Topic names (`vehicle_state`, ...).
+    pub outputs: Vec<String>,
 }
 
 /// System-wide settings.
@@ -206,7 +230,11 @@ pub struct Process<P> {
     /// Real-time settings.
     #[serde(default)]
     pub rt: Rt,
-    /// Per-input settings, keyed by topic name (`frames`, `actor_forecast`, ...).
+    /// The topics this process publishes (besides its `stats`, which every process publishes).
+    #[serde(default)]
+    pub outputs: Vec<String>,
+    /// The topics this process reads, with their queue and deadline, keyed by topic name
+    /// (`frames`, `actor_forecast`, ...).
     #[serde(default)]
     pub inputs: BTreeMap<String, Input>,
     /// The process's own settings.
@@ -226,6 +254,7 @@ impl<P: Default> Process<P> {
             rate_hz: None,
             cycle_deadline_ms: None,
             rt: Rt::default(),
+            outputs: Vec::new(),
             inputs: BTreeMap::new(),
             params: P::default(),
         }
@@ -240,6 +269,7 @@ impl<P> Process<P> {
             rate_hz: self.rate_hz,
             cycle_deadline_ms: self.cycle_deadline_ms,
             rt: &self.rt,
+            outputs: &self.outputs,
             inputs: &self.inputs,
         }
     }
@@ -252,6 +282,7 @@ pub struct Common<'a> {
     pub rate_hz: Option<f64>,
     pub cycle_deadline_ms: Option<f64>,
     pub rt: &'a Rt,
+    pub outputs: &'a [String],
     pub inputs: &'a BTreeMap<String, Input>,
 }
 
@@ -271,8 +302,10 @@ pub struct Rt {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Input {
-    /// [ms] no message for this long is a deadline miss, reported to the process.
-    pub deadline_ms: f64,
+    /// [ms] no message for this long is a deadline miss, reported to the process; absent: the
+    /// input has no deadline (the last value holds, as for a shot).
+    #[serde(default)]
+    pub deadline_ms: Option<f64>,
     /// Receive queue length; 1 means latest value only (older messages are overwritten).
     #[serde(default = "one")]
     pub queue: usize,

@@ -37,7 +37,7 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_and_holds_when_plan
     let port = free_udp_port();
     let cfg = TestConfig::new(
         "autopilot",
-        &format!("[autopilot]\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{port}\"\n"),
+        &format!("[external]\noutputs = [\"trajectory\"]\n\n[autopilot]\noutputs = [\"vehicle_state\", \"actor_fix\"]\ninputs.trajectory = {{}}\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{port}\"\n"),
     );
     let bus = Bus::open(&cfg.domain, "autopilot_test").unwrap();
     let trajectories = bus.publisher::<Trajectory>().unwrap();

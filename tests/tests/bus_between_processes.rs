@@ -11,7 +11,7 @@ use system_tests::*;
 fn probe_config(test: &str) -> TestConfig {
     TestConfig::new(
         test,
-        "[probe]\n[probe.params]\nrecord = \"{dir}/record.jsonl\"\n[probe.inputs.vehicle_state]\ndeadline_ms = 500\nqueue = 8\n",
+        "[external]\noutputs = [\"vehicle_state\"]\n\n[probe]\n[probe.params]\nrecord = \"{dir}/record.jsonl\"\n[probe.inputs.vehicle_state]\ndeadline_ms = 500\nqueue = 8\n",
     )
 }
 

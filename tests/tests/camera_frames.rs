@@ -37,7 +37,7 @@ fn camera_frame_is_read_in_place_with_the_decoded_video_pixels() {
     );
     let cfg = TestConfig::new(
         "camera",
-        &format!("[frames]\nwidth = 320\nheight = 240\n\n[camera]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\n"),
+        &format!("[frames]\nwidth = 320\nheight = 240\n\n[camera]\noutputs = [\"frames\"]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\n"),
     );
     let bus = Bus::open(&cfg.domain, "camera_test").unwrap();
     let frames = bus.frame_subscriber(2).unwrap();

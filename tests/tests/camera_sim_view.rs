@@ -29,7 +29,7 @@ fn truth() -> SimTruth {
 fn sim_view_frames_show_the_rendered_truth() {
     let cfg = TestConfig::new(
         "camera_sim",
-        "[frames]\nwidth = 640\nheight = 480\n\n[camera]\nrate_hz = 30.0\n\
+        "[external]\noutputs = [\"sim_truth\"]\n\n[frames]\nwidth = 640\nheight = 480\n\n[camera]\noutputs = [\"frames\"]\ninputs.sim_truth = {}\nrate_hz = 30.0\n\
          [camera.params.source]\nkind = \"sim\"\nrate_hz = 30.0\n\
          [camera.params.source.map]\nbounds = { min = [-20, -20, 0], max = [20, 20, 10] }\n\
          voxel_size_m = 0.5\n\
@@ -82,7 +82,7 @@ fn sim_view_frames_show_the_rendered_truth() {
 fn sim_view_publishes_nothing_before_truth_arrives() {
     let cfg = TestConfig::new(
         "camera_sim_wait",
-        "[camera]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"sim\"\n",
+        "[external]\noutputs = [\"sim_truth\"]\n\n[camera]\noutputs = [\"frames\"]\ninputs.sim_truth = {}\nrate_hz = 30.0\n[camera.params.source]\nkind = \"sim\"\n",
     );
     let bus = Bus::open(&cfg.domain, "camera_sim_wait_test").unwrap();
     let frames = bus.frame_subscriber(2).unwrap();
@@ -106,7 +106,7 @@ fn sim_view_publishes_nothing_before_truth_arrives() {
 fn missing_v4l2_device_stops_the_camera_naming_it() {
     let cfg = TestConfig::new(
         "camera_v4l2",
-        "[camera]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"v4l2\"\ndevice = \"/dev/video99\"\n",
+        "[camera]\noutputs = [\"frames\"]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"v4l2\"\ndevice = \"/dev/video99\"\n",
     );
     let out = std::process::Command::new(bin("cinepilot-camera"))
         .args(["--config", cfg.path.to_str().unwrap()])
@@ -121,7 +121,7 @@ fn missing_v4l2_device_stops_the_camera_naming_it() {
 fn bad_sim_view_param_stops_the_camera_naming_the_key() {
     let cfg = TestConfig::new(
         "camera_badparam",
-        "[camera]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"sim\"\nrate_hz = 0.0\n",
+        "[camera]\noutputs = [\"frames\"]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"sim\"\nrate_hz = 0.0\n",
     );
     let out = std::process::Command::new(bin("cinepilot-camera"))
         .args(["--config", cfg.path.to_str().unwrap()])

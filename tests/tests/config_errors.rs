@@ -14,7 +14,10 @@ fn run(exe: &str, args: &[&str]) -> (i32, String) {
 
 #[test]
 fn typo_in_a_key_is_rejected_naming_file_and_key() {
-    let cfg = TestConfig::new("typo", "[camera]\nrate_hzz = 30.0\n");
+    let cfg = TestConfig::new(
+        "typo",
+        "[camera]\noutputs = [\"frames\"]\nrate_hzz = 30.0\n",
+    );
     for exe in ["cinepilot-camera", "cinepilot-probe"] {
         let (code, err) = run(exe, &["--config", cfg.path.to_str().unwrap()]);
         assert_eq!(code, 2, "{exe}: {err}");
@@ -37,7 +40,10 @@ fn typo_in_a_key_is_rejected_naming_file_and_key() {
 
 #[test]
 fn negative_rate_is_rejected_naming_the_key() {
-    let cfg = TestConfig::new("negrate", "[camera]\nrate_hz = -30.0\n");
+    let cfg = TestConfig::new(
+        "negrate",
+        "[camera]\noutputs = [\"frames\"]\nrate_hz = -30.0\n",
+    );
     let (code, err) = run(
         "cinepilot-camera",
         &["--config", cfg.path.to_str().unwrap()],

@@ -11,7 +11,7 @@ fn missed_input_deadline_is_reported_within_one_period_after_the_publisher_dies(
     let cfg = TestConfig::new(
         "deadline",
         &format!(
-            "[frames]\nwidth = 160\nheight = 120\n\n[camera]\nrate_hz = 60.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\nfps = 30.0\n\n\
+            "[frames]\nwidth = 160\nheight = 120\n\n[camera]\noutputs = [\"frames\"]\nrate_hz = 60.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\nfps = 30.0\n\n\
              [probe]\n[probe.params]\nrecord = \"{{dir}}/record.jsonl\"\n[probe.inputs.frames]\ndeadline_ms = {deadline_ms}\n"
         ),
     );

@@ -14,11 +14,11 @@ fn drone_takes_off_and_follows_a_walking_actor_through_the_whole_process_set() {
     let cfg = TestConfig::new(
         "flight",
         &format!(
-            "[sim]\nrate_hz = 100.0\n[sim.params]\nbind = \"127.0.0.1:{sim_port}\"\nudpout = \"127.0.0.1:{link_port}\"\n\
+            "[sim]\noutputs = [\"sim_truth\"]\nrate_hz = 100.0\n[sim.params]\nbind = \"127.0.0.1:{sim_port}\"\nudpout = \"127.0.0.1:{link_port}\"\n\
              [sim.params.world.actor]\nkind = \"walk\"\nstart_enu_m = [0.0, 12.0]\nheading_deg = 0.0\npattern = {{ type = \"straight\" }}\n\n\
-             [autopilot]\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{link_port}\"\narm_and_takeoff = true\ntakeoff_altitude_m = 4.0\n\n\
-             [forecaster]\n[forecaster.inputs.actor_fix]\ndeadline_ms = 1000\nqueue = 8\n\n\
-             [planner]\nrate_hz = 5.0\ncycle_deadline_ms = 200.0\n[planner.params.planner]\nmin_altitude_m = 4.0\n"
+             [autopilot]\noutputs = [\"vehicle_state\", \"actor_fix\"]\ninputs.trajectory = {{}}\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{link_port}\"\narm_and_takeoff = true\ntakeoff_altitude_m = 4.0\n\n\
+             [forecaster]\noutputs = [\"actor_forecast\"]\n[forecaster.inputs.actor_fix]\ndeadline_ms = 1000\nqueue = 8\n\n\
+             [planner]\noutputs = [\"trajectory\"]\ninputs.actor_forecast = {{}}\ninputs.vehicle_state = {{}}\nrate_hz = 5.0\ncycle_deadline_ms = 200.0\n[planner.params.planner]\nmin_altitude_m = 4.0\n"
         ),
     );
     let bus = Bus::open(&cfg.domain, "flight_test").unwrap();

@@ -12,7 +12,7 @@ const LON0: f64 = 8.545594;
 fn forecaster_publishes_a_ten_second_forecast_that_extrapolates_a_walk() {
     let cfg = TestConfig::new(
         "forecast",
-        "[forecaster]\n[forecaster.inputs.actor_fix]\ndeadline_ms = 1000\nqueue = 8\n",
+        "[external]\noutputs = [\"actor_fix\"]\n\n[forecaster]\noutputs = [\"actor_forecast\"]\n[forecaster.inputs.actor_fix]\ndeadline_ms = 1000\nqueue = 8\n",
     );
     let _forecaster = Proc::spawn(
         &bin("cinepilot-forecaster"),

@@ -17,7 +17,7 @@ fn killed_camera_is_restarted_and_probe_gets_fresh_frames_within_a_second_withou
         "kill",
         &format!(
             "[launcher]\nrestart_initial_ms = 50\nstable_after_ms = 500\n\n[frames]\nwidth = 320\nheight = 240\n\n\
-             [camera]\nrate_hz = 60.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\nfps = 30.0\n\n\
+             [camera]\noutputs = [\"frames\"]\nrate_hz = 60.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\nfps = 30.0\n\n\
              [probe]\n[probe.params]\nrecord = \"{{dir}}/record.jsonl\"\n[probe.inputs.frames]\ndeadline_ms = 300\n"
         ),
     );

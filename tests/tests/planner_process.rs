@@ -22,7 +22,7 @@ fn forecast_at(t0_ns: u64, x0: f64) -> ActorForecast {
 fn planner_publishes_every_200_ms_while_fed_and_holds_when_the_forecast_stops() {
     let cfg = TestConfig::new(
         "planner",
-        "[planner]\nrate_hz = 5.0\ncycle_deadline_ms = 200.0\n\
+        "[external]\noutputs = [\"actor_forecast\", \"vehicle_state\"]\n\n[planner]\noutputs = [\"trajectory\"]\nrate_hz = 5.0\ncycle_deadline_ms = 200.0\n\
          [planner.inputs.actor_forecast]\ndeadline_ms = 1000\n\
          [planner.inputs.vehicle_state]\ndeadline_ms = 500\n\
          [planner.params]\nmax_forecast_age_ms = 800\n\

@@ -71,7 +71,7 @@ fn bench_ipc_reports_every_case_and_a_machine_readable_last_line() {
 fn systemd_units_are_generated_for_each_enabled_process_from_the_config() {
     let cfg = TestConfig::new(
         "systemd",
-        "[launcher]\nrestart_initial_ms = 250\n\n[camera]\nrate_hz = 30.0\n[camera.rt]\npriority = 50\n\n[probe]\nenabled = false\n",
+        "[launcher]\nrestart_initial_ms = 250\n\n[camera]\noutputs = [\"frames\"]\nrate_hz = 30.0\n[camera.rt]\npriority = 50\n\n[probe]\nenabled = false\n",
     );
     let out = cfg.file("units");
     let status = std::process::Command::new(bin("cinepilot"))

@@ -14,9 +14,9 @@ fn config(test: &str) -> TestConfig {
         test,
         &format!(
             "[frames]\nwidth = 640\nheight = 480\n\n\
-             [camera]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\nloop = true\n\n\
-             [detector]\n[detector.inputs.frames]\ndeadline_ms = 500.0\n\n\
-             [tracker]\n[tracker.inputs.frames]\ndeadline_ms = 500.0\nqueue = 2\n\
+             [camera]\noutputs = [\"frames\"]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"file\"\npath = \"{VTEST}\"\nloop = true\n\n\
+             [detector]\noutputs = [\"detections\"]\n[detector.inputs.frames]\ndeadline_ms = 500.0\n\n\
+             [tracker]\noutputs = [\"track\", \"gimbal_cmd\"]\n[tracker.inputs.frames]\ndeadline_ms = 500.0\nqueue = 2\n\
              [tracker.inputs.detections]\ndeadline_ms = 1000.0\nqueue = 4\n"
         ),
     )

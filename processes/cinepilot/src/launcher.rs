@@ -187,11 +187,10 @@ impl Launcher {
             .subscriber::<StageStats>(shared_types::topics::STATS.max_queue)
             .map_err(|e| e.to_string())?;
         let managed: Vec<Managed> = cfg
-            .processes()
-            .into_iter()
-            .filter(|(_, c)| c.enabled)
-            .map(|(name, _)| Managed {
-                name,
+            .graph()
+            .enabled()
+            .map(|node| Managed {
+                name: node.name,
                 child: None,
                 started: Instant::now(),
                 restarts: 0,

@@ -6,6 +6,7 @@ mod eval;
 mod flight_plots;
 mod flight_scenario;
 mod flight_video;
+mod graph;
 mod launcher;
 mod params;
 mod sim;
@@ -43,6 +44,9 @@ enum Command {
     /// from ground truth, every stage's latency and deadline misses) printed and written as
     /// JSON with PNG views.
     Sim(sim::SimArgs),
+    /// Prints the process graph the configuration declares (processes, topics, rates,
+    /// deadlines, who publishes what); `--check` only checks it, `--dot F` writes Graphviz.
+    Graph(graph::GraphArgs),
     /// A live table of every stage's latency summary.
     Top {
         #[command(flatten)]
@@ -170,6 +174,7 @@ fn main() -> ExitCode {
             launcher::run(&args, cfg, duration)
         }
         Command::Sim(a) => sim::run(a),
+        Command::Graph(a) => graph::run(a),
         Command::Top { args, count } => top::run(&config(&args), count),
         Command::Echo {
             topic,

@@ -95,7 +95,8 @@ impl ProcessContext {
         self.common()
             .inputs
             .get(topic)
-            .map(|i| Duration::from_secs_f64(i.deadline_ms / 1000.0))
+            .and_then(|i| i.deadline_ms)
+            .map(|ms| Duration::from_secs_f64(ms / 1000.0))
     }
 
     /// The configured queue length of `topic` (1 when not configured: latest value only).

@@ -212,14 +212,41 @@ pub fn system_config(
     if let Some(gps) = raw.get("gps") {
         set(&mut cfg, &[&world[..], &["gps"]].concat(), gps.clone());
     }
+    // The director publishes the scenario's shot; the planner flies the same shot until it
+    // arrives, so the first plans do not wait for the director.
     set(
         &mut cfg,
         &["planner", "params", "shot"],
         raw["shot"].clone(),
     );
+    set(
+        &mut cfg,
+        &["director", "params", "shot"],
+        raw["shot"].clone(),
+    );
     if let Some(p) = raw.get("planner").and_then(toml::Value::as_table) {
         for (k, v) in p {
             set(&mut cfg, &["planner", "params", "planner", k], v.clone());
+        }
+        // The director turns the shot's scale into a distance with the planner's framing.
+        if let Some(framing) = p.get("framing").and_then(toml::Value::as_table) {
+            if let Some(h) = framing.get("actor_height_m") {
+                set(
+                    &mut cfg,
+                    &["director", "params", "framing", "actor_height_m"],
+                    h.clone(),
+                );
+            }
+            if let Some(fov) = framing
+                .get("vertical_fov_rad")
+                .and_then(toml::Value::as_float)
+            {
+                set(
+                    &mut cfg,
+                    &["director", "params", "framing", "vertical_fov_deg"],
+                    fov.to_degrees().into(),
+                );
+            }
         }
     }
     if let Some(f) = raw.get("forecaster").and_then(toml::Value::as_table) {

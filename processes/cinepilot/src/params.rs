@@ -67,6 +67,17 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
             e.why
         )
     })?;
+    if cfg.director.enabled {
+        let director: cinepilot_director::DirectorParams = cfg
+            .params("director", &cfg.director.params)
+            .map_err(|e| e.to_string())?;
+        director.message().map_err(|(key, why)| {
+            format!(
+                "config file '{}': key 'director.params.{key}': {why}",
+                cfg.source.display()
+            )
+        })?;
+    }
     let camera: camera::CameraParams = cfg
         .params("camera", &cfg.camera.params)
         .map_err(|e| e.to_string())?;

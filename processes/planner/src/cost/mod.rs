@@ -159,6 +159,16 @@ pub(crate) mod check {
         (xi, actor)
     }
 
+    /// A cost term's value at `xi` (weight 1) and the relative error of its analytic gradient
+    /// against central differences (see [`gradient_error`]); `cost` is the term's
+    /// `add_value_and_gradient`.
+    pub fn check_gradient(cost: &dyn Fn(&[f64], f64, &mut [f64]) -> f64, xi: &[f64]) -> (f64, f64) {
+        let mut g = vec![0.0; xi.len()];
+        let value = cost(xi, 1.0, &mut g);
+        let err = gradient_error(&mut |x| cost(x, 0.0, &mut vec![0.0; x.len()]), xi, &g);
+        (value, err)
+    }
+
     /// Largest relative error between `analytic` and central differences of `f` over the free
     /// entries (index >= 3), relative to the gradient's infinity norm.
     pub fn gradient_error(f: &mut dyn FnMut(&[f64]) -> f64, xi: &[f64], analytic: &[f64]) -> f64 {

@@ -77,33 +77,33 @@ impl ObstacleCost<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cost::check::{cluttered_map, gradient_error, random_trajectory};
+    use crate::cost::check::{check_gradient, cluttered_map, random_trajectory};
+    use crate::sdf::SignedDistanceMap;
+
+    /// The obstacle term the tests check: 1.5 m margin, 0.4 m drone, 1 m actor sphere.
+    fn test_cost<'a>(map: &'a SignedDistanceMap, actor: &'a [Vector3<f64>]) -> ObstacleCost<'a> {
+        ObstacleCost {
+            map,
+            epsilon: 1.5,
+            drone_radius: 0.4,
+            actor,
+            actor_radius: 1.0,
+            speed: SpeedWeight {
+                dt: 0.1,
+                floor: 0.5,
+            },
+            point_weights: None,
+        }
+    }
 
     #[test]
     fn obstacle_gradient_matches_finite_differences_in_a_cluttered_map() {
         let map = cluttered_map();
         for seed in 0..4 {
             let (xi, actor) = random_trajectory(seed, 25);
-            let c = ObstacleCost {
-                map: &map,
-                epsilon: 1.5,
-                drone_radius: 0.4,
-                actor: &actor,
-                actor_radius: 1.0,
-                speed: SpeedWeight {
-                    dt: 0.1,
-                    floor: 0.5,
-                },
-                point_weights: None,
-            };
-            let mut g = vec![0.0; xi.len()];
-            let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
+            let c = test_cost(&map, &actor);
+            let (value, err) = check_gradient(&|x, w, g| c.add_value_and_gradient(x, w, g), &xi);
             assert!(value > 0.0, "trajectory {seed} misses every obstacle");
-            let err = gradient_error(
-                &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
-                &xi,
-                &g,
-            );
             assert!(err < 1e-4, "seed {seed}: relative error {err}");
         }
     }
@@ -116,25 +116,8 @@ mod tests {
         let actor: Vec<Vector3<f64>> = (0..25)
             .map(|i| point(&xi, i) + Vector3::new(1.1, 0.6, -0.4 + 0.05 * i as f64))
             .collect();
-        let c = ObstacleCost {
-            map: &map,
-            epsilon: 1.5,
-            drone_radius: 0.4,
-            actor: &actor,
-            actor_radius: 1.0,
-            speed: SpeedWeight {
-                dt: 0.1,
-                floor: 0.5,
-            },
-            point_weights: None,
-        };
-        let mut g = vec![0.0; xi.len()];
-        c.add_value_and_gradient(&xi, 1.0, &mut g);
-        let err = gradient_error(
-            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
-            &xi,
-            &g,
-        );
+        let c = test_cost(&map, &actor);
+        let (_, err) = check_gradient(&|x, w, g| c.add_value_and_gradient(x, w, g), &xi);
         assert!(err < 1e-4, "relative error {err}");
     }
 
@@ -144,29 +127,12 @@ mod tests {
         let (xi, actor) = random_trajectory(3, 25);
         let weights: Vec<f64> = (0..25).map(|i| 1.0 + (i % 4) as f64 * 3.0).collect();
         let c = ObstacleCost {
-            map: &map,
-            epsilon: 1.5,
-            drone_radius: 0.4,
-            actor: &actor,
-            actor_radius: 1.0,
-            speed: SpeedWeight {
-                dt: 0.1,
-                floor: 0.5,
-            },
             point_weights: Some(&weights),
+            ..test_cost(&map, &actor)
         };
-        let mut g = vec![0.0; xi.len()];
-        let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
-        let plain = ObstacleCost {
-            point_weights: None,
-            ..c
-        };
+        let (value, err) = check_gradient(&|x, w, g| c.add_value_and_gradient(x, w, g), &xi);
+        let plain = test_cost(&map, &actor);
         assert!(value > plain.add_value_and_gradient(&xi, 1.0, &mut vec![0.0; xi.len()]));
-        let err = gradient_error(
-            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
-            &xi,
-            &g,
-        );
         assert!(err < 1e-4, "relative error {err}");
     }
 }

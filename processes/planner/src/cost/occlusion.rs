@@ -82,7 +82,7 @@ impl OcclusionCost<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cost::check::{cluttered_map, gradient_error, random_trajectory};
+    use crate::cost::check::{check_gradient, cluttered_map, random_trajectory};
     use nalgebra::Matrix3;
 
     #[test]
@@ -100,14 +100,8 @@ mod tests {
                     floor: 0.5,
                 },
             };
-            let mut g = vec![0.0; xi.len()];
-            let value = c.add_value_and_gradient(&xi, 1.0, &mut g);
+            let (value, err) = check_gradient(&|x, w, g| c.add_value_and_gradient(x, w, g), &xi);
             assert!(value > 0.0, "trajectory {seed} is never occluded");
-            let err = gradient_error(
-                &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
-                &xi,
-                &g,
-            );
             assert!(err < 1e-4, "seed {seed}: relative error {err}");
         }
     }

@@ -38,7 +38,7 @@ impl ShotCost<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cost::check::gradient_error;
+    use crate::cost::check::check_gradient;
 
     #[test]
     fn shot_gradient_matches_finite_differences() {
@@ -47,13 +47,7 @@ mod tests {
             .collect();
         let xi: Vec<f64> = (0..27).map(|k| (k as f64 * 1.3).sin() * 3.0).collect();
         let c = ShotCost { ideal: &ideal };
-        let mut g = vec![0.0; xi.len()];
-        c.add_value_and_gradient(&xi, 1.0, &mut g);
-        let err = gradient_error(
-            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; 27]),
-            &xi,
-            &g,
-        );
+        let (_, err) = check_gradient(&|x, w, g| c.add_value_and_gradient(x, w, g), &xi);
         assert!(err < 1e-8, "relative error {err}");
     }
 }

@@ -100,7 +100,7 @@ impl SmoothCost {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cost::check::gradient_error;
+    use crate::cost::check::check_gradient;
 
     fn cost() -> SmoothCost {
         SmoothCost {
@@ -122,13 +122,7 @@ mod tests {
     fn smooth_gradient_matches_finite_differences() {
         let c = cost();
         let xi = trajectory(c.n);
-        let mut g = vec![0.0; xi.len()];
-        c.add_value_and_gradient(&xi, 1.0, &mut g);
-        let err = gradient_error(
-            &mut |x| c.add_value_and_gradient(x, 0.0, &mut vec![0.0; x.len()]),
-            &xi,
-            &g,
-        );
+        let (_, err) = check_gradient(&|x, w, g| c.add_value_and_gradient(x, w, g), &xi);
         assert!(err < 1e-6, "relative error {err}");
     }
 

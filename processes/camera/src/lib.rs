@@ -1,6 +1,6 @@
-//! The camera: frame sources behind one trait, chosen by `[camera.params.source] kind`, and the
-//! writer that puts their images straight into loaned shared memory at the configured size and
-//! pixel format.
+//! The camera: frame sources behind one trait, chosen by `[camera.params.source] kind`. The
+//! process (`main.rs`) puts their images straight into loaned shared memory at the configured
+//! size and pixel format with `frame_codec::FrameWriter`.
 //!
 //! | kind | source |
 //! |---|---|
@@ -12,13 +12,11 @@
 pub mod file;
 pub mod live;
 pub mod params;
-pub mod shm;
 pub mod sim;
 
 pub use file::FileSource;
 pub use live::LiveSource;
 pub use params::{CameraParams, CameraSource, SimViewParams, V4l2Params, VTEST_AVI};
-pub use shm::{write_into, FrameGeometry};
 pub use sim::SimSource;
 
 use opencv::core::Mat;

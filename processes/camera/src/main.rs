@@ -1,10 +1,11 @@
 //! cinepilot-camera: publishes `frames` from the configured source at the configured size.
 //! With the sim view it also subscribes to `sim_truth` and renders the latest truth each frame.
 
-use camera::{open_source, write_into, CameraParams, FrameGeometry, FrameSource};
+use camera::{open_source, CameraParams, FrameSource};
+use frame_codec::{FrameError, FrameGeometry, FrameWriter};
 use harness::process::{ProcessContext, EXIT_STARTUP};
 use harness::{Control, Wake};
-use shared_types::{monotonic_ns, FrameHeader, PixelFormat, SimTruth, Stamp};
+use shared_types::{monotonic_ns, PixelFormat, SimTruth};
 
 fn main() {
     let ctx = ProcessContext::init("camera");
@@ -33,13 +34,10 @@ fn main() {
             .subscriber::<SimTruth>(1)
             .unwrap_or_else(|e| harness::process::fail(e))
     });
-    let publisher = ctx
-        .bus
-        .frame_publisher(geometry.bytes())
-        .unwrap_or_else(|e| {
-            tracing::error!("{e}");
-            std::process::exit(EXIT_STARTUP);
-        });
+    let writer = FrameWriter::open(&ctx.bus, geometry).unwrap_or_else(|e| {
+        tracing::error!("{e}");
+        std::process::exit(EXIT_STARTUP);
+    });
     ctx.apply_rt();
 
     let mut lp = ctx.new_loop();
@@ -70,7 +68,7 @@ fn main() {
         if !source.due(now) {
             return Control::Continue;
         }
-        let result = publish_one(source.as_mut(), &publisher, geometry, now);
+        let result = publish_one(source.as_mut(), &writer, now);
         let dropped = source.dropped();
         if dropped > last_dropped {
             rec.series("dropped_frames").misses = dropped;
@@ -108,7 +106,7 @@ fn main() {
 #[derive(Debug)]
 enum PublishError {
     Source(camera::SourceError),
-    Write(String),
+    Write(FrameError),
 }
 
 impl std::fmt::Display for PublishError {
@@ -123,28 +121,12 @@ impl std::fmt::Display for PublishError {
 /// Captures one frame and writes it straight into a loaned slice of shared memory.
 fn publish_one(
     source: &mut dyn FrameSource,
-    publisher: &harness::FramePublisher,
-    geometry: FrameGeometry,
+    writer: &FrameWriter,
     now: u64,
 ) -> Result<(), PublishError> {
     let captured = source.capture(now).map_err(PublishError::Source)?;
-    let mut loan = publisher
-        .loan(geometry.bytes())
-        .map_err(|e| PublishError::Write(e.to_string()))?;
-    write_into(captured.image, geometry, loan.pixels_mut())
-        .map_err(|e| PublishError::Write(e.to_string()))?;
-    let header = FrameHeader {
-        stamp: Stamp {
-            t_origin_ns: captured.t_capture_ns,
-            ..Stamp::default()
-        },
-        width: geometry.width,
-        height: geometry.height,
-        stride: geometry.stride() as u32,
-        pixel_format: geometry.format as u32,
-        source_index: captured.source_index,
-    };
-    loan.send(header)
-        .map_err(|e| PublishError::Write(e.to_string()))?;
+    writer
+        .send(captured.image, captured.t_capture_ns, captured.source_index)
+        .map_err(PublishError::Write)?;
     Ok(())
 }

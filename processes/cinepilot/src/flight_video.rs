@@ -63,14 +63,12 @@ impl VideoRecorder {
 
     fn write(&mut self, header: &FrameHeader, pixels: &[u8]) -> Result<(), String> {
         let msg = |e: opencv::Error| e.to_string();
-        cinepilot_detector::with_frame_mat(header, pixels, |m| {
-            if m.channels() == 1 {
-                imgproc::cvt_color_def(m, &mut self.canvas, imgproc::COLOR_GRAY2BGR)
-            } else {
-                m.copy_to(&mut self.canvas)
-            }
-        })
-        .map_err(|e| e.to_string())?
+        let m = frame_codec::FrameView::from_slice(header, pixels).map_err(|e| e.to_string())?;
+        if m.channels() == 1 {
+            imgproc::cvt_color_def(&*m, &mut self.canvas, imgproc::COLOR_GRAY2BGR)
+        } else {
+            m.copy_to(&mut self.canvas)
+        }
         .map_err(msg)?;
         let (w, h) = (header.width as i32, header.height as i32);
         if self.writer.is_none() {

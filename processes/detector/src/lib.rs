@@ -7,12 +7,10 @@
 //! process (`main.rs`) feeds it frames from shared memory.
 
 pub mod dnn;
-pub mod frame;
 pub mod hog;
 pub mod params;
 pub mod text_graph;
 
-pub use frame::{with_frame_mat, FrameError};
 pub use params::{BackendKind, DetectorParams, Framework, OutputKind};
 
 use opencv::core::{Mat, Rect, Vector};

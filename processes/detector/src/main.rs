@@ -1,10 +1,11 @@
 //! cinepilot-detector: boxes on the latest frame, published as `detections` with the frame's
 //! sequence number and capture time.
 
-use cinepilot_detector::{with_frame_mat, Detector, DetectorError, DetectorParams};
+use cinepilot_detector::{Detector, DetectorError, DetectorParams};
+use frame_codec::FrameReader;
 use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
-use shared_types::{monotonic_ns, Detections};
+use shared_types::Detections;
 
 fn main() {
     let ctx = ProcessContext::init("detector");
@@ -46,38 +47,22 @@ fn main() {
         source: &frames,
         deadline: ctx.input_deadline("frames"),
     }];
-    let (mut bad_frames, mut failures) = (0u64, 0u64);
+    let reader = FrameReader::new("inference");
+    let mut failures = 0u64;
     let mut silent = false;
     let mut lp = ctx.new_loop();
     let exit = lp.run(&inputs, None, |wake, rec| {
         match wake {
             Wake::Data(_) => {
-                let Some(sample) = frames.take_latest() else {
+                let Some(frame) = reader.take_latest(&frames, rec) else {
                     return Control::Continue;
                 };
                 if silent {
                     silent = false;
                     tracing::info!("frames again");
                 }
-                let header = *sample.header();
-                let t0 = monotonic_ns();
-                let found = match with_frame_mat(&header, sample.pixels(), |image| {
-                    detector.detect(image)
-                }) {
-                    Ok(found) => {
-                        rec.series("inference").record_ns(monotonic_ns() - t0);
-                        found
-                    }
-                    Err(e) => {
-                        bad_frames += 1;
-                        rec.series("inference").invalid = bad_frames;
-                        if bad_frames.is_power_of_two() {
-                            tracing::warn!(dropped = bad_frames, "dropped a frame: {e}");
-                        }
-                        return Control::Continue;
-                    }
-                };
-                drop(sample);
+                let header = *frame.header();
+                let found = reader.process(rec, frame, |image| detector.detect(image));
                 let found = match found {
                     Ok(f) => f,
                     Err(e) => {

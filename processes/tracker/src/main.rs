@@ -1,11 +1,11 @@
 //! cinepilot-tracker: KCF on every frame, re-initialised from `detections`, aimed by the
 //! `shot`; publishes `track` and `gimbal_cmd` per frame, stamped with the frame's capture time.
 
-use cinepilot_detector::with_frame_mat;
 use cinepilot_tracker::{gimbal_command, GimbalPd, Target, TargetTracker, TrackerParams};
+use frame_codec::FrameReader;
 use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
-use shared_types::{monotonic_ns, ActorKind, Detection, Detections, GimbalCmd, Shot, Track};
+use shared_types::{ActorKind, Detection, Detections, GimbalCmd, Shot, Track};
 
 const FRAMES: usize = 0;
 const DETECTIONS: usize = 1;
@@ -55,34 +55,20 @@ fn main() {
     let mut pending: Option<Vec<Detection>> = None;
     let mut last_status = u8::MAX;
     let mut detector_silent = false;
-    let (mut bad_frames, mut failures) = (0u64, 0u64);
+    let reader = FrameReader::new("track");
+    let mut failures = 0u64;
     let mut lp = ctx.new_loop();
     let exit = lp.run(&inputs, None, |wake, rec| {
         match wake {
             Wake::Data(FRAMES) => {
-                let Some(sample) = frames.take_latest() else {
+                let Some(frame) = reader.take_latest(&frames, rec) else {
                     return Control::Continue;
                 };
-                let header = *sample.header();
+                let header = *frame.header();
                 let t_frame = header.stamp.t_origin_ns;
-                let t0 = monotonic_ns();
-                let state = match with_frame_mat(&header, sample.pixels(), |image| {
+                let state = reader.process(rec, frame, |image| {
                     tracker.step(image, t_frame, pending.as_deref(), &target)
-                }) {
-                    Ok(state) => {
-                        rec.series("track").record_ns(monotonic_ns() - t0);
-                        state
-                    }
-                    Err(e) => {
-                        bad_frames += 1;
-                        rec.series("track").invalid = bad_frames;
-                        if bad_frames.is_power_of_two() {
-                            tracing::warn!(dropped = bad_frames, "dropped a frame: {e}");
-                        }
-                        return Control::Continue;
-                    }
-                };
-                drop(sample);
+                });
                 let state = match state {
                     Ok(s) => s,
                     Err(e) => {

@@ -17,8 +17,7 @@ pub use reader::FrameReader;
 pub use view::FrameView;
 pub use writer::{write_into, FrameGeometry, FrameWriter};
 
-use opencv::core::Mat;
-use opencv::core::{CV_8UC1, CV_8UC3};
+use opencv::core::{Mat, CV_8UC1, CV_8UC3};
 use shared_types::{FrameHeader, Invalid, PixelFormat};
 
 /// A frame that cannot be written or read as an image.

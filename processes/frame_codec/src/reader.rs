@@ -81,27 +81,20 @@ mod tests {
         let reader = FrameReader::new("inference");
         let mut rec = Recorder::new("test", None);
         let pixels = vec![0u8; 4 * 3 * 2];
-        let header = FrameHeader {
+        let fits = FrameGeometry {
             width: 4,
-            height: 3,
-            stride: 12,
-            pixel_format: PixelFormat::Bgr8 as u32,
-            ..FrameHeader::default()
-        };
-        assert!(reader
-            .accept(&mut rec, FrameView::from_slice(&header, &pixels))
-            .is_none());
-        assert!(reader
-            .accept(&mut rec, FrameView::from_slice(&header, &pixels[..6]))
-            .is_none());
-        assert_eq!(rec.series("inference").invalid, 2);
-        let fits = FrameHeader {
             height: 2,
-            ..header
-        };
-        assert!(reader
-            .accept(&mut rec, FrameView::from_slice(&fits, &pixels))
-            .is_some());
+            format: PixelFormat::Bgr8,
+        }
+        .header(0, 0);
+        let too_tall = FrameHeader { height: 3, ..fits };
+        for (header, pixels) in [(too_tall, &pixels[..]), (fits, &pixels[..6])] {
+            let view = FrameView::from_slice(&header, pixels);
+            assert!(reader.accept(&mut rec, view).is_none());
+        }
+        assert_eq!(rec.series("inference").invalid, 2);
+        let view = FrameView::from_slice(&fits, &pixels);
+        assert!(reader.accept(&mut rec, view).is_some());
         assert_eq!(rec.series("inference").invalid, 2);
     }
 
@@ -110,13 +103,12 @@ mod tests {
         let reader = FrameReader::new("track");
         let mut rec = Recorder::new("test", None);
         let pixels = [9u8; 6];
-        let header = FrameHeader {
+        let header = FrameGeometry {
             width: 3,
             height: 2,
-            stride: 3,
-            pixel_format: PixelFormat::Mono8 as u32,
-            ..FrameHeader::default()
-        };
+            format: PixelFormat::Mono8,
+        }
+        .header(0, 0);
         let view = FrameView::from_slice(&header, &pixels).unwrap();
         let cols = reader.process(&mut rec, view, |image| image.cols());
         assert_eq!(cols, 3);

@@ -26,6 +26,21 @@ impl FrameGeometry {
     pub fn bytes(&self) -> usize {
         self.stride() * self.height as usize
     }
+    /// The header of a frame of this geometry captured at `t_capture_ns` [ns, CLOCK_MONOTONIC],
+    /// the `source_index`-th of its source (the bus sets the sequence and publish time).
+    pub fn header(&self, t_capture_ns: u64, source_index: u64) -> FrameHeader {
+        FrameHeader {
+            stamp: Stamp {
+                t_origin_ns: t_capture_ns,
+                ..Stamp::default()
+            },
+            width: self.width,
+            height: self.height,
+            stride: self.stride() as u32,
+            pixel_format: self.format as u32,
+            source_index,
+        }
+    }
 }
 
 /// Publishes images as frames of one geometry.
@@ -55,18 +70,7 @@ impl FrameWriter {
         let g = self.geometry;
         let mut loan = self.publisher.loan(g.bytes())?;
         write_into(image, g, loan.pixels_mut())?;
-        let header = FrameHeader {
-            stamp: Stamp {
-                t_origin_ns: t_capture_ns,
-                ..Stamp::default()
-            },
-            width: g.width,
-            height: g.height,
-            stride: g.stride() as u32,
-            pixel_format: g.format as u32,
-            source_index,
-        };
-        Ok(loan.send(header)?)
+        Ok(loan.send(g.header(t_capture_ns, source_index))?)
     }
 }
 
@@ -129,16 +133,6 @@ mod tests {
     use crate::FrameView;
     use opencv::core::{Scalar, CV_8UC1, CV_8UC3};
 
-    fn header(g: FrameGeometry) -> FrameHeader {
-        FrameHeader {
-            width: g.width,
-            height: g.height,
-            stride: g.stride() as u32,
-            pixel_format: g.format as u32,
-            ..FrameHeader::default()
-        }
-    }
-
     /// An image whose every pixel differs from its neighbours, so a shifted or transposed copy
     /// would not pass for the original.
     fn gradient(rows: i32, cols: i32, typ: i32) -> Mat {
@@ -149,35 +143,51 @@ mod tests {
         m
     }
 
-    fn round_trip(src: &Mat, format: PixelFormat) -> Vec<u8> {
+    fn uniform(rows: i32, cols: i32, typ: i32, value: Scalar) -> Mat {
+        Mat::new_rows_cols_with_default(rows, cols, typ, value).unwrap()
+    }
+
+    /// The bytes of a frame of `width` x `height` `format` written from `src`.
+    fn written(
+        src: &Mat,
+        width: u32,
+        height: u32,
+        format: PixelFormat,
+    ) -> Result<Vec<u8>, FrameError> {
         let g = FrameGeometry {
-            width: src.cols() as u32,
-            height: src.rows() as u32,
+            width,
+            height,
             format,
         };
         let mut buf = vec![0u8; g.bytes()];
-        write_into(src, g, &mut buf).unwrap();
-        let view = FrameView::from_slice(&header(g), &buf).unwrap();
+        write_into(src, g, &mut buf)?;
+        Ok(buf)
+    }
+
+    /// `src` written into a frame of its own size and read back through a view.
+    fn round_trip(src: &Mat, format: PixelFormat) -> Vec<u8> {
+        let (width, height) = (src.cols() as u32, src.rows() as u32);
+        let buf = written(src, width, height, format).unwrap();
+        let g = FrameGeometry {
+            width,
+            height,
+            format,
+        };
+        let view = FrameView::from_slice(&g.header(0, 0), &buf).unwrap();
         assert_eq!((view.cols(), view.rows()), (src.cols(), src.rows()));
         view.data_bytes().unwrap().to_vec()
     }
 
     #[test]
-    fn a_bgr8_image_written_then_read_back_is_pixel_identical() {
-        let src = gradient(48, 64, CV_8UC3);
-        assert_eq!(
-            round_trip(&src, PixelFormat::Bgr8),
-            src.data_bytes().unwrap()
-        );
-    }
-
-    #[test]
-    fn a_mono8_image_written_then_read_back_is_pixel_identical() {
-        let src = gradient(48, 64, CV_8UC1);
-        assert_eq!(
-            round_trip(&src, PixelFormat::Mono8),
-            src.data_bytes().unwrap()
-        );
+    fn bgr8_and_mono8_images_written_then_read_back_are_pixel_identical() {
+        for (typ, format) in [(CV_8UC3, PixelFormat::Bgr8), (CV_8UC1, PixelFormat::Mono8)] {
+            let src = gradient(48, 64, typ);
+            assert_eq!(
+                round_trip(&src, format),
+                src.data_bytes().unwrap(),
+                "{format:?}"
+            );
+        }
     }
 
     #[test]
@@ -193,42 +203,22 @@ mod tests {
 
     #[test]
     fn resize_writes_into_the_given_bytes() {
-        let src =
-            Mat::new_rows_cols_with_default(576, 768, CV_8UC3, Scalar::new(10.0, 20.0, 30.0, 0.0))
-                .unwrap();
-        let g = FrameGeometry {
-            width: 640,
-            height: 480,
-            format: PixelFormat::Bgr8,
-        };
-        let mut buf = vec![0u8; g.bytes()];
-        write_into(&src, g, &mut buf).unwrap();
+        let src = uniform(576, 768, CV_8UC3, Scalar::new(10.0, 20.0, 30.0, 0.0));
+        let buf = written(&src, 640, 480, PixelFormat::Bgr8).unwrap();
         assert_eq!(&buf[..3], &[10, 20, 30]);
         assert_eq!(&buf[buf.len() - 3..], &[10, 20, 30]);
     }
 
     #[test]
     fn mono_frames_are_grey() {
-        let src = Mat::new_rows_cols_with_default(
-            100,
-            100,
-            CV_8UC3,
-            Scalar::new(255.0, 255.0, 255.0, 0.0),
-        )
-        .unwrap();
-        let g = FrameGeometry {
-            width: 50,
-            height: 40,
-            format: PixelFormat::Mono8,
-        };
-        let mut buf = vec![0u8; g.bytes()];
-        write_into(&src, g, &mut buf).unwrap();
+        let src = uniform(100, 100, CV_8UC3, Scalar::new(255.0, 255.0, 255.0, 0.0));
+        let buf = written(&src, 50, 40, PixelFormat::Mono8).unwrap();
         assert!(buf.iter().all(|&b| b == 255));
     }
 
     #[test]
     fn too_small_slice_is_an_error() {
-        let src = Mat::new_rows_cols_with_default(10, 10, CV_8UC3, Scalar::all(0.0)).unwrap();
+        let src = uniform(10, 10, CV_8UC3, Scalar::all(0.0));
         let g = FrameGeometry {
             width: 640,
             height: 480,
@@ -243,14 +233,10 @@ mod tests {
 
     #[test]
     fn an_image_of_another_depth_is_not_published_from_a_private_buffer() {
-        let src = Mat::new_rows_cols_with_default(10, 10, opencv::core::CV_16UC3, Scalar::all(0.0))
-            .unwrap();
-        let g = FrameGeometry {
-            width: 10,
-            height: 10,
-            format: PixelFormat::Bgr8,
-        };
-        let mut buf = vec![0u8; g.bytes()];
-        assert!(write_into(&src, g, &mut buf).is_err());
+        let src = uniform(10, 10, opencv::core::CV_16UC3, Scalar::all(0.0));
+        assert!(matches!(
+            written(&src, 10, 10, PixelFormat::Bgr8),
+            Err(FrameError::NotInPlace)
+        ));
     }
 }

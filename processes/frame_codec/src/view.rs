@@ -115,7 +115,7 @@ mod tests {
         // Two rows of two BGR pixels, each row padded to 8 bytes.
         let pixels = [1, 2, 3, 4, 5, 6, 0, 0, 11, 12, 13, 14, 15, 16, 0, 0];
         let view = FrameView::from_slice(&bgr_header(2, 2, 8), &pixels).unwrap();
-        assert_eq!(view.mat_step().get(0), Some(&8));
+        assert_eq!(view.mat_step().first(), Some(&8));
         let px = *view.at_2d::<opencv::core::Vec3b>(1, 1).unwrap();
         assert_eq!(px.0, [14, 15, 16]);
     }

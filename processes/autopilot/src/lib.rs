@@ -3,16 +3,20 @@
 //! GPS fixes back to the bus.
 //!
 //! [`AutopilotLink::open`] + [`AutopilotLink::tick`] is all `main.rs` needs; the protocol
-//! itself is [`link::Session`], testable on an explicit clock. See the README for the rules
-//! (hold when the trajectory runs out, stream before asking for offboard).
+//! itself is [`session::Session`], testable on an explicit clock. The MAVLink conventions
+//! (frames, mode numbers, type masks) are shared with the simulator in `mav_conventions`. See
+//! the README for the rules (hold when the trajectory runs out, stream before asking for
+//! offboard).
 
-pub mod config;
 pub mod convert;
 pub mod gimbal;
 pub mod link;
 pub mod offboard;
+pub mod params;
+pub mod session;
 pub mod setpoint;
 pub mod telemetry;
 
-pub use config::{AutopilotKind, AutopilotParams, ConfigError};
-pub use link::{AutopilotLink, LinkCounters, LinkError, LinkOutput, Session};
+pub use link::{AutopilotLink, LinkError};
+pub use params::{AutopilotKind, AutopilotParams, ParamsError};
+pub use session::{LinkCounters, LinkOutput, Session};

@@ -11,40 +11,27 @@
 //! only while the vehicle is armed (PX4; ArduPilot takes GUIDED before arming). The optional
 //! [`TakeoffSequence`] arms and takes off by command for simulator scenarios.
 
+use mav_conventions::modes::{
+    ardupilot_set_mode_params, Px4Mode, ARDUPILOT_COPTER_GUIDED, PX4_MAIN_OFFBOARD,
+};
 use mavlink::dialects::ardupilotmega::MavResult;
 
-use crate::config::AutopilotKind;
+use crate::params::AutopilotKind;
 
-/// PX4 custom main mode OFFBOARD (`custom_mode` bits 16..24).
-pub const PX4_MAIN_OFFBOARD: u8 = 6;
-/// PX4 custom main mode AUTO and its TAKEOFF sub mode (bits 24..32).
-pub const PX4_MAIN_AUTO: u8 = 4;
-pub const PX4_SUB_AUTO_TAKEOFF: u8 = 2;
-/// ArduPilot Copter custom mode GUIDED.
-pub const ARDUPILOT_GUIDED: u32 = 4;
-
-/// A PX4 `custom_mode` word split into (main, sub).
-pub fn px4_main_sub(custom_mode: u32) -> (u8, u8) {
-    (
-        ((custom_mode >> 16) & 0xff) as u8,
-        (custom_mode >> 24) as u8,
-    )
-}
-
-/// Whether a HEARTBEAT `custom_mode` is the mode the link flies in.
+/// Whether a HEARTBEAT `custom_mode` is the mode the link flies in: PX4 main mode OFFBOARD
+/// (any sub mode), ArduPilot Copter GUIDED.
 pub fn is_offboard(kind: AutopilotKind, custom_mode: u32) -> bool {
     match kind {
-        AutopilotKind::Px4 => px4_main_sub(custom_mode).0 == PX4_MAIN_OFFBOARD,
-        AutopilotKind::Ardupilot => custom_mode == ARDUPILOT_GUIDED,
+        AutopilotKind::Px4 => Px4Mode::from_custom_mode(custom_mode).main == PX4_MAIN_OFFBOARD,
+        AutopilotKind::Ardupilot => custom_mode == ARDUPILOT_COPTER_GUIDED,
     }
 }
 
-/// (param2, param3) of MAV_CMD_DO_SET_MODE for the link's mode; param1 is
-/// MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.
-pub fn offboard_mode_params(kind: AutopilotKind) -> (f32, f32) {
+/// (param1, param2, param3) of MAV_CMD_DO_SET_MODE for the link's mode.
+pub fn offboard_mode_params(kind: AutopilotKind) -> [f32; 3] {
     match kind {
-        AutopilotKind::Px4 => (PX4_MAIN_OFFBOARD as f32, 0.0),
-        AutopilotKind::Ardupilot => (ARDUPILOT_GUIDED as f32, 0.0),
+        AutopilotKind::Px4 => Px4Mode::OFFBOARD.set_mode_params(),
+        AutopilotKind::Ardupilot => ardupilot_set_mode_params(ARDUPILOT_COPTER_GUIDED),
     }
 }
 
@@ -288,7 +275,7 @@ impl TakeoffSequence {
             return None;
         }
         let taking_off = self.kind == AutopilotKind::Px4
-            && px4_main_sub(custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_AUTO_TAKEOFF);
+            && Px4Mode::from_custom_mode(custom_mode) == Px4Mode::AUTO_TAKEOFF;
         if armed && !landed && !taking_off {
             self.done = true;
             return None;
@@ -361,9 +348,12 @@ mod tests {
         assert!(!is_offboard(AutopilotKind::Px4, PX4_LOITER));
         assert!(is_offboard(AutopilotKind::Ardupilot, 4));
         assert!(!is_offboard(AutopilotKind::Ardupilot, 5));
-        assert_eq!(offboard_mode_params(AutopilotKind::Px4), (6.0, 0.0));
-        assert_eq!(offboard_mode_params(AutopilotKind::Ardupilot), (4.0, 0.0));
-        assert_eq!(px4_main_sub(PX4_LOITER), (4, 3));
+        assert_eq!(offboard_mode_params(AutopilotKind::Px4), [1.0, 6.0, 0.0]);
+        assert_eq!(offboard_mode_params(AutopilotKind::Ardupilot), [1.0, 4.0, 0.0]);
+        assert_eq!(
+            Px4Mode::from_custom_mode(PX4_LOITER),
+            Px4Mode { main: 4, sub: 3 }
+        );
     }
 
     #[test]

@@ -11,11 +11,16 @@ use mavlink::dialects::ardupilotmega::{
     MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, GLOBAL_POSITION_INT_DATA,
 };
 use mavlink::MavHeader;
+use mav_conventions::fields::{
+    boot_ms_after, cm_s_to_m_s, e7_to_deg, mm_to_m, time_usec_to_boot_ms,
+};
+use mav_conventions::frames::{
+    ned_to_enu, q_from_wire, q_ned_frd_from_euler, q_ned_frd_to_enu_flu,
+};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shared_types::{ActorFix, Message, Stamp, VehicleState};
 
-use crate::config::{AutopilotKind, AutopilotParams};
-use crate::convert::{boot_ms_after, ned_to_enu, q_ned_frd_from_euler, q_ned_frd_to_enu_flu};
+use crate::params::{AutopilotKind, AutopilotParams};
 use crate::offboard::is_offboard;
 use crate::setpoint::Pose;
 
@@ -169,8 +174,7 @@ impl Telemetry {
                 self.set_attitude(q);
             }
             MavMessage::ATTITUDE_QUATERNION(a) => {
-                let q = Quaternion::new(a.q1 as f64, a.q2 as f64, a.q3 as f64, a.q4 as f64);
-                self.set_attitude_raw(q);
+                self.set_attitude_raw(q_from_wire([a.q1, a.q2, a.q3, a.q4]));
             }
             MavMessage::LOCAL_POSITION_NED(p) => {
                 let pos = ned_to_enu([p.x, p.y, p.z]);
@@ -182,8 +186,7 @@ impl Telemetry {
                     self.counters.unused += 1;
                     return Parsed::Nothing;
                 }
-                let q_ned =
-                    Quaternion::new(o.q[0] as f64, o.q[1] as f64, o.q[2] as f64, o.q[3] as f64);
+                let q_ned = q_from_wire(o.q);
                 self.set_attitude_raw(q_ned);
                 let v = Vector3::new(o.vx as f64, o.vy as f64, o.vz as f64);
                 let v_ned = match (o.child_frame_id, self.latest.q_enu_flu) {
@@ -194,7 +197,7 @@ impl Telemetry {
                 };
                 let pos = ned_to_enu([o.x, o.y, o.z]);
                 let vel = ned_to_enu([v_ned.x as f32, v_ned.y as f32, v_ned.z as f32]);
-                let boot_ms = (o.time_usec / 1000) as u32;
+                let boot_ms = time_usec_to_boot_ms(o.time_usec);
                 return self.position(now_ns, boot_ms, pos, vel);
             }
             _ => self.counters.unused += 1,
@@ -269,20 +272,16 @@ impl Telemetry {
             self.counters.invalid += 1;
             return Parsed::Nothing;
         }
-        let vel = ned_to_enu([
-            g.vx as f32 / 100.0,
-            g.vy as f32 / 100.0,
-            g.vz as f32 / 100.0,
-        ]);
+        let vel = ned_to_enu([g.vx, g.vy, g.vz].map(cm_s_to_m_s));
         let fix = ActorFix {
             stamp: Stamp {
                 seq: 0,
                 t_origin_ns: now_ns,
                 t_publish_ns: 0,
             },
-            lat_deg: g.lat as f64 * 1e-7,
-            lon_deg: g.lon as f64 * 1e-7,
-            alt_m: g.alt as f64 * 1e-3,
+            lat_deg: e7_to_deg(g.lat),
+            lon_deg: e7_to_deg(g.lon),
+            alt_m: mm_to_m(g.alt),
             vel_enu_m_s: vel,
             h_acc_m: f64::NAN,
             v_acc_m: f64::NAN,
@@ -302,7 +301,7 @@ impl Telemetry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::convert::yaw_ned_to_enu as enu_yaw;
+    use mav_conventions::frames::yaw_ned_to_enu as enu_yaw;
     use mavlink::dialects::ardupilotmega::*;
 
     fn hdr(sys: u8, comp: u8) -> MavHeader {

@@ -15,12 +15,16 @@
 //! - The simulator has no sticks: Manual and Position hold the position they were entered at,
 //!   like PX4's Position mode with centred sticks.
 
+use mav_conventions::modes::{
+    Px4Mode, PX4_MAIN_AUTO, PX4_MAIN_MANUAL, PX4_MAIN_OFFBOARD, PX4_MAIN_POSCTL,
+    PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_LOITER, PX4_SUB_AUTO_TAKEOFF,
+};
 use nalgebra::Vector3;
 use serde::Deserialize;
 
 use crate::vehicle::{Setpoint, VehicleState};
 
-/// Flight modes, with PX4's custom-mode encoding for HEARTBEAT and DO_SET_MODE.
+/// Flight modes, each reported as a PX4 mode ([`FlightMode::px4_mode`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FlightMode {
     Manual,
@@ -34,33 +38,28 @@ pub enum FlightMode {
     Land,
 }
 
-const PX4_MAIN_MANUAL: u32 = 1;
-const PX4_MAIN_POSCTL: u32 = 3;
-const PX4_MAIN_AUTO: u32 = 4;
-const PX4_MAIN_OFFBOARD: u32 = 6;
-const PX4_SUB_AUTO_TAKEOFF: u32 = 2;
-const PX4_SUB_AUTO_LOITER: u32 = 3;
-const PX4_SUB_AUTO_LAND: u32 = 6;
-
 impl FlightMode {
-    /// PX4's `custom_mode` word: main mode in bits 16..24, sub mode in bits 24..32.
-    pub fn px4_custom_mode(self) -> u32 {
-        let (main, sub) = match self {
-            Self::Manual => (PX4_MAIN_MANUAL, 0),
-            Self::Position => (PX4_MAIN_POSCTL, 0),
-            Self::Hold => (PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER),
-            Self::Offboard => (PX4_MAIN_OFFBOARD, 0),
-            Self::Takeoff => (PX4_MAIN_AUTO, PX4_SUB_AUTO_TAKEOFF),
-            Self::Land => (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND),
-        };
-        (main << 16) | (sub << 24)
+    /// The PX4 mode this one is reported as (HEARTBEAT) and asked for by (DO_SET_MODE).
+    pub fn px4_mode(self) -> Px4Mode {
+        match self {
+            Self::Manual => Px4Mode::MANUAL,
+            Self::Position => Px4Mode::POSCTL,
+            Self::Hold => Px4Mode::AUTO_LOITER,
+            Self::Offboard => Px4Mode::OFFBOARD,
+            Self::Takeoff => Px4Mode::AUTO_TAKEOFF,
+            Self::Land => Px4Mode::AUTO_LAND,
+        }
     }
 
-    /// The mode a PX4 `custom_mode` word names; `None` for modes this simulator lacks (answer
-    /// those with [`CommandResult::Unsupported`]).
-    pub fn from_px4_custom_mode(custom_mode: u32) -> Option<Self> {
-        let (main, sub) = ((custom_mode >> 16) & 0xff, custom_mode >> 24);
-        match (main, sub) {
+    /// PX4's `custom_mode` word for HEARTBEAT.
+    pub fn px4_custom_mode(self) -> u32 {
+        self.px4_mode().custom_mode()
+    }
+
+    /// The mode a PX4 mode names; `None` for modes this simulator lacks (answer those with
+    /// [`CommandResult::Unsupported`]). Manual, Position and Offboard take any sub mode.
+    pub fn from_px4_mode(mode: Px4Mode) -> Option<Self> {
+        match (mode.main, mode.sub) {
             (PX4_MAIN_MANUAL, _) => Some(Self::Manual),
             (PX4_MAIN_POSCTL, _) => Some(Self::Position),
             (PX4_MAIN_OFFBOARD, _) => Some(Self::Offboard),
@@ -459,7 +458,7 @@ mod tests {
         use FlightMode::*;
         for m in [Manual, Position, Hold, Offboard, Takeoff, Land] {
             assert_eq!(
-                FlightMode::from_px4_custom_mode(m.px4_custom_mode()),
+                FlightMode::from_px4_mode(Px4Mode::from_custom_mode(m.px4_custom_mode())),
                 Some(m)
             );
         }
@@ -467,10 +466,13 @@ mod tests {
         assert_eq!(Hold.px4_custom_mode(), (4 << 16) | (3 << 24));
         // AUTO.MISSION and ACRO are not simulated.
         assert_eq!(
-            FlightMode::from_px4_custom_mode((4 << 16) | (4 << 24)),
+            FlightMode::from_px4_mode(Px4Mode::from_custom_mode((4 << 16) | (4 << 24))),
             None
         );
-        assert_eq!(FlightMode::from_px4_custom_mode(5 << 16), None);
+        assert_eq!(
+            FlightMode::from_px4_mode(Px4Mode::from_custom_mode(5 << 16)),
+            None
+        );
     }
 
     #[test]

@@ -1,5 +1,7 @@
-//! The link's configuration (`[autopilot]`), checked once at start with errors naming the key.
+//! The link's process params (`[autopilot]` in the system config), checked once at start with
+//! errors naming the key.
 
+use mav_conventions::ids::{COMP_AUTOPILOT, COMP_ONBOARD_COMPUTER};
 use serde::Deserialize;
 
 /// Which flight stack is on the other end; selects the offboard mode and the type masks.
@@ -69,9 +71,9 @@ impl Default for AutopilotParams {
         Self {
             connection: "udpin:127.0.0.1:14540".into(),
             system_id: 1,
-            component_id: 191,
+            component_id: COMP_ONBOARD_COMPUTER,
             target_system: 1,
-            target_component: 1,
+            target_component: COMP_AUTOPILOT,
             autopilot: AutopilotKind::Px4,
             setpoint_rate_hz: 30.0,
             offboard_request_delay_s: 1.5,
@@ -89,19 +91,19 @@ impl Default for AutopilotParams {
     }
 }
 
-/// A configuration value that cannot work.
+/// A param value that cannot work.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("autopilot config: `{key}`: {reason}")]
-pub struct ConfigError {
+pub struct ParamsError {
     pub key: &'static str,
     pub reason: String,
 }
 
-fn check(ok: bool, key: &'static str, reason: impl Into<String>) -> Result<(), ConfigError> {
+fn check(ok: bool, key: &'static str, reason: impl Into<String>) -> Result<(), ParamsError> {
     if ok {
         Ok(())
     } else {
-        Err(ConfigError {
+        Err(ParamsError {
             key,
             reason: reason.into(),
         })
@@ -110,7 +112,7 @@ fn check(ok: bool, key: &'static str, reason: impl Into<String>) -> Result<(), C
 
 impl AutopilotParams {
     /// Refuses values the link cannot work with.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), ParamsError> {
         let known = [
             "udpin:",
             "udpout:",

@@ -1,0 +1,276 @@
+//! The simulated vehicle's MAVLink interface over UDP, as PX4 presents itself to an offboard
+//! computer or a ground station: a PX4 autopilot (system 1, component 1) that is also the
+//! gimbal manager, its gimbal device (component 154), and the actor's GPS module as a separate
+//! system (42 by default) sending GLOBAL_POSITION_INT at the GPS rate.
+//!
+//! The parts, each in its own module:
+//! - [`peers`]: the UDP socket and the peers it answers (udpin, plus an optional udpout).
+//! - [`streams`]: the stream table, (message, rate, builder) rows, and its schedule;
+//!   [`telemetry`] builds those messages from the sim state.
+//! - `commands` and `param_protocol`: COMMAND_LONG/INT with their ACKs (modes, arming, gimbal
+//!   control, message rates), the read-only parameters.
+//! - [`setpoints`]: SET_POSITION_TARGET_LOCAL_NED and GIMBAL_MANAGER_SET_PITCHYAW decoded.
+//!
+//! Frames: the simulator is ENU/FLU with counter-clockwise yaw; the wire is NED/FRD with
+//! clockwise yaw; the conversions are the ones the autopilot link uses (`mav_conventions`).
+//!
+//! Time: [`MavlinkServer::step`] takes the caller's clock in seconds and runs 100 Hz physics up
+//! to it; [`MavlinkServer::run`] is that loop against the wall clock.
+
+mod commands;
+mod param_protocol;
+pub mod peers;
+pub mod setpoints;
+pub mod streams;
+pub mod telemetry;
+
+use std::io;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use mav_conventions::ids::{COMP_GIMBAL, COMP_GPS};
+use mavlink::dialects::common::*;
+use mavlink::MavHeader;
+use nalgebra::Vector3;
+use tracing::{debug, info};
+
+use crate::actor::Terrain;
+use crate::world::{SimConfig, SimError, SimState};
+use peers::UdpPeers;
+use setpoints::{gimbal_setpoint, setpoint_from_local_ned};
+use streams::StreamSchedule;
+use telemetry::{actor_fix, peer_heartbeat, StreamSource};
+
+/// Physics period [s].
+const DT: f64 = 0.01;
+
+/// Where the server listens and whom it speaks as.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServerConfig {
+    /// Local UDP address to bind (port 0: any free port, see [`MavlinkServer::local_addr`]).
+    pub bind: SocketAddr,
+    /// A peer to send to before it has sent anything (MAVSDK listening on its port).
+    pub udpout: Option<SocketAddr>,
+    pub system_id: u8,
+    /// System id of the actor's GPS module.
+    pub actor_gps_system_id: u8,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            bind: "127.0.0.1:14580".parse().expect("literal address"),
+            udpout: None,
+            system_id: 1,
+            actor_gps_system_id: 42,
+        }
+    }
+}
+
+/// Counters of what the server received and did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ServerCounters {
+    pub rx_messages: u64,
+    /// Datagrams with bytes that were not a valid frame of the common dialect.
+    pub rx_malformed: u64,
+    pub commands: u64,
+    pub setpoints_accepted: u64,
+    /// Unsupported frame or type mask, or nothing usable commanded.
+    pub setpoints_rejected: u64,
+    pub gimbal_commands: u64,
+    pub tx_messages: u64,
+    pub tx_errors: u64,
+}
+
+/// The simulator's MAVLink server.
+pub struct MavlinkServer {
+    config: ServerConfig,
+    peers: UdpPeers,
+    sim: SimState,
+    takeoff_altitude_m: f64,
+    home_enu_m: Vector3<f64>,
+    gimbal_limits_rad: [f32; 4],
+    /// Caller's clock at the first step: sim time 0.
+    t0_s: Option<f64>,
+    streams: StreamSchedule,
+    /// Primary control of the gimbal manager (sysid, compid); (0, 0) = nobody.
+    gimbal_primary: (u8, u8),
+    /// Receive-side and command counters; the send side's are the peers'.
+    counters: ServerCounters,
+}
+
+/// Why the server could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error("sim MAVLink server: cannot bind UDP {addr}: {source}")]
+    Bind { addr: SocketAddr, source: io::Error },
+}
+
+impl MavlinkServer {
+    /// Builds the world and binds the socket.
+    pub fn new(
+        config: ServerConfig,
+        sim_config: &SimConfig,
+        terrain: Box<Terrain>,
+    ) -> Result<Self, ServerError> {
+        let sim = SimState::new(sim_config, terrain)?;
+        let peers = UdpPeers::bind(config.bind, config.udpout).map_err(|source| {
+            ServerError::Bind {
+                addr: config.bind,
+                source,
+            }
+        })?;
+        let g = &sim_config.gimbal;
+        info!(addr = ?peers.local_addr().ok(), "sim MAVLink server listening");
+        Ok(Self {
+            home_enu_m: sim.vehicle().state().pos_enu_m,
+            takeoff_altitude_m: sim_config.modes.takeoff_altitude_m,
+            gimbal_limits_rad: [
+                g.pitch_min_deg.to_radians() as f32,
+                g.pitch_max_deg.to_radians() as f32,
+                g.yaw_min_deg.to_radians() as f32,
+                g.yaw_max_deg.to_radians() as f32,
+            ],
+            config,
+            peers,
+            sim,
+            t0_s: None,
+            streams: StreamSchedule::new(),
+            gimbal_primary: (0, 0),
+            counters: ServerCounters::default(),
+        })
+    }
+
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.peers.local_addr()
+    }
+
+    pub fn sim(&self) -> &SimState {
+        &self.sim
+    }
+
+    pub fn counters(&self) -> ServerCounters {
+        ServerCounters {
+            tx_messages: self.peers.tx_messages,
+            tx_errors: self.peers.tx_errors,
+            ..self.counters
+        }
+    }
+
+    /// Handles what arrived, runs physics up to `now_s` (the caller's clock, seconds), and
+    /// sends what is due.
+    pub fn step(&mut self, now_s: f64) {
+        let t0 = *self.t0_s.get_or_insert(now_s);
+        self.receive();
+        while self.sim.t_s() + DT <= now_s - t0 + 1e-9 {
+            let ev = self.sim.step(DT);
+            if let Some(fix) = ev.gps_fix {
+                let msg = actor_fix(&fix);
+                self.peers.send(self.config.actor_gps_system_id, COMP_GPS, &msg);
+            }
+            if let Some(e) = ev.mode_event {
+                info!(?e, t_s = self.sim.t_s(), "sim mode event");
+            }
+        }
+        self.send_streams();
+    }
+
+    /// Steps against the wall clock at the physics rate until `stop` is set.
+    pub fn run(&mut self, stop: &AtomicBool) {
+        let start = Instant::now();
+        while !stop.load(Ordering::Relaxed) {
+            self.step(start.elapsed().as_secs_f64());
+            let next = Duration::from_secs_f64(self.sim.t_s() + DT);
+            if let Some(wait) = next.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait.min(Duration::from_millis(5)));
+            }
+        }
+    }
+
+    /// Every datagram waiting, message by message, in the order they came.
+    fn receive(&mut self) {
+        let mut buf = [0u8; 2048];
+        while let Some(n) = self.peers.recv(&mut buf) {
+            let mut reader = mavlink::MavlinkReader::new(&buf[..n]);
+            loop {
+                match reader.read_any_message::<MavMessage>() {
+                    Ok((header, msg)) => {
+                        self.counters.rx_messages += 1;
+                        self.handle(&header, &msg);
+                    }
+                    Err(mavlink::error::MessageReadError::Io(_)) => break,
+                    Err(mavlink::error::MessageReadError::Parse(e)) => {
+                        self.counters.rx_malformed += 1;
+                        debug!(%e, "malformed MAVLink");
+                    }
+                }
+            }
+        }
+    }
+
+    fn for_us(&self, target_system: u8) -> bool {
+        target_system == 0 || target_system == self.config.system_id
+    }
+
+    fn handle(&mut self, header: &MavHeader, msg: &MavMessage) {
+        match msg {
+            MavMessage::COMMAND_LONG(c) if self.for_us(c.target_system) => {
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                ];
+                self.command(header, c.command, p);
+            }
+            MavMessage::COMMAND_INT(c) if self.for_us(c.target_system) => {
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
+                ];
+                self.command(header, c.command, p);
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) if self.for_us(sp.target_system) => {
+                let ok = setpoint_from_local_ned(sp).is_some_and(|s| self.sim.offboard_setpoint(s));
+                if ok {
+                    self.counters.setpoints_accepted += 1;
+                } else {
+                    self.counters.setpoints_rejected += 1;
+                }
+            }
+            MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g) if self.for_us(g.target_system) => {
+                let primary = self.gimbal_primary;
+                let from = (header.system_id as u8, header.component_id);
+                if primary == (0, 0) || primary == from {
+                    self.counters.gimbal_commands += 1;
+                    self.sim.gimbal_command(&gimbal_setpoint(g));
+                }
+            }
+            other => self.param_protocol(other),
+        }
+    }
+
+    /// The streams due now (HEARTBEAT first), then the other components' heartbeats.
+    fn send_streams(&mut self) {
+        let t = self.sim.t_s();
+        let source = StreamSource {
+            sim: &self.sim,
+            home_enu_m: self.home_enu_m,
+            gimbal_primary: self.gimbal_primary,
+        };
+        let due: Vec<_> = self
+            .streams
+            .due(t)
+            .into_iter()
+            .map(|row| (row.build)(&source))
+            .collect();
+        for (component, msg) in due {
+            self.peers.send(self.config.system_id, component, &msg);
+        }
+        if self.streams.peer_heartbeats_due(t) {
+            let gimbal = peer_heartbeat(MavType::MAV_TYPE_GIMBAL);
+            self.peers.send(self.config.system_id, COMP_GIMBAL, &gimbal);
+            let gps = peer_heartbeat(MavType::MAV_TYPE_GENERIC);
+            self.peers.send(self.config.actor_gps_system_id, COMP_GPS, &gps);
+        }
+    }
+}

@@ -349,7 +349,10 @@ mod tests {
         assert!(is_offboard(AutopilotKind::Ardupilot, 4));
         assert!(!is_offboard(AutopilotKind::Ardupilot, 5));
         assert_eq!(offboard_mode_params(AutopilotKind::Px4), [1.0, 6.0, 0.0]);
-        assert_eq!(offboard_mode_params(AutopilotKind::Ardupilot), [1.0, 4.0, 0.0]);
+        assert_eq!(
+            offboard_mode_params(AutopilotKind::Ardupilot),
+            [1.0, 4.0, 0.0]
+        );
         assert_eq!(
             Px4Mode::from_custom_mode(PX4_LOITER),
             Px4Mode { main: 4, sub: 3 }

@@ -7,21 +7,21 @@
 //! A state is published on every position update (LOCAL_POSITION_NED or ODOMETRY) once an
 //! attitude is known; the other messages update the fields it carries.
 
-use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, GLOBAL_POSITION_INT_DATA,
-};
-use mavlink::MavHeader;
 use mav_conventions::fields::{
     boot_ms_after, cm_s_to_m_s, e7_to_deg, mm_to_m, time_usec_to_boot_ms,
 };
 use mav_conventions::frames::{
     ned_to_enu, q_from_wire, q_ned_frd_from_euler, q_ned_frd_to_enu_flu,
 };
+use mavlink::dialects::ardupilotmega::{
+    MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, GLOBAL_POSITION_INT_DATA,
+};
+use mavlink::MavHeader;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shared_types::{ActorFix, Message, Stamp, VehicleState};
 
-use crate::params::{AutopilotKind, AutopilotParams};
 use crate::offboard::is_offboard;
+use crate::params::{AutopilotKind, AutopilotParams};
 use crate::setpoint::Pose;
 
 /// A `time_boot_ms` this far behind the last one is a reboot, not a reordered packet.

@@ -136,7 +136,11 @@ mod tests {
         assert_eq!(heading_cdeg(0.0), 0);
         assert_eq!(heading_cdeg(FRAC_PI_2), 9000, "east");
         assert_eq!(heading_cdeg(-FRAC_PI_2), 27000, "west");
-        assert_eq!(heading_cdeg(TAU - 1e-9), 0, "just below north wraps to 0, not 36000");
+        assert_eq!(
+            heading_cdeg(TAU - 1e-9),
+            0,
+            "just below north wraps to 0, not 36000"
+        );
     }
 
     #[test]
@@ -148,7 +152,10 @@ mod tests {
         let fwd = q * Vector3::x();
         let up = q * Vector3::z();
         let left = q * Vector3::y();
-        assert!((fwd - Vector3::y()).norm() < 1e-12, "forward = north: {fwd}");
+        assert!(
+            (fwd - Vector3::y()).norm() < 1e-12,
+            "forward = north: {fwd}"
+        );
         assert!((up - Vector3::z()).norm() < 1e-12, "up = up: {up}");
         assert!((left + Vector3::x()).norm() < 1e-12, "left = west: {left}");
     }
@@ -190,7 +197,10 @@ mod tests {
         // Facing north in ENU (yaw +90°) is NED yaw 0; level stays level.
         let north = UnitQuaternion::from_euler_angles(0.0, 0.0, FRAC_PI_2);
         let (r, p, y) = q_enu_flu_to_ned_frd(north).euler_angles();
-        assert!(r.abs() < 1e-9 && p.abs() < 1e-9 && y.abs() < 1e-9, "{r} {p} {y}");
+        assert!(
+            r.abs() < 1e-9 && p.abs() < 1e-9 && y.abs() < 1e-9,
+            "{r} {p} {y}"
+        );
         // Nose up in FLU (negative rotation about y-left) is positive NED pitch.
         let up = UnitQuaternion::from_euler_angles(0.0, -0.2, 0.0);
         assert!((q_enu_flu_to_ned_frd(up).euler_angles().1 - 0.2).abs() < 1e-9);

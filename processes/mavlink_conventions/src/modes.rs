@@ -97,7 +97,10 @@ mod tests {
         assert_eq!(Px4Mode::OFFBOARD.custom_mode(), 6 << 16);
         assert_eq!(Px4Mode::AUTO_LOITER.custom_mode(), (4 << 16) | (3 << 24));
         assert_eq!(Px4Mode::AUTO_TAKEOFF.custom_mode(), 0x0204_0000);
-        assert_eq!(Px4Mode::from_custom_mode((4 << 16) | (3 << 24)), Px4Mode::AUTO_LOITER);
+        assert_eq!(
+            Px4Mode::from_custom_mode((4 << 16) | (3 << 24)),
+            Px4Mode::AUTO_LOITER
+        );
     }
 
     #[test]
@@ -130,6 +133,9 @@ mod tests {
     #[test]
     fn ardupilot_guided_is_custom_mode_four() {
         assert_eq!(ARDUPILOT_COPTER_GUIDED, 4);
-        assert_eq!(ardupilot_set_mode_params(ARDUPILOT_COPTER_GUIDED), [1.0, 4.0, 0.0]);
+        assert_eq!(
+            ardupilot_set_mode_params(ARDUPILOT_COPTER_GUIDED),
+            [1.0, 4.0, 0.0]
+        );
     }
 }

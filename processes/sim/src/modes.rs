@@ -16,8 +16,8 @@
 //!   like PX4's Position mode with centred sticks.
 
 use mav_conventions::modes::{
-    Px4Mode, PX4_MAIN_AUTO, PX4_MAIN_MANUAL, PX4_MAIN_OFFBOARD, PX4_MAIN_POSCTL,
-    PX4_SUB_AUTO_LAND, PX4_SUB_AUTO_LOITER, PX4_SUB_AUTO_TAKEOFF,
+    Px4Mode, PX4_MAIN_AUTO, PX4_MAIN_MANUAL, PX4_MAIN_OFFBOARD, PX4_MAIN_POSCTL, PX4_SUB_AUTO_LAND,
+    PX4_SUB_AUTO_LOITER, PX4_SUB_AUTO_TAKEOFF,
 };
 use nalgebra::Vector3;
 use serde::Deserialize;

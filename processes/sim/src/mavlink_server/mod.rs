@@ -117,12 +117,11 @@ impl MavlinkServer {
         terrain: Box<Terrain>,
     ) -> Result<Self, ServerError> {
         let sim = SimState::new(sim_config, terrain)?;
-        let peers = UdpPeers::bind(config.bind, config.udpout).map_err(|source| {
-            ServerError::Bind {
+        let peers =
+            UdpPeers::bind(config.bind, config.udpout).map_err(|source| ServerError::Bind {
                 addr: config.bind,
                 source,
-            }
-        })?;
+            })?;
         let g = &sim_config.gimbal;
         info!(addr = ?peers.local_addr().ok(), "sim MAVLink server listening");
         Ok(Self {
@@ -138,7 +137,7 @@ impl MavlinkServer {
             peers,
             sim,
             t0_s: None,
-            streams: StreamSchedule::new(),
+            streams: StreamSchedule::default(),
             gimbal_primary: (0, 0),
             counters: ServerCounters::default(),
         })
@@ -169,7 +168,8 @@ impl MavlinkServer {
             let ev = self.sim.step(DT);
             if let Some(fix) = ev.gps_fix {
                 let msg = actor_fix(&fix);
-                self.peers.send(self.config.actor_gps_system_id, COMP_GPS, &msg);
+                self.peers
+                    .send(self.config.actor_gps_system_id, COMP_GPS, &msg);
             }
             if let Some(e) = ev.mode_event {
                 info!(?e, t_s = self.sim.t_s(), "sim mode event");
@@ -270,7 +270,8 @@ impl MavlinkServer {
             let gimbal = peer_heartbeat(MavType::MAV_TYPE_GIMBAL);
             self.peers.send(self.config.system_id, COMP_GIMBAL, &gimbal);
             let gps = peer_heartbeat(MavType::MAV_TYPE_GENERIC);
-            self.peers.send(self.config.actor_gps_system_id, COMP_GPS, &gps);
+            self.peers
+                .send(self.config.actor_gps_system_id, COMP_GPS, &gps);
         }
     }
 }

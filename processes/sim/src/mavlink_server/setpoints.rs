@@ -41,9 +41,10 @@ pub fn setpoint_from_local_ned(sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> Optio
             (sp.afz, M::POSITION_TARGET_TYPEMASK_AZ_IGNORE),
         ),
         yaw_rad: yaw_ned_to_enu(pick(sp.yaw, M::POSITION_TARGET_TYPEMASK_YAW_IGNORE) as f64),
-        yaw_rate_radps: flip_yaw_sense(
-            pick(sp.yaw_rate, M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE) as f64,
-        ),
+        yaw_rate_radps: flip_yaw_sense(pick(
+            sp.yaw_rate,
+            M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        ) as f64),
     };
     setpoint.is_valid().then_some(setpoint)
 }

@@ -64,9 +64,9 @@ pub struct StreamSchedule {
     next_peer_heartbeat_s: f64,
 }
 
-impl StreamSchedule {
+impl Default for StreamSchedule {
     /// Every row at its default rate, all due at time 0.
-    pub fn new() -> Self {
+    fn default() -> Self {
         Self {
             slots: STREAMS
                 .iter()
@@ -78,7 +78,9 @@ impl StreamSchedule {
             next_peer_heartbeat_s: 0.0,
         }
     }
+}
 
+impl StreamSchedule {
     fn slot(&mut self, id: u32) -> Option<(&'static StreamRow, &mut Slot)> {
         let i = STREAMS.iter().position(|r| r.id == id)?;
         Some((&STREAMS[i], &mut self.slots[i]))
@@ -126,7 +128,13 @@ impl StreamSchedule {
     /// SET_MESSAGE_INTERVAL: `interval_us` < 0 stops the stream, 0 restores its default rate,
     /// anything else is the period, no shorter than `min_period_s` (the physics step). The
     /// stream restarts from `now_s`. False if `id` is no stream.
-    pub fn set_interval(&mut self, id: u32, interval_us: f32, now_s: f64, min_period_s: f64) -> bool {
+    pub fn set_interval(
+        &mut self,
+        id: u32,
+        interval_us: f32,
+        now_s: f64,
+        min_period_s: f64,
+    ) -> bool {
         let Some((row, s)) = self.slot(id) else {
             return false;
         };
@@ -156,7 +164,7 @@ mod tests {
 
     #[test]
     fn streams_go_out_at_their_rates_heartbeat_first() {
-        let mut s = StreamSchedule::new();
+        let mut s = StreamSchedule::default();
         let mut counts = vec![0usize; STREAMS.len()];
         for k in 0..1000 {
             let due = s.due(k as f64 * 0.01);
@@ -175,16 +183,26 @@ mod tests {
 
     #[test]
     fn set_interval_stops_restores_and_is_bounded_by_the_physics_step() {
-        let mut s = StreamSchedule::new();
+        let mut s = StreamSchedule::default();
         s.due(0.0);
         assert!(s.set_interval(ATTITUDE_DATA::ID, -1.0, 0.0, 0.01));
-        assert!((0..100).all(|k| !s.due(k as f64 * 0.01).iter().any(|r| r.id == ATTITUDE_DATA::ID)));
+        assert!((0..100).all(|k| !s
+            .due(k as f64 * 0.01)
+            .iter()
+            .any(|r| r.id == ATTITUDE_DATA::ID)));
         assert!(s.set_interval(ATTITUDE_DATA::ID, 1.0, 1.0, 0.01));
         let n = (100..200)
-            .filter(|k| s.due(*k as f64 * 0.01).iter().any(|r| r.id == ATTITUDE_DATA::ID))
+            .filter(|k| {
+                s.due(*k as f64 * 0.01)
+                    .iter()
+                    .any(|r| r.id == ATTITUDE_DATA::ID)
+            })
             .count();
         assert_eq!(n, 100, "1 us asks for more than the physics rate: 100 Hz");
-        assert!(!s.set_interval(PARAM_VALUE_DATA::ID, 0.0, 2.0, 0.01), "not a stream");
+        assert!(
+            !s.set_interval(PARAM_VALUE_DATA::ID, 0.0, 2.0, 0.01),
+            "not a stream"
+        );
         assert!(!s.request_now(PARAM_VALUE_DATA::ID));
         assert!(s.request_now(HOME_POSITION_DATA::ID));
     }

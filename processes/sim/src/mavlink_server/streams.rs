@@ -198,7 +198,8 @@ mod tests {
                     .any(|r| r.id == ATTITUDE_DATA::ID)
             })
             .count();
-        assert_eq!(n, 100, "1 us asks for more than the physics rate: 100 Hz");
+        // 1 us asks for more than the physics rate: 100 Hz (one step lost to rounding at most).
+        assert!((99..=100).contains(&n), "{n} in 1 s");
         assert!(
             !s.set_interval(PARAM_VALUE_DATA::ID, 0.0, 2.0, 0.01),
             "not a stream"

@@ -4,12 +4,12 @@
 //! system (42 by default) sending GLOBAL_POSITION_INT at the GPS rate.
 //!
 //! The parts, each in its own module:
-//! - [`peers`]: the UDP socket and the peers it answers (udpin, plus an optional udpout).
-//! - [`streams`]: the stream table, (message, rate, builder) rows, and its schedule;
-//!   [`telemetry`] builds those messages from the sim state.
+//! - `peers`: the UDP socket and the peers it answers (udpin, plus an optional udpout).
+//! - `streams`: the stream table, (message, rate, builder) rows, and its schedule;
+//!   `telemetry` builds those messages from the sim state.
 //! - `commands` and `param_protocol`: COMMAND_LONG/INT with their ACKs (modes, arming, gimbal
 //!   control, message rates), the read-only parameters.
-//! - [`setpoints`]: SET_POSITION_TARGET_LOCAL_NED and GIMBAL_MANAGER_SET_PITCHYAW decoded.
+//! - `setpoints`: SET_POSITION_TARGET_LOCAL_NED and GIMBAL_MANAGER_SET_PITCHYAW decoded.
 //!
 //! Frames: the simulator is ENU/FLU with counter-clockwise yaw; the wire is NED/FRD with
 //! clockwise yaw; the conversions are the ones the autopilot link uses (`mav_conventions`).
@@ -19,10 +19,10 @@
 
 mod commands;
 mod param_protocol;
-pub mod peers;
-pub mod setpoints;
-pub mod streams;
-pub mod telemetry;
+mod peers;
+mod setpoints;
+mod streams;
+mod telemetry;
 
 use std::io;
 use std::net::SocketAddr;

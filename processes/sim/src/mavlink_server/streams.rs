@@ -7,11 +7,13 @@
 
 use mavlink::dialects::common::*;
 use mavlink::MessageData;
+use tracing::debug;
 
 use super::telemetry::{self as t, FromComponent, StreamSource};
 
 /// One periodic message of the autopilot.
 pub struct StreamRow {
+    /// The message's name, for logs.
     pub name: &'static str,
     pub id: u32,
     /// Default rate [Hz], also what SET_MESSAGE_INTERVAL with interval 0 restores.
@@ -144,6 +146,11 @@ impl StreamSchedule {
             v => (v as f64 * 1e-6).max(min_period_s),
         };
         s.next_s = now_s;
+        debug!(
+            stream = row.name,
+            period_s = s.period_s,
+            "message interval set"
+        );
         true
     }
 }

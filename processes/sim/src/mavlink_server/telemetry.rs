@@ -1,5 +1,5 @@
 //! The messages the simulated PX4 sends about itself, each built from the sim state: one
-//! function per message of the stream table ([`super::streams::STREAMS`]), the heartbeats of
+//! function per message of the stream table (`streams::STREAMS`), the heartbeats of
 //! the gimbal device and the GPS module, and the actor's GPS fix.
 //!
 //! Conversions to the wire (NED, FRD, clockwise yaw, scaled integers, `time_boot_ms`) are the

@@ -3,7 +3,6 @@
 mod bench_ipc;
 mod echo;
 mod eval;
-mod flight_plots;
 mod flight_scenario;
 mod flight_video;
 mod launcher;

@@ -4,7 +4,7 @@
 //! which `ξ_shot` itself is blocked.
 
 use cinepilot_eval::metrics::distance_to_free_space;
-use cinepilot_eval::{evaluation_planner_config, world, LEVELS};
+use cinepilot_eval::{evaluation_planner_config, exact_world, world, LEVELS};
 use rayon::prelude::*;
 
 fn main() {
@@ -16,14 +16,14 @@ fn main() {
             .into_par_iter()
             .map(|index| {
                 let w = world::generate(2018, spheres, index, 10.0, &shot, &p.framing).unwrap();
-                let prims = w.primitives();
+                let exact = exact_world(&w);
                 let (mut fits, mut free, mut blocked) = (0.0, 0.0, 0.0);
                 for i in 0..101 {
                     let xi = world::ideal_camera(&w.actor, &shot, &p.framing, i as f64 * 0.1);
-                    let d = distance_to_free_space(&prims, &xi, r);
+                    let d = distance_to_free_space(&exact, &xi, r);
                     fits += d;
                     blocked += f64::from(u8::from(d > 0.0));
-                    free += distance_to_free_space(&prims, &xi, r + p.obstacle_epsilon_m);
+                    free += distance_to_free_space(&exact, &xi, r + p.obstacle_epsilon_m);
                 }
                 [fits / 101.0, free / 101.0, blocked / 101.0]
             })

@@ -124,12 +124,16 @@ pub struct Scene<'a> {
 }
 
 impl Scene<'_> {
-    fn truth(&self, t: f64, drone: Vector3<f64>) -> PathSample {
+    /// Point `i` of `tr` with the truth at its time.
+    fn truth(&self, tr: &Trajectory, i: usize) -> PathSample {
+        let t = tr.t0 + i as f64 * tr.dt;
         PathSample {
-            t,
-            drone,
-            actor: self.world.actor.position_at(t),
-            ideal: ideal_camera(&self.world.actor, self.shot, self.framing, t),
+            t_s: t,
+            drone_m: tr.positions[i],
+            drone_vel_m_s: tr.velocities[i],
+            drone_acc_m_s2: tr.accelerations[i],
+            actor_centre_m: self.world.actor.position_at(t),
+            ideal_m: ideal_camera(&self.world.actor, self.shot, self.framing, t),
         }
     }
 
@@ -181,11 +185,8 @@ pub fn single_plan(
         )
         .map_err(scene.plan_error(setting, 0.0))?;
     let tr = &result.trajectory;
-    let samples = tr
-        .positions
-        .iter()
-        .enumerate()
-        .map(|(i, &q)| scene.truth(tr.t0 + i as f64 * tr.dt, q))
+    let samples = (0..tr.positions.len())
+        .map(|i| scene.truth(tr, i))
         .collect();
     Ok(Flight {
         samples,
@@ -302,12 +303,11 @@ pub fn receding_horizon(
         } else {
             t_next - 1e-9
         };
-        for (i, &q) in tr.positions.iter().enumerate() {
-            let ti = tr.t0 + i as f64 * tr.dt;
-            if ti > flown_until {
+        for i in 0..tr.positions.len() {
+            if tr.t0 + i as f64 * tr.dt > flown_until {
                 break;
             }
-            flight.samples.push(scene.truth(ti, q));
+            flight.samples.push(scene.truth(&tr, i));
         }
         drone = DroneState {
             position: tr.position_at(t_next),

@@ -1,6 +1,7 @@
-//! The Table-1 evaluation of the planner (Bonatti et al., ISER 2018, section 5 (c)):
-//! randomized sphere worlds, the planner with `J_occ + J_obs` and with `J_obs` alone from the
-//! same start, and metrics from exact geometry.
+//! Scoring, evaluation and figures: the exact-geometry metrics ([`metrics`]) and the PNG figures
+//! ([`figures`]) that both `cinepilot sim`'s flight report and the Table-1 evaluation use, and the
+//! Table-1 evaluation itself (Bonatti et al., ISER 2018, section 5 (c)): randomized sphere
+//! worlds, the planner with `J_occ + J_obs` and with `J_obs` alone from the same start.
 //!
 //! [`run_table1`] runs it (in parallel, reporting through a callback so the library stays
 //! quiet); [`report::write_outputs`] writes the Markdown table, the per-run CSV and JSON and the
@@ -20,6 +21,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use cinepilot_planner::PlannerConfig;
+use cinepilot_sim::world_map::WorldMap;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -213,7 +215,7 @@ fn run_world(
         shot: &shot,
         framing: &framing,
     };
-    let obstacles = world.primitives();
+    let exact = exact_world(&world);
     let mut records = Vec::with_capacity(2);
     let mut flights = Vec::with_capacity(2);
     for setting in CostSetting::ALL {
@@ -227,7 +229,7 @@ fn run_world(
                 world::noise_seed(options.seed, spheres, index),
             )?,
         };
-        let m = metrics::score(&obstacles, &flight.samples, options.drone_radius_m);
+        let m = metrics::score(&exact, &flight.samples, options.drone_radius_m);
         records.push(record(spheres, index, setting, &m, &flight));
         flights.push((setting, flight.samples));
     }
@@ -236,6 +238,15 @@ fn run_world(
         flights,
     });
     Ok((records, showcase))
+}
+
+/// `world`'s spheres as the exact world the metrics and figures judge against (no terrain: the
+/// ground of a Table-1 world is not an obstacle).
+pub fn exact_world(world: &World) -> WorldMap {
+    WorldMap {
+        primitives: world.primitives(),
+        ..WorldMap::default()
+    }
 }
 
 fn record(

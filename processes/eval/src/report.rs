@@ -41,7 +41,7 @@ pub fn write_outputs(outcome: &Table1Outcome, dir: &Path) -> Result<Vec<PathBuf>
     write(format!("{mode}_table1.md"), markdown(outcome))?;
     write(format!("{mode}_runs.csv"), csv(&outcome.runs))?;
     write(format!("{mode}_runs.json"), json(outcome))?;
-    written.extend(figures::write_all(outcome, dir)?);
+    written.extend(figures::table1::write_all(outcome, dir)?);
     Ok(written)
 }
 

@@ -6,7 +6,9 @@
 use std::sync::Arc;
 
 use cinepilot_eval::flight::{single_plan, Flight, Scene};
-use cinepilot_eval::{evaluation_planner_config, metrics, world, CostSetting, Table1Options};
+use cinepilot_eval::{
+    evaluation_planner_config, exact_world, metrics, world, CostSetting, Table1Options,
+};
 use cinepilot_planner::PlannerConfig;
 
 /// The evaluation's planner with the obstacle weight of the table that collided.
@@ -31,7 +33,7 @@ fn fly_world_79(planner: &PlannerConfig) -> (Flight, metrics::PathMetrics) {
         framing: &framing,
     };
     let flight = single_plan(&scene, CostSetting::OcclusionAndObstacle, planner).unwrap();
-    let m = metrics::score(&w.primitives(), &flight.samples, options.drone_radius_m);
+    let m = metrics::score(&exact_world(&w), &flight.samples, options.drone_radius_m);
     (flight, m)
 }
 

@@ -9,7 +9,6 @@ pub mod gps;
 pub mod mavlink_server;
 pub mod modes;
 pub mod process;
-pub mod score;
 pub mod vehicle;
 pub mod world;
 pub mod world_map;

@@ -1,0 +1,18 @@
+//! `cinepilot sim`: flies a scenario in simulation with the whole process set, each process its
+//! own OS process under the launcher in a domain of its own, records the ground truth and the
+//! plans from the bus, and at the end prints and writes the flight report (scores from truth in
+//! exact geometry, every stage's latency and deadline misses, fault-injection outcomes) as JSON
+//! and PNG views.
+//!
+//! [`args`]: the command line; [`run`]: start the process set, fly, inject the faults;
+//! [`record`]: what is taken off the bus; [`report`]: scores -> `FlightReport`, printed and
+//! written with the figures. Scores and figures come from `cinepilot_eval`, the same layer the
+//! Table-1 evaluation uses.
+
+mod args;
+mod record;
+mod report;
+mod run;
+
+pub use args::SimArgs;
+pub use run::run;

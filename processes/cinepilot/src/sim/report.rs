@@ -1,0 +1,551 @@
+//! The flight report of `cinepilot sim`: the flight scored from truth in exact geometry (the
+//! same metrics as the Table-1 evaluation), the framing and the vision loop checked against
+//! truth, every stage's latency and deadline misses, and the fault-injection outcomes; printed,
+//! and written as `report.json` with `truth.csv` and the figures.
+
+use std::path::{Path, PathBuf};
+
+use cinepilot_eval::figures::flight::{FlightFigures, PlanLine};
+use cinepilot_eval::metrics::{
+    self, actor_visible, clearance_m, FlightScore, FramingScore, PathSample, Pinhole, ScoreConfig,
+};
+use cinepilot_planner::process::PlannerParams;
+use cinepilot_sim::world_map::WorldMap;
+use nalgebra::Vector3;
+use serde::Serialize;
+use shared_types::stats::name_str;
+use shared_types::{track_status, SimTruth};
+
+use super::args::Kill;
+use super::record::{actor_centre, camera_pose, Recording};
+use crate::flight_scenario::Loaded;
+use crate::flight_video::VideoRecorder;
+use crate::launcher::Outcome;
+
+/// What the flight was set up with.
+pub struct Setup<'a> {
+    pub loaded: &'a Loaded,
+    pub domain: &'a str,
+    pub duration_s: f64,
+    pub world: &'a WorldMap,
+    pub planner: &'a PlannerParams,
+    /// [s] the autopilot link's `max_trajectory_age_s`.
+    pub max_trajectory_age_s: f64,
+    /// The simulated camera, for the framing and vision scores.
+    pub camera: Pinhole,
+    pub kills: &'a [Kill],
+}
+
+/// What the flight left behind.
+pub struct Flown<'a> {
+    pub recording: &'a Recording,
+    /// [s] when each of `Setup::kills` was sent (None: the process was not running).
+    pub killed_at_s: &'a [Option<f64>],
+    pub outcome: &'a Outcome,
+    pub video: Option<&'a VideoRecorder>,
+}
+
+/// What the fault did and how the flight loop coped.
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultOutcome {
+    pub kill: Kill,
+    /// [s] when the kill was sent (None: the process was not running).
+    pub killed_at_s: Option<f64>,
+    /// [s] arrival of the last trajectory before the kill.
+    pub last_trajectory_s: Option<f64>,
+    /// [s] when the autopilot link stops flying it: arrival + `max_trajectory_age_s`.
+    pub trajectory_expiry_s: Option<f64>,
+    /// [s] first trajectory after the kill (the process is back).
+    pub resumed_s: Option<f64>,
+    /// [s] from the expiry until the drone is at rest (speed below 0.3 m/s).
+    pub at_rest_after_expiry_s: Option<f64>,
+    /// [m/s] largest drone speed from 1 s after the expiry until the resume.
+    pub max_speed_while_holding_m_s: Option<f64>,
+    /// [m/s] largest drone speed from coming to rest until the resume.
+    pub max_speed_after_rest_m_s: Option<f64>,
+    /// [m] largest distance from where it came to rest until the resume.
+    pub drift_after_rest_m: Option<f64>,
+    /// [m] how far the drone moved in the 5 s after the resume.
+    pub moved_after_resume_m: Option<f64>,
+}
+
+/// One latency series of one stage.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageLatency {
+    pub process: String,
+    pub series: String,
+    pub count: u64,
+    pub p50_us: u64,
+    pub p99_us: u64,
+    pub max_us: u64,
+    pub deadline_misses: u64,
+    pub invalid: u64,
+}
+
+/// The flight report (`report.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct FlightReport {
+    pub scenario: String,
+    pub name: String,
+    pub description: String,
+    pub domain: String,
+    pub duration_s: f64,
+    /// [s] flight time the scores start (first plan + settle).
+    pub scored_from_s: Option<f64>,
+    /// Over the scored window.
+    pub score: Option<FlightScore>,
+    /// Over the whole flight (collisions count from the take-off).
+    pub whole_flight: FlightScore,
+    /// The camera's framing of the actor over the scored window, from truth (the actor's true
+    /// centre projected with the camera's true pose against the shot's screen position).
+    pub framing: Option<FramingScore>,
+    pub camera: Pinhole,
+    pub score_config: ScoreConfig,
+    pub plans: usize,
+    pub holds: usize,
+    pub restarts: Vec<(String, u32)>,
+    pub faults: Vec<FaultOutcome>,
+    pub latency: Vec<StageLatency>,
+    /// Point clouds in the map are scored through the planner's distance map, not exactly.
+    pub approximate_geometry: bool,
+    pub files: Vec<PathBuf>,
+    /// Each process's log, `<name>.log`.
+    pub logs: PathBuf,
+    /// The vision loop, from its messages checked against truth.
+    pub vision: VisionScore,
+    /// Frames written to the annotated video.
+    pub video_frames: u64,
+}
+
+/// The vision loop's record: detector rate, whether it found the actor where it could be seen,
+/// and the tracker's losses.
+#[derive(Debug, Clone, Serialize)]
+pub struct VisionScore {
+    pub detection_messages: usize,
+    pub detections_per_s: f64,
+    /// [px] the actor's projected height from which detection is scored.
+    pub min_actor_height_px: f64,
+    /// Detector frames in which the actor was in the image, unoccluded (its head, centre and
+    /// feet in view of the camera) and at least `min_actor_height_px` tall.
+    pub frames_actor_detectable: usize,
+    /// Share of those with a detection box around the actor's projected centre.
+    pub detected_when_detectable: f64,
+    pub track_frames: usize,
+    /// Share of tracked frames with a target (tracking or coasting).
+    pub tracking_share: f64,
+    /// Transitions from tracking or coasting to lost.
+    pub track_losses: usize,
+}
+
+/// Scores the flight, writes the figures, `truth.csv` and `report.json` into `out`, and returns
+/// the report.
+pub fn write(out: &Path, setup: &Setup, flown: &Flown) -> Result<FlightReport, String> {
+    let rec = flown.recording;
+    let samples = rec.samples(setup.planner);
+    let mut report = score(setup, flown, &samples);
+    let plans: Vec<PlanLine> = rec
+        .plans
+        .iter()
+        .filter(|p| !p.hold)
+        .map(|p| PlanLine {
+            received_s: p.received_s,
+            points_enu_m: &p.points,
+        })
+        .collect();
+    let actor_ground: Vec<Vector3<f64>> = rec
+        .truth
+        .iter()
+        .map(|(_, m)| m.actor_pos_enu_m.into())
+        .collect();
+    let figures = FlightFigures {
+        name: &setup.loaded.scenario.name,
+        world: setup.world,
+        samples: &samples,
+        actor_ground_m: &actor_ground,
+        actor_heading_rad: rec.truth.first().map_or(0.0, |(_, m)| m.actor_yaw_enu_rad),
+        plans: &plans,
+        forecasts: &rec.forecasts,
+        drone_radius_m: setup.planner.planner.drone_radius_m,
+    };
+    report.files =
+        cinepilot_eval::figures::flight::write(out, &figures).map_err(|e| e.to_string())?;
+    report
+        .files
+        .push(write_truth_csv(out, setup.world, &samples)?);
+    if let Some(v) = flown.video {
+        if v.frames > 0 {
+            report.files.push(v.path().to_path_buf());
+        }
+        report.video_frames = v.frames;
+    }
+    report.logs = out.join("logs");
+    let json_path = out.join("report.json");
+    report.files.push(json_path.clone());
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    std::fs::write(&json_path, json).map_err(|e| format!("{}: {e}", json_path.display()))?;
+    Ok(report)
+}
+
+/// The report's scores of the flight's truth `samples` (without the files).
+fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
+    let (rec, planner) = (flown.recording, &setup.planner.planner);
+    let config = ScoreConfig {
+        drone_radius_m: planner.drone_radius_m,
+        ..ScoreConfig::default()
+    };
+    let whole = metrics::score_flight(setup.world, samples, &config);
+    let first_plan = rec.plans.iter().find(|p| !p.hold).map(|p| p.received_s);
+    let scored_from = first_plan.map(|t| t + setup.loaded.scenario.settle_s);
+    let scored = scored_from.and_then(|from| {
+        let i = samples.iter().position(|s| s.t_s >= from)?;
+        Some(metrics::score_flight(setup.world, &samples[i..], &config))
+    });
+    let framing = scored_from.map(|from| {
+        let views: Vec<_> = rec
+            .truth
+            .iter()
+            .filter(|(t, _)| *t >= from)
+            .map(|(_, m)| {
+                let (eye, q) = camera_pose(m);
+                (eye, q, actor_centre(m))
+            })
+            .collect();
+        let g = setup
+            .planner
+            .shot
+            .geometry_at(rec.t0_mono_s + from, &planner.framing);
+        metrics::framing(&setup.camera, &views, (g.screen_x, g.screen_y))
+    });
+    let mut latency = Vec::new();
+    for (process, st) in &flown.outcome.latest {
+        for s in &st.series[..st.n_series as usize] {
+            latency.push(StageLatency {
+                process: process.clone(),
+                series: name_str(&s.name),
+                count: s.count,
+                p50_us: s.p50_us,
+                p99_us: s.p99_us,
+                max_us: s.max_us,
+                deadline_misses: s.misses,
+                invalid: s.invalid,
+            });
+        }
+    }
+    let scenario = &setup.loaded.scenario;
+    FlightReport {
+        scenario: setup.loaded.name.clone(),
+        name: scenario.name.clone(),
+        description: scenario.description.clone(),
+        domain: setup.domain.to_string(),
+        duration_s: setup.duration_s,
+        scored_from_s: scored_from,
+        score: scored,
+        whole_flight: whole,
+        framing,
+        camera: setup.camera,
+        score_config: config,
+        plans: rec.plans.iter().filter(|p| !p.hold).count(),
+        holds: rec.plans.iter().filter(|p| p.hold).count(),
+        restarts: flown
+            .outcome
+            .restarts
+            .iter()
+            .map(|(n, r)| (n.to_string(), *r))
+            .collect(),
+        faults: fault_outcomes(
+            rec,
+            samples,
+            setup.kills,
+            flown.killed_at_s,
+            setup.max_trajectory_age_s,
+        ),
+        latency,
+        approximate_geometry: setup.world.clouds.is_some(),
+        files: Vec::new(),
+        logs: PathBuf::new(),
+        vision: vision_score(rec, setup.world, &setup.camera, setup.duration_s),
+        video_frames: 0,
+    }
+}
+
+/// Every truth sample with the ideal shot position, the clearance and the visibility, as CSV.
+fn write_truth_csv(
+    out: &Path,
+    world: &WorldMap,
+    samples: &[PathSample],
+) -> Result<PathBuf, String> {
+    use std::fmt::Write as _;
+    let mut csv = String::from(
+        "t_s,drone_x_m,drone_y_m,drone_z_m,drone_vx_m_s,drone_vy_m_s,drone_vz_m_s,actor_x_m,actor_y_m,actor_z_m,ideal_x_m,ideal_y_m,ideal_z_m,clearance_m,actor_visible\n",
+    );
+    for s in samples {
+        let (d, v, a, g) = (s.drone_m, s.drone_vel_m_s, s.actor_centre_m, s.ideal_m);
+        let c = clearance_m(world, &d);
+        let _ =
+            writeln!(
+            csv,
+            "{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{}",
+            s.t_s,
+            d.x,
+            d.y,
+            d.z,
+            v.x,
+            v.y,
+            v.z,
+            a.x,
+            a.y,
+            a.z,
+            g.x,
+            g.y,
+            g.z,
+            if c.is_finite() { format!("{c:.3}") } else { String::new() },
+            actor_visible(world, &d, &a) as u8
+        );
+    }
+    let path = out.join("truth.csv");
+    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(path)
+}
+
+/// [px] the actor's projected height from which the detector is expected to find it.
+const DETECTABLE_HEIGHT_PX: f64 = 60.0;
+
+/// Scores the detector and the tracker against truth: each detections message is matched to the
+/// truth it was rendered from (the sim view stamps frames with the truth's origin time).
+fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f64) -> VisionScore {
+    let by_time: std::collections::HashMap<u64, &SimTruth> = rec
+        .truth
+        .iter()
+        .map(|(_, m)| (m.stamp.t_origin_ns, m))
+        .collect();
+    let (mut detectable, mut detected) = (0usize, 0usize);
+    for d in &rec.detections {
+        let Some(m) = by_time.get(&d.stamp.t_origin_ns) else {
+            continue;
+        };
+        let (eye, q) = camera_pose(m);
+        let foot = Vector3::from(m.actor_pos_enu_m) + Vector3::new(0.0, 0.0, 0.05);
+        let head = foot + Vector3::new(0.0, 0.0, m.actor_height_m - 0.1);
+        let centre = actor_centre(m);
+        let inside = |p: &(f64, f64)| {
+            (0.0..camera.width_px).contains(&p.0) && (0.0..camera.height_px).contains(&p.1)
+        };
+        let (Some(pf), Some(ph), Some(pc)) = (
+            camera.project(&eye, &q, &foot),
+            camera.project(&eye, &q, &head),
+            camera.project(&eye, &q, &centre),
+        ) else {
+            continue;
+        };
+        let clear = [foot, head, centre]
+            .iter()
+            .all(|p| actor_visible(world, &eye, p));
+        if !(inside(&pf) && inside(&ph) && clear && (pf.1 - ph.1).abs() >= DETECTABLE_HEIGHT_PX) {
+            continue;
+        }
+        detectable += 1;
+        let hit = d.items[..(d.n as usize).min(d.items.len())]
+            .iter()
+            .any(|b| {
+                let b = &b.bbox;
+                let (u, v) = (pc.0 as f32, pc.1 as f32);
+                u >= b.x - 5.0 && u <= b.x + b.w + 5.0 && v >= b.y - 5.0 && v <= b.y + b.h + 5.0
+            });
+        detected += hit as usize;
+    }
+    let with_target = rec
+        .tracks
+        .iter()
+        .filter(|(_, s)| *s != track_status::LOST)
+        .count();
+    let losses = rec
+        .tracks
+        .windows(2)
+        .filter(|w| w[0].1 != track_status::LOST && w[1].1 == track_status::LOST)
+        .count();
+    VisionScore {
+        detection_messages: rec.detections.len(),
+        detections_per_s: rec.detections.len() as f64 / duration.max(1e-9),
+        min_actor_height_px: DETECTABLE_HEIGHT_PX,
+        frames_actor_detectable: detectable,
+        detected_when_detectable: if detectable == 0 {
+            0.0
+        } else {
+            detected as f64 / detectable as f64
+        },
+        track_frames: rec.tracks.len(),
+        tracking_share: if rec.tracks.is_empty() {
+            0.0
+        } else {
+            with_target as f64 / rec.tracks.len() as f64
+        },
+        track_losses: losses,
+    }
+}
+
+/// How the flight loop coped with each injected fault, from the plans and the truth.
+fn fault_outcomes(
+    rec: &Recording,
+    samples: &[PathSample],
+    specs: &[Kill],
+    killed: &[Option<f64>],
+    max_age_s: f64,
+) -> Vec<FaultOutcome> {
+    specs
+        .iter()
+        .zip(killed)
+        .map(|(kill, &killed_at)| {
+            let mut f = FaultOutcome {
+                kill: kill.clone(),
+                killed_at_s: killed_at,
+                last_trajectory_s: None,
+                trajectory_expiry_s: None,
+                resumed_s: None,
+                at_rest_after_expiry_s: None,
+                max_speed_while_holding_m_s: None,
+                max_speed_after_rest_m_s: None,
+                drift_after_rest_m: None,
+                moved_after_resume_m: None,
+            };
+            let Some(at) = killed_at else { return f };
+            f.last_trajectory_s = rec
+                .plans
+                .iter()
+                .rev()
+                .find(|p| !p.hold && p.received_s <= at)
+                .map(|p| p.received_s);
+            f.trajectory_expiry_s = f.last_trajectory_s.map(|t| t + max_age_s);
+            f.resumed_s = rec
+                .plans
+                .iter()
+                .find(|p| !p.hold && p.received_s > at)
+                .map(|p| p.received_s);
+            let end = f.resumed_s.unwrap_or(f64::INFINITY);
+            if let Some(expiry) = f.trajectory_expiry_s {
+                let window = |from: f64| {
+                    samples
+                        .iter()
+                        .filter(move |s| s.t_s >= from && s.t_s <= end)
+                };
+                f.max_speed_while_holding_m_s = window(expiry + 1.0)
+                    .map(|s| s.drone_vel_m_s.norm())
+                    .reduce(f64::max);
+                if let Some(rest) = window(expiry).find(|s| s.drone_vel_m_s.norm() < 0.3) {
+                    f.at_rest_after_expiry_s = Some(rest.t_s - expiry);
+                    f.max_speed_after_rest_m_s = window(rest.t_s)
+                        .map(|s| s.drone_vel_m_s.norm())
+                        .reduce(f64::max);
+                    f.drift_after_rest_m = window(rest.t_s)
+                        .map(|s| (s.drone_m - rest.drone_m).norm())
+                        .reduce(f64::max);
+                }
+            }
+            if let Some(resumed) = f.resumed_s {
+                let at_resume = samples.iter().find(|s| s.t_s >= resumed);
+                let later = samples.iter().find(|s| s.t_s >= resumed + 5.0);
+                if let (Some(a), Some(b)) = (at_resume, later) {
+                    f.moved_after_resume_m = Some((b.drone_m - a.drone_m).norm());
+                }
+            }
+            f
+        })
+        .collect()
+}
+
+/// Prints `r` for a person at the terminal.
+pub fn print(r: &FlightReport) {
+    println!();
+    println!("Flight report: {} ({})", r.name, r.scenario);
+    let line = |label: &str, s: &FlightScore| {
+        println!(
+            "  {label}: {:.0} s, collisions {} (min clearance {}), actor visible {:.1} %, \
+             distance to the ideal shot median {:.2} m / p90 {:.2} m (where the shot is free: median {:.2} m, {:.0} % of the time), \
+             on the shot (< {:.0} m) {:.0} %",
+            s.duration_s,
+            s.collisions,
+            s.min_clearance_m
+                .map_or("none: no obstacle".to_string(), |c| format!("{c:.2} m")),
+            100.0 * s.visibility,
+            s.distance_to_shot_m.median,
+            s.distance_to_shot_m.p90,
+            s.distance_to_free_shot_m.median,
+            100.0 * s.shot_free,
+            r.score_config.on_shot_m,
+            100.0 * s.on_shot,
+        );
+        println!(
+            "      speed mean {:.2} / max {:.2} m/s, acceleration p90 {:.2} / max {:.2} m/s², jerk p90 {:.1} / max {:.1} m/s³",
+            s.speed_m_s.mean,
+            s.speed_m_s.max,
+            s.acceleration_m_s2.p90,
+            s.acceleration_m_s2.max,
+            s.jerk_m_s3.p90,
+            s.jerk_m_s3.max
+        );
+    };
+    match (&r.score, r.scored_from_s) {
+        (Some(s), Some(from)) => line(&format!("filming (from {from:.1} s)"), s),
+        _ => println!("  filming: no plan arrived, nothing to score"),
+    }
+    line("whole flight", &r.whole_flight);
+    if let Some(f) = &r.framing {
+        println!(
+            "  framing (truth): actor in the image {:.1} % of {} samples; error from the shot's screen position median {:.1} % / p90 {:.1} % of the image width",
+            100.0 * f.in_image,
+            f.frames,
+            100.0 * f.error_of_width.median,
+            100.0 * f.error_of_width.p90
+        );
+    }
+    let v = &r.vision;
+    println!(
+        "  vision: {:.1} detections/s; actor detected in {:.1} % of {} frames where it was unoccluded and >= {:.0} px tall; a target in {:.1} % of {} tracker frames, {} track losses; {} video frames",
+        v.detections_per_s,
+        100.0 * v.detected_when_detectable,
+        v.frames_actor_detectable,
+        v.min_actor_height_px,
+        100.0 * v.tracking_share,
+        v.track_frames,
+        v.track_losses,
+        r.video_frames
+    );
+    println!(
+        "  plans {}, hold trajectories {}, restarts: {}",
+        r.plans,
+        r.holds,
+        r.restarts
+            .iter()
+            .map(|(n, k)| format!("{n} {k}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for f in &r.faults {
+        println!(
+            "  fault {}@{:.1}+{:.1}: {f:?}",
+            f.kill.process, f.kill.at_s, f.kill.down_s
+        );
+    }
+    println!();
+    println!(
+        "  {:<12} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "stage", "series", "count", "p50 us", "p99 us", "max us", "misses", "invalid"
+    );
+    for l in &r.latency {
+        println!(
+            "  {:<12} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
+            l.process,
+            l.series,
+            l.count,
+            l.p50_us,
+            l.p99_us,
+            l.max_us,
+            l.deadline_misses,
+            l.invalid
+        );
+    }
+    println!();
+    for f in &r.files {
+        println!("  wrote {}", f.display());
+    }
+    println!("  process logs in {}", r.logs.display());
+}

@@ -8,11 +8,11 @@
 
 use camera::sim::{Palette, Renderer, Scene, SpriteSet};
 use camera::{SimViewParams, VTEST_AVI};
-use cinepilot_planner::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
 use shared_types::{SimTruth, Stamp};
 use std::sync::Arc;
 use std::time::Instant;
+use world::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
 
 fn look_at(eye: Vector3<f64>, target: Vector3<f64>) -> [f64; 4] {
     let f = (target - eye).normalize();
@@ -107,7 +107,7 @@ fn report(label: &str, (wall, cpu): &(Vec<f64>, Vec<f64>)) {
 }
 
 /// A rolling 100 m x 100 m height map (1 m cells, up to 4 m high).
-fn hills() -> cinepilot_planner::map::heightmap::HeightMap {
+fn hills() -> world::map::heightmap::HeightMap {
     let n = 101;
     let heights = (0..n * n)
         .map(|i| {
@@ -115,7 +115,7 @@ fn hills() -> cinepilot_planner::map::heightmap::HeightMap {
             2.0 + 2.0 * (0.11 * x).sin() * (0.07 * y).cos() - 2.0 * (-(x * x + y * y) / 200.0).exp()
         })
         .collect();
-    cinepilot_planner::map::heightmap::HeightMap {
+    world::map::heightmap::HeightMap {
         origin: nalgebra::Vector2::new(-50.0, -50.0),
         cell_size: 1.0,
         rows: n,

@@ -3,9 +3,9 @@
 //! They live here rather than in `rt_config` because the simulated view reads the planner's
 //! [`MapSpec`], and `rt_config` depends on no process crate.
 
-use cinepilot_planner::scenario::MapSpec;
 use serde::Deserialize;
 use std::path::PathBuf;
+use world::MapSpec;
 
 /// OpenCV's sample pedestrian footage, from Debian's `opencv-doc`.
 pub use rt_config::VTEST_AVI;

@@ -3,12 +3,12 @@
 
 use camera::sim::{Palette, Renderer, Scene, SpriteSet};
 use camera::{params::Intrinsics, SimViewParams, VTEST_AVI};
-use cinepilot_planner::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
 use opencv::core::{Mat, Rect, Size, Vector};
 use opencv::prelude::*;
 use shared_types::{SimTruth, Stamp};
 use std::sync::{Arc, OnceLock};
+use world::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
 
 const W: u32 = 640;
 const H: u32 = 480;
@@ -406,7 +406,7 @@ fn a_ridge_of_the_height_map_hides_the_actor_behind_it() {
         text.push('\n');
     }
     std::fs::write(&path, text).unwrap();
-    let terrain = cinepilot_planner::map::heightmap::load_text(&path).unwrap();
+    let terrain = world::map::heightmap::load_text(&path).unwrap();
     let p = default_params();
     let mut r = Renderer::new(
         W,

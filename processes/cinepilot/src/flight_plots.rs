@@ -6,8 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
-use cinepilot_planner::geometry::Primitive;
-use cinepilot_sim::world_map::WorldMap;
+use world::geometry::Primitive;
+use world::WorldMap;
 use nalgebra::{Vector2, Vector3};
 use plotters::prelude::*;
 

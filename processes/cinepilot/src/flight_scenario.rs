@@ -24,7 +24,7 @@
 
 use std::path::{Path, PathBuf};
 
-use cinepilot_planner::scenario::MapSpec;
+use world::MapSpec;
 use cinepilot_planner::{PlannerConfig, Shot};
 use cinepilot_sim::actor::ActorScript;
 use cinepilot_sim::gps::GpsConfig;

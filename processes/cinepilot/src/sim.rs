@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use cinepilot_planner::{Framing, PlannerConfig, Shot};
 use cinepilot_sim::score::{self, FlightScore, FramingScore, Pinhole, ScoreConfig, TruthSample};
-use cinepilot_sim::world_map::WorldMap;
+use world::WorldMap;
 use harness::process::ProcessArgs;
 use harness::Bus;
 use indicatif::{ProgressBar, ProgressStyle};

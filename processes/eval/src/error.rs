@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use cinepilot_planner::{MapError, PlanError};
+use cinepilot_planner::PlanError;
+use world::MapError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {

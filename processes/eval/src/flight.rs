@@ -269,7 +269,7 @@ pub fn receding_horizon(
             .map(|s| ActorSample {
                 t: s.t_s,
                 position: s.pos_enu_m,
-                velocity: s.vel_enu_mps,
+                velocity: s.vel_enu_m_s,
             })
             .collect();
         let result = planner

@@ -23,11 +23,11 @@ use cinepilot_planner::PlannerConfig;
 use rayon::prelude::*;
 use serde::Serialize;
 
+pub use self::world::World;
 pub use error::EvalError;
 pub use flight::{CostSetting, GpsNoise, RecedingConfig};
 pub use metrics::{PathMetrics, PathSample};
 pub use summary::{Cell, RunRecord, Stats, Table};
-pub use world::World;
 
 use flight::{Flight, Scene};
 

@@ -1,13 +1,13 @@
 //! Success metrics of a flown or planned camera path, from exact geometry only.
 //!
 //! Nothing here reads the planner's distance map or its costs: visibility and clearance come
-//! from [`cinepilot_planner::geometry`] against the true primitives, the shot distance from the
+//! from [`world::geometry`] against the true primitives, the shot distance from the
 //! true actor's `ξ_shot`. So a planner that fooled itself (a map too coarse, a cost that
 //! under-counts) shows up here.
 
-use cinepilot_planner::geometry::{self, Primitive};
 use nalgebra::Vector3;
 use serde::Serialize;
+use world::geometry::{self, Primitive};
 
 /// One time sample of a camera path with the truth it is judged against.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -116,7 +116,7 @@ pub fn distance_to_free_space(obstacles: &[Primitive], p: &Vector3<f64>, radius:
 
 #[cfg(test)]
 mod tests {
-    use cinepilot_planner::geometry::Sphere;
+    use world::geometry::Sphere;
 
     use super::*;
 

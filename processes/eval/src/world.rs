@@ -8,7 +8,6 @@
 
 use std::f64::consts::PI;
 
-use cinepilot_planner::geometry::{Primitive, Sphere};
 use cinepilot_planner::{
     ActorSample, Framing, GridSpec, Shot, ShotParams, ShotScale, SignedDistanceMap,
 };
@@ -16,6 +15,7 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use world::geometry::{Primitive, Sphere};
 
 use crate::error::EvalError;
 

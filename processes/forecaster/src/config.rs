@@ -48,9 +48,9 @@ pub struct FilterConfig {
     /// Vertical std dev used when a fix reports no accuracy (0) [m].
     pub fallback_v_std_m: f64,
     /// Std dev of the velocity at (re-)initialisation, per axis [m/s].
-    pub init_vel_std_mps: f64,
+    pub init_vel_std_m_s: f64,
     /// Std dev of the acceleration at (re-)initialisation, per axis [m/s²] (CA model only).
-    pub init_accel_std_mps2: f64,
+    pub init_accel_std_m_s2: f64,
     /// A gap between fixes longer than this resets the filter at the new fix [s].
     pub max_gap_s: f64,
     /// Innovation gate: fixes whose squared Mahalanobis distance exceeds this are rejected.
@@ -73,8 +73,8 @@ impl Default for FilterConfig {
             min_v_std_m: 0.5,
             fallback_h_std_m: 3.0,
             fallback_v_std_m: 5.0,
-            init_vel_std_mps: 5.0,
-            init_accel_std_mps2: 2.0,
+            init_vel_std_m_s: 5.0,
+            init_accel_std_m_s2: 2.0,
             max_gap_s: 5.0,
             gate_chi2: 16.27,
             reinit_after_rejections: 5,
@@ -93,7 +93,7 @@ pub struct ForecastConfig {
     /// Predicted speed is clamped to this [m/s]; 0 disables the clamp. Set it for the actor
     /// class being filmed (about 3 m/s walking, 7 running, 15 on a bicycle, 40 in a car) so a
     /// noisy velocity estimate cannot send the forecast where the actor cannot go.
-    pub max_speed_mps: f64,
+    pub max_speed_m_s: f64,
 }
 
 impl Default for ForecastConfig {
@@ -101,7 +101,7 @@ impl Default for ForecastConfig {
         Self {
             samples: 101,
             dt_s: 0.1,
-            max_speed_mps: 0.0,
+            max_speed_m_s: 0.0,
         }
     }
 }
@@ -128,8 +128,8 @@ impl ForecasterConfig {
             ("filter.min_v_std_m", f.min_v_std_m),
             ("filter.fallback_h_std_m", f.fallback_h_std_m),
             ("filter.fallback_v_std_m", f.fallback_v_std_m),
-            ("filter.init_vel_std_mps", f.init_vel_std_mps),
-            ("filter.init_accel_std_mps2", f.init_accel_std_mps2),
+            ("filter.init_vel_std_m_s", f.init_vel_std_m_s),
+            ("filter.init_accel_std_m_s2", f.init_accel_std_m_s2),
             ("filter.max_gap_s", f.max_gap_s),
             ("filter.gate_chi2", f.gate_chi2),
             ("forecast.dt_s", self.forecast.dt_s),
@@ -143,10 +143,10 @@ impl ForecasterConfig {
                 });
             }
         }
-        let s = self.forecast.max_speed_mps;
+        let s = self.forecast.max_speed_m_s;
         if !(s.is_finite() && s >= 0.0) {
             return Err(ConfigError {
-                key: "forecast.max_speed_mps",
+                key: "forecast.max_speed_m_s",
                 value: s,
                 reason: "must be >= 0 (0 disables the clamp)",
             });
@@ -193,7 +193,7 @@ mod tests {
     fn toml_overrides_and_model_names_parse() {
         let c: ForecasterConfig = toml::from_str(
             "[filter]\nmodel = \"constant_acceleration\"\ngate_chi2 = 11.34\n\
-             [forecast]\nsamples = 51\nmax_speed_mps = 3.0\n",
+             [forecast]\nsamples = 51\nmax_speed_m_s = 3.0\n",
         )
         .unwrap();
         assert_eq!(c.filter.model, MotionModel::ConstantAcceleration);
@@ -214,7 +214,7 @@ mod tests {
         c.filter.max_gap_s = -1.0;
         assert_eq!(c.validate().unwrap_err().key, "filter.max_gap_s");
         let mut c = ForecasterConfig::default();
-        c.forecast.max_speed_mps = f64::NAN;
-        assert_eq!(c.validate().unwrap_err().key, "forecast.max_speed_mps");
+        c.forecast.max_speed_m_s = f64::NAN;
+        assert_eq!(c.validate().unwrap_err().key, "forecast.max_speed_m_s");
     }
 }

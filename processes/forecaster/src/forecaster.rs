@@ -83,9 +83,9 @@ pub struct FixCounters {
 pub struct ActorEstimate {
     pub t_s: f64,
     pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
+    pub vel_enu_m_s: Vector3<f64>,
     /// Zero for the constant-velocity model.
-    pub acc_enu_mps2: Vector3<f64>,
+    pub acc_enu_m_s2: Vector3<f64>,
     pub pos_cov_m2: Matrix3<f64>,
     pub vel_cov_m2ps2: Matrix3<f64>,
 }
@@ -95,7 +95,7 @@ pub struct ActorEstimate {
 pub struct ForecastSample {
     pub t_s: f64,
     pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
+    pub vel_enu_m_s: Vector3<f64>,
     /// Full 3x3 position covariance [m²].
     pub pos_cov_m2: Matrix3<f64>,
 }
@@ -105,7 +105,7 @@ impl Default for ForecastSample {
         Self {
             t_s: 0.0,
             pos_enu_m: Vector3::zeros(),
-            vel_enu_mps: Vector3::zeros(),
+            vel_enu_m_s: Vector3::zeros(),
             pos_cov_m2: Matrix3::zeros(),
         }
     }
@@ -251,8 +251,8 @@ impl Forecaster {
         Some(with_kf!(&track.chain, kf => ActorEstimate {
             t_s: track.t_s,
             pos_enu_m: kf.position(),
-            vel_enu_mps: kf.velocity(),
-            acc_enu_mps2: kf.acceleration(),
+            vel_enu_m_s: kf.velocity(),
+            acc_enu_m_s2: kf.acceleration(),
             pos_cov_m2: kf.position_cov(),
             vel_cov_m2ps2: kf.velocity_cov(),
         }))
@@ -266,7 +266,7 @@ impl Forecaster {
             return false;
         };
         let psd = process_psd(&self.filter);
-        let (t0, dt, max_speed) = (track.t_s, self.forecast.dt_s, self.forecast.max_speed_mps);
+        let (t0, dt, max_speed) = (track.t_s, self.forecast.dt_s, self.forecast.max_speed_m_s);
         with_kf!(track.chain, kf => propagate(kf, t0, dt, &psd, max_speed, out));
         true
     }
@@ -295,13 +295,13 @@ impl Forecaster {
         let (p, f) = (&fix.pos_enu_m, &self.filter);
         let chain = match f.model {
             MotionModel::ConstantVelocity => {
-                Chain::Cv(KinematicKf::new(p, r, f.init_vel_std_mps, 0.0))
+                Chain::Cv(KinematicKf::new(p, r, f.init_vel_std_m_s, 0.0))
             }
             MotionModel::ConstantAcceleration => Chain::Ca(KinematicKf::new(
                 p,
                 r,
-                f.init_vel_std_mps,
-                f.init_accel_std_mps2,
+                f.init_vel_std_m_s,
+                f.init_accel_std_m_s2,
             )),
         };
         self.track = Some(Track {
@@ -353,7 +353,7 @@ fn propagate<const N: usize>(
         *sample = ForecastSample {
             t_s: t0 + k as f64 * dt,
             pos_enu_m: kf.position(),
-            vel_enu_mps: kf.velocity(),
+            vel_enu_m_s: kf.velocity(),
             pos_cov_m2: kf.position_cov(),
         };
     }

@@ -3,9 +3,9 @@
 //! for ground actors the forecast takes its height from the terrain instead: the ground under
 //! each forecast position plus the height of the actor's centre.
 
-use cinepilot_planner::map::heightmap::HeightMap;
-use cinepilot_planner::scenario::HeightMapSpec;
 use serde::Deserialize;
+use world::map::heightmap::HeightMap;
+use world::HeightMapSpec;
 
 use crate::ForecastSample;
 
@@ -49,7 +49,7 @@ pub fn follow_ground(samples: &mut [ForecastSample], ground: &dyn Fn(f64, f64) -
             (i.saturating_sub(1), i)
         };
         let dt = samples[b].t_s - samples[a].t_s;
-        samples[i].vel_enu_mps.z = if a != b && dt > 1e-9 {
+        samples[i].vel_enu_m_s.z = if a != b && dt > 1e-9 {
             (samples[b].pos_enu_m.z - samples[a].pos_enu_m.z) / dt
         } else {
             0.0
@@ -74,7 +74,7 @@ mod tests {
             .map(|i| ForecastSample {
                 t_s: i as f64 * 0.1,
                 pos_enu_m: Vector3::new(i as f64 * 0.2, 0.0, 7.5), // a GPS altitude 7 m off
-                vel_enu_mps: Vector3::new(2.0, 0.0, 0.3),
+                vel_enu_m_s: Vector3::new(2.0, 0.0, 0.3),
                 ..ForecastSample::default()
             })
             .collect();
@@ -82,7 +82,7 @@ mod tests {
         follow_ground(&mut samples, &|x, _| 0.5 * x, 0.9);
         for s in &samples {
             assert!((s.pos_enu_m.z - (0.5 * s.pos_enu_m.x + 0.9)).abs() < 1e-12);
-            assert!((s.vel_enu_mps.z - 1.0).abs() < 1e-9, "2 m/s up a 0.5 slope");
+            assert!((s.vel_enu_m_s.z - 1.0).abs() < 1e-9, "2 m/s up a 0.5 slope");
             assert_eq!(s.pos_cov_m2[(2, 2)], GROUND_VAR_M2);
         }
     }

@@ -1,14 +1,15 @@
 //! CinePilot actor forecaster: turns the actor's GPS fixes into 10 s of predicted states.
 //!
-//! - [`geodetic`]: exact WGS-84 geodetic <-> ECEF <-> local ENU conversion (also used by the
-//!   simulator's GPS model, so the conversion exists once).
 //! - [`Forecaster`]: a linear Kalman filter (constant velocity or constant acceleration) with
 //!   outlier gating, gap resets and counters, and the forecast it publishes on every fix.
 //! - [`ForecasterConfig`]: everything tunable, deserialised from the system TOML.
+//! - [`ground`]: the actor's height from the terrain (the world's height map).
+//!
+//! The fixes arrive in the local ENU frame; the process converts the GPS's WGS-84 coordinates
+//! with the world crate's `geodetic`, the same conversion the simulator's GPS model uses.
 
 pub mod config;
 mod forecaster;
-pub mod geodetic;
 pub mod ground;
 mod kalman;
 

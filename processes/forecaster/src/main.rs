@@ -1,11 +1,11 @@
 //! cinepilot-forecaster: `actor_fix` in, `actor_forecast` out on every accepted fix.
 
-use cinepilot_forecaster::geodetic::{Geodetic, LocalFrame};
 use cinepilot_forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
 use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig};
 use harness::process::{fail, ProcessContext};
 use harness::{Control, LoopInput, Wake};
 use shared_types::{ActorFix, ActorForecast, MAX_HORIZON_POINTS};
+use world::geodetic::{Geodetic, LocalFrame};
 
 fn main() {
     let ctx = ProcessContext::init("forecaster");
@@ -122,7 +122,7 @@ fn fill(m: &mut ActorForecast, t0_ns: u64, dt_s: f64, samples: &[ForecastSample]
     m.n = samples.len() as u32;
     for (i, s) in samples.iter().enumerate() {
         m.pos_enu_m[i] = s.pos_enu_m.into();
-        m.vel_enu_m_s[i] = s.vel_enu_mps.into();
+        m.vel_enu_m_s[i] = s.vel_enu_m_s.into();
         m.pos_var_m2[i] = [
             s.pos_cov_m2[(0, 0)],
             s.pos_cov_m2[(1, 1)],

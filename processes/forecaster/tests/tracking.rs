@@ -93,7 +93,7 @@ fn filtered_velocity_converges_on_noisy_straight_walk() {
     let (mut sum, mut sum_sq, mut n, mut worst) = (Vector3::zeros(), 0.0, 0.0, 0.0f64);
     let f = run(&config, 1, 60.0, &straight_walk, |t, v, f| {
         if t >= 15.0 {
-            let err = f.estimate().unwrap().vel_enu_mps - v;
+            let err = f.estimate().unwrap().vel_enu_m_s - v;
             sum += err;
             sum_sq += err.xy().norm_squared();
             n += 1.0;
@@ -211,7 +211,7 @@ fn stopped_actor_velocity_decays_to_near_zero() {
     let (mut sum, mut n, mut worst) = (0.0, 0.0, 0.0f64);
     run(&config, 5, 60.0, &walk_then_stop, |t, _, f| {
         if t >= 36.0 {
-            let speed = f.estimate().unwrap().vel_enu_mps.xy().norm();
+            let speed = f.estimate().unwrap().vel_enu_m_s.xy().norm();
             sum += speed;
             n += 1.0;
             worst = worst.max(speed);
@@ -241,7 +241,7 @@ fn ninety_degree_turn_is_followed() {
     let (mut sum, mut n, mut worst) = (0.0, 0.0, 0.0f64);
     run(&config, 6, 60.0, &walk_then_turn_left, |t, v, f| {
         if t >= 36.0 {
-            let err = heading_error_deg(&f.estimate().unwrap().vel_enu_mps, &v);
+            let err = heading_error_deg(&f.estimate().unwrap().vel_enu_m_s, &v);
             sum += err;
             n += 1.0;
             worst = worst.max(err);
@@ -273,7 +273,7 @@ fn short_gap_is_bridged_by_prediction() {
         }
     }
     assert_eq!(f.counters().reset_after_gap, 0);
-    let err = (f.estimate().unwrap().vel_enu_mps - straight_walk(0.0).1).norm();
+    let err = (f.estimate().unwrap().vel_enu_m_s - straight_walk(0.0).1).norm();
     assert!(err < 0.6, "velocity error after the gap {err} m/s");
 }
 
@@ -286,14 +286,14 @@ fn long_gap_resets_the_filter() {
         let t = k as f64 * DT;
         f.on_fix(&gps.fix(t, straight_walk(t).0, H_STD)).unwrap();
     }
-    assert!(f.estimate().unwrap().vel_enu_mps.norm() > 1.0);
+    assert!(f.estimate().unwrap().vel_enu_m_s.norm() > 1.0);
     let t = 20.0 + 6.0;
     let outcome = f.on_fix(&gps.fix(t, straight_walk(t).0, H_STD)).unwrap();
     assert_eq!(outcome, FixOutcome::ResetAfterGap);
     assert_eq!(f.counters().reset_after_gap, 1);
     let e = f.estimate().unwrap();
     assert_eq!(e.t_s, t);
-    assert_eq!(e.vel_enu_mps, Vector3::zeros(), "a reset starts at rest");
+    assert_eq!(e.vel_enu_m_s, Vector3::zeros(), "a reset starts at rest");
     assert!(
         e.vel_cov_m2ps2[(0, 0)] >= 25.0,
         "a reset forgets the velocity"
@@ -401,7 +401,7 @@ fn forecast_spans_ten_seconds_from_the_fix_with_growing_uncertainty() {
     assert!((forecast[100].t_s - 50.0).abs() < 1e-9);
     let e = f.estimate().unwrap();
     assert_eq!(forecast[0].pos_enu_m, e.pos_enu_m);
-    let extrapolated = e.pos_enu_m + e.vel_enu_mps * 10.0;
+    let extrapolated = e.pos_enu_m + e.vel_enu_m_s * 10.0;
     assert!((forecast[100].pos_enu_m - extrapolated).norm() < 1e-9);
     // Against the truth: 10 s ahead the forecast is within 9 m, about three times the velocity
     // error's RMS times 10 s (16 seeds: 0.7..7.3 m); the covariance grows monotonically.
@@ -424,11 +424,11 @@ fn forecast_is_empty_before_the_first_fix() {
 #[test]
 fn forecast_speed_is_clamped_to_the_configured_maximum() {
     let mut config = ForecasterConfig::default();
-    config.forecast.max_speed_mps = 1.0;
+    config.forecast.max_speed_m_s = 1.0;
     let f = run(&config, 10, 30.0, &straight_walk, |_, _, _| {});
     let forecast = f.forecast().unwrap();
     for s in &forecast {
-        assert!(s.vel_enu_mps.norm() <= 1.0 + 1e-12);
+        assert!(s.vel_enu_m_s.norm() <= 1.0 + 1e-12);
     }
     let travelled = (forecast[100].pos_enu_m - forecast[0].pos_enu_m).norm();
     assert!(travelled <= 10.0 + 1e-9, "travelled {travelled} m in 10 s");
@@ -456,7 +456,7 @@ fn constant_acceleration_model_follows_an_accelerating_car_with_less_lag() {
         let (mut sum, mut n) = (0.0, 0.0);
         let f = run(&config, 11, 28.0, &car, |t, v, f| {
             if t >= 22.0 {
-                sum += v.x - f.estimate().unwrap().vel_enu_mps.x;
+                sum += v.x - f.estimate().unwrap().vel_enu_m_s.x;
                 n += 1.0;
             }
         });

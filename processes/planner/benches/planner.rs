@@ -12,7 +12,6 @@ use cinepilot_planner::cost::occlusion::OcclusionCost;
 use cinepilot_planner::cost::shot::ShotCost;
 use cinepilot_planner::cost::smooth::SmoothCost;
 use cinepilot_planner::cost::SpeedWeight;
-use cinepilot_planner::geometry::{Primitive, Sphere};
 use cinepilot_planner::{
     DroneState, GridSpec, OccupancyGrid, PlanRequest, Planner, PlannerConfig, Shot, ShotParams,
     ShotScale, SignedDistanceMap,
@@ -20,6 +19,7 @@ use cinepilot_planner::{
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Vector3;
 use rand::{rngs::StdRng, Rng, SeedableRng};
+use world::geometry::{Primitive, Sphere};
 
 fn sphere_world(count: usize) -> Arc<SignedDistanceMap> {
     let mut rng = StdRng::seed_from_u64(count as u64);

@@ -1,34 +1,10 @@
-//! Error types. Every map error names the file and where in it (line for text, byte offset
-//! for binary) so the message says what to fix.
+//! Error types of planning and of scenario files. Map errors are the world's
+//! ([`world::MapError`]), wrapped here; a map specification's field error becomes a scenario
+//! field error, so every field error of a scenario has one shape.
 
 use std::path::PathBuf;
 
-/// Failure to read or build a distance map.
-#[derive(Debug, thiserror::Error)]
-pub enum MapError {
-    #[error("map file '{}': {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("map file '{}': line {line}: {message}", path.display())]
-    Text {
-        path: PathBuf,
-        line: usize,
-        message: String,
-    },
-    #[error("map file '{}': byte {offset}: {message}", path.display())]
-    Binary {
-        path: PathBuf,
-        offset: u64,
-        message: String,
-    },
-    #[error("map file '{}': unsupported file type (expected .ply, .pcd, .xyz, .txt, .csv or .pgm)", path.display())]
-    UnknownFormat { path: PathBuf },
-    #[error("invalid map grid: {0}")]
-    Grid(String),
-}
+use world::MapError;
 
 /// Failure to plan: the request itself is unusable (never a numerical accident of the optimiser,
 /// which returns its best trajectory instead).
@@ -60,11 +36,28 @@ pub enum ScenarioError {
         message: String,
     },
     #[error(transparent)]
-    Map(#[from] MapError),
+    Map(MapError),
     #[error("scenario '{}': {source}", path.display())]
     Plan {
         path: PathBuf,
         #[source]
         source: PlanError,
     },
+}
+
+impl From<MapError> for ScenarioError {
+    fn from(e: MapError) -> Self {
+        match e {
+            MapError::Field {
+                path,
+                field,
+                message,
+            } => ScenarioError::Field {
+                path,
+                field,
+                message,
+            },
+            other => ScenarioError::Map(other),
+        }
+    }
 }

@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 
-use crate::error::MapError;
+use world::MapError;
 
 /// A regular grid of voxel centres, x fastest in memory (`index = i + nx (j + ny k)`).
 #[derive(Debug, Clone, Copy, PartialEq)]

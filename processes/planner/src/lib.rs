@@ -1,11 +1,13 @@
 //! CinePilot trajectory planner (Bonatti et al., "Autonomous drone cinematographer", ISER 2018,
 //! section 4): signed distance maps, shot geometry, the four cost terms and covariant gradient
-//! descent. Pure algorithm: no IPC, no clock of its own, no logging.
+//! descent. Pure algorithm: no IPC, no clock of its own, no logging. The world it plans in
+//! (primitives, map specifications and their files) is the `world` crate's.
 //!
 //! The 5 Hz planner process and the evaluation use [`Planner`]: build a
-//! [`SignedDistanceMap`] once (from [`map`] files, [`geometry`] primitives or a height map, via
-//! [`OccupancyGrid`] and the exact distance transform in [`edt`], optionally cached with
-//! [`map::cache`]), then call [`Planner::plan`] with each forecast. Offline runs go through
+//! [`SignedDistanceMap`] once (from a world map spec with [`map::BuildDistanceMap`]: primitives,
+//! point clouds or a height map, via [`OccupancyGrid`] and the exact distance transform in
+//! [`edt`], optionally cached with [`map::cache`]), then call [`Planner::plan`] with each
+//! forecast. Offline runs go through
 //! [`scenario::plan_scenario`].
 
 pub mod actor;
@@ -13,7 +15,6 @@ pub mod banded;
 pub mod cost;
 pub mod edt;
 pub mod error;
-pub mod geometry;
 pub mod grid;
 pub mod map;
 pub mod occupancy;
@@ -26,8 +27,7 @@ pub mod shot;
 pub mod trajectory;
 
 pub use actor::ActorSample;
-pub use error::{MapError, PlanError, ScenarioError};
-pub use geometry::Primitive;
+pub use error::{PlanError, ScenarioError};
 pub use grid::GridSpec;
 pub use occupancy::OccupancyGrid;
 pub use optimizer::{OptimizerConfig, StopReason};

@@ -3,9 +3,9 @@
 
 use nalgebra::Vector3;
 
-use crate::geometry::Primitive;
 use crate::grid::GridSpec;
-use crate::map::heightmap::HeightMap;
+use world::geometry::Primitive;
+use world::map::heightmap::HeightMap;
 
 /// A boolean voxel grid: `true` where the voxel centre is inside an obstacle.
 #[derive(Debug, Clone, PartialEq)]

@@ -631,8 +631,8 @@ fn covers(previous: &Trajectory, t0: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{Primitive, Sphere};
     use crate::grid::GridSpec;
+    use world::geometry::{Primitive, Sphere};
 
     #[test]
     fn clearance_counts_a_sphere_cut_between_two_plan_points() {

@@ -10,11 +10,12 @@ use serde::Deserialize;
 use crate::actor::ActorSample;
 use crate::error::ScenarioError;
 use crate::grid::GridSpec;
-use crate::scenario::MapSpec;
+use crate::map::BuildDistanceMap;
 use crate::sdf::SignedDistanceMap;
 use crate::shot::{Framing, Shot, ShotParams, ShotScale};
 use crate::trajectory::Trajectory;
 use crate::PlannerConfig;
+use world::MapSpec;
 
 /// `[planner.params]` of the system configuration.
 #[derive(Debug, Clone, Deserialize)]

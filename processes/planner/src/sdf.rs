@@ -14,10 +14,10 @@
 use nalgebra::Vector3;
 
 use crate::edt::{squared_distance_transform, EdtScratch};
-use crate::error::MapError;
-use crate::geometry::Primitive;
 use crate::grid::GridSpec;
 use crate::occupancy::OccupancyGrid;
+use world::geometry::Primitive;
+use world::MapError;
 
 /// A voxel grid of truncated signed distance, m.
 #[derive(Debug, Clone, PartialEq)]
@@ -279,7 +279,7 @@ fn boundary_features(occupied: &[bool], dims: [usize; 3], cap: f32) -> (Vec<f32>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{AxisAlignedBox, Sphere};
+    use world::geometry::{AxisAlignedBox, Sphere};
 
     fn world() -> (GridSpec, Vec<Primitive>) {
         let grid = GridSpec::from_bounds(
@@ -326,7 +326,7 @@ mod tests {
             for j in 0..grid.dims[1] {
                 for i in 0..grid.dims[0] {
                     let c = grid.center(i, j, k);
-                    let exact = crate::geometry::signed_distance(&prims, &c);
+                    let exact = world::geometry::signed_distance(&prims, &c);
                     if exact.abs() < 2.5 {
                         let got = map.values()[grid.index(i, j, k)] as f64;
                         worst = worst.max((got - exact).abs());
@@ -350,7 +350,7 @@ mod tests {
         let h = grid.voxel_size;
         let (mut worst_analytic, mut worst_edt) = (0.0_f64, 0.0_f64);
         for p in probe_points() {
-            let exact = crate::geometry::signed_distance(&prims, &p);
+            let exact = world::geometry::signed_distance(&prims, &p);
             if exact.abs() < 2.5 {
                 worst_analytic = worst_analytic.max((analytic.distance(&p) - exact).abs());
                 worst_edt = worst_edt.max((edt.distance(&p) - exact).abs());

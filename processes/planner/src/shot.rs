@@ -12,6 +12,7 @@ use std::f64::consts::PI;
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
+use world::angle::wrap_pi;
 
 /// How large the actor appears: the fraction of the image height the actor's projection fills.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -130,16 +131,6 @@ pub enum Shot {
     },
 }
 
-/// Wraps an angle to (-π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w == -PI {
-        PI
-    } else {
-        w
-    }
-}
-
 impl Shot {
     /// The parameters at time `t`, s.
     pub fn geometry_at(&self, t: f64, framing: &Framing) -> ShotGeometry {
@@ -162,7 +153,7 @@ impl Shot {
                 ShotGeometry {
                     distance_m: (params.scale.distance(framing) + dolly_rate_m_s * dt)
                         .max(MIN_DISTANCE_M),
-                    phi_rel_rad: wrap_angle(params.phi_rel_rad + orbit_rate_rad_s * dt),
+                    phi_rel_rad: wrap_pi(params.phi_rel_rad + orbit_rate_rad_s * dt),
                     theta_rel_rad: (params.theta_rel_rad + tilt_rate_rad_s * dt)
                         .clamp(-MAX_TILT_RAD, MAX_TILT_RAD),
                     screen_x: params.screen_x,
@@ -187,8 +178,8 @@ impl Shot {
                 let lerp = |u: f64, v: f64| u + s * (v - u);
                 ShotGeometry {
                     distance_m: lerp(a.distance_m, b.distance_m),
-                    phi_rel_rad: wrap_angle(
-                        a.phi_rel_rad + s * wrap_angle(b.phi_rel_rad - a.phi_rel_rad),
+                    phi_rel_rad: wrap_pi(
+                        a.phi_rel_rad + s * wrap_pi(b.phi_rel_rad - a.phi_rel_rad),
                     ),
                     theta_rel_rad: lerp(a.theta_rel_rad, b.theta_rel_rad),
                     screen_x: lerp(a.screen_x, b.screen_x),
@@ -308,7 +299,7 @@ mod tests {
         let mid = shot.geometry_at(2.0, &f).phi_rel_rad;
         assert!(mid.abs() > 3.0, "{mid}");
         // Smoothstep: slow at the ends.
-        let early = wrap_angle(shot.geometry_at(1.1, &f).phi_rel_rad - 3.0).abs();
+        let early = wrap_pi(shot.geometry_at(1.1, &f).phi_rel_rad - 3.0).abs();
         assert!(early < 0.02, "{early}");
     }
 

@@ -4,12 +4,12 @@
 use std::f64::consts::FRAC_PI_2;
 use std::sync::Arc;
 
-use cinepilot_planner::geometry::{self, AxisAlignedBox, Primitive, Sphere};
 use cinepilot_planner::{
     actor, DroneState, GridSpec, PlanRequest, PlanResult, Planner, PlannerConfig, Shot, ShotParams,
     ShotScale, SignedDistanceMap,
 };
 use nalgebra::Vector3;
+use world::geometry::{self, AxisAlignedBox, Primitive, Sphere};
 
 const ACTOR_SPEED: f64 = 2.0;
 

@@ -12,7 +12,7 @@ use rand::{rngs::StdRng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 
-use crate::angle::wrap_pi;
+use world::angle::wrap_pi;
 
 /// Height of the ground [m] at an ENU (x east, y north) position [m].
 pub type Terrain = dyn Fn(f64, f64) -> f64 + Send;

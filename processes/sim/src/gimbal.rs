@@ -12,7 +12,7 @@
 use nalgebra::UnitQuaternion;
 use serde::Deserialize;
 
-use crate::angle::wrap_pi;
+use world::angle::wrap_pi;
 
 /// Gimbal limits (`[sim.gimbal]`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]

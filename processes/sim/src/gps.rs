@@ -7,11 +7,11 @@
 //! and north each get `white_h_std_m`). The reported accuracy is the total per-axis std dev,
 //! sqrt(white² + bias²), as a receiver's own estimate would roughly claim.
 
-use cinepilot_forecaster::geodetic::{Geodetic, LocalFrame};
 use nalgebra::Vector3;
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::Deserialize;
+use world::geodetic::{Geodetic, LocalFrame};
 
 /// Receiver model (`[sim.gps]`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -3,7 +3,6 @@
 //! [`world::SimState`].
 
 pub mod actor;
-pub mod angle;
 pub mod gimbal;
 pub mod gps;
 pub mod mavlink_server;
@@ -12,6 +11,5 @@ pub mod process;
 pub mod score;
 pub mod vehicle;
 pub mod world;
-pub mod world_map;
 
-pub use world::{SimConfig, SimError, SimState, StepEvents};
+pub use self::world::{SimConfig, SimError, SimState, StepEvents};

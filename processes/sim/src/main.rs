@@ -5,12 +5,12 @@
 
 use cinepilot_sim::mavlink_server::MavlinkServer;
 use cinepilot_sim::process::SimParams;
-use cinepilot_sim::world_map::WorldMap;
 use harness::process::{fail, ProcessContext};
 use harness::{Control, Wake};
 use shared_types::{monotonic_ns, ActorKind, SimTruth};
 use std::sync::Arc;
 use std::time::Duration;
+use world::WorldMap;
 
 fn main() {
     let ctx = ProcessContext::init("sim");
@@ -19,7 +19,7 @@ fn main() {
         .server_config()
         .unwrap_or_else(|(key, why)| ctx.bad_param(&key, why));
     let o = ctx.config.system.origin;
-    params.world.origin = cinepilot_forecaster::geodetic::Geodetic {
+    params.world.origin = world::geodetic::Geodetic {
         lat_deg: o.lat_deg,
         lon_deg: o.lon_deg,
         alt_m: o.alt_m,

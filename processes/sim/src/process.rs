@@ -34,7 +34,7 @@ pub struct SimParams {
     /// file). The ground follows its height map; the simulator warns and counts when the drone
     /// comes within `drone_radius_m` of an obstacle. Absent: flat ground, no obstacle.
     #[serde(default)]
-    pub map: Option<cinepilot_planner::scenario::MapSpec>,
+    pub map: Option<world::MapSpec>,
     /// [m] the drone's body radius for the collision watch.
     #[serde(default = "default_radius")]
     pub drone_radius_m: f64,

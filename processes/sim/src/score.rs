@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::world_map::WorldMap;
+use world::WorldMap;
 
 /// One instant of the flight, from `sim_truth`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -181,7 +181,7 @@ pub fn score(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cinepilot_planner::geometry::{Primitive, Sphere};
+    use world::geometry::{Primitive, Sphere};
 
     fn world_with_sphere(center: [f64; 3], radius: f64) -> WorldMap {
         WorldMap {

@@ -15,7 +15,7 @@
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
 use serde::Deserialize;
 
-use crate::angle::wrap_pi;
+use world::angle::wrap_pi;
 
 /// Standard gravity [m/s²].
 pub const GRAVITY_MPS2: f64 = 9.806_65;

@@ -5,9 +5,9 @@
 //! vehicle flies it, the gimbal follows the vehicle's new heading, the actor moves, and the GPS
 //! samples the actor. Commands and setpoints arriving between steps take effect at the next.
 
-use cinepilot_forecaster::geodetic::{Geodetic, GeodeticError, LocalFrame};
 use nalgebra::Vector3;
 use serde::Deserialize;
+use world::geodetic::{Geodetic, GeodeticError, LocalFrame};
 
 use crate::actor::{Actor, ActorScript, ScriptError, Terrain};
 use crate::gimbal::{Gimbal, GimbalConfig, GimbalSetpoint};

@@ -19,14 +19,14 @@
 
 use super::sprites::SpriteSet;
 use crate::params::Intrinsics;
-use cinepilot_planner::geometry::Primitive;
-use cinepilot_planner::map::heightmap::HeightMap;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use opencv::core::{Mat, Rect, Size, CV_8UC3};
 use opencv::imgproc;
 use opencv::prelude::*;
 use shared_types::{ActorKind, SimTruth};
 use std::sync::Arc;
+use world::geometry::Primitive;
+use world::map::heightmap::HeightMap;
 
 type V3 = Vector3<f32>;
 
@@ -725,7 +725,7 @@ fn vehicle(truth: &SimTruth, kind: ActorKind) -> Object {
         _ => (0.9, 0.3),
     };
     let a = truth.actor_pos_enu_m;
-    let p = Primitive::OrientedBox(cinepilot_planner::geometry::OrientedBox {
+    let p = Primitive::OrientedBox(world::geometry::OrientedBox {
         center: Vector3::new(a[0], a[1], a[2] + 0.5 * h),
         half_extents: Vector3::new(half_len, half_width, 0.5 * h),
         rotation: UnitQuaternion::from_euler_angles(0.0, 0.0, truth.actor_yaw_enu_rad),

@@ -102,9 +102,9 @@ pub(crate) mod check {
 
     use nalgebra::Vector3;
 
-    use crate::geometry::{AxisAlignedBox, Primitive, Sphere};
     use crate::grid::GridSpec;
     use crate::sdf::SignedDistanceMap;
+    use world::geometry::{AxisAlignedBox, Primitive, Sphere};
 
     /// A 0.25 m map of twelve spheres and three boxes in a 20 x 20 x 10 m box.
     pub fn cluttered_map() -> SignedDistanceMap {

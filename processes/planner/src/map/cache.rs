@@ -13,9 +13,9 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use crate::error::MapError;
 use crate::grid::GridSpec;
 use crate::sdf::SignedDistanceMap;
+use world::MapError;
 
 const MAGIC: &[u8; 8] = b"CPSDFMAP";
 /// Bumped whenever the layout or the meaning of the values changes.
@@ -157,7 +157,7 @@ pub fn load_or_build(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{Primitive, Sphere};
+    use world::geometry::{Primitive, Sphere};
 
     fn small_map() -> SignedDistanceMap {
         let grid =

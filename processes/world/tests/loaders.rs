@@ -4,9 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use cinepilot_planner::map::load_point_cloud;
-use cinepilot_planner::{GridSpec, OccupancyGrid, SignedDistanceMap};
 use nalgebra::Vector3;
+use world::map::load_point_cloud;
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -172,31 +171,4 @@ fn truncated_binary_pcd_and_short_ascii_pcd_are_rejected() {
     });
     let msg = load_point_cloud(&path).unwrap_err().to_string();
     assert!(msg.contains("file ends after 120 of 121 points"), "{msg}");
-}
-
-#[test]
-fn point_cloud_terrain_becomes_a_distance_map_through_the_edt() {
-    let points = load_point_cloud(&fixture("terrain_binary.ply")).unwrap();
-    let grid = GridSpec::from_bounds(
-        Vector3::new(-4.0, -3.0, -1.0),
-        Vector3::new(4.0, 3.0, 4.0),
-        0.1,
-    )
-    .unwrap();
-    let mut occ = OccupancyGrid::new(grid);
-    assert_eq!(occ.insert_points(&points), 0);
-    let map = SignedDistanceMap::from_occupancy(&occ, 2.0).unwrap();
-    for p in &points {
-        assert!(
-            map.distance(p) <= 0.05 + 1e-6,
-            "surface point {p:?} at {}",
-            map.distance(p)
-        );
-    }
-    let above = points[50] + Vector3::new(0.0, 0.0, 1.0);
-    assert!(
-        (map.distance(&above) - 1.0).abs() < 0.2,
-        "{}",
-        map.distance(&above)
-    );
 }

@@ -1,19 +1,21 @@
-//! The obstacles and the terrain of a scenario, read from the same map specification the planner
-//! reads (`cinepilot_planner::scenario::MapSpec`), in exact geometry for the simulator's ground,
-//! its collision watch and the flight's scoring.
+//! The obstacles and the terrain of a scenario in exact geometry, read from the same map
+//! specification the planner reads ([`MapSpec`]): the simulator's ground and collision watch, the
+//! camera's rendered view and the flight's scoring all ask this one world.
 //!
 //! Primitives are exact. The height map is the terrain (bilinear, flat at 0 m outside it and when
-//! there is none). Point clouds have no exact surface: they are scored through the planner's
-//! signed distance map built from the same spec (its voxel size is the error), and said so in
-//! the report.
+//! there is none). Point clouds have no exact surface: each point is a ball of half the map's
+//! voxel size ([`PointCloudObstacle`]), and the report says the geometry is approximate.
 
 use std::path::Path;
 
-use cinepilot_planner::geometry::{self, Primitive};
-use cinepilot_planner::map::heightmap::HeightMap;
-use cinepilot_planner::scenario::MapSpec;
-use cinepilot_planner::{ScenarioError, SignedDistanceMap};
 use nalgebra::Vector3;
+
+use crate::cloud::PointCloudObstacle;
+use crate::error::MapError;
+use crate::geometry::{self, Primitive};
+use crate::map::heightmap::HeightMap;
+use crate::map::load_point_cloud;
+use crate::spec::MapSpec;
 
 /// Step along a segment when testing it against the terrain and point clouds, m.
 const SEGMENT_STEP_M: f64 = 0.1;
@@ -23,14 +25,14 @@ const SEGMENT_STEP_M: f64 = 0.1;
 pub struct WorldMap {
     pub primitives: Vec<Primitive>,
     pub terrain: Option<HeightMap>,
-    /// Only when the spec has point clouds.
-    pub clouds: Option<std::sync::Arc<SignedDistanceMap>>,
+    /// Only when the spec has point clouds: all of them, as one obstacle.
+    pub clouds: Option<std::sync::Arc<PointCloudObstacle>>,
 }
 
 impl WorldMap {
     /// The world of `spec`; relative paths are resolved against `file` (the scenario or
     /// config file), errors name `map.<field>` and the file.
-    pub fn from_spec(spec: &MapSpec, file: &Path) -> Result<Self, ScenarioError> {
+    pub fn from_spec(spec: &MapSpec, file: &Path) -> Result<Self, MapError> {
         let base = file.parent().unwrap_or(Path::new("."));
         let primitives = spec.primitives(file)?;
         let terrain = spec
@@ -41,13 +43,14 @@ impl WorldMap {
         let clouds = if spec.point_clouds.is_empty() {
             None
         } else {
-            let only_clouds = MapSpec {
-                primitives: Vec::new(),
-                height_map: None,
-                cache: None,
-                ..spec.clone()
-            };
-            Some(std::sync::Arc::new(only_clouds.build(file)?.0))
+            let mut points = Vec::new();
+            for cloud in &spec.point_clouds {
+                points.extend(load_point_cloud(&base.join(cloud))?);
+            }
+            let radius_m = 0.5 * spec.voxel_size_m;
+            Some(std::sync::Arc::new(PointCloudObstacle::new(
+                points, radius_m,
+            )))
         };
         Ok(Self {
             primitives,
@@ -150,5 +153,31 @@ mod tests {
         assert!(!m.segment_is_clear(&a, &b), "the hill hides b from a");
         let (a, b) = (Vector3::new(-9.0, 0.0, 12.0), Vector3::new(9.0, 0.0, 12.0));
         assert!(m.segment_is_clear(&a, &b));
+    }
+
+    #[test]
+    fn a_wall_of_cloud_points_blocks_the_line_of_sight_and_is_at_its_distance() {
+        let dir = tempfile::tempdir().unwrap();
+        // A wall of points 0.2 m apart in the plane x = 0.
+        let mut xyz = String::new();
+        for i in -10..=10 {
+            for k in 0..=20 {
+                xyz += &format!("0 {} {}\n", i as f64 * 0.2, k as f64 * 0.2);
+            }
+        }
+        std::fs::write(dir.path().join("wall.xyz"), xyz).unwrap();
+        let m = WorldMap::from_spec(
+            &spec(
+                r#"{"bounds":{"min":[-10,-10,0],"max":[10,10,10]},"voxel_size_m":0.2,
+                "point_clouds":["wall.xyz"]}"#,
+            ),
+            &dir.path().join("scenario.json"),
+        )
+        .unwrap();
+        let (a, b) = (Vector3::new(-5.0, 0.0, 1.0), Vector3::new(5.0, 0.0, 1.0));
+        assert!(!m.segment_is_clear(&a, &b), "the wall hides b from a");
+        assert!(m.segment_is_clear(&a, &Vector3::new(-5.0, 5.0, 1.0)));
+        assert!((m.obstacle_distance(&a) - 4.9).abs() < 1e-9);
+        assert!(!m.is_empty());
     }
 }

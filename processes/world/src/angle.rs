@@ -1,4 +1,5 @@
-//! Angle helpers shared by the vehicle, gimbal and actor models.
+//! Angle wrapping, once for every process: the planner's shot geometry, the simulator's vehicle,
+//! gimbal and actor models, and the autopilot link's frame conversions all wrap headings the same way.
 
 use std::f64::consts::PI;
 

@@ -1,6 +1,6 @@
 //! Exact geometry of obstacle primitives, independent of any voxel map.
 //!
-//! The voxel map ([`crate::sdf`]) is what the optimiser reads; this module is the ground truth the
+//! The planner's voxel map (its `sdf` module) is what its optimiser reads; this module is the ground truth the
 //! evaluation (actor visibility along a trajectory) and the simulator (collision scoring) check
 //! plans against, so it must not share the map's discretisation error.
 //!

@@ -1,0 +1,103 @@
+//! A point cloud as an obstacle in the exact world: every point is a ball of a fixed radius (half
+//! the map's voxel size, the size the planner's voxel map gives it), and the distance to the cloud
+//! is the distance to the nearest point minus that radius, found in a k-d tree. A cloud has no
+//! surface of its own, so this is the world's honest approximation of one, independent of the
+//! planner's distance transform (which the simulator's scoring must not share).
+
+use nalgebra::Vector3;
+
+/// The points of a cloud, ordered as an implicit k-d tree: each slice's middle element splits it
+/// on the axis of its depth (x, y, z, x, ...), smaller coordinates before it, larger after.
+#[derive(Debug, Clone)]
+pub struct PointCloudObstacle {
+    tree: Vec<Vector3<f64>>,
+    radius_m: f64,
+}
+
+impl PointCloudObstacle {
+    /// The cloud of `points`, each a ball of `radius_m`.
+    pub fn new(mut points: Vec<Vector3<f64>>, radius_m: f64) -> Self {
+        build(&mut points, 0);
+        Self {
+            tree: points,
+            radius_m,
+        }
+    }
+
+    /// Distance from `p` to the nearest ball's surface, negative inside one, m. Infinity for an
+    /// empty cloud.
+    pub fn distance(&self, p: &Vector3<f64>) -> f64 {
+        let mut best_sq = f64::INFINITY;
+        nearest(&self.tree, 0, p, &mut best_sq);
+        best_sq.sqrt() - self.radius_m
+    }
+}
+
+fn build(points: &mut [Vector3<f64>], depth: usize) {
+    if points.len() <= 1 {
+        return;
+    }
+    let axis = depth % 3;
+    let mid = points.len() / 2;
+    points.select_nth_unstable_by(mid, |a, b| a[axis].total_cmp(&b[axis]));
+    let (left, right) = points.split_at_mut(mid);
+    build(left, depth + 1);
+    build(&mut right[1..], depth + 1);
+}
+
+fn nearest(tree: &[Vector3<f64>], depth: usize, p: &Vector3<f64>, best_sq: &mut f64) {
+    if tree.is_empty() {
+        return;
+    }
+    let mid = tree.len() / 2;
+    let split = &tree[mid];
+    *best_sq = best_sq.min((p - split).norm_squared());
+    let axis = depth % 3;
+    let offset = p[axis] - split[axis];
+    let (near, far) = if offset < 0.0 {
+        (&tree[..mid], &tree[mid + 1..])
+    } else {
+        (&tree[mid + 1..], &tree[..mid])
+    };
+    nearest(near, depth + 1, p, best_sq);
+    if offset * offset < *best_sq {
+        nearest(far, depth + 1, p, best_sq);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_ball_distance_matches_a_brute_force_search() {
+        let mut state = 0x2545f4914f6cdd1d_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 20.0 - 10.0
+        };
+        let points: Vec<Vector3<f64>> = (0..500)
+            .map(|_| Vector3::new(next(), next(), next()))
+            .collect();
+        let cloud = PointCloudObstacle::new(points.clone(), 0.05);
+        for _ in 0..300 {
+            let p = Vector3::new(next(), next(), next()) * 1.5;
+            let brute = points
+                .iter()
+                .map(|q| (p - q).norm())
+                .fold(f64::INFINITY, f64::min)
+                - 0.05;
+            assert!((cloud.distance(&p) - brute).abs() < 1e-12);
+        }
+        assert!(
+            cloud.distance(&points[7]) < 0.0,
+            "a point is inside its ball"
+        );
+        assert_eq!(
+            PointCloudObstacle::new(Vec::new(), 0.05).distance(&Vector3::zeros()),
+            f64::INFINITY
+        );
+    }
+}

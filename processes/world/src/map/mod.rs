@@ -1,0 +1,26 @@
+//! Reading obstacle maps from files: point clouds (PLY, PCD, XYZ) and height maps (text grids, PGM).
+
+pub mod heightmap;
+pub mod pcd;
+pub mod ply;
+pub mod xyz;
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+
+use crate::error::MapError;
+
+/// Reads a point cloud, choosing the format by extension: `.ply`, `.pcd`, or `.xyz`/`.txt`/`.pts`.
+pub fn load_point_cloud(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("ply") => ply::load(path),
+        Some("pcd") => pcd::load(path),
+        Some("xyz" | "txt" | "pts") => xyz::load(path),
+        _ => Err(MapError::UnknownFormat { path: path.into() }),
+    }
+}

@@ -1,0 +1,212 @@
+//! The map specification every process reads from its scenario or config file (`map` in JSON or
+//! TOML): the region, the primitives, the point-cloud and height-map files. The planner builds its
+//! distance map from it, the simulator, the camera's renderer and the scorer their exact world,
+//! the forecaster its ground; so it lives here, with no planning in it. The schema is documented
+//! field by field in `processes/planner/README.md`; unknown fields are rejected and every error
+//! names the field (`map.primitives[2].radius`).
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::MapError;
+use crate::geometry::{AxisAlignedBox, OrientedBox, Primitive, Sphere, VerticalCylinder};
+use crate::map::heightmap::{self, PgmPlacement};
+
+/// A primitive as written in JSON. Oriented boxes take either a yaw or a quaternion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PrimitiveSpec {
+    Sphere {
+        center: [f64; 3],
+        radius: f64,
+    },
+    /// Axis-aligned.
+    Box {
+        center: [f64; 3],
+        half_extents: [f64; 3],
+    },
+    OrientedBox {
+        center: [f64; 3],
+        half_extents: [f64; 3],
+        /// Rotation about +z, rad.
+        #[serde(default)]
+        yaw_rad: Option<f64>,
+        /// Rotation as a unit quaternion `[w, x, y, z]` (normalised on load).
+        #[serde(default)]
+        quaternion_wxyz: Option<[f64; 4]>,
+    },
+    /// Vertical axis.
+    Cylinder {
+        center_xy: [f64; 2],
+        radius: f64,
+        z_min: f64,
+        z_max: f64,
+    },
+}
+
+impl PrimitiveSpec {
+    /// The primitive, or the name of the offending field and why.
+    pub fn to_primitive(&self) -> Result<Primitive, (&'static str, String)> {
+        let positive = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err((
+                    field,
+                    format!("must be a positive number of metres, got {v}"),
+                ))
+            }
+        };
+        let extents = |h: [f64; 3]| -> Result<Vector3<f64>, (&'static str, String)> {
+            for v in h {
+                positive("half_extents", v)?;
+            }
+            Ok(Vector3::from(h))
+        };
+        Ok(match *self {
+            PrimitiveSpec::Sphere { center, radius } => Primitive::Sphere(Sphere {
+                center: center.into(),
+                radius: positive("radius", radius)?,
+            }),
+            PrimitiveSpec::Box {
+                center,
+                half_extents,
+            } => Primitive::Box(AxisAlignedBox {
+                center: center.into(),
+                half_extents: extents(half_extents)?,
+            }),
+            PrimitiveSpec::OrientedBox {
+                center,
+                half_extents,
+                yaw_rad,
+                quaternion_wxyz,
+            } => {
+                let rotation = match (yaw_rad, quaternion_wxyz) {
+                    (Some(yaw), None) => UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+                    (None, Some([w, x, y, z])) => {
+                        let q = nalgebra::Quaternion::new(w, x, y, z);
+                        let norm = q.norm();
+                        if norm.is_nan() || norm <= 1e-9 {
+                            return Err(("quaternion_wxyz", "must not be zero".into()));
+                        }
+                        UnitQuaternion::from_quaternion(q)
+                    }
+                    _ => {
+                        return Err((
+                            "yaw_rad",
+                            "give exactly one of 'yaw_rad' and 'quaternion_wxyz'".into(),
+                        ))
+                    }
+                };
+                Primitive::OrientedBox(OrientedBox {
+                    center: center.into(),
+                    half_extents: extents(half_extents)?,
+                    rotation,
+                })
+            }
+            PrimitiveSpec::Cylinder {
+                center_xy,
+                radius,
+                z_min,
+                z_max,
+            } => {
+                if z_max.partial_cmp(&z_min) != Some(std::cmp::Ordering::Greater) {
+                    return Err(("z_max", format!("must exceed z_min ({z_min}), got {z_max}")));
+                }
+                Primitive::Cylinder(VerticalCylinder {
+                    center_xy: Vector2::from(center_xy),
+                    radius: positive("radius", radius)?,
+                    z_min,
+                    z_max,
+                })
+            }
+        })
+    }
+}
+
+/// Region of space the map covers, m.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bounds {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+/// How primitives become distances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PrimitiveDistance {
+    /// The exact distance at every voxel centre (used when the map has primitives only).
+    #[default]
+    Analytic,
+    /// Rasterised into occupancy and transformed with the EDT, like point clouds.
+    Edt,
+}
+
+/// A height map file; `pgm` places a PGM image (text grids carry their own placement).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeightMapSpec {
+    /// Path relative to the scenario (or config) file.
+    pub file: PathBuf,
+    #[serde(default)]
+    pub pgm: Option<PgmPlacement>,
+}
+
+impl HeightMapSpec {
+    /// Reads the height map; `base` is the directory relative paths start from.
+    pub fn load(&self, base: &Path) -> Result<heightmap::HeightMap, MapError> {
+        let path = base.join(&self.file);
+        match &self.pgm {
+            Some(placement) => heightmap::load_pgm(&path, placement),
+            None => heightmap::load_text(&path),
+        }
+    }
+}
+
+/// Everything needed to build a distance map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapSpec {
+    pub bounds: Bounds,
+    pub voxel_size_m: f64,
+    /// Distances are clamped to ±this, m; keep it above the cost margins.
+    #[serde(default = "default_truncation")]
+    pub truncation_m: f64,
+    #[serde(default)]
+    pub primitives: Vec<PrimitiveSpec>,
+    #[serde(default)]
+    pub primitive_distance: PrimitiveDistance,
+    /// `.ply`, `.pcd` or `.xyz` files, relative to the scenario file.
+    #[serde(default)]
+    pub point_clouds: Vec<PathBuf>,
+    #[serde(default)]
+    pub height_map: Option<HeightMapSpec>,
+    /// Cache file for the built map, relative to the scenario file.
+    #[serde(default)]
+    pub cache: Option<PathBuf>,
+}
+
+fn default_truncation() -> f64 {
+    5.0
+}
+
+impl MapSpec {
+    /// The primitives, with errors naming `map.primitives[i].<field>`.
+    pub fn primitives(&self, file: &Path) -> Result<Vec<Primitive>, MapError> {
+        self.primitives
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                p.to_primitive()
+                    .map_err(|(field, message)| MapError::Field {
+                        path: file.into(),
+                        field: format!("map.primitives[{i}].{field}"),
+                        message,
+                    })
+            })
+            .collect()
+    }
+}

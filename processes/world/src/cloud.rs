@@ -71,19 +71,16 @@ mod tests {
 
     #[test]
     fn nearest_ball_distance_matches_a_brute_force_search() {
-        let mut state = 0x2545f4914f6cdd1d_u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 20.0 - 10.0
+        // Additive-recurrence (quasi-random) points filling a 20 m cube, and queries around it.
+        let spread = |i: usize, step: [f64; 3], size: f64| {
+            Vector3::from_fn(|k, _| ((i as f64 * step[k]).fract() - 0.5) * size)
         };
         let points: Vec<Vector3<f64>> = (0..500)
-            .map(|_| Vector3::new(next(), next(), next()))
+            .map(|i| spread(i, [0.754_877_67, 0.569_840_29, 0.429_961_58], 20.0))
             .collect();
         let cloud = PointCloudObstacle::new(points.clone(), 0.05);
-        for _ in 0..300 {
-            let p = Vector3::new(next(), next(), next()) * 1.5;
+        for i in 0..300 {
+            let p = spread(i, [0.381_966_01, 0.723_606_80, 0.236_067_98], 30.0);
             let brute = points
                 .iter()
                 .map(|q| (p - q).norm())

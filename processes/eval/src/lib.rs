@@ -21,15 +21,15 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use cinepilot_planner::PlannerConfig;
-use cinepilot_sim::world_map::WorldMap;
+use ::world::WorldMap;
 use rayon::prelude::*;
 use serde::Serialize;
 
+pub use self::world::World;
 pub use error::EvalError;
 pub use flight::{CostSetting, GpsNoise, RecedingConfig};
 pub use metrics::{PathMetrics, PathSample};
 pub use summary::{Cell, RunRecord, Stats, Table};
-pub use world::World;
 
 use flight::{Flight, Scene};
 

@@ -3,7 +3,6 @@
 //! [`world::SimState`].
 
 pub mod actor;
-pub mod angle;
 pub mod gimbal;
 pub mod gps;
 pub mod mavlink_server;
@@ -11,6 +10,5 @@ pub mod modes;
 pub mod process;
 pub mod vehicle;
 pub mod world;
-pub mod world_map;
 
-pub use world::{SimConfig, SimError, SimState, StepEvents};
+pub use self::world::{SimConfig, SimError, SimState, StepEvents};

@@ -10,7 +10,7 @@ use cinepilot_eval::metrics::{
     self, actor_visible, clearance_m, FlightScore, FramingScore, PathSample, Pinhole, ScoreConfig,
 };
 use cinepilot_planner::process::PlannerParams;
-use cinepilot_sim::world_map::WorldMap;
+use world::WorldMap;
 use nalgebra::Vector3;
 use serde::Serialize;
 use shared_types::stats::name_str;

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use cinepilot_eval::metrics::Pinhole;
-use cinepilot_sim::world_map::WorldMap;
+use world::WorldMap;
 use harness::process::ProcessArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 

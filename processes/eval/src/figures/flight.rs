@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use cinepilot_sim::world_map::WorldMap;
+use world::WorldMap;
 use nalgebra::Vector3;
 use plotters::prelude::*;
 

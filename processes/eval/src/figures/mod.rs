@@ -14,8 +14,8 @@ pub mod table1;
 
 use std::path::Path;
 
-use cinepilot_planner::geometry::Primitive;
-use cinepilot_sim::world_map::WorldMap;
+use world::geometry::Primitive;
+use world::WorldMap;
 use nalgebra::{Vector2, Vector3};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;

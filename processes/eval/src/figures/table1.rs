@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use cinepilot_sim::world_map::WorldMap;
+use world::WorldMap;
 use plotters::prelude::*;
 
 use super::{

@@ -16,8 +16,8 @@ mod framing;
 pub use flight_score::{score_flight, FlightScore, ScoreConfig};
 pub use framing::{framing, FramingScore, Pinhole};
 
-use cinepilot_planner::geometry;
-use cinepilot_sim::world_map::WorldMap;
+use world::geometry;
+use world::WorldMap;
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -191,7 +191,7 @@ pub fn distance_to_free_space(world: &WorldMap, p: &Vector3<f64>, radius: f64) -
 
 #[cfg(test)]
 pub(crate) mod tests {
-    use cinepilot_planner::geometry::{Primitive, Sphere};
+    use world::geometry::{Primitive, Sphere};
 
     use super::*;
 

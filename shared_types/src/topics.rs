@@ -115,6 +115,11 @@ mod tests {
         assert_eq!(<crate::Shot as Topic>::TOPIC.name, "shot");
         assert_eq!(<crate::Trajectory as Message>::zeroed().stamp().seq, 0);
         assert_eq!(<crate::FrameHeader as Topic>::TOPIC, FRAMES);
-        assert!(STATS.implicit && !TRAJECTORY.implicit);
+        let implicit: Vec<&str> = ALL_TOPICS
+            .iter()
+            .filter(|t| t.implicit)
+            .map(|t| t.name)
+            .collect();
+        assert_eq!(implicit, ["stats"]);
     }
 }

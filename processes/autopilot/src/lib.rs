@@ -8,7 +8,6 @@
 //! the README for the rules (hold when the trajectory runs out, stream before asking for
 //! offboard).
 
-pub mod convert;
 pub mod gimbal;
 pub mod link;
 pub mod offboard;

@@ -12,7 +12,7 @@
 
 use shared_types::{Invalid, Message, Trajectory};
 
-use crate::convert::wrap_pi;
+use world::angle::wrap_pi;
 
 /// Why the link holds instead of flying a trajectory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -24,11 +24,11 @@
 
 use std::path::{Path, PathBuf};
 
-use world::MapSpec;
 use cinepilot_planner::{PlannerConfig, Shot};
 use cinepilot_sim::actor::ActorScript;
 use cinepilot_sim::gps::GpsConfig;
 use serde::Deserialize;
+use world::MapSpec;
 
 /// The scenario `cinepilot sim` flies without `--scenario`.
 pub const DEFAULT_SCENARIO: &str = include_str!("../../sim/examples/walker_side_shot.toml");

@@ -20,8 +20,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use cinepilot_planner::PlannerConfig;
 use ::world::WorldMap;
+use cinepilot_planner::PlannerConfig;
 use rayon::prelude::*;
 use serde::Serialize;
 

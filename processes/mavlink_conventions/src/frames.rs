@@ -4,9 +4,10 @@
 //! Both frame changes are 180° rotations (ENU <-> NED about (1, 1, 0)/sqrt(2), FLU <-> FRD about
 //! x), so each conversion is its own inverse and one constant serves both directions.
 
-use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_2, PI, TAU};
+use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_2, TAU};
 
-use nalgebra::{Quaternion, UnitComplex, UnitQuaternion};
+use nalgebra::{Quaternion, UnitQuaternion};
+use world::angle::wrap_pi;
 
 /// ENU vector -> NED vector (positions, velocities, accelerations alike): `(y, x, -z)`, in the
 /// wire's `f32`. Takes `[f64; 3]` or a `Vector3<f64>`.
@@ -20,27 +21,16 @@ pub fn ned_to_enu(v_ned: [f32; 3]) -> [f64; 3] {
     [v_ned[1] as f64, v_ned[0] as f64, -(v_ned[2] as f64)]
 }
 
-/// The angle wrapped into (-pi, pi], as a rotation in the plane (nalgebra's `UnitComplex`).
-fn wrapped(a_rad: f64) -> f64 {
-    let w = UnitComplex::new(a_rad).angle();
-    // atan2 gives -pi for a few inputs; the wire and the bus both use the half-open (-pi, pi].
-    if w == -PI {
-        PI
-    } else {
-        w
-    }
-}
-
 /// ENU yaw (0 = east, counter-clockwise) -> NED yaw (0 = north, clockwise): `pi/2 - yaw`,
 /// wrapped into (-pi, pi]. The same formula converts back ([`yaw_ned_to_enu`]). NaN stays NaN
 /// (MAVLink's "not commanded").
 pub fn yaw_enu_to_ned(yaw_enu_rad: f64) -> f64 {
-    wrapped(FRAC_PI_2 - yaw_enu_rad)
+    wrap_pi(FRAC_PI_2 - yaw_enu_rad)
 }
 
 /// NED yaw -> ENU yaw, wrapped into (-pi, pi].
 pub fn yaw_ned_to_enu(yaw_ned_rad: f64) -> f64 {
-    wrapped(FRAC_PI_2 - yaw_ned_rad)
+    wrap_pi(FRAC_PI_2 - yaw_ned_rad)
 }
 
 /// A yaw rate, or a yaw angle relative to the vehicle (a gimbal's), between the two senses:
@@ -99,6 +89,7 @@ pub fn q_from_wire(q: [f32; 4]) -> Quaternion<f64> {
 mod tests {
     use super::*;
     use nalgebra::Vector3;
+    use std::f64::consts::PI;
 
     #[test]
     fn enu_and_ned_vectors_swap_axes_flip_z_and_round_trip() {
@@ -118,10 +109,10 @@ mod tests {
         for k in -20..20 {
             let y = k as f64 * 0.37;
             let back = yaw_ned_to_enu(yaw_enu_to_ned(y));
-            assert!(wrapped(back - y).abs() < 1e-12);
+            assert!(wrap_pi(back - y).abs() < 1e-12);
             assert!(yaw_enu_to_ned(y) > -PI && yaw_enu_to_ned(y) <= PI);
         }
-        assert_eq!(wrapped(-PI), PI, "half-open range");
+        assert_eq!(wrap_pi(-PI), PI, "half-open range");
         assert!(yaw_enu_to_ned(f64::NAN).is_nan(), "not commanded stays so");
     }
 

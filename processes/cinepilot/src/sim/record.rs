@@ -160,7 +160,7 @@ impl Recorder {
                 v.on_track(t);
             }
         });
-        if let (Some(f), Some(v)) = (&self.frames, video.as_deref_mut()) {
+        if let (Some(f), Some(v)) = (&self.frames, video) {
             if let Some(frame) = f.take_latest() {
                 v.on_frame(frame.header(), frame.pixels());
             }

@@ -10,11 +10,11 @@ use cinepilot_eval::metrics::{
     self, actor_visible, clearance_m, FlightScore, FramingScore, PathSample, Pinhole, ScoreConfig,
 };
 use cinepilot_planner::process::PlannerParams;
-use world::WorldMap;
 use nalgebra::Vector3;
 use serde::Serialize;
 use shared_types::stats::name_str;
 use shared_types::{track_status, SimTruth};
+use world::WorldMap;
 
 use super::args::Kill;
 use super::record::{actor_centre, camera_pose, Recording};

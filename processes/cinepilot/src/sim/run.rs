@@ -7,9 +7,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use cinepilot_eval::metrics::Pinhole;
-use world::WorldMap;
 use harness::process::ProcessArgs;
 use indicatif::{ProgressBar, ProgressStyle};
+use world::WorldMap;
 
 use super::args::{Kill, SimArgs};
 use super::record::{Recorder, Recording};

@@ -5,9 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
-use world::WorldMap;
 use nalgebra::Vector3;
 use plotters::prelude::*;
+use world::WorldMap;
 
 use super::{
     chart, draw_view, legend, legend_line, to_message, Background, DronePath, Projection,

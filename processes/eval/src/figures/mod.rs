@@ -14,11 +14,11 @@ pub mod table1;
 
 use std::path::Path;
 
-use world::geometry::Primitive;
-use world::WorldMap;
 use nalgebra::{Vector2, Vector3};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+use world::geometry::Primitive;
+use world::WorldMap;
 
 /// The actor's path.
 pub const ACTOR: RGBColor = RGBColor(128, 0, 160);

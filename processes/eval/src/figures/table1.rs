@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use world::WorldMap;
 use plotters::prelude::*;
+use world::WorldMap;
 
 use super::{
     chart, draw_view, legend, to_message, DronePath, Projection, SideGround, View, ViewFigure,

@@ -3,8 +3,8 @@
 //! distance to the ideal shot, and the speed, acceleration and jerk the drone flew with. Built
 //! from the same per-sample measures as the Table-1 metrics.
 
-use world::WorldMap;
 use serde::Serialize;
+use world::WorldMap;
 
 use super::{actor_visible, clearance_m, shot_is_free, PathSample, Spread};
 

@@ -16,10 +16,10 @@ mod framing;
 pub use flight_score::{score_flight, FlightScore, ScoreConfig};
 pub use framing::{framing, FramingScore, Pinhole};
 
-use world::geometry;
-use world::WorldMap;
 use nalgebra::Vector3;
 use serde::Serialize;
+use world::geometry;
+use world::WorldMap;
 
 /// One instant of a camera path with the truth it is judged against.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -159,10 +159,13 @@ pub(crate) mod check {
         (xi, actor)
     }
 
+    /// A cost term's `add_value_and_gradient(xi, weight, grad) -> value`.
+    pub type AddValueAndGradient<'a> = dyn Fn(&[f64], f64, &mut [f64]) -> f64 + 'a;
+
     /// A cost term's value at `xi` (weight 1) and the relative error of its analytic gradient
     /// against central differences (see [`gradient_error`]); `cost` is the term's
     /// `add_value_and_gradient`.
-    pub fn check_gradient(cost: &dyn Fn(&[f64], f64, &mut [f64]) -> f64, xi: &[f64]) -> (f64, f64) {
+    pub fn check_gradient(cost: &AddValueAndGradient, xi: &[f64]) -> (f64, f64) {
         let mut g = vec![0.0; xi.len()];
         let value = cost(xi, 1.0, &mut g);
         let err = gradient_error(&mut |x| cost(x, 0.0, &mut vec![0.0; x.len()]), xi, &g);

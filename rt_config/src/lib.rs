@@ -7,10 +7,12 @@
 
 pub mod graph;
 pub mod load;
+pub mod params;
 pub mod rt;
 pub mod schema;
 
 pub use load::{load, load_str, ConfigError};
+pub use params::{ParamError, Params};
 pub use rt::{apply_rt, RtOutcome};
 pub use schema::*;
 

@@ -1,7 +1,7 @@
 //! The configuration's types. Every struct denies unknown keys, so a typo is an error, not a
 //! silently ignored setting.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -41,6 +41,15 @@ macro_rules! system_config {
             /// Every process section, by name, for the launcher, the graph and the units.
             pub fn processes(&self) -> Vec<(&'static str, Common<'_>)> {
                 vec![$((stringify!($name), self.$name.common())),*]
+            }
+
+            /// The `params` of the process named `name` as a TOML table, for the process's
+            /// own type to parse ([`SystemConfig::checked_params`]).
+            pub fn params_table(&self, name: &str) -> Option<toml::Table> {
+                match name {
+                    $(stringify!($name) => toml::Table::try_from(&self.$name.params).ok(),)*
+                    _ => None,
+                }
             }
         }
     };
@@ -319,7 +328,7 @@ fn one() -> usize {
 pub const VTEST_AVI: &str = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
 
 /// The latency probe: a consumer that subscribes to topics and records what arrives.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ProbeParams {
     /// Append one JSON line per received message (topic, seq, times, a checksum) to this file.

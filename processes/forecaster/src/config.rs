@@ -178,6 +178,24 @@ impl ForecasterConfig {
     }
 }
 
+/// The process's check: the filter's own [`ForecasterConfig::validate`], plus what the bus
+/// message can carry (`forecast.samples` up to [`shared_types::MAX_HORIZON_POINTS`]).
+impl rt_config::Params for ForecasterConfig {
+    fn validate(&self) -> Result<(), rt_config::ParamError> {
+        ForecasterConfig::validate(self)
+            .map_err(|e| rt_config::ParamError::new(e.key, e.to_string()))?;
+        let n = self.forecast.samples;
+        let max = shared_types::MAX_HORIZON_POINTS;
+        if !(2..=max).contains(&n) {
+            return Err(rt_config::ParamError::new(
+                "forecast.samples",
+                format!("{n} is outside 2..={max}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,116 +3,112 @@
 use cinepilot_forecaster::geodetic::{Geodetic, LocalFrame};
 use cinepilot_forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
 use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig};
-use harness::process::{fail, ProcessContext};
-use harness::{Control, LoopInput, Wake};
-use shared_types::{ActorFix, ActorForecast, MAX_HORIZON_POINTS};
+use cinepilot_planner::map::heightmap::HeightMap;
+use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
+use shared_types::{ActorFix, ActorForecast};
 
 fn main() {
-    let ctx = ProcessContext::init("forecaster");
-    let params: ForecasterConfig = ctx.params(&ctx.config.forecaster.params);
-    if let Err(e) = params.validate() {
-        ctx.bad_param(e.key, &e);
-    }
-    if !(2..=MAX_HORIZON_POINTS).contains(&params.forecast.samples) {
-        let n = params.forecast.samples;
-        ctx.bad_param(
-            "forecast.samples",
-            format!("{n} is outside 2..={MAX_HORIZON_POINTS}"),
-        );
-    }
-    let params = &params;
-    let o = ctx.config.system.origin;
-    let origin = Geodetic {
-        lat_deg: o.lat_deg,
-        lon_deg: o.lon_deg,
-        alt_m: o.alt_m,
-    };
-    let frame = LocalFrame::new(origin).unwrap_or_else(|e| {
-        tracing::error!("config: key 'system.origin': {e}");
-        std::process::exit(rt_config::EXIT_CONFIG);
-    });
-    let fixes = ctx
-        .bus
-        .subscriber::<ActorFix>(ctx.input_queue("actor_fix"))
-        .unwrap_or_else(|e| fail(e));
-    let forecasts = ctx
-        .bus
-        .publisher::<ActorForecast>()
-        .unwrap_or_else(|e| fail(e));
-    // A ground actor's height comes from the terrain, not from the GPS altitude.
-    let ground = match &params.altitude {
-        ActorAltitude::Gps => None,
-        ActorAltitude::Ground {
-            height_map,
-            above_ground_m,
-        } => {
-            let base = ctx
-                .config
-                .source
-                .parent()
-                .unwrap_or(std::path::Path::new("."));
-            let map = height_map
-                .as_ref()
-                .map(|hm| hm.load(base).unwrap_or_else(|e| fail(e)));
-            Some((map, *above_ground_m))
-        }
-    };
-    let mut filter = Forecaster::new(params);
-    let mut samples = vec![ForecastSample::default(); params.forecast.samples];
-    ctx.apply_rt();
+    harness::run::<ForecasterStage>("forecaster");
+}
 
-    let inputs = [LoopInput {
-        source: &fixes,
-        deadline: ctx.input_deadline("actor_fix"),
-    }];
-    let mut silent = false;
-    let mut lp = ctx.new_loop();
-    let result = lp.run(&inputs, None, |wake, _| {
-        match wake {
-            Wake::Data(_) => {
-                silent = false;
-                fixes.take_each(|f| {
-                    let fix = Fix {
-                        t_s: f.stamp.t_origin_ns as f64 * 1e-9,
-                        pos_enu_m: frame.to_enu(&Geodetic {
-                            lat_deg: f.lat_deg,
-                            lon_deg: f.lon_deg,
-                            alt_m: f.alt_m,
-                        }),
-                        h_std_m: if f.h_acc_m.is_nan() { 0.0 } else { f.h_acc_m },
-                        v_std_m: if f.v_acc_m.is_nan() { 0.0 } else { f.v_acc_m },
-                    };
-                    match filter.on_fix(&fix) {
-                        Ok(outcome) if outcome.advanced() && filter.forecast_into(&mut samples) => {
-                            if let Some((map, above)) = &ground {
-                                follow_ground(
-                                    &mut samples,
-                                    &|x, y| terrain_height(map.as_ref(), x, y),
-                                    *above,
-                                );
-                            }
-                            let sent = forecasts.send_with(f.stamp.t_origin_ns, |m| {
-                                fill(m, f.stamp.t_origin_ns, params.forecast.dt_s, &samples)
-                            });
-                            if let Err(e) = sent {
-                                tracing::warn!("cannot publish the forecast: {e}");
-                            }
-                        }
-                        Ok(outcome) => tracing::debug!(?outcome, "fix not used"),
-                        Err(e) => tracing::warn!("fix dropped: {e}"),
-                    }
-                });
+struct ForecasterStage {
+    params: ForecasterConfig,
+    frame: LocalFrame,
+    fixes: Input<ActorFix>,
+    forecasts: Publisher<ActorForecast>,
+    /// A ground actor's height comes from the terrain (and this far above it), not from the
+    /// GPS altitude.
+    ground: Option<(Option<HeightMap>, f64)>,
+    filter: Forecaster,
+    samples: Vec<ForecastSample>,
+    silent: bool,
+}
+
+impl Stage for ForecasterStage {
+    type Params = ForecasterConfig;
+    const SCHEDULE: Schedule = Schedule::OnData;
+
+    fn new(params: ForecasterConfig, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let config = ctx.config();
+        let o = config.system.origin;
+        let origin = Geodetic {
+            lat_deg: o.lat_deg,
+            lon_deg: o.lon_deg,
+            alt_m: o.alt_m,
+        };
+        let frame = LocalFrame::new(origin)
+            .map_err(|e| StartError::Config(format!("config: key 'system.origin': {e}")))?;
+        let ground = match &params.altitude {
+            ActorAltitude::Gps => None,
+            ActorAltitude::Ground {
+                height_map,
+                above_ground_m,
+            } => {
+                let base = config.source.parent().unwrap_or(std::path::Path::new("."));
+                let map = match height_map {
+                    Some(hm) => Some(hm.load(base).map_err(StartError::startup)?),
+                    None => None,
+                };
+                Some((map, *above_ground_m))
             }
-            Wake::Missed(_) if !silent => {
-                silent = true;
-                tracing::warn!("no actor fix within the deadline; the planner will hold once the forecast is stale");
-            }
-            _ => {}
+        };
+        Ok(Self {
+            frame,
+            fixes: ctx.subscribe()?,
+            forecasts: ctx.publish()?,
+            ground,
+            filter: Forecaster::new(&params),
+            samples: vec![ForecastSample::default(); params.forecast.samples],
+            silent: false,
+            params,
+        })
+    }
+
+    fn process(&mut self, event: Event, _: &mut Cycle<'_>) -> Control {
+        if self.fixes.has_data(event) {
+            self.silent = false;
+            let fixes = self.fixes.clone();
+            fixes.take_each(|f| self.on_fix(f));
+        } else if self.fixes.missed(event) && !self.silent {
+            self.silent = true;
+            tracing::warn!("no actor fix within the deadline; the planner will hold once the forecast is stale");
         }
         Control::Continue
-    });
-    if let Err(e) = result {
-        fail(e)
+    }
+}
+
+impl ForecasterStage {
+    fn on_fix(&mut self, f: &ActorFix) {
+        let fix = Fix {
+            t_s: f.stamp.t_origin_ns as f64 * 1e-9,
+            pos_enu_m: self.frame.to_enu(&Geodetic {
+                lat_deg: f.lat_deg,
+                lon_deg: f.lon_deg,
+                alt_m: f.alt_m,
+            }),
+            h_std_m: if f.h_acc_m.is_nan() { 0.0 } else { f.h_acc_m },
+            v_std_m: if f.v_acc_m.is_nan() { 0.0 } else { f.v_acc_m },
+        };
+        match self.filter.on_fix(&fix) {
+            Ok(outcome) if outcome.advanced() && self.filter.forecast_into(&mut self.samples) => {
+                if let Some((map, above)) = &self.ground {
+                    follow_ground(
+                        &mut self.samples,
+                        &|x, y| terrain_height(map.as_ref(), x, y),
+                        *above,
+                    );
+                }
+                let (dt_s, samples) = (self.params.forecast.dt_s, &self.samples);
+                let sent = self.forecasts.send_with(f.stamp.t_origin_ns, |m| {
+                    fill(m, f.stamp.t_origin_ns, dt_s, samples)
+                });
+                if let Err(e) = sent {
+                    tracing::warn!("cannot publish the forecast: {e}");
+                }
+            }
+            Ok(outcome) => tracing::debug!(?outcome, "fix not used"),
+            Err(e) => tracing::warn!("fix dropped: {e}"),
+        }
     }
 }
 

@@ -97,3 +97,16 @@ macro_rules! any_subscriber {
 }
 
 shared_types::for_each_topic!(any_subscriber);
+
+/// The loop waits on whichever port the topic chose.
+impl Waitable for AnySubscriber {
+    fn listener(&self) -> &iceoryx2::port::listener::Listener<crate::bus::Svc> {
+        self.waitable().listener()
+    }
+    fn stats(&self) -> &std::cell::RefCell<crate::latency::InputStats> {
+        self.waitable().stats()
+    }
+    fn topic(&self) -> &'static str {
+        self.waitable().topic()
+    }
+}

@@ -7,12 +7,15 @@
 //! - [`run`]: the event loop: inputs with deadlines, interval ticks, stats publishing, shutdown on
 //!   SIGTERM/SIGINT.
 //! - [`process`]: the common start-up of every process (arguments, config, logging, real time).
+//! - [`stage`]: the [`Stage`] life cycle (new, start, process, stop) and [`run`], which does all
+//!   of the above for a process so that its `main.rs` is one call.
 
 pub mod any;
 pub mod bus;
 pub mod latency;
 pub mod process;
 pub mod run;
+pub mod stage;
 
 pub use bus::{
     Bus, BusError, FrameLoan, FramePublisher, FrameSample, FrameSubscriber, Publisher, Subscriber,
@@ -21,3 +24,4 @@ pub use bus::{
 pub use latency::{InputStats, Recorder};
 pub use process::{ProcessArgs, ProcessContext};
 pub use run::{Control, Exit, Loop, LoopInput, Wake};
+pub use stage::{run, Cycle, Event, Input, Port, Schedule, Setup, Stage, StartError};

@@ -15,6 +15,7 @@ pub mod edt;
 pub mod error;
 pub mod geometry;
 pub mod grid;
+pub mod hold;
 pub mod map;
 pub mod occupancy;
 pub mod optimizer;

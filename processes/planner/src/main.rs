@@ -1,182 +1,179 @@
 //! cinepilot-planner: re-plans the drone's trajectory every 200 ms (5 Hz) over the horizon from
 //! the latest actor forecast, vehicle state and shot; publishes `trajectory`. With no fresh
 //! forecast or state, or when the plan would collide with the map, it publishes a hold-position
-//! trajectory and says why, once.
+//! trajectory and says why, once (the decision is `cinepilot_planner::hold`).
 
+use cinepilot_planner::hold::{decide, HoldChange, HoldLog, MaxAges, PlanOutcome};
 use cinepilot_planner::process::{
     fill_hold, fill_message, forecast_samples, shot_from_message, transition, PlannerParams,
 };
-use cinepilot_planner::{ActorSample, DroneState, PlanRequest, Planner, Shot};
-use harness::process::{fail, ProcessContext};
-use harness::{Control, LoopInput, Wake};
+use cinepilot_planner::{ActorSample, DroneState, PlanRequest, Planner, PlannerConfig, Shot};
+use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{monotonic_ns, ActorForecast, Trajectory, VehicleState};
 use std::sync::Arc;
 use std::time::Duration;
 
-/// Why the planner is holding instead of planning (logged once per change).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Hold {
-    NoState,
-    StaleState,
-    NoForecast,
-    StaleForecast,
-    PlanFailed,
-    /// The plan comes closer to the map than the drone's radius (after the planner's safety
-    /// pass); flying it would collide, holding does not.
-    PlanCollides,
+fn main() {
+    harness::run::<PlannerStage>("planner");
 }
 
-fn main() {
-    let ctx = ProcessContext::init("planner");
-    let source = ctx.config.source.clone();
-    let params: PlannerParams = ctx.params(&ctx.config.planner.params);
-    if let Err((key, why)) = params.validate() {
-        ctx.bad_param(&key, why);
-    }
-    let t0 = std::time::Instant::now();
-    let map = params.build_map(&source).unwrap_or_else(|e| fail(e));
-    tracing::info!(build_s = t0.elapsed().as_secs_f64(), "map ready");
-    let cfg = params.planner;
-    let mut planner = Planner::new(Arc::new(map), cfg).unwrap_or_else(|e| {
-        tracing::error!("planner: {e}");
-        std::process::exit(rt_config::EXIT_CONFIG)
-    });
-    let bus = &ctx.bus;
-    let forecasts = bus
-        .subscriber::<ActorForecast>(1)
-        .unwrap_or_else(|e| fail(e));
-    let states = bus
-        .subscriber::<VehicleState>(1)
-        .unwrap_or_else(|e| fail(e));
-    let shots = bus
-        .subscriber::<shared_types::Shot>(1)
-        .unwrap_or_else(|e| fail(e));
-    let trajectories = bus.publisher::<Trajectory>().unwrap_or_else(|e| fail(e));
-    let mut samples: Vec<ActorSample> = Vec::with_capacity(cfg.points * 2);
-    ctx.apply_rt();
+struct PlannerStage {
+    planner: Planner,
+    cfg: PlannerConfig,
+    forecasts: Input<ActorForecast>,
+    states: Input<VehicleState>,
+    shots: Option<Input<shared_types::Shot>>,
+    trajectories: Publisher<Trajectory>,
+    samples: Vec<ActorSample>,
+    max_age: MaxAges,
+    forecast: Option<ActorForecast>,
+    state: Option<VehicleState>,
+    shot: Shot,
+    previous: Option<cinepilot_planner::Trajectory>,
+    holding: HoldLog,
+}
 
-    let max_forecast_age = (params.max_forecast_age_ms * 1e6) as u64;
-    let max_state_age = (params.max_state_age_ms * 1e6) as u64;
-    let mut forecast: Option<ActorForecast> = None;
-    let mut state: Option<VehicleState> = None;
-    let mut shot: Shot = params.shot.clone();
-    let mut previous: Option<cinepilot_planner::Trajectory> = None;
-    let mut holding: Option<Hold> = None;
-    let inputs = [
-        LoopInput {
-            source: &forecasts,
-            deadline: ctx.input_deadline("actor_forecast"),
-        },
-        LoopInput {
-            source: &states,
-            deadline: ctx.input_deadline("vehicle_state"),
-        },
-        LoopInput {
-            source: &shots,
-            deadline: None,
-        },
-    ];
-    let interval = ctx.interval().unwrap_or(Duration::from_millis(200));
-    let mut lp = ctx.new_loop();
-    let result = lp.run(&inputs, Some(interval), |wake, rec| {
-        match wake {
-            Wake::Data(0) => forecast = forecasts.take_latest().or(forecast),
-            Wake::Data(1) => state = states.take_latest().or(state),
-            Wake::Data(2) => {
-                if let Some(m) = shots.take_latest() {
-                    let next = shot_from_message(&m, &cfg.framing);
-                    shot = transition(
-                        shot.clone(),
-                        next,
-                        monotonic_ns() as f64 * 1e-9,
-                        m.transition_s,
-                    );
-                    tracing::info!(distance_m = m.distance_m, phi = m.phi_rel_rad, "new shot");
-                }
-            }
-            Wake::Tick => {
-                let now = monotonic_ns();
-                let why = match (&state, &forecast) {
-                    (None, _) => Some(Hold::NoState),
-                    (Some(s), _) if now.saturating_sub(s.stamp.t_origin_ns) > max_state_age => {
-                        Some(Hold::StaleState)
-                    }
-                    (_, None) => Some(Hold::NoForecast),
-                    (_, Some(f)) if now.saturating_sub(f.t0_ns) > max_forecast_age => {
-                        Some(Hold::StaleForecast)
-                    }
-                    _ => None,
+impl Stage for PlannerStage {
+    type Params = PlannerParams;
+    const SCHEDULE: Schedule = Schedule::Every(Duration::from_millis(200));
+
+    fn new(params: PlannerParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let t0 = std::time::Instant::now();
+        let map = params
+            .build_map(&ctx.config().source)
+            .map_err(StartError::startup)?;
+        tracing::info!(build_s = t0.elapsed().as_secs_f64(), "map ready");
+        let cfg = params.planner;
+        let planner = Planner::new(Arc::new(map), cfg)
+            .map_err(|e| StartError::Config(format!("planner: {e}")))?;
+        Ok(Self {
+            planner,
+            cfg,
+            forecasts: ctx.subscribe()?,
+            states: ctx.subscribe()?,
+            shots: ctx.subscribe_optional()?,
+            trajectories: ctx.publish()?,
+            samples: Vec::with_capacity(cfg.points * 2),
+            max_age: MaxAges::from_ms(params.max_state_age_ms, params.max_forecast_age_ms),
+            forecast: None,
+            state: None,
+            shot: params.shot,
+            previous: None,
+            holding: HoldLog::default(),
+        })
+    }
+
+    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+        if self.forecasts.has_data(event) {
+            self.forecast = self.forecasts.take_latest().or(self.forecast);
+        } else if self.states.has_data(event) {
+            self.state = self.states.take_latest().or(self.state);
+        } else if self.shots.as_ref().is_some_and(|s| s.has_data(event)) {
+            self.take_shot();
+        } else if event == Event::Tick {
+            self.tick(cycle);
+        }
+        Control::Continue
+    }
+}
+
+impl PlannerStage {
+    fn take_shot(&mut self) {
+        let Some(m) = self.shots.as_ref().and_then(|s| s.take_latest()) else {
+            return;
+        };
+        let next = shot_from_message(&m, &self.cfg.framing);
+        self.shot = transition(
+            self.shot.clone(),
+            next,
+            monotonic_ns() as f64 * 1e-9,
+            m.transition_s,
+        );
+        tracing::info!(distance_m = m.distance_m, phi = m.phi_rel_rad, "new shot");
+    }
+
+    /// One planning cycle: plan from fresh inputs and publish, or publish a hold.
+    fn tick(&mut self, cycle: &mut Cycle<'_>) {
+        let now = cycle.now_ns;
+        let Self {
+            planner,
+            samples,
+            state,
+            forecast,
+            shot,
+            previous,
+            trajectories,
+            ..
+        } = self;
+        let why = decide(
+            now,
+            state.as_ref().map(|s| s.stamp.t_origin_ns),
+            forecast.as_ref().map(|f| f.t0_ns),
+            self.max_age,
+            || {
+                let (s, f) = (
+                    state.as_ref().expect("decide checked it"),
+                    forecast.as_ref().expect("decide checked it"),
+                );
+                forecast_samples(f, samples);
+                let request = PlanRequest {
+                    t0: now as f64 * 1e-9,
+                    drone: DroneState {
+                        position: s.pos_enu_m.into(),
+                        velocity: s.vel_enu_m_s.into(),
+                    },
+                    actor_forecast: samples,
+                    shot,
                 };
-                let mut why = why;
-                if why.is_none() {
-                    let (s, f) = (
-                        state.as_ref().expect("checked"),
-                        forecast.as_ref().expect("checked"),
-                    );
-                    forecast_samples(f, &mut samples);
-                    let request = PlanRequest {
-                        t0: now as f64 * 1e-9,
-                        drone: DroneState {
-                            position: s.pos_enu_m.into(),
-                            velocity: s.vel_enu_m_s.into(),
-                        },
-                        actor_forecast: &samples,
-                        shot: &shot,
-                    };
-                    match planner.plan(&request, previous.as_ref()) {
-                        Ok(plan) if !plan.collision_free => {
-                            rec.series("plan")
-                                .record_ns((plan.compute_time_s * 1e9) as u64);
+                match planner.plan(&request, previous.as_ref()) {
+                    Ok(plan) => {
+                        cycle
+                            .recorder
+                            .series("plan")
+                            .record_ns((plan.compute_time_s * 1e9) as u64);
+                        if !plan.collision_free {
                             tracing::debug!(
                                 clearance_m = plan.min_clearance_m,
                                 "plan refused: it collides with the map"
                             );
-                            why = Some(Hold::PlanCollides);
+                            return PlanOutcome::Collides;
                         }
-                        Ok(plan) => {
-                            rec.series("plan")
-                                .record_ns((plan.compute_time_s * 1e9) as u64);
-                            let sent = trajectories
-                                .send_with(f.stamp.t_origin_ns.min(s.stamp.t_origin_ns), |m| {
-                                    fill_message(&plan.trajectory, &plan.actor_path, m)
-                                });
-                            if let Err(e) = sent {
-                                tracing::warn!("cannot publish the trajectory: {e}");
-                            }
-                            if !plan.limits.within_limits {
-                                tracing::debug!(?plan.limits, "plan exceeds the vehicle limits");
-                            }
-                            previous = Some(plan.trajectory);
-                        }
-                        Err(e) => {
-                            tracing::warn!("plan failed: {e}");
-                            why = Some(Hold::PlanFailed);
-                        }
-                    }
-                }
-                if let Some(why) = why {
-                    if holding != Some(why) {
-                        tracing::warn!(reason = ?why, "holding position");
-                    }
-                    previous = None;
-                    if let Some(s) = &state {
-                        let sent = trajectories.send_with(s.stamp.t_origin_ns, |m| {
-                            fill_hold(s.pos_enu_m, s.yaw_enu_rad, now, cfg.points, cfg.dt_s, m)
-                        });
+                        let sent = trajectories
+                            .send_with(f.stamp.t_origin_ns.min(s.stamp.t_origin_ns), |m| {
+                                fill_message(&plan.trajectory, &plan.actor_path, m)
+                            });
                         if let Err(e) = sent {
-                            tracing::warn!("cannot publish the hold trajectory: {e}");
+                            tracing::warn!("cannot publish the trajectory: {e}");
                         }
+                        if !plan.limits.within_limits {
+                            tracing::debug!(?plan.limits, "plan exceeds the vehicle limits");
+                        }
+                        *previous = Some(plan.trajectory);
+                        PlanOutcome::Flyable
                     }
-                } else if holding.is_some() {
-                    tracing::info!("planning again");
+                    Err(e) => {
+                        tracing::warn!("plan failed: {e}");
+                        PlanOutcome::Failed
+                    }
                 }
-                holding = why;
-            }
-            _ => {}
+            },
+        );
+        match self.holding.update(why) {
+            Some(HoldChange::Holding(reason)) => tracing::warn!(?reason, "holding position"),
+            Some(HoldChange::Planning) => tracing::info!("planning again"),
+            None => {}
         }
-        Control::Continue
-    });
-    if let Err(e) = result {
-        fail(e)
+        if why.is_some() {
+            self.previous = None;
+            if let Some(s) = &self.state {
+                let (points, dt_s) = (self.cfg.points, self.cfg.dt_s);
+                let sent = self.trajectories.send_with(s.stamp.t_origin_ns, |m| {
+                    fill_hold(s.pos_enu_m, s.yaw_enu_rad, now, points, dt_s, m)
+                });
+                if let Err(e) = sent {
+                    tracing::warn!("cannot publish the hold trajectory: {e}");
+                }
+            }
+        }
     }
 }

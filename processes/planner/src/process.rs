@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use nalgebra::Vector3;
+use rt_config::ParamError;
 use serde::Deserialize;
 
 use crate::actor::ActorSample;
@@ -56,15 +57,15 @@ fn default_state_age() -> f64 {
     500.0
 }
 
-impl PlannerParams {
-    /// Checks what serde cannot: returns the offending key below `planner.params` and why.
-    pub fn validate(&self) -> Result<(), (String, String)> {
+impl rt_config::Params for PlannerParams {
+    /// Checks what serde cannot: the offending key below `planner.params` and why.
+    fn validate(&self) -> Result<(), ParamError> {
         self.planner
             .validate()
-            .map_err(|e| ("planner".to_string(), e.to_string()))?;
+            .map_err(|e| ParamError::new("planner", e.to_string()))?;
         if self.planner.points > shared_types::MAX_HORIZON_POINTS {
-            return Err((
-                "planner.points".into(),
+            return Err(ParamError::new(
+                "planner.points",
                 format!(
                     "{} exceeds the {} a trajectory message carries",
                     self.planner.points,
@@ -77,12 +78,17 @@ impl PlannerParams {
             ("max_state_age_ms", self.max_state_age_ms),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err((key.into(), format!("must be a positive number, got {v}")));
+                return Err(ParamError::new(
+                    key,
+                    format!("must be a positive number, got {v}"),
+                ));
             }
         }
         Ok(())
     }
+}
 
+impl PlannerParams {
     /// The distance map: built (or read from its cache) from `map`, or free space.
     pub fn build_map(&self, config_file: &Path) -> Result<SignedDistanceMap, ScenarioError> {
         match &self.map {
@@ -234,7 +240,7 @@ mod tests {
     #[test]
     fn default_params_are_valid_and_build_free_space() {
         let p: PlannerParams = toml::from_str("").unwrap();
-        p.validate().unwrap();
+        rt_config::Params::validate(&p).unwrap();
         let map = p.build_map(Path::new("x.toml")).unwrap();
         assert!(map.distance(&Vector3::new(0.0, 0.0, 0.0)) > 1.0);
     }

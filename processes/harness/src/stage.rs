@@ -1,0 +1,325 @@
+//! The life cycle every CinePilot process goes through, written once. A process is a [`Stage`]
+//! (copper-rs's task life cycle is the model): [`Stage::new`] builds it from its typed params and
+//! opens the ports its configuration declares, [`Stage::start`] runs once real-time settings are
+//! in effect, [`Stage::process`] handles each wake-up of the loop, [`Stage::stop`] runs on
+//! shutdown. [`run`] owns the rest: arguments, configuration, logging, the bus, the params, RT
+//! set-up, the WaitSet loop with deadlines and stats, SIGTERM and the exit codes, so a process's
+//! `main.rs` is one call and its stage.
+
+use crate::any::AnySubscriber;
+use crate::bus::{BusError, FramePublisher, FrameSubscriber, Publisher, Subscriber, Waitable};
+use crate::latency::Recorder;
+use crate::process::{ProcessContext, EXIT_STARTUP};
+use crate::run::{Control, LoopInput, Wake};
+use rt_config::{ConfigError, ParamError, Params, SystemConfig, EXIT_CONFIG};
+use shared_types::{monotonic_ns, Message};
+use std::ops::Deref;
+use std::rc::Rc;
+use std::time::Duration;
+
+/// What woke the stage, by topic name (the stage compares it with its ports' [`Port::topic`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Event {
+    /// The input of this topic has new data: take it from the port.
+    Data(&'static str),
+    /// The input of this topic got nothing within its deadline (once per deadline period while
+    /// the silence lasts): information for the stage, not an error.
+    Missed(&'static str),
+    /// The stage's interval elapsed.
+    Tick,
+}
+
+/// When the loop wakes a stage besides its inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Schedule {
+    /// Only data and deadlines wake it (`rate_hz` is not used).
+    OnData,
+    /// Every `1 / rate_hz`, or this period when the configuration gives no rate.
+    Every(Duration),
+}
+
+/// Why a stage cannot start; [`run`] logs it and exits with the matching code.
+#[derive(Debug)]
+pub enum StartError {
+    /// A bad value below `<process>.params`: exit 2 naming the file and the key.
+    Param(ParamError),
+    /// Any other configuration error, with its full message: exit 2.
+    Config(String),
+    /// A bus, device, file or link failure: exit 1.
+    Startup(String),
+}
+
+impl From<ParamError> for StartError {
+    fn from(e: ParamError) -> Self {
+        Self::Param(e)
+    }
+}
+
+impl From<ConfigError> for StartError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e.to_string())
+    }
+}
+
+impl From<BusError> for StartError {
+    fn from(e: BusError) -> Self {
+        Self::Startup(e.to_string())
+    }
+}
+
+impl StartError {
+    /// A start-up failure other than configuration (a file, a device, a link).
+    pub fn startup(e: impl std::fmt::Display) -> Self {
+        Self::Startup(e.to_string())
+    }
+}
+
+/// An input port the stage keeps; the loop waits on the same port.
+pub struct Port<S>(Rc<S>);
+
+/// A typed input.
+pub type Input<T> = Port<Subscriber<T>>;
+
+impl<S: Waitable> Port<S> {
+    /// Whether `event` is new data on this port.
+    pub fn has_data(&self, event: Event) -> bool {
+        event == Event::Data(self.0.topic())
+    }
+
+    /// Whether `event` is a missed deadline of this port.
+    pub fn missed(&self, event: Event) -> bool {
+        event == Event::Missed(self.0.topic())
+    }
+
+    pub fn topic(&self) -> &'static str {
+        self.0.topic()
+    }
+}
+
+/// Another handle on the same port (a reference count, no allocation), so a stage can take
+/// messages while it mutates itself.
+impl<S> Clone for Port<S> {
+    fn clone(&self) -> Self {
+        Self(Rc::clone(&self.0))
+    }
+}
+
+impl<S> Deref for Port<S> {
+    type Target = S;
+    fn deref(&self) -> &S {
+        &self.0
+    }
+}
+
+/// What [`Stage::new`] gets besides its params: the configuration and the ports it declares.
+pub struct Setup<'a> {
+    ctx: &'a ProcessContext,
+    inputs: Vec<(Rc<dyn Waitable>, Option<Duration>)>,
+}
+
+impl<'a> Setup<'a> {
+    pub fn name(&self) -> &'static str {
+        self.ctx.name
+    }
+
+    /// The whole system configuration (the origin, the file's path for relative paths).
+    pub fn config(&self) -> &'a SystemConfig {
+        &self.ctx.config
+    }
+
+    /// The input `T`, with the queue and deadline of this process's `inputs.<topic>`; refused
+    /// when the configuration does not declare it.
+    pub fn subscribe<T: Message>(&mut self) -> Result<Input<T>, StartError> {
+        let topic = T::TOPIC.name;
+        let queue = self.declared_input(topic)?;
+        let port = Rc::new(self.ctx.bus.subscriber::<T>(queue)?);
+        Ok(self.attach(topic, port))
+    }
+
+    /// The input `T` when the configuration declares it, else `None` (for inputs a stage can
+    /// do without, such as the shot).
+    pub fn subscribe_optional<T: Message>(&mut self) -> Result<Option<Input<T>>, StartError> {
+        if self.ctx.common().inputs.contains_key(T::TOPIC.name) {
+            self.subscribe().map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// The `frames` input (zero-copy image samples), declared like any other.
+    pub fn subscribe_frames(&mut self) -> Result<Port<FrameSubscriber>, StartError> {
+        let queue = self.declared_input("frames")?;
+        let port = Rc::new(self.ctx.bus.frame_subscriber(queue)?);
+        Ok(self.attach("frames", port))
+    }
+
+    /// An input chosen by name at run time (the probe reads whatever it is told to).
+    pub fn subscribe_any(&mut self, topic: &str) -> Result<Port<AnySubscriber>, StartError> {
+        let queue = self.declared_input(topic)?;
+        let port = Rc::new(AnySubscriber::open(&self.ctx.bus, topic, queue)?);
+        Ok(self.attach(topic, port))
+    }
+
+    /// The output `T`; refused when this process's `outputs` does not list it.
+    pub fn publish<T: Message>(&self) -> Result<Publisher<T>, StartError> {
+        self.declared_output(T::TOPIC.name)?;
+        Ok(self.ctx.bus.publisher::<T>()?)
+    }
+
+    /// The `frames` output, each frame up to `max_bytes`.
+    pub fn publish_frames(&self, max_bytes: usize) -> Result<FramePublisher, StartError> {
+        self.declared_output("frames")?;
+        Ok(self.ctx.bus.frame_publisher(max_bytes)?)
+    }
+
+    fn attach<S: Waitable + 'static>(&mut self, topic: &str, port: Rc<S>) -> Port<S> {
+        let deadline = self
+            .ctx
+            .common()
+            .inputs
+            .get(topic)
+            .and_then(|i| i.deadline_ms)
+            .map(|ms| Duration::from_secs_f64(ms / 1000.0));
+        self.inputs.push((port.clone(), deadline));
+        Port(port)
+    }
+
+    fn declared_input(&self, topic: &str) -> Result<usize, StartError> {
+        match self.ctx.common().inputs.get(topic) {
+            Some(input) => Ok(input.queue),
+            None => Err(self.undeclared(
+                format!("{}.inputs.{topic}", self.ctx.name),
+                format!(
+                    "{} reads '{topic}' but the config does not declare inputs.{topic}",
+                    self.ctx.name
+                ),
+            )),
+        }
+    }
+
+    fn declared_output(&self, topic: &str) -> Result<(), StartError> {
+        if self.ctx.common().outputs.iter().any(|o| o == topic) {
+            return Ok(());
+        }
+        Err(self.undeclared(
+            format!("{}.outputs", self.ctx.name),
+            format!(
+                "{} publishes '{topic}' but the config does not list it in outputs",
+                self.ctx.name
+            ),
+        ))
+    }
+
+    fn undeclared(&self, key: String, message: String) -> StartError {
+        ConfigError {
+            file: self.ctx.config.source.clone(),
+            key: Some(key),
+            line: None,
+            message,
+        }
+        .into()
+    }
+}
+
+/// What one wake-up gives the stage besides the event: the time it woke and the recorder (to
+/// add latency series of its own, such as the planner's `plan`).
+pub struct Cycle<'r> {
+    /// [ns] monotonic time of the wake-up.
+    pub now_ns: u64,
+    pub recorder: &'r mut Recorder,
+}
+
+/// One process's behaviour; [`run`] drives it.
+pub trait Stage: Sized {
+    /// The process's own settings (`[<process>.params]`).
+    type Params: Params;
+    /// Whether the loop ticks, and at which default period.
+    const SCHEDULE: Schedule;
+
+    /// Builds the stage and opens its ports (`ctx.subscribe`, `ctx.publish`).
+    fn new(params: Self::Params, ctx: &mut Setup<'_>) -> Result<Self, StartError>;
+
+    /// Runs once after the real-time settings are applied, before the first wake-up.
+    fn start(&mut self) -> Result<(), StartError> {
+        Ok(())
+    }
+
+    /// Handles one wake-up; its time is the cycle time (except for missed deadlines).
+    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control;
+
+    /// Runs once when the loop ends (SIGTERM, SIGINT or [`Control::Stop`]).
+    fn stop(&mut self) {}
+}
+
+/// Runs process `name` as stage `S` until SIGTERM/SIGINT or until the stage stops. Exits with
+/// [`EXIT_CONFIG`] for a configuration or params error, [`EXIT_STARTUP`] for another start-up
+/// failure, [`crate::process::EXIT_RT_REFUSED`] when a required real-time setting is refused.
+pub fn run<S: Stage>(name: &'static str) {
+    let ctx = ProcessContext::init(name);
+    let params: S::Params = ctx
+        .config
+        .checked_params(name)
+        .unwrap_or_else(|e| exit_start(&ctx, StartError::from(e)));
+    let mut setup = Setup {
+        ctx: &ctx,
+        inputs: Vec::new(),
+    };
+    let mut stage = S::new(params, &mut setup).unwrap_or_else(|e| exit_start(&ctx, e));
+    let ports = setup.inputs;
+    ctx.apply_rt();
+    if let Err(e) = stage.start() {
+        exit_start(&ctx, e)
+    }
+    let inputs: Vec<LoopInput<'_>> = ports
+        .iter()
+        .map(|(port, deadline)| LoopInput {
+            source: &**port,
+            deadline: *deadline,
+        })
+        .collect();
+    let interval = match S::SCHEDULE {
+        Schedule::OnData => None,
+        Schedule::Every(default) => Some(ctx.interval().unwrap_or(default)),
+    };
+    let mut lp = ctx.new_loop();
+    let result = lp.run(&inputs, interval, |wake, recorder| {
+        let event = match wake {
+            Wake::Data(i) => Event::Data(inputs[i].source.topic()),
+            Wake::Missed(i) => Event::Missed(inputs[i].source.topic()),
+            Wake::Tick => Event::Tick,
+        };
+        let mut cycle = Cycle {
+            now_ns: monotonic_ns(),
+            recorder,
+        };
+        stage.process(event, &mut cycle)
+    });
+    stage.stop();
+    if let Err(e) = result {
+        exit_start(&ctx, StartError::from(e))
+    }
+}
+
+fn exit_start(ctx: &ProcessContext, e: StartError) -> ! {
+    let (message, code) = match e {
+        StartError::Param(e) => (ctx.config.param_error(ctx.name, e).to_string(), EXIT_CONFIG),
+        StartError::Config(m) => (m, EXIT_CONFIG),
+        StartError::Startup(m) => (m, EXIT_STARTUP),
+    };
+    tracing::error!("{message}");
+    if code == EXIT_CONFIG {
+        eprintln!("cinepilot-{}: {message}", ctx.name);
+    }
+    std::process::exit(code)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::process::EXIT_RT_REFUSED;
+
+    #[test]
+    fn exit_codes_keep_their_values() {
+        assert_eq!((EXIT_CONFIG, EXIT_STARTUP, EXIT_RT_REFUSED), (2, 1, 3));
+    }
+}

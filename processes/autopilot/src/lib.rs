@@ -16,3 +16,10 @@ pub mod telemetry;
 
 pub use config::{AutopilotKind, AutopilotParams, ConfigError};
 pub use link::{AutopilotLink, LinkCounters, LinkError, LinkOutput, Session};
+
+/// The process's params check, through the one trait every process uses.
+impl rt_config::Params for AutopilotParams {
+    fn validate(&self) -> Result<(), rt_config::ParamError> {
+        AutopilotParams::validate(self).map_err(|e| rt_config::ParamError::new(e.key, e.reason))
+    }
+}

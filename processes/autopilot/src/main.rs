@@ -4,81 +4,91 @@
 //! publishes `vehicle_state` and the actor's `actor_fix` from what the link received.
 
 use autopilot::{AutopilotLink, AutopilotParams};
-use harness::process::{fail, ProcessContext};
-use harness::{Control, LoopInput, Wake};
+use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{ActorFix, GimbalCmd, Trajectory, VehicleState};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 fn main() {
-    let ctx = ProcessContext::init("autopilot");
-    let params: AutopilotParams = ctx.params(&ctx.config.autopilot.params);
-    if let Err(e) = params.validate() {
-        ctx.bad_param(e.key, e.reason);
-    }
-    let bus = &ctx.bus;
-    let trajectories = bus.subscriber::<Trajectory>(1).unwrap_or_else(|e| fail(e));
-    let gimbal = bus.subscriber::<GimbalCmd>(1).unwrap_or_else(|e| fail(e));
-    let states = bus.publisher::<VehicleState>().unwrap_or_else(|e| fail(e));
-    let fixes = bus.publisher::<ActorFix>().unwrap_or_else(|e| fail(e));
-    let mut link = AutopilotLink::open(&params).unwrap_or_else(|e| fail(e));
-    ctx.apply_rt();
+    harness::run::<AutopilotStage>("autopilot");
+}
 
-    // The trajectory's own deadline: the link holds by itself when it runs out; this only
-    // reports a silent planner to the stats.
-    let inputs = [
-        LoopInput {
-            source: &trajectories,
-            deadline: ctx.input_deadline("trajectory"),
-        },
-        LoopInput {
-            source: &gimbal,
-            deadline: ctx.input_deadline("gimbal_cmd"),
-        },
-    ];
-    let interval = ctx.interval().unwrap_or(Duration::from_millis(10));
-    let mut pending_trajectory = None;
-    let mut pending_gimbal = None;
-    let mut last_report = std::time::Instant::now();
-    let mut lp = ctx.new_loop();
-    let result = lp.run(&inputs, Some(interval), |wake, _| {
-        match wake {
-            Wake::Data(0) => pending_trajectory = trajectories.take_latest().or(pending_trajectory),
-            Wake::Data(1) => pending_gimbal = gimbal.take_latest().or(pending_gimbal),
-            Wake::Tick => {
-                let now = shared_types::monotonic_ns();
-                let out = link.tick(
-                    now,
-                    pending_trajectory.take().as_ref(),
-                    pending_gimbal.take().as_ref(),
-                );
-                for s in out.vehicle_states {
-                    if let Err(e) = states.send(s, s.stamp.t_origin_ns) {
-                        tracing::warn!("cannot publish the vehicle state: {e}");
-                    }
-                }
-                for f in out.actor_fixes {
-                    if let Err(e) = fixes.send(f, f.stamp.t_origin_ns) {
-                        tracing::warn!("cannot publish the actor fix: {e}");
-                    }
-                }
-                if last_report.elapsed() > Duration::from_secs(10) {
-                    last_report = std::time::Instant::now();
-                    let c = link.counters();
-                    tracing::info!(
-                        setpoints = c.tx_setpoints,
-                        holds = c.tx_hold_setpoints,
-                        malformed = c.rx_malformed,
-                        offboard_entered = c.offboard_entered,
-                        offboard_lost = c.offboard_lost,
-                        "link counters"
-                    );
-                }
-            }
-            _ => {}
+struct AutopilotStage {
+    link: AutopilotLink,
+    /// The trajectory's deadline only reports a silent planner to the stats: the link holds
+    /// by itself when the trajectory runs out.
+    trajectories: Input<Trajectory>,
+    gimbal: Option<Input<GimbalCmd>>,
+    states: Publisher<VehicleState>,
+    fixes: Publisher<ActorFix>,
+    pending_trajectory: Option<Trajectory>,
+    pending_gimbal: Option<GimbalCmd>,
+    last_report: Instant,
+}
+
+impl Stage for AutopilotStage {
+    type Params = AutopilotParams;
+    const SCHEDULE: Schedule = Schedule::Every(Duration::from_millis(10));
+
+    fn new(params: AutopilotParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let trajectories = ctx.subscribe()?;
+        let gimbal = ctx.subscribe_optional()?;
+        let states = ctx.publish()?;
+        let fixes = ctx.publish()?;
+        Ok(Self {
+            link: AutopilotLink::open(&params).map_err(StartError::startup)?,
+            trajectories,
+            gimbal,
+            states,
+            fixes,
+            pending_trajectory: None,
+            pending_gimbal: None,
+            last_report: Instant::now(),
+        })
+    }
+
+    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+        if self.trajectories.has_data(event) {
+            self.pending_trajectory = self
+                .trajectories
+                .take_latest()
+                .or(self.pending_trajectory);
+        } else if let Some(g) = self.gimbal.as_ref().filter(|g| g.has_data(event)) {
+            self.pending_gimbal = g.take_latest().or(self.pending_gimbal);
+        } else if event == Event::Tick {
+            self.tick(cycle.now_ns);
         }
         Control::Continue
-    });
-    if let Err(e) = result {
-        fail(e)
+    }
+}
+
+impl AutopilotStage {
+    fn tick(&mut self, now_ns: u64) {
+        let out = self.link.tick(
+            now_ns,
+            self.pending_trajectory.take().as_ref(),
+            self.pending_gimbal.take().as_ref(),
+        );
+        for s in out.vehicle_states {
+            if let Err(e) = self.states.send(s, s.stamp.t_origin_ns) {
+                tracing::warn!("cannot publish the vehicle state: {e}");
+            }
+        }
+        for f in out.actor_fixes {
+            if let Err(e) = self.fixes.send(f, f.stamp.t_origin_ns) {
+                tracing::warn!("cannot publish the actor fix: {e}");
+            }
+        }
+        if self.last_report.elapsed() > Duration::from_secs(10) {
+            self.last_report = Instant::now();
+            let c = self.link.counters();
+            tracing::info!(
+                setpoints = c.tx_setpoints,
+                holds = c.tx_hold_setpoints,
+                malformed = c.rx_malformed,
+                offboard_entered = c.offboard_entered,
+                offboard_lost = c.offboard_lost,
+                "link counters"
+            );
+        }
     }
 }

@@ -214,6 +214,13 @@ impl CameraParams {
     }
 }
 
+/// The process's params check, through the one trait every process uses.
+impl rt_config::Params for CameraParams {
+    fn validate(&self) -> Result<(), rt_config::ParamError> {
+        CameraParams::validate(self).map_err(|(key, why)| rt_config::ParamError::new(key, why))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

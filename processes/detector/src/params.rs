@@ -307,6 +307,13 @@ fn expand_home(p: &Path) -> PathBuf {
     }
 }
 
+/// The process's params check, through the one trait every process uses.
+impl rt_config::Params for DetectorParams {
+    fn validate(&self) -> Result<(), rt_config::ParamError> {
+        DetectorParams::validate(self).map_err(|e| rt_config::ParamError::new(e.key, e.why))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

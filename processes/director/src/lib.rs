@@ -6,6 +6,7 @@
 //! arrive here as further shots.
 
 use cinepilot_planner::{Framing, Shot};
+use rt_config::ParamError;
 use serde::Deserialize;
 use shared_types::{ActorKind, ShotMotion};
 
@@ -83,23 +84,23 @@ impl FramingParams {
 impl DirectorParams {
     /// Checks what serde cannot, returning the key below `director.params` and why; on success
     /// the message the director publishes.
-    pub fn message(&self) -> Result<shared_types::Shot, (String, String)> {
+    pub fn message(&self) -> Result<shared_types::Shot, ParamError> {
         let f = &self.framing;
         if !(f.actor_height_m.is_finite() && f.actor_height_m > 0.0 && f.actor_height_m < 50.0) {
-            return Err((
-                "framing.actor_height_m".into(),
+            return Err(ParamError::new(
+                "framing.actor_height_m",
                 format!("{} is not a height in (0, 50) m", f.actor_height_m),
             ));
         }
         if !(f.vertical_fov_deg > 1.0 && f.vertical_fov_deg < 170.0) {
-            return Err((
-                "framing.vertical_fov_deg".into(),
+            return Err(ParamError::new(
+                "framing.vertical_fov_deg",
                 format!("{} is outside (1, 170) degrees", f.vertical_fov_deg),
             ));
         }
         if !(self.transition_s.is_finite() && (0.0..=600.0).contains(&self.transition_s)) {
-            return Err((
-                "transition_s".into(),
+            return Err(ParamError::new(
+                "transition_s",
                 format!("{} is outside 0..=600 s", self.transition_s),
             ));
         }
@@ -109,9 +110,9 @@ impl DirectorParams {
             self.actor.into(),
             self.transition_s,
         )
-        .map_err(|why| ("shot".to_string(), why))?;
+        .map_err(|why| ParamError::new("shot", why))?;
         shared_types::Message::validate(&m)
-            .map_err(|e| (format!("shot ({})", e.field), e.reason.to_string()))?;
+            .map_err(|e| ParamError::new(format!("shot ({})", e.field), e.reason))?;
         Ok(m)
     }
 }
@@ -173,6 +174,13 @@ pub fn shot_message(
     m.motion = motion as u8;
     m.actor_kind = actor as u8;
     Ok(m)
+}
+
+/// The director's params are valid when they make a shot message.
+impl rt_config::Params for DirectorParams {
+    fn validate(&self) -> Result<(), ParamError> {
+        self.message().map(|_| ())
+    }
 }
 
 #[cfg(test)]
@@ -243,7 +251,7 @@ orbit_rate_rad_s = 0.1
 dolly_rate_m_s = -0.5
 "#,
         );
-        let (key, why) = p.message().unwrap_err();
+        let ParamError { key, why } = p.message().unwrap_err();
         assert_eq!(key, "shot");
         assert!(why.contains("one rate"), "{why}");
     }
@@ -251,9 +259,9 @@ dolly_rate_m_s = -0.5
     #[test]
     fn an_absurd_scale_or_field_of_view_is_refused() {
         let p = params(&SIDE.replace("0.16", "0.0001"));
-        let (key, _) = p.message().unwrap_err();
+        let key = p.message().unwrap_err().key;
         assert!(key.starts_with("shot (distance_m)"), "{key}");
         let p = params(&format!("{SIDE}\n[framing]\nvertical_fov_deg = 0.0\n"));
-        assert_eq!(p.message().unwrap_err().0, "framing.vertical_fov_deg");
+        assert_eq!(p.message().unwrap_err().key, "framing.vertical_fov_deg");
     }
 }

@@ -3,31 +3,43 @@
 //! later gets the shot at once; the director then idles until it is told to stop.
 
 use cinepilot_director::DirectorParams;
-use harness::process::{fail, ProcessContext};
-use harness::Control;
+use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{monotonic_ns, Shot};
 use std::time::Duration;
 
 fn main() {
-    let ctx = ProcessContext::init("director");
-    let params: DirectorParams = ctx.params(&ctx.config.director.params);
-    let message = params
-        .message()
-        .unwrap_or_else(|(key, why)| ctx.bad_param(&key, why));
-    let shots = ctx.bus.publisher::<Shot>().unwrap_or_else(|e| fail(e));
-    ctx.apply_rt();
-    match shots.send(message, monotonic_ns()) {
-        Ok(_) => tracing::info!(
-            distance_m = message.distance_m,
-            phi_rel_rad = message.phi_rel_rad,
-            theta_rel_rad = message.theta_rel_rad,
-            "shot published"
-        ),
-        Err(e) => fail(e),
+    harness::run::<Director>("director");
+}
+
+struct Director {
+    message: Shot,
+    shots: Publisher<Shot>,
+}
+
+impl Stage for Director {
+    type Params = DirectorParams;
+    const SCHEDULE: Schedule = Schedule::Every(Duration::from_secs(1));
+
+    fn new(params: DirectorParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        Ok(Self {
+            message: params.message()?,
+            shots: ctx.publish()?,
+        })
     }
-    let interval = ctx.interval().unwrap_or(Duration::from_secs(1));
-    let mut lp = ctx.new_loop();
-    if let Err(e) = lp.run(&[], Some(interval), |_, _| Control::Continue) {
-        fail(e)
+
+    fn start(&mut self) -> Result<(), StartError> {
+        let m = self.message;
+        self.shots.send(m, monotonic_ns())?;
+        tracing::info!(
+            distance_m = m.distance_m,
+            phi_rel_rad = m.phi_rel_rad,
+            theta_rel_rad = m.theta_rel_rad,
+            "shot published"
+        );
+        Ok(())
+    }
+
+    fn process(&mut self, _: Event, _: &mut Cycle<'_>) -> Control {
+        Control::Continue
     }
 }

@@ -6,79 +6,99 @@
 use cinepilot_sim::mavlink_server::MavlinkServer;
 use cinepilot_sim::process::SimParams;
 use cinepilot_sim::world_map::WorldMap;
-use harness::process::{fail, ProcessContext};
-use harness::{Control, Wake};
-use shared_types::{monotonic_ns, ActorKind, SimTruth};
+use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
+use shared_types::{ActorKind, SimTruth};
 use std::sync::Arc;
 use std::time::Duration;
 
 fn main() {
-    let ctx = ProcessContext::init("sim");
-    let mut params: SimParams = ctx.params(&ctx.config.sim.params);
-    let server_config = params
-        .server_config()
-        .unwrap_or_else(|(key, why)| ctx.bad_param(&key, why));
-    let o = ctx.config.system.origin;
-    params.world.origin = cinepilot_forecaster::geodetic::Geodetic {
-        lat_deg: o.lat_deg,
-        lon_deg: o.lon_deg,
-        alt_m: o.alt_m,
-    };
-    let world = match &params.map {
-        Some(spec) => WorldMap::from_spec(spec, &ctx.config.source).unwrap_or_else(|e| fail(e)),
-        None => WorldMap::default(),
-    };
-    tracing::info!(
-        primitives = world.primitives.len(),
-        terrain = world.terrain.is_some(),
-        point_clouds = world.clouds.is_some(),
-        "world ready"
-    );
-    let world = Arc::new(world);
-    let ground = Arc::clone(&world);
-    let actor_kind = actor_kind(&params);
-    let mut server = MavlinkServer::new(
-        server_config,
-        &params.world,
-        Box::new(move |x, y| ground.ground(x, y)),
-    )
-    .unwrap_or_else(|e| fail(e));
-    let truth = ctx.bus.publisher::<SimTruth>().unwrap_or_else(|e| fail(e));
-    ctx.apply_rt();
+    harness::run::<SimStage>("sim");
+}
 
-    let truth_period_ns = (1e9 / params.truth_rate_hz) as u64;
-    let mut next_truth_ns = 0;
-    let mut colliding = false;
-    let mut collisions = 0u64;
-    let interval = ctx.interval().unwrap_or(Duration::from_millis(10));
-    let mut lp = ctx.new_loop();
-    let result = lp.run(&[], Some(interval), |wake, rec| {
-        if wake != Wake::Tick {
+struct SimStage {
+    server: MavlinkServer,
+    world: Arc<WorldMap>,
+    truth: Publisher<SimTruth>,
+    actor_kind: ActorKind,
+    drone_radius_m: f64,
+    truth_period_ns: u64,
+    next_truth_ns: u64,
+    colliding: bool,
+    collisions: u64,
+}
+
+impl Stage for SimStage {
+    type Params = SimParams;
+    const SCHEDULE: Schedule = Schedule::Every(Duration::from_millis(10));
+
+    fn new(mut params: SimParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let server_config = params.server_config()?;
+        let config = ctx.config();
+        let o = config.system.origin;
+        params.world.origin = cinepilot_forecaster::geodetic::Geodetic {
+            lat_deg: o.lat_deg,
+            lon_deg: o.lon_deg,
+            alt_m: o.alt_m,
+        };
+        let world = match &params.map {
+            Some(spec) => WorldMap::from_spec(spec, &config.source).map_err(StartError::startup)?,
+            None => WorldMap::default(),
+        };
+        tracing::info!(
+            primitives = world.primitives.len(),
+            terrain = world.terrain.is_some(),
+            point_clouds = world.clouds.is_some(),
+            "world ready"
+        );
+        let world = Arc::new(world);
+        let ground = Arc::clone(&world);
+        let server = MavlinkServer::new(
+            server_config,
+            &params.world,
+            Box::new(move |x, y| ground.ground(x, y)),
+        )
+        .map_err(StartError::startup)?;
+        Ok(Self {
+            server,
+            world,
+            truth: ctx.publish()?,
+            actor_kind: actor_kind(&params),
+            drone_radius_m: params.drone_radius_m,
+            truth_period_ns: (1e9 / params.truth_rate_hz) as u64,
+            next_truth_ns: 0,
+            colliding: false,
+            collisions: 0,
+        })
+    }
+
+    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+        if event != Event::Tick {
             return Control::Continue;
         }
-        let now = monotonic_ns();
-        server.step(now as f64 * 1e-9);
-        let sim = server.sim();
+        let now = cycle.now_ns;
+        self.server.step(now as f64 * 1e-9);
+        let sim = self.server.sim();
         let v = sim.vehicle().state();
-        let clearance = world.obstacle_distance(&v.pos_enu_m);
-        let now_colliding = clearance < params.drone_radius_m;
-        if now_colliding && !colliding {
-            collisions += 1;
-            rec.series("collisions").misses = collisions;
+        let clearance = self.world.obstacle_distance(&v.pos_enu_m);
+        let now_colliding = clearance < self.drone_radius_m;
+        if now_colliding && !self.colliding {
+            self.collisions += 1;
+            cycle.recorder.series("collisions").misses = self.collisions;
             tracing::warn!(
-                collisions,
+                collisions = self.collisions,
                 clearance_m = clearance,
                 pos = ?v.pos_enu_m.as_slice(),
                 "the drone hit an obstacle"
             );
         }
-        colliding = now_colliding;
-        if now >= next_truth_ns {
-            next_truth_ns = now + truth_period_ns;
+        self.colliding = now_colliding;
+        if now >= self.next_truth_ns {
+            self.next_truth_ns = now + self.truth_period_ns;
             let a = sim.actor().state();
             let cam = sim.gimbal().camera_attitude(v.yaw_rad);
             let q = |q: &nalgebra::UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
-            let sent = truth.send_with(now, |m| {
+            let kind = self.actor_kind;
+            let sent = self.truth.send_with(now, |m| {
                 m.t_sim_s = sim.t_s();
                 m.drone_pos_enu_m = v.pos_enu_m.into();
                 m.drone_vel_enu_m_s = v.vel_enu_mps.into();
@@ -87,17 +107,14 @@ fn main() {
                 m.camera_q_enu_flu = q(&cam);
                 m.actor_pos_enu_m = a.pos_enu_m.into();
                 m.actor_yaw_enu_rad = a.heading_rad;
-                m.actor_height_m = actor_height(actor_kind);
-                m.actor_kind = actor_kind as u8;
+                m.actor_height_m = actor_height(kind);
+                m.actor_kind = kind as u8;
             });
             if let Err(e) = sent {
                 tracing::warn!("cannot publish sim truth: {e}");
             }
         }
         Control::Continue
-    });
-    if let Err(e) = result {
-        fail(e)
     }
 }
 

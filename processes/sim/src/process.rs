@@ -2,6 +2,7 @@
 //! server listens and whom it sends to, its system ids, how often it publishes ground truth, and
 //! the simulated world.
 
+use rt_config::ParamError;
 use serde::Deserialize;
 use std::net::SocketAddr;
 
@@ -62,27 +63,23 @@ fn default_truth_rate() -> f64 {
 
 impl SimParams {
     /// The server configuration, or the key below `sim.params` that is wrong and why.
-    pub fn server_config(&self) -> Result<ServerConfig, (String, String)> {
-        let addr = |key: &str, v: &str| -> Result<SocketAddr, (String, String)> {
-            v.parse().map_err(|e| {
-                (
-                    key.to_string(),
-                    format!("'{v}' is not an address:port: {e}"),
-                )
-            })
+    pub fn server_config(&self) -> Result<ServerConfig, ParamError> {
+        let addr = |key: &str, v: &str| -> Result<SocketAddr, ParamError> {
+            v.parse()
+                .map_err(|e| ParamError::new(key, format!("'{v}' is not an address:port: {e}")))
         };
         if !(self.truth_rate_hz.is_finite()
             && self.truth_rate_hz > 0.0
             && self.truth_rate_hz <= 1000.0)
         {
-            return Err((
-                "truth_rate_hz".into(),
+            return Err(ParamError::new(
+                "truth_rate_hz",
                 format!("{} is outside (0, 1000]", self.truth_rate_hz),
             ));
         }
         if !(self.drone_radius_m.is_finite() && self.drone_radius_m > 0.0) {
-            return Err((
-                "drone_radius_m".into(),
+            return Err(ParamError::new(
+                "drone_radius_m",
                 format!(
                     "must be a positive number of metres, got {}",
                     self.drone_radius_m
@@ -90,9 +87,9 @@ impl SimParams {
             ));
         }
         if self.system_id == self.actor_gps_system_id {
-            return Err((
-                "actor_gps_system_id".into(),
-                "must differ from system_id".into(),
+            return Err(ParamError::new(
+                "actor_gps_system_id",
+                "must differ from system_id",
             ));
         }
         Ok(ServerConfig {
@@ -105,6 +102,13 @@ impl SimParams {
             system_id: self.system_id,
             actor_gps_system_id: self.actor_gps_system_id,
         })
+    }
+}
+
+/// The simulator's params are valid when they make a server configuration.
+impl rt_config::Params for SimParams {
+    fn validate(&self) -> Result<(), ParamError> {
+        self.server_config().map(|_| ())
     }
 }
 
@@ -122,8 +126,8 @@ mod tests {
     #[test]
     fn bad_addresses_and_ids_are_named() {
         let p: SimParams = toml::from_str("bind = \"nowhere\"").unwrap();
-        assert_eq!(p.server_config().unwrap_err().0, "bind");
+        assert_eq!(p.server_config().unwrap_err().key, "bind");
         let p: SimParams = toml::from_str("actor_gps_system_id = 1").unwrap();
-        assert_eq!(p.server_config().unwrap_err().0, "actor_gps_system_id");
+        assert_eq!(p.server_config().unwrap_err().key, "actor_gps_system_id");
     }
 }

@@ -143,6 +143,13 @@ pub fn parse_kind(name: &str) -> Option<ActorKind> {
     })
 }
 
+/// The process's params check, through the one trait every process uses.
+impl rt_config::Params for TrackerParams {
+    fn validate(&self) -> Result<(), rt_config::ParamError> {
+        TrackerParams::validate(self).map_err(|e| rt_config::ParamError::new(e.key, e.why))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -44,9 +44,7 @@ impl SystemConfig {
             message: "no such process section".into(),
         })?;
         let params: P = self.params(name, &table)?;
-        params
-            .validate()
-            .map_err(|e| self.param_error(name, e))?;
+        params.validate().map_err(|e| self.param_error(name, e))?;
         Ok(params)
     }
 

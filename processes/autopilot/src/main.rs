@@ -48,10 +48,7 @@ impl Stage for AutopilotStage {
 
     fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
         if self.trajectories.has_data(event) {
-            self.pending_trajectory = self
-                .trajectories
-                .take_latest()
-                .or(self.pending_trajectory);
+            self.pending_trajectory = self.trajectories.take_latest().or(self.pending_trajectory);
         } else if let Some(g) = self.gimbal.as_ref().filter(|g| g.has_data(event)) {
             self.pending_gimbal = g.take_latest().or(self.pending_gimbal);
         } else if event == Event::Tick {

@@ -1,90 +1,104 @@
 //! cinepilot-camera: publishes `frames` from the configured source at the configured size.
-//! With the sim view it also subscribes to `sim_truth` and renders the latest truth each frame.
+//! With the sim view it also reads `sim_truth` and renders the latest truth each frame.
 
 use camera::{open_source, CameraParams, FrameSource};
 use frame_codec::{FrameError, FrameGeometry, FrameWriter};
-use harness::process::{ProcessContext, EXIT_STARTUP};
-use harness::{Control, Wake};
+use harness::{Control, Cycle, Event, Exit, Schedule, Setup, Stage, StartError, Subscriber};
 use shared_types::{monotonic_ns, PixelFormat, SimTruth};
+use std::time::Duration;
 
 fn main() {
-    let ctx = ProcessContext::init("camera");
-    let frames = &ctx.config.frames;
-    let geometry = FrameGeometry {
-        width: frames.width,
-        height: frames.height,
-        format: PixelFormat::parse(&frames.pixel_format).expect("validated at load"),
-    };
-    let params: CameraParams = ctx.params(&ctx.config.camera.params);
-    if let Err((key, why)) = params.validate() {
-        ctx.bad_param(&key, why);
-    }
-    let mut source = open_source(
-        &params.source,
-        geometry.width,
-        geometry.height,
-        &ctx.config.source,
-    )
-    .unwrap_or_else(|e| {
-        tracing::error!("{e}");
-        std::process::exit(EXIT_STARTUP);
-    });
-    let truth = source.wants_truth().then(|| {
-        ctx.bus
-            .subscriber::<SimTruth>(1)
-            .unwrap_or_else(|e| harness::process::fail(e))
-    });
-    let writer = FrameWriter::open(&ctx.bus, geometry).unwrap_or_else(|e| {
-        tracing::error!("{e}");
-        std::process::exit(EXIT_STARTUP);
-    });
-    ctx.apply_rt();
+    harness::run::<Camera>("camera");
+}
 
-    let mut lp = ctx.new_loop();
-    let interval = ctx
-        .interval()
-        .unwrap_or(std::time::Duration::from_millis(33));
-    let mut errors = 0u64;
-    let (mut last_dropped, mut last_late) = (0, 0);
-    let (mut truth_seen, mut waiting_logged) = (false, false);
-    let exit = lp.run(&[], Some(interval), |wake, rec| {
-        if wake != Wake::Tick {
+struct Camera {
+    source: Box<dyn FrameSource>,
+    /// The sim view's truth, taken once per frame (it does not wake the loop).
+    truth: Option<Subscriber<SimTruth>>,
+    writer: FrameWriter,
+    errors: u64,
+    last_dropped: u64,
+    last_late: u64,
+    truth_seen: bool,
+    waiting_logged: bool,
+}
+
+impl Stage for Camera {
+    type Params = CameraParams;
+    const SCHEDULE: Schedule = Schedule::Every(Duration::from_millis(33));
+
+    fn new(params: CameraParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let config = ctx.config();
+        let frames = &config.frames;
+        let geometry = FrameGeometry {
+            width: frames.width,
+            height: frames.height,
+            format: PixelFormat::parse(&frames.pixel_format).expect("validated at load"),
+        };
+        let source = open_source(
+            &params.source,
+            geometry.width,
+            geometry.height,
+            &config.source,
+        )
+        .map_err(StartError::startup)?;
+        let truth = match source.wants_truth() {
+            true => Some(ctx.subscribe_polled()?),
+            false => None,
+        };
+        let writer =
+            FrameWriter::open(ctx.bus_for_output("frames")?, geometry).map_err(StartError::from)?;
+        Ok(Self {
+            source,
+            truth,
+            writer,
+            errors: 0,
+            last_dropped: 0,
+            last_late: 0,
+            truth_seen: false,
+            waiting_logged: false,
+        })
+    }
+
+    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+        if event != Event::Tick {
             return Control::Continue;
         }
-        if let Some(sub) = &truth {
+        if let Some(sub) = &self.truth {
             match sub.take_latest() {
                 Some(t) => {
-                    source.set_truth(&t);
-                    truth_seen = true;
+                    self.source.set_truth(&t);
+                    self.truth_seen = true;
                 }
-                None if !truth_seen && !waiting_logged => {
+                None if !self.truth_seen && !self.waiting_logged => {
                     tracing::info!("no sim_truth yet: rendering nothing until it arrives");
-                    waiting_logged = true;
+                    self.waiting_logged = true;
                 }
                 None => {}
             }
         }
         let now = monotonic_ns();
-        if !source.due(now) {
+        if !self.source.due(now) {
             return Control::Continue;
         }
-        let result = publish_one(source.as_mut(), &writer, now);
-        let dropped = source.dropped();
-        if dropped > last_dropped {
+        let result = publish_one(self.source.as_mut(), &self.writer, now);
+        let rec = &mut *cycle.recorder;
+        let dropped = self.source.dropped();
+        if dropped > self.last_dropped {
             rec.series("dropped_frames").misses = dropped;
-            last_dropped = dropped;
+            self.last_dropped = dropped;
         }
-        let late = source.late();
-        if late > last_late {
+        let late = self.source.late();
+        if late > self.last_late {
             rec.series("late_frames").misses = late;
-            last_late = late;
+            self.last_late = late;
         }
         match result {
             Ok(()) => Control::Continue,
             Err(e) => {
-                errors += 1;
-                if errors.is_power_of_two() {
-                    tracing::warn!(errors, "frame not published: {e}");
+                self.errors += 1;
+                if self.errors.is_power_of_two() {
+                    tracing::warn!(errors = self.errors, "frame not published: {e}");
                 }
                 if matches!(e, PublishError::Source(camera::SourceError::End { .. })) {
                     tracing::info!("end of the stream; stopping");
@@ -93,13 +107,10 @@ fn main() {
                 Control::Continue
             }
         }
-    });
-    match exit {
-        Ok(exit) => tracing::info!(?exit, "camera stopped"),
-        Err(e) => {
-            tracing::error!("{e}");
-            std::process::exit(EXIT_STARTUP);
-        }
+    }
+
+    fn stop(&mut self, exit: Exit) {
+        tracing::info!(?exit, "camera stopped");
     }
 }
 

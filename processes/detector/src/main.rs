@@ -3,99 +3,113 @@
 
 use cinepilot_detector::{Detector, DetectorError, DetectorParams};
 use frame_codec::FrameReader;
-use harness::process::{fail, ProcessContext};
-use harness::{Control, LoopInput, Wake};
+use harness::{
+    Control, Cycle, Event, Exit, FrameSubscriber, Port, Publisher, Schedule, Setup, Stage,
+    StartError,
+};
+use rt_config::ParamError;
 use shared_types::Detections;
 
 fn main() {
-    let ctx = ProcessContext::init("detector");
-    let params: DetectorParams = ctx.params(&ctx.config.detector.params);
-    if let Err(e) = params.validate() {
-        ctx.bad_param(&e.key, e.why);
-    }
-    let mut detector = match Detector::new(&params) {
-        Ok(d) => d,
-        Err(e @ DetectorError::ModelMissing { .. }) => {
-            let key = match &e {
-                DetectorError::ModelMissing { path }
-                    if params
-                        .config_path()
-                        .is_some_and(|c| c.display().to_string() == *path) =>
-                {
-                    "model.config"
-                }
-                _ => "model.weights",
-            };
-            ctx.bad_param(key, e)
-        }
-        Err(e) => fail(e),
-    };
-    tracing::info!(
-        backend = detector.backend_name(),
-        threads = params.threads,
-        "detector ready"
-    );
-    // Latest frame only: a detector slower than the camera skips frames, never queues them.
-    let frames = ctx.bus.frame_subscriber(1).unwrap_or_else(|e| fail(e));
-    let publisher = ctx
-        .bus
-        .publisher::<Detections>()
-        .unwrap_or_else(|e| fail(e));
-    ctx.apply_rt();
+    harness::run::<DetectorStage>("detector");
+}
 
-    let inputs = [LoopInput {
-        source: &frames,
-        deadline: ctx.input_deadline("frames"),
-    }];
-    let reader = FrameReader::new("inference");
-    let mut failures = 0u64;
-    let mut silent = false;
-    let mut lp = ctx.new_loop();
-    let exit = lp.run(&inputs, None, |wake, rec| {
-        match wake {
-            Wake::Data(_) => {
-                let Some(frame) = reader.take_latest(&frames, rec) else {
-                    return Control::Continue;
-                };
-                if silent {
-                    silent = false;
-                    tracing::info!("frames again");
-                }
-                let header = *frame.header();
-                let found = reader.process(rec, frame, |image| detector.detect(image));
-                let found = match found {
-                    Ok(f) => f,
-                    Err(e) => {
-                        failures += 1;
-                        if failures.is_power_of_two() {
-                            tracing::warn!(failures, "detection failed: {e}");
-                        }
-                        return Control::Continue;
+struct DetectorStage {
+    detector: Detector,
+    /// Latest frame only (the configured queue): a detector slower than the camera skips
+    /// frames, never queues them.
+    frames: Port<FrameSubscriber>,
+    publisher: Publisher<Detections>,
+    reader: FrameReader,
+    failures: u64,
+    silent: bool,
+}
+
+impl Stage for DetectorStage {
+    type Params = DetectorParams;
+    const SCHEDULE: Schedule = Schedule::OnData;
+
+    fn new(params: DetectorParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let detector = match Detector::new(&params) {
+            Ok(d) => d,
+            Err(e @ DetectorError::ModelMissing { .. }) => {
+                let key = match &e {
+                    DetectorError::ModelMissing { path }
+                        if params
+                            .config_path()
+                            .is_some_and(|c| c.display().to_string() == *path) =>
+                    {
+                        "model.config"
                     }
+                    _ => "model.weights",
                 };
-                let sent = publisher.send_with(header.stamp.t_origin_ns, |m| {
-                    m.frame_seq = header.stamp.seq;
-                    m.n = found.len() as u32;
-                    for (slot, f) in m.items.iter_mut().zip(&found) {
-                        *slot = f.to_detection();
-                    }
-                });
-                if let Err(e) = sent {
-                    tracing::warn!("cannot publish detections: {e}");
-                }
+                return Err(ParamError::new(key, e.to_string()).into());
             }
-            Wake::Missed(_) => {
-                if !silent {
-                    silent = true;
-                    tracing::warn!("no frames within the deadline");
-                }
+            Err(e) => return Err(StartError::startup(e)),
+        };
+        tracing::info!(
+            backend = detector.backend_name(),
+            threads = params.threads,
+            "detector ready"
+        );
+        Ok(Self {
+            detector,
+            frames: ctx.subscribe_frames()?,
+            publisher: ctx.publish()?,
+            reader: FrameReader::new("inference"),
+            failures: 0,
+            silent: false,
+        })
+    }
+
+    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+        if self.frames.missed(event) {
+            if !self.silent {
+                self.silent = true;
+                tracing::warn!("no frames within the deadline");
             }
-            Wake::Tick => {}
+            return Control::Continue;
+        }
+        if !self.frames.has_data(event) {
+            return Control::Continue;
+        }
+        let rec = &mut *cycle.recorder;
+        let Some(frame) = self.reader.take_latest(&self.frames, rec) else {
+            return Control::Continue;
+        };
+        if self.silent {
+            self.silent = false;
+            tracing::info!("frames again");
+        }
+        let header = *frame.header();
+        let detector = &mut self.detector;
+        let found = match self
+            .reader
+            .process(rec, frame, |image| detector.detect(image))
+        {
+            Ok(f) => f,
+            Err(e) => {
+                self.failures += 1;
+                if self.failures.is_power_of_two() {
+                    tracing::warn!(failures = self.failures, "detection failed: {e}");
+                }
+                return Control::Continue;
+            }
+        };
+        let sent = self.publisher.send_with(header.stamp.t_origin_ns, |m| {
+            m.frame_seq = header.stamp.seq;
+            m.n = found.len() as u32;
+            for (slot, f) in m.items.iter_mut().zip(&found) {
+                *slot = f.to_detection();
+            }
+        });
+        if let Err(e) = sent {
+            tracing::warn!("cannot publish detections: {e}");
         }
         Control::Continue
-    });
-    match exit {
-        Ok(exit) => tracing::info!(?exit, "detector stopped"),
-        Err(e) => fail(e),
+    }
+
+    fn stop(&mut self, exit: Exit) {
+        tracing::info!(?exit, "detector stopped");
     }
 }

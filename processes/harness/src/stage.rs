@@ -7,10 +7,10 @@
 //! `main.rs` is one call and its stage.
 
 use crate::any::AnySubscriber;
-use crate::bus::{BusError, FramePublisher, FrameSubscriber, Publisher, Subscriber, Waitable};
+use crate::bus::{Bus, BusError, FramePublisher, FrameSubscriber, Publisher, Subscriber, Waitable};
 use crate::latency::Recorder;
 use crate::process::{ProcessContext, EXIT_STARTUP};
-use crate::run::{Control, LoopInput, Wake};
+use crate::run::{Control, Exit, LoopInput, Wake};
 use rt_config::{ConfigError, ParamError, Params, SystemConfig, EXIT_CONFIG};
 use shared_types::{monotonic_ns, Message};
 use std::ops::Deref;
@@ -172,6 +172,21 @@ impl<'a> Setup<'a> {
         Ok(self.ctx.bus.frame_publisher(max_bytes)?)
     }
 
+    /// The bus, for a codec that opens its own port for output `topic` (the frame writer);
+    /// refused like [`Setup::publish`] when `outputs` does not list the topic.
+    pub fn bus_for_output(&self, topic: &str) -> Result<&'a Bus, StartError> {
+        self.declared_output(topic)?;
+        Ok(&self.ctx.bus)
+    }
+
+    /// The input `T`, declared like [`Setup::subscribe`], that the stage reads when it wants to
+    /// (the sim view takes the latest truth per frame): it does not wake the loop and has no
+    /// deadline.
+    pub fn subscribe_polled<T: Message>(&mut self) -> Result<Subscriber<T>, StartError> {
+        let queue = self.declared_input(T::TOPIC.name)?;
+        Ok(self.ctx.bus.subscriber::<T>(queue)?)
+    }
+
     fn attach<S: Waitable + 'static>(&mut self, topic: &str, port: Rc<S>) -> Port<S> {
         let deadline = self
             .ctx
@@ -247,8 +262,8 @@ pub trait Stage: Sized {
     /// Handles one wake-up; its time is the cycle time (except for missed deadlines).
     fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control;
 
-    /// Runs once when the loop ends (SIGTERM, SIGINT or [`Control::Stop`]).
-    fn stop(&mut self) {}
+    /// Runs once when the loop ends, saying why (SIGTERM/SIGINT or [`Control::Stop`]).
+    fn stop(&mut self, _exit: Exit) {}
 }
 
 /// Runs process `name` as stage `S` until SIGTERM/SIGINT or until the stage stops. Exits with
@@ -294,9 +309,9 @@ pub fn run<S: Stage>(name: &'static str) {
         };
         stage.process(event, &mut cycle)
     });
-    stage.stop();
-    if let Err(e) = result {
-        exit_start(&ctx, StartError::from(e))
+    match result {
+        Ok(exit) => stage.stop(exit),
+        Err(e) => exit_start(&ctx, StartError::from(e)),
     }
 }
 

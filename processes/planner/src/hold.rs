@@ -144,15 +144,23 @@ mod tests {
     fn a_fresh_pair_plans() {
         let now = 10_000 * MS;
         let mut planned = false;
-        let why = decide(now, Some(now - 499 * MS), Some(now - 999 * MS), AGES, || {
-            planned = true;
-            PlanOutcome::Flyable
-        });
+        let why = decide(
+            now,
+            Some(now - 499 * MS),
+            Some(now - 999 * MS),
+            AGES,
+            || {
+                planned = true;
+                PlanOutcome::Flyable
+            },
+        );
         assert_eq!(why, None);
         assert!(planned);
         // A state stamped after `now` (clock skew between processes) is fresh, not stale.
         assert_eq!(
-            decide(now, Some(now + MS), Some(now), AGES, || PlanOutcome::Flyable),
+            decide(now, Some(now + MS), Some(now), AGES, || {
+                PlanOutcome::Flyable
+            }),
             None
         );
     }

@@ -19,3 +19,10 @@ pub mod telemetry;
 pub use link::{AutopilotLink, LinkError};
 pub use params::{AutopilotKind, AutopilotParams, ParamsError};
 pub use session::{LinkCounters, LinkOutput, Session};
+
+/// The process's params check, through the one trait every process uses.
+impl rt_config::Params for AutopilotParams {
+    fn validate(&self) -> Result<(), rt_config::ParamError> {
+        AutopilotParams::validate(self).map_err(|e| rt_config::ParamError::new(e.key, e.reason))
+    }
+}

@@ -16,6 +16,7 @@ pub mod cost;
 pub mod edt;
 pub mod error;
 pub mod grid;
+pub mod hold;
 pub mod map;
 pub mod occupancy;
 pub mod optimizer;

@@ -1,11 +1,11 @@
 //! cinepilot-forecaster: `actor_fix` in, `actor_forecast` out on every accepted fix.
 
-use world::geodetic::{Geodetic, LocalFrame};
 use cinepilot_forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
 use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig};
-use world::map::heightmap::HeightMap;
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{ActorFix, ActorForecast};
+use world::geodetic::{Geodetic, LocalFrame};
+use world::map::heightmap::HeightMap;
 
 fn main() {
     harness::run::<ForecasterStage>("forecaster");

@@ -60,48 +60,11 @@ impl ProcessContext {
         Self { name, config, bus }
     }
 
-    /// This process's own `params` table as its library's type; on an error prints it (naming
-    /// the file and key) and exits with code 2.
-    pub fn params<P: serde::de::DeserializeOwned>(&self, table: &toml::Table) -> P {
-        self.config
-            .params(self.name, table)
-            .unwrap_or_else(|e| self.exit_config(e))
-    }
-
-    /// Reports a bad value of `key` under this process's `params` and exits with code 2.
-    pub fn bad_param(&self, key: &str, why: impl std::fmt::Display) -> ! {
-        self.exit_config(format!(
-            "config file '{}': key '{}.params.{key}': {why}",
-            self.config.source.display(),
-            self.name
-        ))
-    }
-
-    fn exit_config(&self, e: impl std::fmt::Display) -> ! {
-        tracing::error!("{e}");
-        eprintln!("cinepilot-{}: {e}", self.name);
-        std::process::exit(EXIT_CONFIG)
-    }
-
     /// This process's common settings.
     pub fn common(&self) -> Common<'_> {
         self.config
             .common(self.name)
             .expect("every process has a section in the schema")
-    }
-
-    /// The configured deadline of `topic`, if it is one of this process's inputs.
-    pub fn input_deadline(&self, topic: &str) -> Option<Duration> {
-        self.common()
-            .inputs
-            .get(topic)
-            .and_then(|i| i.deadline_ms)
-            .map(|ms| Duration::from_secs_f64(ms / 1000.0))
-    }
-
-    /// The configured queue length of `topic` (1 when not configured: latest value only).
-    pub fn input_queue(&self, topic: &str) -> usize {
-        self.common().inputs.get(topic).map_or(1, |i| i.queue)
     }
 
     /// The loop's interval from `rate_hz`, if the process has one.
@@ -143,12 +106,6 @@ impl ProcessContext {
             std::process::exit(EXIT_STARTUP);
         })
     }
-}
-
-/// Logs a start-up failure (bus, device, file, link) and exits with [`EXIT_STARTUP`].
-pub fn fail(e: impl std::fmt::Display) -> ! {
-    tracing::error!("{e}");
-    std::process::exit(EXIT_STARTUP)
 }
 
 /// The configuration named by the arguments: the file, or else the embedded profile.

@@ -5,11 +5,11 @@
 
 use cinepilot_sim::mavlink_server::MavlinkServer;
 use cinepilot_sim::process::SimParams;
-use world::WorldMap;
 use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{ActorKind, SimTruth};
 use std::sync::Arc;
 use std::time::Duration;
+use world::WorldMap;
 
 fn main() {
     harness::run::<SimStage>("sim");

@@ -7,6 +7,7 @@
 //! two frame periods counts as late ([`FrameSource::late`]); the process keeps publishing it, so
 //! a stalled simulator shows as frames with old stamps, not as silence.
 
+mod objects;
 pub mod render;
 pub mod sprites;
 

@@ -1,0 +1,367 @@
+//! What the simulated camera's rays hit besides the sky and flat ground: the map's primitives as
+//! shaded objects (f32, bounds precomputed for the per-primitive pixel rectangles), the actor's
+//! vehicle as a box, and a height-map terrain with its ray march. The renderer
+//! ([`super::render`]) owns the image; this module owns the geometry.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use shared_types::{ActorKind, SimTruth};
+use world::geometry::Primitive;
+use world::map::heightmap::HeightMap;
+
+pub(super) type V3 = Vector3<f32>;
+
+/// Rays closer than this (m) see nothing: the camera's near plane.
+pub(super) const NEAR_M: f32 = 0.05;
+
+/// A primitive in the form the ray caster wants (f32, precomputed).
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Shape {
+    Sphere {
+        c: V3,
+        r2: f32,
+        inv_r: f32,
+    },
+    /// A box centred at `c` with axes `axes` (rows of R^T) and half extents `h`.
+    Box {
+        c: V3,
+        axes: [V3; 3],
+        h: V3,
+    },
+    Cylinder {
+        cx: f32,
+        cy: f32,
+        r: f32,
+        z0: f32,
+        z1: f32,
+    },
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Material {
+    Foliage,
+    Bark,
+    Building,
+    Vehicle,
+}
+
+impl Material {
+    pub(super) fn rgb(self) -> V3 {
+        match self {
+            Material::Foliage => V3::new(55.0, 105.0, 40.0),
+            Material::Bark => V3::new(95.0, 70.0, 48.0),
+            Material::Building => V3::new(178.0, 165.0, 148.0),
+            Material::Vehicle => V3::new(170.0, 30.0, 30.0),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Object {
+    pub(super) shape: Shape,
+    pub(super) material: Material,
+    pub(super) lo: V3,
+    pub(super) hi: V3,
+}
+
+impl Object {
+    pub(super) fn from_primitive(p: &Primitive) -> Self {
+        let (lo, hi) = p.bounds();
+        let (shape, material) = match p {
+            Primitive::Sphere(s) => (
+                Shape::Sphere {
+                    c: s.center.cast(),
+                    r2: (s.radius * s.radius) as f32,
+                    inv_r: (1.0 / s.radius) as f32,
+                },
+                Material::Foliage,
+            ),
+            Primitive::Box(b) => (
+                Shape::Box {
+                    c: b.center.cast(),
+                    axes: [V3::x(), V3::y(), V3::z()],
+                    h: b.half_extents.cast(),
+                },
+                Material::Building,
+            ),
+            Primitive::OrientedBox(b) => {
+                let m = b.rotation.to_rotation_matrix();
+                let m = m.matrix();
+                (
+                    Shape::Box {
+                        c: b.center.cast(),
+                        axes: [
+                            m.column(0).into_owned().cast(),
+                            m.column(1).into_owned().cast(),
+                            m.column(2).into_owned().cast(),
+                        ],
+                        h: b.half_extents.cast(),
+                    },
+                    Material::Building,
+                )
+            }
+            Primitive::Cylinder(c) => (
+                Shape::Cylinder {
+                    cx: c.center_xy.x as f32,
+                    cy: c.center_xy.y as f32,
+                    r: c.radius as f32,
+                    z0: c.z_min as f32,
+                    z1: c.z_max as f32,
+                },
+                Material::Bark,
+            ),
+        };
+        Self {
+            shape,
+            material,
+            lo: lo.cast(),
+            hi: hi.cast(),
+        }
+    }
+
+    /// The nearest hit `t > NEAR_M` of the ray `o + t d`, with the outward normal.
+    #[inline]
+    pub(super) fn hit(&self, o: &V3, d: &V3) -> Option<(f32, V3)> {
+        match self.shape {
+            Shape::Sphere { c, r2, inv_r } => {
+                let oc = o - c;
+                let a = d.dot(d);
+                let b = oc.dot(d);
+                let cc = oc.dot(&oc) - r2;
+                let disc = b * b - a * cc;
+                if disc < 0.0 {
+                    return None;
+                }
+                let sq = disc.sqrt();
+                let mut t = (-b - sq) / a;
+                if t <= NEAR_M {
+                    t = (-b + sq) / a;
+                    if t <= NEAR_M {
+                        return None;
+                    }
+                }
+                Some((t, (oc + d * t) * inv_r))
+            }
+            Shape::Box { c, axes, h } => {
+                let oc = o - c;
+                let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
+                let mut axis = 0;
+                let mut sign = 1.0;
+                for (k, ax) in axes.iter().enumerate() {
+                    let ok = ax.dot(&oc);
+                    let dk = ax.dot(d);
+                    if dk.abs() < 1e-12 {
+                        if ok.abs() > h[k] {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let inv = 1.0 / dk;
+                    let (mut a, mut b) = ((-h[k] - ok) * inv, (h[k] - ok) * inv);
+                    let mut s = -1.0;
+                    if a > b {
+                        std::mem::swap(&mut a, &mut b);
+                        s = 1.0;
+                    }
+                    if a > t0 {
+                        t0 = a;
+                        axis = k;
+                        sign = s;
+                    }
+                    t1 = t1.min(b);
+                    if t0 > t1 {
+                        return None;
+                    }
+                }
+                if t0 > NEAR_M {
+                    Some((t0, axes[axis] * sign))
+                } else if t1 > NEAR_M {
+                    // Inside the box: everything is wall.
+                    Some((NEAR_M, -d.normalize()))
+                } else {
+                    None
+                }
+            }
+            Shape::Cylinder { cx, cy, r, z0, z1 } => {
+                let (ox, oy) = (o.x - cx, o.y - cy);
+                let a = d.x * d.x + d.y * d.y;
+                let mut best: Option<(f32, V3)> = None;
+                if a > 1e-12 {
+                    let b = ox * d.x + oy * d.y;
+                    let cc = ox * ox + oy * oy - r * r;
+                    let disc = b * b - a * cc;
+                    if disc >= 0.0 {
+                        let t = (-b - disc.sqrt()) / a;
+                        let z = o.z + t * d.z;
+                        if t > NEAR_M && z >= z0 && z <= z1 {
+                            best = Some((t, V3::new(ox + t * d.x, oy + t * d.y, 0.0) / r));
+                        }
+                    }
+                }
+                if d.z.abs() > 1e-12 {
+                    for (zc, n) in [(z1, 1.0), (z0, -1.0)] {
+                        let t = (zc - o.z) / d.z;
+                        if t > NEAR_M && best.is_none_or(|(bt, _)| t < bt) {
+                            let (x, y) = (ox + t * d.x, oy + t * d.y);
+                            if x * x + y * y <= r * r {
+                                best = Some((t, V3::new(0.0, 0.0, n)));
+                            }
+                        }
+                    }
+                }
+                best
+            }
+        }
+    }
+}
+
+/// A car, bicycle or motorcycle as a box of the actor's height along its heading.
+pub(super) fn vehicle(truth: &SimTruth, kind: ActorKind) -> Object {
+    let h = truth.actor_height_m.max(0.3);
+    let (half_len, half_width) = match kind {
+        ActorKind::Car => (2.2, 0.9),
+        _ => (0.9, 0.3),
+    };
+    let a = truth.actor_pos_enu_m;
+    let p = Primitive::OrientedBox(world::geometry::OrientedBox {
+        center: Vector3::new(a[0], a[1], a[2] + 0.5 * h),
+        half_extents: Vector3::new(half_len, half_width, 0.5 * h),
+        rotation: UnitQuaternion::from_euler_angles(0.0, 0.0, truth.actor_yaw_enu_rad),
+    });
+    let mut o = Object::from_primitive(&p);
+    o.material = Material::Vehicle;
+    o
+}
+
+/// Terrain and its height range [m] (outside the samples the ground is flat at z = 0, which the
+/// range includes).
+pub(super) struct Terrain {
+    pub(super) map: HeightMap,
+    /// The samples as f32, for the inner loop.
+    pub(super) heights: Vec<f32>,
+    pub(super) z_min: f32,
+    pub(super) z_max: f32,
+}
+
+impl Terrain {
+    pub(super) fn new(map: HeightMap) -> Self {
+        let (lo, hi) = map
+            .heights
+            .iter()
+            .fold((0.0f64, 0.0f64), |(lo, hi), &h| (lo.min(h), hi.max(h)));
+        Self {
+            heights: map.heights.iter().map(|&h| h as f32).collect(),
+            map,
+            z_min: lo as f32,
+            z_max: hi as f32,
+        }
+    }
+
+    /// Bilinear height at (x, y), 0 outside the samples (the plane beyond the map).
+    #[inline]
+    pub(super) fn height_at(&self, x: f32, y: f32) -> f32 {
+        let m = &self.map;
+        let inv = 1.0 / m.cell_size as f32;
+        let u = (x - m.origin.x as f32) * inv;
+        let v = (y - m.origin.y as f32) * inv;
+        let (cmax, rmax) = ((m.cols - 1) as f32, (m.rows - 1) as f32);
+        if !(0.0..=cmax).contains(&u) || !(0.0..=rmax).contains(&v) {
+            return 0.0;
+        }
+        let c = (u as usize).min(m.cols - 2);
+        let r = (v as usize).min(m.rows - 2);
+        let (fu, fv) = (u - c as f32, v - r as f32);
+        let i = r * m.cols + c;
+        let h = &self.heights;
+        let bottom = h[i] + fu * (h[i + 1] - h[i]);
+        let top = h[i + m.cols] + fu * (h[i + m.cols + 1] - h[i + m.cols]);
+        bottom + fv * (top - bottom)
+    }
+
+    /// The first depth at or beyond `t_start` at which the ray `o + t d` meets the terrain,
+    /// infinity if none. Inside the map's samples and height range it marches in steps of half
+    /// a cell growing with distance (2 % of it), refining the crossing by bisection; outside the
+    /// samples the ground is the plane z = 0, intersected directly.
+    pub(super) fn march(&self, o: &V3, d: &V3, t_start: f32) -> f32 {
+        let plane = if d.z < -1e-9 && o.z > 0.0 {
+            -o.z / d.z
+        } else {
+            f32::INFINITY
+        };
+        // The part of the ray over the samples: a 2D slab test.
+        let hm = &self.map;
+        let lo = [hm.origin.x as f32, hm.origin.y as f32];
+        let hi = [
+            lo[0] + ((hm.cols - 1) as f64 * hm.cell_size) as f32,
+            lo[1] + ((hm.rows - 1) as f64 * hm.cell_size) as f32,
+        ];
+        let (mut t0, mut t1) = (NEAR_M, f32::INFINITY);
+        for k in 0..2 {
+            let (ok, dk) = (o[k], d[k]);
+            if dk.abs() < 1e-12 {
+                if ok < lo[k] || ok > hi[k] {
+                    t1 = f32::NEG_INFINITY;
+                }
+                continue;
+            }
+            let (a, b) = ((lo[k] - ok) / dk, (hi[k] - ok) / dk);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+        if t0 > t1 {
+            // Never over the samples: the flat ground only.
+            return plane;
+        }
+        if plane < t0 {
+            return plane;
+        }
+        // Within the height range only.
+        if d.z > 0.0 {
+            t1 = t1.min((self.z_max - o.z) / d.z);
+        } else if d.z < 0.0 {
+            t0 = t0.max((self.z_max - o.z) / d.z);
+            t1 = t1.min((self.z_min - o.z) / d.z);
+        } else if o.z > self.z_max {
+            t1 = f32::NEG_INFINITY;
+        }
+        let clearance = |t: f32| {
+            let p = o + d * t;
+            p.z - self.height_at(p.x, p.y)
+        };
+        let mut t = t0.max(NEAR_M);
+        if t_start > t && t_start < t1 && clearance(t_start) > 0.0 {
+            t = t_start;
+        }
+        if t <= t1 {
+            if clearance(t) <= 0.0 {
+                return t;
+            }
+            let horizontal = (d.x * d.x + d.y * d.y).sqrt().max(1e-6);
+            let step0 = 0.5 * hm.cell_size as f32 / horizontal;
+            while t < t1 {
+                let t_next = (t + step0.max(0.02 * t)).min(t1);
+                if clearance(t_next) <= 0.0 {
+                    let (mut a, mut b) = (t, t_next);
+                    for _ in 0..5 {
+                        let mid = 0.5 * (a + b);
+                        if clearance(mid) > 0.0 {
+                            a = mid;
+                        } else {
+                            b = mid;
+                        }
+                    }
+                    return b;
+                }
+                if t_next >= t1 {
+                    break;
+                }
+                t = t_next;
+            }
+        }
+        // Past the samples (or the height range) without a hit: the plane beyond them.
+        if plane > t1 {
+            plane
+        } else {
+            f32::INFINITY
+        }
+    }
+}

@@ -87,15 +87,8 @@ impl HeightMap {
 
 /// Reads a text-grid height map (format in the module docs).
 pub fn load_text(path: &Path) -> Result<HeightMap, MapError> {
-    let text = std::fs::read_to_string(path).map_err(|source| MapError::Io {
-        path: path.into(),
-        source,
-    })?;
-    let err = |line: usize, message: String| MapError::Text {
-        path: path.into(),
-        line,
-        message,
-    };
+    let text = super::read_text(path)?;
+    let err = super::text_error(path);
     let (mut cell_size, mut origin) = (None, None);
     let mut heights = Vec::new();
     let (mut rows, mut cols) = (0, 0);
@@ -170,10 +163,7 @@ pub fn load_text(path: &Path) -> Result<HeightMap, MapError> {
 
 /// Reads a PGM height map (`P2` or `P5`), placed in the world by `placement`.
 pub fn load_pgm(path: &Path, placement: &PgmPlacement) -> Result<HeightMap, MapError> {
-    let bytes = std::fs::read(path).map_err(|source| MapError::Io {
-        path: path.into(),
-        source,
-    })?;
+    let bytes = super::read_bytes(path)?;
     let bad = |offset: usize, message: String| MapError::Binary {
         path: path.into(),
         offset: offset as u64,

@@ -24,3 +24,28 @@ pub fn load_point_cloud(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
         _ => Err(MapError::UnknownFormat { path: path.into() }),
     }
 }
+
+/// The bytes of the map file at `path`; a read error names the file.
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, MapError> {
+    std::fs::read(path).map_err(|source| MapError::Io {
+        path: path.into(),
+        source,
+    })
+}
+
+/// The text of the map file at `path`; a read error names the file.
+pub(crate) fn read_text(path: &Path) -> Result<String, MapError> {
+    std::fs::read_to_string(path).map_err(|source| MapError::Io {
+        path: path.into(),
+        source,
+    })
+}
+
+/// An error at a 1-based `line` of the text map file at `path`.
+pub(crate) fn text_error(path: &Path) -> impl Fn(usize, String) -> MapError + '_ {
+    move |line, message| MapError::Text {
+        path: path.into(),
+        line,
+        message,
+    }
+}

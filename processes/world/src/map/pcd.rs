@@ -35,19 +35,12 @@ fn read_value(kind: char, b: &[u8]) -> Option<f64> {
 
 /// Reads the points of a PCD file.
 pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
-    let bytes = std::fs::read(path).map_err(|source| MapError::Io {
-        path: path.into(),
-        source,
-    })?;
+    let bytes = super::read_bytes(path)?;
     parse(path, &bytes)
 }
 
 fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
-    let text_err = |line: usize, message: String| MapError::Text {
-        path: path.into(),
-        line,
-        message,
-    };
+    let text_err = super::text_error(path);
     let mut pos = 0;
     let mut line_no = 0;
     let (mut names, mut sizes, mut kinds, mut counts) = (None, None, None, None);

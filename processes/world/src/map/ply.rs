@@ -91,19 +91,12 @@ enum Encoding {
 
 /// Reads the vertices of a PLY file.
 pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
-    let bytes = std::fs::read(path).map_err(|source| MapError::Io {
-        path: path.into(),
-        source,
-    })?;
+    let bytes = super::read_bytes(path)?;
     parse(path, &bytes)
 }
 
 fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
-    let text_err = |line: usize, message: String| MapError::Text {
-        path: path.into(),
-        line,
-        message,
-    };
+    let text_err = super::text_error(path);
     // Header: ASCII lines up to and including "end_header".
     let mut pos = 0;
     let mut line_no = 0;

@@ -9,10 +9,7 @@ use crate::error::MapError;
 
 /// Reads the points of an XYZ file.
 pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
-    let text = std::fs::read_to_string(path).map_err(|source| MapError::Io {
-        path: path.into(),
-        source,
-    })?;
+    let text = super::read_text(path)?;
     let mut points = Vec::new();
     for (n, raw) in text.lines().enumerate() {
         let line = raw.split('#').next().unwrap_or("").trim();

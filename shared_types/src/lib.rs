@@ -10,6 +10,16 @@
 //!
 //! Receivers call [`Message::validate`] on everything they take off the bus; a message with NaN
 //! or absurd values is dropped and counted by the harness, never acted on.
+//!
+//! Where to look:
+//! - [`topics`]: the one topic table ([`for_each_topic!`]): every topic's name, message type,
+//!   service, queue and history. Which process publishes or reads a topic is not here but in
+//!   the system configuration's declared graph (`rt_config::graph`, `cinepilot graph`).
+//! - [`flight`]: actor fixes and forecasts, vehicle state, shots, trajectories, sim truth.
+//! - [`vision`]: detections, the track, the gimbal command.
+//! - [`frame`]: the camera frame's header (the pixels travel as a slice behind it).
+//! - [`stats`]: every stage's latency summary.
+//! - [`time`] and [`validate`]: the [`Stamp`], the monotonic clock, and the checks receivers run.
 
 pub mod flight;
 pub mod frame;

@@ -80,6 +80,7 @@ fn default_scenario_flies_a_minute_without_collision_near_the_shot_with_the_acto
         "autopilot",
         "forecaster",
         "planner",
+        "director",
         "camera",
         "probe",
     ] {
@@ -92,6 +93,17 @@ fn default_scenario_flies_a_minute_without_collision_near_the_shot_with_the_acto
         .find(|l| l["process"] == "planner" && l["series"] == "plan")
         .expect("the planner's plan time");
     assert!(f(plan, "count") > 200.0);
+    // The director's shot reaches the planner and the tracker, which start after it.
+    for reader in ["planner", "tracker"] {
+        let shot = latency
+            .iter()
+            .find(|l| l["process"] == reader && l["series"] == "e2e.shot")
+            .unwrap_or_else(|| panic!("{reader} reads the shot: {latency:#?}"));
+        assert!(
+            f(shot, "count") >= 1.0,
+            "{reader} never got the director's shot: {shot}"
+        );
+    }
     for (_, restarts) in r["restarts"]
         .as_array()
         .unwrap()

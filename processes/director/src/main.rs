@@ -1,6 +1,7 @@
 //! cinepilot-director: publishes the configured shot on `shot` at start. The topic keeps its
-//! last sample for late subscribers (history 1), so a planner or tracker that starts or restarts
-//! later gets the shot at once; the director then idles until it is told to stop.
+//! last sample for late subscribers (history 1); once a second the director hands that history
+//! to any planner or tracker that started or restarted since (iceoryx2 delivers history only
+//! when the publisher sends or updates its connections).
 
 use cinepilot_director::DirectorParams;
 use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
@@ -40,6 +41,9 @@ impl Stage for Director {
     }
 
     fn process(&mut self, _: Event, _: &mut Cycle<'_>) -> Control {
+        if let Err(e) = self.shots.offer_history() {
+            tracing::warn!("cannot offer the shot to new subscribers: {e}");
+        }
         Control::Continue
     }
 }

@@ -6,6 +6,7 @@ use crate::latency::InputStats;
 use iceoryx2::config::Config;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
@@ -267,6 +268,17 @@ impl<T: Message> Publisher<T> {
         stamp.seq = seq;
         stamp.t_origin_ns = t_origin_ns;
         stamp.t_publish_ns = monotonic_ns();
+    }
+
+    /// Delivers the topic's history to subscribers that connected since the last send and
+    /// wakes them. iceoryx2 hands a late subscriber its history only when the publisher sends or
+    /// updates its connections, so a publisher of a rarely sent topic (`shot`) calls this now and
+    /// then; subscribers that already have the sample wake and find nothing new.
+    pub fn offer_history(&self) -> Result<(), BusError> {
+        self.port
+            .update_connections()
+            .map_err(|e| topic_err(&T::TOPIC, e))?;
+        self.wake()
     }
 
     fn wake(&self) -> Result<(), BusError> {

@@ -22,6 +22,6 @@ pub use bus::{
     Waitable,
 };
 pub use latency::{InputStats, Recorder};
-pub use process::{ProcessArgs, ProcessContext};
-pub use run::{Control, Exit, Loop, LoopInput, Wake};
+pub use process::ProcessArgs;
+pub use run::{Control, Exit};
 pub use stage::{run, Cycle, Event, Input, Port, Schedule, Setup, Stage, StartError};

@@ -39,10 +39,7 @@ impl ProcessContext {
     /// Parses the command line and starts the process `name`; on a configuration or bus error
     /// prints it and exits (code 2 for configuration).
     pub fn init(name: &'static str) -> Self {
-        Self::init_from(name, ProcessArgs::parse())
-    }
-
-    pub fn init_from(name: &'static str, args: ProcessArgs) -> Self {
+        let args = ProcessArgs::parse();
         let mut config = load_config(&args).unwrap_or_else(|e| {
             eprintln!("cinepilot-{name}: {e}");
             std::process::exit(EXIT_CONFIG);

@@ -35,8 +35,7 @@ fn read_value(kind: char, b: &[u8]) -> Option<f64> {
 
 /// Reads the points of a PCD file.
 pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
-    let bytes = super::read_bytes(path)?;
-    parse(path, &bytes)
+    parse(path, &super::read_bytes(path)?)
 }
 
 fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {

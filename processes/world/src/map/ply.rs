@@ -91,8 +91,7 @@ enum Encoding {
 
 /// Reads the vertices of a PLY file.
 pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
-    let bytes = super::read_bytes(path)?;
-    parse(path, &bytes)
+    parse(path, &super::read_bytes(path)?)
 }
 
 fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {

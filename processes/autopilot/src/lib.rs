@@ -8,6 +8,7 @@
 //! the README for the rules (hold when the trajectory runs out, stream before asking for
 //! offboard).
 
+pub mod gate;
 pub mod gimbal;
 pub mod link;
 pub mod offboard;
@@ -15,9 +16,10 @@ pub mod params;
 pub mod session;
 pub mod setpoint;
 pub mod telemetry;
+pub mod transport;
 
-pub use link::{AutopilotLink, LinkError};
-pub use params::{AutopilotKind, AutopilotParams, ParamsError};
+pub use link::{AutopilotLink, LinkError, TransportCounters};
+pub use params::{AutopilotKind, AutopilotParams, ParamsError, SigningParams};
 pub use session::{LinkCounters, LinkOutput, Session};
 
 /// The process's params check, through the one trait every process uses.

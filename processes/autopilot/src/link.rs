@@ -1,90 +1,189 @@
-//! The link over a real MAVLink connection: [`AutopilotLink`] opens it, runs a receive thread
-//! feeding a channel, and drives a [`Session`] (the protocol, free of I/O) with what arrives.
+//! The link over a real connection: [`AutopilotLink`] opens the transport, runs a receive
+//! thread that passes every frame through the [`Gate`] (ids, signatures, the locked address)
+//! and hands what passed to a bounded channel, and drives a [`Session`] (the protocol, free of
+//! I/O) with it. Outgoing messages are numbered, signed when configured, and sent only to the
+//! locked peer.
 
+use std::net::SocketAddr;
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{self, Receiver, TryRecvError};
-use std::sync::Arc;
+use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use mav_conventions::keyfile::{self, KeyFileError, TimestampFile};
+use mav_conventions::signing::{self, timestamp_now, Signer, Verifier};
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::error::MessageReadError;
-use mavlink::{ConnectionAddress, MavConnection, MavHeader};
+use mavlink::{MavHeader, MavlinkReader};
 use shared_types::{monotonic_ns, GimbalCmd, Trajectory};
 use tracing::{info, warn};
 
-use crate::params::{AutopilotParams, ParamsError};
+use crate::gate::{Gate, GateConfig, GateCounters, SourcePolicy};
+use crate::params::{AutopilotParams, ParamsError, SigningParams};
 use crate::session::{LinkCounters, LinkOutput, Session};
-
-/// A MAVLink connection in the dialect the link speaks (ardupilotmega, a superset of common,
-/// so that ArduPilot's own messages parse instead of counting as malformed).
-pub type Connection = dyn MavConnection<MavMessage> + Send + Sync;
+use crate::transport::{self, Endpoint, OpenError, RxHalf, TxHalf};
 
 /// Why the link could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
+    /// A bad value under `[autopilot]` (exit 2).
     #[error(transparent)]
     Params(#[from] ParamsError),
-    #[error("autopilot link: cannot open `connection` '{connection}': {source}")]
-    Open {
-        connection: String,
-        source: std::io::Error,
-    },
+    /// A signing key or timestamp file that cannot be used (exit 2).
+    #[error("autopilot link: {0}")]
+    Key(#[from] KeyFileError),
+    /// The socket, stream or device did not open (exit 1: it may work on a retry).
+    #[error(transparent)]
+    Open(#[from] OpenError),
+}
+
+impl LinkError {
+    /// A configuration error (retrying cannot help) rather than a failure to open.
+    pub fn is_config(&self) -> bool {
+        !matches!(self, LinkError::Open(_))
+    }
 }
 
 /// What the receive thread hands over.
-enum Rx {
-    Message(u64, MavHeader, Box<MavMessage>),
-    Malformed,
-    IoError,
+struct Received {
+    t_ns: u64,
+    header: MavHeader,
+    msg: Box<MavMessage>,
 }
 
-/// How long a UDP read blocks, so the receive thread notices a stop request.
-const UDP_READ_TIMEOUT: Duration = Duration::from_millis(100);
+/// Accepted frames waiting for the protocol; a flood of valid frames beyond this is dropped
+/// (counted), so memory stays bounded.
+const QUEUE_LEN: usize = 1024;
 
-/// A [`Session`] over a real connection, with a receive thread feeding a channel.
+/// How often the signing timestamp is written to its file.
+const PERSIST_PERIOD_NS: u64 = 1_000_000_000;
+
+/// The receive thread's side of the shared state.
+#[derive(Default)]
+struct Shared {
+    gate: GateCounters,
+    queue_full: u64,
+    io_errors: u64,
+}
+
+/// A [`Session`] over a real connection.
 ///
 /// `main.rs` calls [`AutopilotLink::tick`] every few milliseconds (10 ms is plenty: setpoints
 /// keep their own cadence) and publishes what it returns.
 pub struct AutopilotLink {
     session: Session,
-    conn: Arc<Connection>,
-    rx: Receiver<Rx>,
+    tx: TxHalf,
+    rx: Receiver<Received>,
+    shared: Arc<Mutex<Shared>>,
     stop: Arc<AtomicBool>,
+    signer: Option<(Signer, TimestampFile)>,
+    next_persist_ns: u64,
+    sequence: u8,
+    /// Messages not sent because a `udpin` link has no peer yet.
+    unsent: u64,
+}
+
+/// What the transport and the gate counted (the protocol's own counters are the session's).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TransportCounters {
+    pub gate: GateCounters,
+    /// Accepted frames dropped because the protocol did not keep up (a flood of valid ones).
+    pub rx_queue_full: u64,
+    pub rx_io_errors: u64,
+    /// Messages not sent because a `udpin` link has not locked onto a peer yet.
+    pub tx_no_peer: u64,
+}
+
+/// The key of one link, if it has one.
+fn verifier(s: &SigningParams) -> Result<Option<Verifier>, KeyFileError> {
+    s.key_file
+        .as_deref()
+        .map(|k| keyfile::load_key(k).map(Verifier::new))
+        .transpose()
+}
+
+fn timestamp_file(s: &SigningParams, key_file: &Path) -> TimestampFile {
+    match &s.timestamp_file {
+        Some(p) => TimestampFile::new(p.clone()),
+        None => TimestampFile::beside(key_file),
+    }
 }
 
 impl AutopilotLink {
-    /// Validates the parameters and opens `params.connection`.
+    /// Validates the parameters, loads the keys and opens `params.connection`.
     pub fn open(params: &AutopilotParams) -> Result<Self, LinkError> {
         params.validate()?;
-        let open_err = |source| LinkError::Open {
-            connection: params.connection.clone(),
-            source,
+        let endpoint = Endpoint::parse(&params.connection).map_err(|reason| ParamsError {
+            key: "connection",
+            reason,
+        })?;
+        let fc = SourcePolicy {
+            verifier: verifier(&params.signing)?,
+            require_signed: params.signing.require,
         };
-        let address =
-            match ConnectionAddress::parse_address(&params.connection).map_err(open_err)? {
-                ConnectionAddress::Udp(udp) => {
-                    ConnectionAddress::Udp(udp.read_timeout(UDP_READ_TIMEOUT))
-                }
-                other => other,
-            };
-        let mut conn = mavlink::Connectable::connect::<MavMessage>(&address).map_err(open_err)?;
-        conn.set_allow_recv_any_version(true);
-        let conn: Arc<Connection> = Arc::new(conn);
-        let (tx, rx) = mpsc::channel();
+        let actor = SourcePolicy {
+            verifier: verifier(&params.actor_signing)?,
+            require_signed: params.actor_signing.require,
+        };
+        let signer = match (&params.signing.key_file, params.signing.sign_outgoing) {
+            (Some(key_file), true) => {
+                let key = keyfile::load_key(key_file)?;
+                let stamps = timestamp_file(&params.signing, key_file);
+                let floor = stamps.load_floor()?;
+                // Written once now, so that an unwritable folder is found before the flight.
+                let signer = Signer::new(key, params.signing.link_id, floor);
+                stamps.store(signer.last_timestamp().max(timestamp_now()))?;
+                Some((signer, stamps))
+            }
+            _ => None,
+        };
+        let gate = Gate::new(
+            GateConfig {
+                fc_system: params.target_system,
+                fc_component: params.target_component,
+                actor_system: params.actor_gps_system_id,
+                lock_addresses: endpoint.learns_peer(),
+                peer_silence_ns: (params.peer_silence_s * 1e9) as u64,
+            },
+            fc,
+            actor,
+        );
+        let peer = Arc::new(Mutex::new(None));
+        let (rx_half, tx) = transport::open(&params.connection, &endpoint, peer.clone())?;
+        let (queue, rx) = mpsc::sync_channel(QUEUE_LEN);
         let stop = Arc::new(AtomicBool::new(false));
-        {
-            let (conn, stop) = (conn.clone(), stop.clone());
-            std::thread::Builder::new()
-                .name("mavlink-rx".into())
-                .spawn(move || receive_loop(&*conn, &stop, &tx))
-                .map_err(open_err)?;
-        }
-        info!(connection = %params.connection, "autopilot link open");
+        let shared = Arc::new(Mutex::new(Shared::default()));
+        let receiver = RxThread {
+            gate,
+            peer,
+            queue,
+            shared: shared.clone(),
+            stop: stop.clone(),
+        };
+        std::thread::Builder::new()
+            .name("mavlink-rx".into())
+            .spawn(move || receiver.run(rx_half))
+            .map_err(|source| OpenError {
+                connection: params.connection.clone(),
+                source,
+            })?;
+        info!(
+            connection = %params.connection,
+            signing = params.signing.key_file.is_some(),
+            require_signed = params.signing.require,
+            actor_require_signed = params.actor_signing.require,
+            "autopilot link open"
+        );
         Ok(Self {
             session: Session::new(params, monotonic_ns()),
-            conn,
+            tx,
             rx,
+            shared,
             stop,
+            signer,
+            next_persist_ns: 0,
+            sequence: 0,
+            unsent: 0,
         })
     }
 
@@ -100,9 +199,7 @@ impl AutopilotLink {
         let mut out = LinkOutput::default();
         loop {
             match self.rx.try_recv() {
-                Ok(Rx::Message(t, header, msg)) => self.session.receive(t, &header, &msg, &mut out),
-                Ok(Rx::Malformed) => self.session.malformed(),
-                Ok(Rx::IoError) => self.session.io_error(),
+                Ok(r) => self.session.receive(r.t_ns, &r.header, &r.msg, &mut out),
                 Err(TryRecvError::Empty) => break,
                 Err(TryRecvError::Disconnected) => {
                     self.session.io_error();
@@ -116,20 +213,65 @@ impl AutopilotLink {
         if let Some(g) = gimbal_cmd {
             self.session.set_gimbal_cmd(g);
         }
-        let header = self.session.header();
         for msg in self.session.tick(now_ns) {
-            if let Err(e) = self.conn.send(&header, &msg) {
+            self.send(&msg);
+        }
+        self.persist_timestamp(now_ns);
+        out
+    }
+
+    fn send(&mut self, msg: &MavMessage) {
+        let header = MavHeader {
+            sequence: self.sequence,
+            ..self.session.header()
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        let frame = signing::encode(
+            header,
+            msg,
+            self.signer.as_mut().map(|(s, _)| s),
+            timestamp_now(),
+        );
+        match self.tx.send(frame.raw_bytes()) {
+            Ok(true) => {}
+            // udpin before the flight controller's first HEARTBEAT: nobody to send to.
+            Ok(false) => self.unsent += 1,
+            Err(e) => {
                 let errors = self.session.send_failed();
                 if errors.is_power_of_two() {
                     warn!(%e, errors, "MAVLink send failed");
                 }
             }
         }
-        out
     }
 
+    fn persist_timestamp(&mut self, now_ns: u64) {
+        let Some((signer, file)) = &self.signer else {
+            return;
+        };
+        if now_ns < self.next_persist_ns {
+            return;
+        }
+        self.next_persist_ns = now_ns + PERSIST_PERIOD_NS;
+        if let Err(e) = file.store(signer.last_timestamp()) {
+            warn!(%e, "cannot keep the signing timestamp");
+        }
+    }
+
+    /// The protocol's counters.
     pub fn counters(&self) -> LinkCounters {
         self.session.counters()
+    }
+
+    /// The receive thread's and the sender's counters.
+    pub fn transport_counters(&self) -> TransportCounters {
+        let shared = self.shared.lock().unwrap_or_else(|p| p.into_inner());
+        TransportCounters {
+            gate: shared.gate,
+            rx_queue_full: shared.queue_full,
+            rx_io_errors: shared.io_errors,
+            tx_no_peer: self.unsent,
+        }
     }
 
     pub fn session(&self) -> &Session {
@@ -139,35 +281,115 @@ impl AutopilotLink {
 
 impl Drop for AutopilotLink {
     fn drop(&mut self) {
-        // UDP reads time out, so the receive thread ends within UDP_READ_TIMEOUT; a serial
-        // read may block until the next byte, so the thread is not joined.
+        // Reads time out, so the receive thread ends within transport::READ_TIMEOUT.
         self.stop.store(true, Ordering::Relaxed);
+        if let Some((signer, file)) = &self.signer {
+            if let Err(e) = file.store(signer.last_timestamp()) {
+                warn!(%e, "cannot keep the signing timestamp");
+            }
+        }
     }
 }
 
-fn receive_loop(conn: &Connection, stop: &AtomicBool, tx: &mpsc::Sender<Rx>) {
-    while !stop.load(Ordering::Relaxed) {
-        let item = match conn.recv() {
-            Ok((header, msg)) => Rx::Message(monotonic_ns(), header, Box::new(msg)),
-            Err(MessageReadError::Parse(_)) => Rx::Malformed,
-            Err(MessageReadError::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
-                continue;
-            }
-            Err(MessageReadError::Io(_)) => {
-                // For example ICMP "connection refused" on udpout before the peer listens.
-                std::thread::sleep(Duration::from_millis(10));
-                Rx::IoError
-            }
-        };
-        if tx.send(item).is_err() {
-            return;
+/// The receive thread: reads, gates, queues.
+struct RxThread {
+    gate: Gate,
+    /// Where replies go on `udpin`: the gate's flight-controller lock, published.
+    peer: Arc<Mutex<Option<SocketAddr>>>,
+    queue: SyncSender<Received>,
+    shared: Arc<Mutex<Shared>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl RxThread {
+    fn run(mut self, rx: RxHalf) {
+        match rx {
+            RxHalf::Udp(socket) => self.datagrams(&socket),
+            RxHalf::Stream(stream) => self.stream(stream),
         }
     }
+
+    fn datagrams(&mut self, socket: &std::net::UdpSocket) {
+        let mut buf = [0u8; 2048];
+        while !self.stop.load(Ordering::Relaxed) {
+            let (n, from) = match socket.recv_from(&mut buf) {
+                Ok(r) => r,
+                Err(e) if is_timeout(&e) => continue,
+                Err(_) => {
+                    // For example ICMP "connection refused" on udpout before the peer listens.
+                    self.shared_mut().io_errors += 1;
+                    std::thread::sleep(Duration::from_millis(10));
+                    continue;
+                }
+            };
+            let now_ns = monotonic_ns();
+            let mut accepted = Vec::new();
+            self.gate
+                .datagram(now_ns, timestamp_now(), Some(from), &buf[..n], |h, m| {
+                    accepted.push((h, m))
+                });
+            self.publish(now_ns, accepted);
+        }
+    }
+
+    fn stream(&mut self, stream: Box<dyn std::io::Read + Send>) {
+        let mut reader = MavlinkReader::new(stream);
+        while !self.stop.load(Ordering::Relaxed) {
+            let raw = match reader.read_any_raw_message::<MavMessage>() {
+                Ok(raw) => raw,
+                Err(mavlink::error::MessageReadError::Io(e)) if is_timeout(&e) => continue,
+                Err(mavlink::error::MessageReadError::Io(_)) => {
+                    self.shared_mut().io_errors += 1;
+                    std::thread::sleep(Duration::from_millis(100));
+                    continue;
+                }
+                Err(mavlink::error::MessageReadError::Parse(_)) => continue,
+            };
+            let now_ns = monotonic_ns();
+            self.gate.counters.datagrams += 1;
+            let accepted = self.gate.frame(now_ns, timestamp_now(), None, &raw);
+            self.publish(now_ns, accepted.into_iter().collect());
+        }
+    }
+
+    fn shared_mut(&self) -> std::sync::MutexGuard<'_, Shared> {
+        self.shared.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Queues what passed, then publishes the counters and the locked peer.
+    fn publish(&mut self, t_ns: u64, accepted: Vec<(MavHeader, MavMessage)>) {
+        let mut full = 0;
+        for (header, msg) in accepted {
+            let item = Received {
+                t_ns,
+                header,
+                msg: Box::new(msg),
+            };
+            match self.queue.try_send(item) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) => full += 1,
+                Err(TrySendError::Disconnected(_)) => self.stop.store(true, Ordering::Relaxed),
+            }
+        }
+        let gate = self.gate.counters;
+        let mut shared = self.shared_mut();
+        shared.gate = gate;
+        shared.queue_full += full;
+        drop(shared);
+        if let Some(p) = self.gate.fc_peer() {
+            let mut peer = self.peer.lock().unwrap_or_else(|p| p.into_inner());
+            if *peer != Some(p) {
+                *peer = Some(p);
+            }
+        }
+    }
+}
+
+fn is_timeout(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+    )
 }
 
 #[cfg(test)]

@@ -35,7 +35,10 @@ impl Stage for AutopilotStage {
         let states = ctx.publish()?;
         let fixes = ctx.publish()?;
         Ok(Self {
-            link: AutopilotLink::open(&params).map_err(StartError::startup)?,
+            link: AutopilotLink::open(&params).map_err(|e| match e.is_config() {
+                true => StartError::Config(e.to_string()),
+                false => StartError::startup(e),
+            })?,
             trajectories,
             gimbal,
             states,

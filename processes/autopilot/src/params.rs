@@ -3,6 +3,7 @@
 
 use mav_conventions::ids::{COMP_AUTOPILOT, COMP_ONBOARD_COMPUTER};
 use serde::Deserialize;
+use std::path::PathBuf;
 
 /// Which flight stack is on the other end; selects the offboard mode and the type masks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -19,8 +20,10 @@ pub enum AutopilotKind {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AutopilotParams {
-    /// MAVLink connection: `udpin:ADDR:PORT` (listen, reply to the last sender; PX4 SITL's
-    /// offboard port 14540), `udpout:ADDR:PORT`, `tcpout:ADDR:PORT`, `serial:DEVICE:BAUD`.
+    /// MAVLink connection: `udpin:ADDR:PORT` (listen; lock onto the address of the flight
+    /// controller's first valid HEARTBEAT; PX4 SITL's offboard port 14540), `udpout:ADDR:PORT`
+    /// (send to that address, accept only from it), `tcpout:ADDR:PORT` (ArduPilot SITL's
+    /// 5760), `serial:DEVICE:BAUD` (a companion computer's UART, `serial:/dev/ttyTHS1:921600`).
     pub connection: String,
     /// Our MAVLink system id (an onboard computer shares its vehicle's system id).
     pub system_id: u8,
@@ -46,6 +49,15 @@ pub struct AutopilotParams {
     /// The actor's GPS module's system id: GLOBAL_POSITION_INT from it becomes `actor_fix`;
     /// from any other system it is counted and dropped.
     pub actor_gps_system_id: u8,
+    /// MAVLink 2 signing of the flight-controller link (`[autopilot.signing]`).
+    pub signing: SigningParams,
+    /// MAVLink 2 signing of the actor's GPS module (`[autopilot.actor_signing]`); its fixes
+    /// are only received, so `sign_outgoing` does not apply.
+    pub actor_signing: SigningParams,
+    /// [s] on `udpin`, how long the locked flight controller must be silent before a valid
+    /// HEARTBEAT from another address takes its place (a reboot on a new port). A signed
+    /// HEARTBEAT moves the lock at once.
+    pub peer_silence_s: f64,
     /// Drive the gimbal through the gimbal protocol v2 manager.
     pub gimbal_manager: bool,
     /// Gimbal device id in gimbal-manager messages (0 = all gimbals).
@@ -80,6 +92,9 @@ impl Default for AutopilotParams {
             mode_retry_s: 0.5,
             reengage_offboard: true,
             actor_gps_system_id: 42,
+            signing: SigningParams::default(),
+            actor_signing: SigningParams::default(),
+            peer_silence_s: 5.0,
             gimbal_manager: true,
             gimbal_device_id: 0,
             max_gimbal_cmd_age_s: 0.3,
@@ -87,6 +102,36 @@ impl Default for AutopilotParams {
             heartbeat_timeout_s: 3.0,
             arm_and_takeoff: false,
             takeoff_altitude_m: 5.0,
+        }
+    }
+}
+
+/// MAVLink 2 signing of one link. Without `key_file` the link neither signs nor checks.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SigningParams {
+    /// The 32-byte secret (64 hex digits, mode 0600): `cinepilot keys new --out FILE`.
+    pub key_file: Option<PathBuf>,
+    /// Refuse unsigned frames (and every MAVLink 1 frame); signed frames with a bad
+    /// signature, a replayed or a stale timestamp are refused whatever this says.
+    pub require: bool,
+    /// Sign what we send.
+    pub sign_outgoing: bool,
+    /// The link id in our signatures (one per channel of a system).
+    pub link_id: u8,
+    /// Where the last signing timestamp is kept across restarts (default: the key file's
+    /// path with `.timestamp` appended; its folder must be writable).
+    pub timestamp_file: Option<PathBuf>,
+}
+
+impl Default for SigningParams {
+    fn default() -> Self {
+        Self {
+            key_file: None,
+            require: false,
+            sign_outgoing: true,
+            link_id: 0,
+            timestamp_file: None,
         }
     }
 }
@@ -113,23 +158,21 @@ fn check(ok: bool, key: &'static str, reason: impl Into<String>) -> Result<(), P
 impl AutopilotParams {
     /// Refuses values the link cannot work with.
     pub fn validate(&self) -> Result<(), ParamsError> {
-        let known = [
-            "udpin:",
-            "udpout:",
-            "udpbcast:",
-            "tcpin:",
-            "tcpout:",
-            "serial:",
-        ];
-        check(
-            known.iter().any(|p| self.connection.starts_with(p)),
-            "connection",
-            format!(
-                "'{}' must start with one of {}",
-                self.connection,
-                known.join(" ")
-            ),
-        )?;
+        crate::transport::Endpoint::parse(&self.connection)
+            .map_err(|reason| ParamsError {
+                key: "connection",
+                reason,
+            })?;
+        for (key, s) in [
+            ("signing.require", &self.signing),
+            ("actor_signing.require", &self.actor_signing),
+        ] {
+            check(
+                !s.require || s.key_file.is_some(),
+                key,
+                "signed traffic is required but no `key_file` is given",
+            )?;
+        }
         for (key, id) in [
             ("system_id", self.system_id),
             ("component_id", self.component_id),
@@ -159,6 +202,7 @@ impl AutopilotParams {
             ("max_gimbal_cmd_age_s", self.max_gimbal_cmd_age_s),
             ("max_trajectory_age_s", self.max_trajectory_age_s),
             ("heartbeat_timeout_s", self.heartbeat_timeout_s),
+            ("peer_silence_s", self.peer_silence_s),
             ("takeoff_altitude_m", self.takeoff_altitude_m),
         ];
         for (key, v) in positive {

@@ -6,7 +6,7 @@ use rt_config::ParamError;
 use serde::Deserialize;
 use std::net::SocketAddr;
 
-use crate::mavlink_server::ServerConfig;
+use crate::mavlink_server::{ServerConfig, ServerSigning};
 use crate::SimConfig;
 
 #[derive(Debug, Clone, Deserialize)]
@@ -39,6 +39,25 @@ pub struct SimParams {
     /// [m] the drone's body radius for the collision watch.
     #[serde(default = "default_radius")]
     pub drone_radius_m: f64,
+    /// MAVLink 2 signing, as a flight controller and a GPS module provisioned with keys do.
+    #[serde(default)]
+    pub signing: SimSigning,
+}
+
+/// `[sim.params.signing]`: the keys of the simulated flight controller and of the actor's GPS
+/// module (the same files the autopilot link's `signing.key_file` and
+/// `actor_signing.key_file` name).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSigning {
+    /// The flight controller's key: its messages are signed with it, and the link's are
+    /// checked against it.
+    pub key_file: Option<std::path::PathBuf>,
+    /// The actor's GPS module's key: its fixes are signed with it.
+    pub actor_key_file: Option<std::path::PathBuf>,
+    /// Refuse what the link sends unsigned (as PX4 does once a key is provisioned).
+    #[serde(default)]
+    pub require: bool,
 }
 
 fn default_radius() -> f64 {
@@ -92,7 +111,25 @@ impl SimParams {
                 "must differ from system_id",
             ));
         }
+        let key = |key: &str, file: &Option<std::path::PathBuf>| {
+            file.as_deref()
+                .map(mav_conventions::keyfile::load_key)
+                .transpose()
+                .map_err(|e| ParamError::new(key, e.to_string()))
+        };
+        let signing = ServerSigning {
+            vehicle: key("signing.key_file", &self.signing.key_file)?,
+            actor: key("signing.actor_key_file", &self.signing.actor_key_file)?,
+            require: self.signing.require,
+        };
+        if signing.require && signing.vehicle.is_none() {
+            return Err(ParamError::new(
+                "signing.require",
+                "signed traffic is required but no `key_file` is given",
+            ));
+        }
         Ok(ServerConfig {
+            signing,
             bind: addr("bind", &self.bind)?,
             udpout: self
                 .udpout

@@ -30,8 +30,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use mav_conventions::ids::{COMP_GIMBAL, COMP_GPS};
+use mav_conventions::signing::{self, timestamp_now, SecretKey, Signer, Verdict, Verifier};
 use mavlink::dialects::common::*;
-use mavlink::MavHeader;
+use mavlink::{MavHeader, Message};
 use nalgebra::Vector3;
 use tracing::{debug, info};
 
@@ -55,6 +56,19 @@ pub struct ServerConfig {
     pub system_id: u8,
     /// System id of the actor's GPS module.
     pub actor_gps_system_id: u8,
+    pub signing: ServerSigning,
+}
+
+/// The server's signing keys.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ServerSigning {
+    /// The flight controller's key: signs the vehicle's and the gimbal's messages, checks the
+    /// link's.
+    pub vehicle: Option<SecretKey>,
+    /// The actor's GPS module's key: signs its fixes.
+    pub actor: Option<SecretKey>,
+    /// Refuse unsigned frames from the link.
+    pub require: bool,
 }
 
 impl Default for ServerConfig {
@@ -64,6 +78,7 @@ impl Default for ServerConfig {
             udpout: None,
             system_id: 1,
             actor_gps_system_id: 42,
+            signing: ServerSigning::default(),
         }
     }
 }
@@ -74,6 +89,8 @@ pub struct ServerCounters {
     pub rx_messages: u64,
     /// Datagrams with bytes that were not a valid frame of the common dialect.
     pub rx_malformed: u64,
+    /// Frames refused for their signature: unsigned (where required), bad, replayed, stale.
+    pub rx_signing_refused: u64,
     pub commands: u64,
     pub setpoints_accepted: u64,
     /// Unsupported frame or type mask, or nothing usable commanded.
@@ -98,6 +115,8 @@ pub struct MavlinkServer {
     gimbal_primary: (u8, u8),
     /// Receive-side and command counters; the send side's are the peers'.
     counters: ServerCounters,
+    /// Checks the link's signatures (the flight controller's key).
+    verifier: Option<Verifier>,
 }
 
 /// Why the server could not start.
@@ -117,11 +136,19 @@ impl MavlinkServer {
         terrain: Box<Terrain>,
     ) -> Result<Self, ServerError> {
         let sim = SimState::new(sim_config, terrain)?;
-        let peers =
+        let mut peers =
             UdpPeers::bind(config.bind, config.udpout).map_err(|source| ServerError::Bind {
                 addr: config.bind,
                 source,
             })?;
+        let floor = timestamp_now();
+        if let Some(k) = &config.signing.vehicle {
+            peers.sign_as(config.system_id, Signer::new(k.clone(), 0, floor));
+        }
+        if let Some(k) = &config.signing.actor {
+            peers.sign_as(config.actor_gps_system_id, Signer::new(k.clone(), 0, floor));
+        }
+        let verifier = config.signing.vehicle.clone().map(Verifier::new);
         let g = &sim_config.gimbal;
         info!(addr = ?peers.local_addr().ok(), "sim MAVLink server listening");
         Ok(Self {
@@ -140,6 +167,7 @@ impl MavlinkServer {
             streams: StreamSchedule::default(),
             gimbal_primary: (0, 0),
             counters: ServerCounters::default(),
+            verifier,
         })
     }
 
@@ -194,19 +222,44 @@ impl MavlinkServer {
     fn receive(&mut self) {
         let mut buf = [0u8; 2048];
         while let Some(n) = self.peers.recv(&mut buf) {
-            let mut reader = mavlink::MavlinkReader::new(&buf[..n]);
-            loop {
-                match reader.read_any_message::<MavMessage>() {
-                    Ok((header, msg)) => {
+            let now_ts = timestamp_now();
+            let mut frames = 0;
+            for raw in signing::frames::<MavMessage>(&buf[..n]) {
+                frames += 1;
+                let verdict = self
+                    .verifier
+                    .as_mut()
+                    .map_or(Verdict::Unsigned, |v| v.check(&raw, now_ts));
+                let refused = match verdict {
+                    Verdict::Signed => false,
+                    Verdict::Unsigned => self.config.signing.require,
+                    Verdict::Refused(_) => true,
+                };
+                if refused {
+                    self.counters.rx_signing_refused += 1;
+                    if self.counters.rx_signing_refused.is_power_of_two() {
+                        debug!(?verdict, "MAVLink frame refused for its signature");
+                    }
+                    continue;
+                }
+                match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+                    Ok(msg) => {
                         self.counters.rx_messages += 1;
+                        let header = MavHeader {
+                            system_id: raw.system_id(),
+                            component_id: raw.component_id(),
+                            sequence: raw.sequence(),
+                        };
                         self.handle(&header, &msg);
                     }
-                    Err(mavlink::error::MessageReadError::Io(_)) => break,
-                    Err(mavlink::error::MessageReadError::Parse(e)) => {
+                    Err(e) => {
                         self.counters.rx_malformed += 1;
                         debug!(%e, "malformed MAVLink");
                     }
                 }
+            }
+            if frames == 0 {
+                self.counters.rx_malformed += 1;
             }
         }
     }

@@ -1,14 +1,16 @@
 //! The UDP side of the server, as PX4 handles its MAVLink peers: one bound socket that answers
 //! every address that has sent to it (PX4's udpin behaviour), plus an optional fixed `udpout`
 //! address sent to from the start (MAVSDK's listening mode, `udpin://0.0.0.0:14540`).
-//! Every message goes to all peers, with one sequence counter per sending component.
+//! Every message goes to all peers, with one sequence counter per sending component, signed
+//! with its system's key when it has one.
 
 use std::collections::HashMap;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 
+use mav_conventions::signing::{self, timestamp_now, Signer};
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MavHeader, MavlinkVersion};
+use mavlink::MavHeader;
 use tracing::info;
 
 /// The socket and the peers heard so far.
@@ -17,6 +19,8 @@ pub struct UdpPeers {
     udpout: Option<SocketAddr>,
     peers: Vec<SocketAddr>,
     sequence: HashMap<(u8, u8), u8>,
+    /// Per sending system, its signer (the vehicle's key, the actor module's key).
+    signers: HashMap<u8, Signer>,
     /// Datagrams sent (one per peer and message).
     pub tx_messages: u64,
     /// Messages that did not encode, datagrams that did not go out.
@@ -33,9 +37,15 @@ impl UdpPeers {
             udpout,
             peers: Vec::new(),
             sequence: HashMap::new(),
+            signers: HashMap::new(),
             tx_messages: 0,
             tx_errors: 0,
         })
+    }
+
+    /// Signs everything `system_id` sends from now on.
+    pub fn sign_as(&mut self, system_id: u8, signer: Signer) {
+        self.signers.insert(system_id, signer);
     }
 
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
@@ -68,13 +78,10 @@ impl UdpPeers {
             sequence: *seq,
         };
         *seq = seq.wrapping_add(1);
-        let mut buf = Vec::with_capacity(280);
-        if mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, header, msg).is_err() {
-            self.tx_errors += 1;
-            return;
-        }
+        let signer = self.signers.get_mut(&system_id);
+        let frame = signing::encode(header, msg, signer, timestamp_now());
         for peer in self.peers.iter().chain(self.udpout.iter()) {
-            match self.socket.send_to(&buf, peer) {
+            match self.socket.send_to(frame.raw_bytes(), peer) {
                 Ok(_) => self.tx_messages += 1,
                 Err(_) => self.tx_errors += 1,
             }

@@ -160,6 +160,38 @@ pub struct Placement<'a> {
     pub out_dir: &'a Path,
     pub sim_port: u16,
     pub link_port: u16,
+    /// The flight's signing keys; `None` flies an unsigned link.
+    pub keys: Option<&'a FlightKeys>,
+}
+
+/// Signing keys made for one flight: the flight controller's and the actor module's.
+pub struct FlightKeys {
+    pub fc: std::path::PathBuf,
+    pub actor: std::path::PathBuf,
+}
+
+impl FlightKeys {
+    /// Fresh keys in `<out>/keys/` (old ones from an earlier flight in the same folder are
+    /// replaced: a key is only good for the flight it was made for).
+    pub fn make(out_dir: &Path) -> Result<Self, String> {
+        let dir = out_dir.join("keys");
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let keys = Self {
+            fc: dir.join("flight_controller.key"),
+            actor: dir.join("actor_gps.key"),
+        };
+        for k in [&keys.fc, &keys.actor] {
+            for old in [k.clone(), mav_conventions::keyfile::TimestampFile::beside(k).path().to_path_buf()] {
+                match std::fs::remove_file(&old) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(e) => return Err(format!("{}: {e}", old.display())),
+                }
+            }
+            mav_conventions::keyfile::write_new_key(k).map_err(|e| e.to_string())?;
+        }
+        Ok(keys)
+    }
 }
 
 /// The system configuration of a flight: `base` (a system TOML) with the scenario injected.
@@ -193,6 +225,16 @@ pub fn system_config(
         &["autopilot", "params", "connection"],
         format!("udpin:127.0.0.1:{}", at.link_port).into(),
     );
+    if let Some(k) = at.keys {
+        let path = |p: &Path| toml::Value::from(p.display().to_string());
+        for (link, key) in [("signing", &k.fc), ("actor_signing", &k.actor)] {
+            set(&mut cfg, &["autopilot", "params", link, "key_file"], path(key));
+            set(&mut cfg, &["autopilot", "params", link, "require"], true.into());
+        }
+        set(&mut cfg, &["sim", "params", "signing", "key_file"], path(&k.fc));
+        set(&mut cfg, &["sim", "params", "signing", "actor_key_file"], path(&k.actor));
+        set(&mut cfg, &["sim", "params", "signing", "require"], true.into());
+    }
     let world = ["sim", "params", "world"];
     set(
         &mut cfg,
@@ -360,6 +402,7 @@ mod tests {
                 out_dir: dir.path(),
                 sim_port: 15000,
                 link_port: 15001,
+                keys: None,
             },
         )
         .unwrap();

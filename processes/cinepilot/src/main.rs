@@ -6,6 +6,7 @@ mod eval;
 mod flight_scenario;
 mod flight_video;
 mod graph;
+mod keys;
 mod launcher;
 mod params;
 mod sim;
@@ -95,6 +96,11 @@ enum Command {
         #[arg(long, default_value = "cinepilot")]
         user: String,
     },
+    /// MAVLink 2 signing keys: make one, or give one to a flight controller.
+    Keys {
+        #[command(subcommand)]
+        which: keys::Keys,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -182,6 +188,7 @@ fn main() -> ExitCode {
             timeout,
         } => echo::run(&config(&args), &topic, count, timeout),
         Command::Plan { scenario, out } => plan(&scenario, &out),
+        Command::Keys { which } => keys::run(which),
         Command::Eval {
             which: Eval::Table1(a),
         } => eval::table1(a),

@@ -23,6 +23,11 @@ pub struct SimArgs {
     /// Do not write the annotated camera video (`camera.avi`).
     #[arg(long)]
     pub no_video: bool,
+    /// Fly with unsigned MAVLink links. By default both links (the flight controller's and
+    /// the actor's GPS module's) are signed and unsigned traffic is refused, with keys made
+    /// for the flight in `<out>/keys/`.
+    #[arg(long)]
+    pub no_signing: bool,
     /// Fault injection, repeatable: `NAME@T` kills process NAME with SIGKILL T seconds into the
     /// flight; `NAME@T+D` also keeps it down D seconds before the launcher restarts it.
     #[arg(long, value_parser = parse_kill)]

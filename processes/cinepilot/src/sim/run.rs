@@ -38,6 +38,10 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     };
     let domain = format!("cinepilot_sim_{}", std::process::id());
     let (sim_port, link_port) = (free_udp_port()?, free_udp_port()?);
+    // Both links signed and checked, with keys that exist only for this flight.
+    let keys = (!args.no_signing)
+        .then(|| flight_scenario::FlightKeys::make(&out))
+        .transpose()?;
     let table = flight_scenario::system_config(
         &base,
         &loaded,
@@ -46,6 +50,7 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
             out_dir: &out,
             sim_port,
             link_port,
+            keys: keys.as_ref(),
         },
     )?;
     let config_path = out.join("config.toml");

@@ -1,23 +1,21 @@
 //! The link against a peer nobody here wrote: a pymavlink fake PX4 (`fake_px4.py`) over UDP
 //! on loopback. The link is driven in real time, as `main.rs` would drive it.
 
+mod common;
+// This test takes only the free port from the simulator tests' support, not their server.
+#[allow(dead_code)]
+#[path = "../../sim/tests/support/mod.rs"]
+mod sim_support;
+
 use std::io::Read;
-use std::net::UdpSocket;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use autopilot::{AutopilotLink, AutopilotParams};
+use common::hold_trajectory;
 use serde_json::Value;
-use shared_types::{monotonic_ns, GimbalCmd, Stamp, Trajectory, MAX_HORIZON_POINTS};
-
-/// A UDP port free right now on loopback.
-fn free_udp_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+use shared_types::{monotonic_ns, GimbalCmd, Stamp, Trajectory};
+use sim_support::free_udp_port;
 
 fn require_pymavlink() {
     let ok = Command::new("python3")
@@ -34,22 +32,7 @@ fn require_pymavlink() {
 
 /// Eastward at 1 m/s from ENU (20, 10, 5), starting now.
 fn trajectory(t_start_ns: u64, seq: u64) -> Trajectory {
-    let mut t = Trajectory {
-        stamp: Stamp {
-            seq,
-            t_origin_ns: t_start_ns,
-            t_publish_ns: t_start_ns,
-        },
-        t_start_ns,
-        dt_s: 0.1,
-        n: 101,
-        hold: 0,
-        _pad: [0; 3],
-        pos_enu_m: [[0.0; 3]; MAX_HORIZON_POINTS],
-        vel_enu_m_s: [[0.0; 3]; MAX_HORIZON_POINTS],
-        acc_enu_m_s2: [[0.0; 3]; MAX_HORIZON_POINTS],
-        yaw_enu_rad: [0.0; MAX_HORIZON_POINTS],
-    };
+    let mut t = hold_trajectory([0.0; 3], 0.0, t_start_ns, seq);
     for i in 0..101 {
         t.pos_enu_m[i] = [20.0 + 0.1 * i as f64, 10.0, 5.0];
         t.vel_enu_m_s[i] = [1.0, 0.0, 0.0];

@@ -2,64 +2,27 @@
 //! simulator's MAVLink server — two independent implementations of the frame conversions and of
 //! the offboard protocol meeting on the wire.
 
-use std::net::UdpSocket;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+mod common;
+#[path = "../../sim/tests/support/mod.rs"]
+mod sim_support;
+
 use std::time::{Duration, Instant};
 
 use autopilot::{AutopilotLink, AutopilotParams};
-use cinepilot_sim::mavlink_server::{MavlinkServer, ServerConfig};
-use cinepilot_sim::SimConfig;
-use shared_types::{monotonic_ns, Stamp, Trajectory, MAX_HORIZON_POINTS};
-
-/// Hold ENU `p` for 10 s from `t_start_ns`.
-fn hold_at(p: [f64; 3], t_start_ns: u64, seq: u64) -> Trajectory {
-    Trajectory {
-        stamp: Stamp {
-            seq,
-            t_origin_ns: t_start_ns,
-            t_publish_ns: t_start_ns,
-        },
-        t_start_ns,
-        dt_s: 0.1,
-        n: 101,
-        hold: 0,
-        _pad: [0; 3],
-        pos_enu_m: [p; MAX_HORIZON_POINTS],
-        vel_enu_m_s: [[0.0; 3]; MAX_HORIZON_POINTS],
-        acc_enu_m_s2: [[0.0; 3]; MAX_HORIZON_POINTS],
-        yaw_enu_rad: [0.3; MAX_HORIZON_POINTS],
-    }
-}
+use common::hold_trajectory;
+use shared_types::monotonic_ns;
+use sim_support::{free_udp_port, RunningServer};
 
 #[test]
 fn link_takes_off_enters_offboard_flies_the_plan_and_holds_in_the_simulator() {
-    let port = UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_udp_port();
     let params = AutopilotParams {
         connection: format!("udpin:127.0.0.1:{port}"),
         arm_and_takeoff: true,
         ..Default::default()
     };
     let mut link = AutopilotLink::open(&params).expect("link opens");
-    let config = ServerConfig {
-        bind: "127.0.0.1:0".parse().unwrap(),
-        udpout: Some(format!("127.0.0.1:{port}").parse().unwrap()),
-        ..ServerConfig::default()
-    };
-    let mut server = MavlinkServer::new(config, &SimConfig::default(), Box::new(|_, _| 0.0))
-        .expect("server starts");
-    let stop = Arc::new(AtomicBool::new(false));
-    let runner = {
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            server.run(&stop);
-            server
-        })
-    };
+    let server = RunningServer::start(port);
 
     let target = [4.0, -3.0, 5.0];
     let start = Instant::now();
@@ -74,7 +37,7 @@ fn link_takes_off_enters_offboard_flies_the_plan_and_holds_in_the_simulator() {
         let plan = (feeding && now - last_plan > 200_000_000).then(|| {
             seq += 1;
             last_plan = now;
-            hold_at(target, now, seq)
+            hold_trajectory(target, 0.3, now, seq)
         });
         let out = link.tick(now, plan.as_ref(), None);
         fixes += out
@@ -106,8 +69,7 @@ fn link_takes_off_enters_offboard_flies_the_plan_and_holds_in_the_simulator() {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    stop.store(true, Ordering::Relaxed);
-    let server = runner.join().unwrap();
+    let server = server.stop();
     let c = link.counters();
     eprintln!(
         "link counters: {c:?}\nserver counters: {:?}",

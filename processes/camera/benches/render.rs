@@ -6,56 +6,33 @@
 //! on a shared machine); the target is p99 < 25 ms on one core (a 30 Hz frame period leaves the
 //! rest for the copy into shared memory). Also: flat ground only, and the scene on a height map.
 
-use camera::sim::{Palette, Renderer, Scene, SpriteSet};
+#[path = "support/cpu_time.rs"]
+mod cpu_time;
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use camera::sim::{Renderer, Scene, SpriteSet};
 use camera::{SimViewParams, VTEST_AVI};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
+use cpu_time::thread_cpu_ms;
+use nalgebra::Vector3;
 use shared_types::{SimTruth, Stamp};
 use std::sync::Arc;
 use std::time::Instant;
-use world::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
-
-fn look_at(eye: Vector3<f64>, target: Vector3<f64>) -> [f64; 4] {
-    let f = (target - eye).normalize();
-    let left = Vector3::z().cross(&f).normalize();
-    let up = f.cross(&left);
-    let m = Matrix3::from_columns(&[f, left, up]);
-    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
-    [q.w, q.i, q.j, q.k]
-}
+use support::{look_at, palette, tree};
+use world::geometry::{AxisAlignedBox, Primitive};
 
 fn scene() -> Vec<Primitive> {
     let mut p = Vec::new();
     for i in 0..10 {
         let a = i as f64 * 0.628 + 0.3;
         let r = 9.0 + 3.0 * (i % 3) as f64;
-        let (x, y) = (r * a.cos(), r * a.sin());
-        p.push(Primitive::Cylinder(VerticalCylinder {
-            center_xy: Vector2::new(x, y),
-            radius: 0.25,
-            z_min: 0.0,
-            z_max: 3.0,
-        }));
-        p.push(Primitive::Sphere(Sphere {
-            center: Vector3::new(x, y, 4.5),
-            radius: 2.0,
-        }));
+        p.extend(tree(r * a.cos(), r * a.sin()));
     }
     p.push(Primitive::Box(AxisAlignedBox {
         center: Vector3::new(-25.0, 5.0, 8.0),
         half_extents: Vector3::new(6.0, 10.0, 8.0),
     }));
     p
-}
-
-/// [ms] CPU time of this thread.
-fn thread_cpu_ms() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime only writes the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
 }
 
 /// Wall and CPU render times [ms] of 600 frames (after 60 warm-up frames) of the orbit.
@@ -129,11 +106,7 @@ fn main() {
         Arc::new(SpriteSet::load_or_extract(std::path::Path::new(VTEST_AVI)).expect("vtest.avi"));
     let params: SimViewParams = toml::from_str("").unwrap();
     let (w, h) = (640, 480);
-    let palette = Palette {
-        sky_zenith_rgb: params.sky_zenith_rgb,
-        sky_horizon_rgb: params.sky_horizon_rgb,
-        ground_rgb: params.ground_rgb,
-    };
+    let palette = palette(&params);
     let make = |scene| {
         Renderer::new(
             w,

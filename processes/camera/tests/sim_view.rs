@@ -1,13 +1,16 @@
 //! The simulator's camera view: geometry of the projection, occlusion, and whether a real
 //! detector sees the composited pedestrian.
 
-use camera::sim::{Palette, Renderer, Scene, SpriteSet};
+mod support;
+
+use camera::sim::{Renderer, Scene, SpriteSet};
 use camera::{params::Intrinsics, SimViewParams, VTEST_AVI};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use opencv::core::{Mat, Rect, Size, Vector};
 use opencv::prelude::*;
 use shared_types::{SimTruth, Stamp};
 use std::sync::{Arc, OnceLock};
+use support::{look_at, palette, tree};
 use world::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
 
 const W: u32 = 640;
@@ -33,34 +36,25 @@ fn intrinsics() -> Intrinsics {
     default_params().intrinsics(W, H)
 }
 
-fn renderer(primitives: Vec<Primitive>) -> Renderer {
-    let p = default_params();
+/// A W x H renderer of `scene` with the default parameters.
+fn renderer_of(scene: Scene) -> Renderer {
     Renderer::new(
         W,
         H,
         intrinsics(),
-        Palette {
-            sky_zenith_rgb: p.sky_zenith_rgb,
-            sky_horizon_rgb: p.sky_horizon_rgb,
-            ground_rgb: p.ground_rgb,
-        },
-        Scene {
-            primitives,
-            terrain: None,
-        },
+        palette(&default_params()),
+        scene,
         sprites(),
     )
     .unwrap()
 }
 
-/// camera(FLU) -> ENU looking from `eye` at `target`, no roll.
-fn look_at(eye: Vector3<f64>, target: Vector3<f64>) -> [f64; 4] {
-    let f = (target - eye).normalize();
-    let left = Vector3::z().cross(&f).normalize();
-    let up = f.cross(&left);
-    let m = Matrix3::from_columns(&[f, left, up]);
-    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
-    [q.w, q.i, q.j, q.k]
+/// A renderer of `primitives` on flat ground.
+fn renderer(primitives: Vec<Primitive>) -> Renderer {
+    renderer_of(Scene {
+        primitives,
+        terrain: None,
+    })
 }
 
 fn truth(eye: [f64; 3], q: [f64; 4], actor: [f64; 3], yaw: f64) -> SimTruth {
@@ -100,19 +94,28 @@ fn changed_box(a: &Mat, b: &Mat) -> Option<(usize, usize, usize, usize)> {
     (u0 <= u1).then_some((u0, u1, v0, v1))
 }
 
+/// The camera 0.9 m up, level, looking east.
+const EYE_LOW: [f64; 3] = [0.0, 0.0, 0.9];
+const LEVEL: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+
+/// From `EYE_LOW`, level: the view with the actor out of it (20 m behind the camera), then with
+/// the actor 10 m straight ahead, yawed `yaw_rad`.
+fn views_without_and_with_actor(r: &mut Renderer, yaw_rad: f64) -> (Mat, Mat) {
+    let without = r
+        .render(&truth(EYE_LOW, LEVEL, [-20.0, 0.0, 0.0], 0.0))
+        .unwrap()
+        .clone();
+    let with = r
+        .render(&truth(EYE_LOW, LEVEL, [10.0, 0.0, 0.0], yaw_rad))
+        .unwrap()
+        .clone();
+    (without, with)
+}
+
 #[test]
 fn actor_straight_ahead_at_10_m_is_centred_with_the_expected_pixel_height() {
     let mut r = renderer(vec![]);
-    let eye = [0.0, 0.0, 0.9];
-    let level = [1.0, 0.0, 0.0, 0.0];
-    let empty = r
-        .render(&truth(eye, level, [-20.0, 0.0, 0.0], 0.0))
-        .unwrap()
-        .clone();
-    let with_actor = r
-        .render(&truth(eye, level, [10.0, 0.0, 0.0], 1.0))
-        .unwrap()
-        .clone();
+    let (empty, with_actor) = views_without_and_with_actor(&mut r, 1.0);
     let (u0, u1, v0, v1) = changed_box(&empty, &with_actor).expect("the actor is drawn");
     let expected = intrinsics().fy * 1.8 / 10.0;
     let height = (v1 - v0 + 1) as f64;
@@ -135,16 +138,7 @@ fn actor_behind_a_box_is_not_drawn() {
         half_extents: Vector3::new(0.5, 2.0, 2.0),
     });
     let mut r = renderer(vec![wall]);
-    let eye = [0.0, 0.0, 0.9];
-    let level = [1.0, 0.0, 0.0, 0.0];
-    let empty = r
-        .render(&truth(eye, level, [-20.0, 0.0, 0.0], 0.0))
-        .unwrap()
-        .clone();
-    let hidden = r
-        .render(&truth(eye, level, [10.0, 0.0, 0.0], 0.0))
-        .unwrap()
-        .clone();
+    let (empty, hidden) = views_without_and_with_actor(&mut r, 0.0);
     let seen = r.actor_in_view();
     assert!(
         seen.pixels_in_image > 500,
@@ -153,7 +147,8 @@ fn actor_behind_a_box_is_not_drawn() {
     assert_eq!(seen.pixels_drawn, 0, "{seen:?}");
     assert_eq!(changed_box(&empty, &hidden), None);
     // Beside the wall (the line of sight passes 1 m clear of its end), the actor is drawn.
-    r.render(&truth(eye, level, [10.0, 6.0, 0.0], 0.0)).unwrap();
+    r.render(&truth(EYE_LOW, LEVEL, [10.0, 6.0, 0.0], 0.0))
+        .unwrap();
     assert!(r.actor_in_view().pixels_drawn > 500);
 }
 
@@ -166,13 +161,8 @@ fn actor_partly_behind_a_trunk_is_cut_per_pixel() {
         z_max: 3.0,
     });
     let mut r = renderer(vec![trunk]);
-    r.render(&truth(
-        [0.0, 0.0, 0.9],
-        [1.0, 0.0, 0.0, 0.0],
-        [10.0, 0.0, 0.0],
-        0.0,
-    ))
-    .unwrap();
+    r.render(&truth(EYE_LOW, LEVEL, [10.0, 0.0, 0.0], 0.0))
+        .unwrap();
     let seen = r.actor_in_view();
     assert!(
         seen.pixels_drawn > 0 && seen.pixels_drawn < seen.pixels_in_image,
@@ -284,16 +274,7 @@ fn park() -> Vec<Primitive> {
         (-20.0, -16.0),
         (5.0, 25.0),
     ] {
-        p.push(Primitive::Cylinder(VerticalCylinder {
-            center_xy: Vector2::new(x, y),
-            radius: 0.25,
-            z_min: 0.0,
-            z_max: 3.0,
-        }));
-        p.push(Primitive::Sphere(Sphere {
-            center: Vector3::new(x, y, 4.5),
-            radius: 2.0,
-        }));
+        p.extend(tree(x, y));
     }
     p.push(Primitive::Box(AxisAlignedBox {
         center: Vector3::new(-30.0, 0.0, 6.0),
@@ -407,25 +388,11 @@ fn a_ridge_of_the_height_map_hides_the_actor_behind_it() {
     }
     std::fs::write(&path, text).unwrap();
     let terrain = world::map::heightmap::load_text(&path).unwrap();
-    let p = default_params();
-    let mut r = Renderer::new(
-        W,
-        H,
-        intrinsics(),
-        Palette {
-            sky_zenith_rgb: p.sky_zenith_rgb,
-            sky_horizon_rgb: p.sky_horizon_rgb,
-            ground_rgb: p.ground_rgb,
-        },
-        Scene {
-            primitives: vec![],
-            terrain: Some(terrain),
-        },
-        sprites(),
-    )
-    .unwrap();
-    let level = [1.0, 0.0, 0.0, 0.0];
-    r.render(&truth([0.0, 0.0, 0.9], level, [10.0, 0.0, 0.0], 0.0))
+    let mut r = renderer_of(Scene {
+        primitives: vec![],
+        terrain: Some(terrain),
+    });
+    r.render(&truth(EYE_LOW, LEVEL, [10.0, 0.0, 0.0], 0.0))
         .unwrap();
     let seen = r.actor_in_view();
     assert!(seen.pixels_in_image > 500, "{seen:?}");

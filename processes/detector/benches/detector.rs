@@ -3,44 +3,15 @@
 //! the wall time, and the p50 of the thread's CPU time (the compute alone, without the waits a
 //! loaded machine adds).
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+#[path = "../../camera/benches/support/cpu_time.rs"]
+mod cpu_time;
+
 use cinepilot_detector::{Detector, DetectorParams};
-use opencv::core::{Mat, Size};
-use opencv::imgproc;
-use opencv::prelude::*;
-use opencv::videoio::{VideoCapture, CAP_ANY};
+use cpu_time::thread_cpu_ms;
+use opencv::core::Mat;
 use std::time::Instant;
-
-fn frames(n: usize) -> Vec<Mat> {
-    let mut cap =
-        VideoCapture::from_file("/usr/share/doc/opencv-doc/examples/data/vtest.avi", CAP_ANY)
-            .unwrap();
-    let (mut raw, mut out) = (Mat::default(), Vec::new());
-    while out.len() < n && cap.read(&mut raw).unwrap() && !raw.empty() {
-        let mut f = Mat::default();
-        imgproc::resize(
-            &raw,
-            &mut f,
-            Size::new(640, 480),
-            0.0,
-            0.0,
-            imgproc::INTER_AREA,
-        )
-        .unwrap();
-        out.push(f);
-    }
-    out
-}
-
-/// [ms] CPU time of the calling thread.
-fn thread_cpu_ms() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid timespec to write into.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
-}
 
 fn report(name: &str, mut ms: Vec<f64>, mut cpu: Vec<f64>) {
     cpu.sort_by(f64::total_cmp);
@@ -85,7 +56,7 @@ fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
     }
-    let frames = frames(200);
+    let frames = common::vtest_frames(1, 200);
     bench("ssdlite 1 thread 640x480", "", &frames);
     bench("hog 1 thread 640x480", "backend = 'hog'", &frames[..60]);
     bench(

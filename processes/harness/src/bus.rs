@@ -90,12 +90,7 @@ impl Bus {
     /// overwritten, never block the publisher).
     pub fn subscriber<T: Message>(&self, queue: usize) -> Result<Subscriber<T>, BusError> {
         let spec = T::TOPIC;
-        let port = self
-            .pubsub::<T>(&spec)?
-            .subscriber_builder()
-            .buffer_size(queue.clamp(1, spec.max_queue))
-            .create()
-            .map_err(|e| topic_err(&spec, e))?;
+        let port = subscriber_port(&self.pubsub::<T>(&spec)?, &spec, queue)?;
         Ok(Subscriber {
             port,
             listener: self.listener(&spec)?,
@@ -126,12 +121,7 @@ impl Bus {
     /// A frame subscriber keeping up to `queue` frames.
     pub fn frame_subscriber(&self, queue: usize) -> Result<FrameSubscriber, BusError> {
         let spec = shared_types::topics::FRAMES;
-        let port = self
-            .frames_service()?
-            .subscriber_builder()
-            .buffer_size(queue.clamp(1, spec.max_queue))
-            .create()
-            .map_err(|e| topic_err(&spec, e))?;
+        let port = subscriber_port(&self.frames_service()?, &spec, queue)?;
         Ok(FrameSubscriber {
             port,
             listener: self.listener(&spec)?,
@@ -148,14 +138,11 @@ impl Bus {
         spec: &TopicSpec,
     ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, BusError>
     {
-        self.node
+        let builder = self
+            .node
             .service_builder(&Self::service_name(spec)?)
-            .publish_subscribe::<T>()
-            .max_publishers(spec.max_publishers)
-            .max_subscribers(spec.max_subscribers)
-            .subscriber_max_buffer_size(spec.max_queue)
-            .history_size(spec.history)
-            .enable_safe_overflow(true)
+            .publish_subscribe::<T>();
+        with_topic_limits(builder, spec)
             .open_or_create()
             .map_err(|e| topic_err(spec, e))
     }
@@ -167,15 +154,12 @@ impl Bus {
         BusError,
     > {
         let spec = shared_types::topics::FRAMES;
-        self.node
+        let builder = self
+            .node
             .service_builder(&Self::service_name(&spec)?)
             .publish_subscribe::<[u8]>()
-            .user_header::<FrameHeader>()
-            .max_publishers(spec.max_publishers)
-            .max_subscribers(spec.max_subscribers)
-            .subscriber_max_buffer_size(spec.max_queue)
-            .history_size(spec.history)
-            .enable_safe_overflow(true)
+            .user_header::<FrameHeader>();
+        with_topic_limits(builder, &spec)
             .open_or_create()
             .map_err(|e| topic_err(&spec, e))
     }
@@ -206,6 +190,41 @@ impl Bus {
             .create()
             .map_err(|e| topic_err(spec, e))
     }
+}
+
+/// The topic's declared limits on a publish-subscribe service, the same for typed messages and
+/// for frame slices: both services of a topic must agree on them or `open_or_create` fails.
+fn with_topic_limits<P, H>(
+    builder: iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc>,
+    spec: &TopicSpec,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc>
+where
+    P: core::fmt::Debug + IceoryxSend + ?Sized,
+    H: core::fmt::Debug + ZeroCopySend,
+{
+    builder
+        .max_publishers(spec.max_publishers)
+        .max_subscribers(spec.max_subscribers)
+        .subscriber_max_buffer_size(spec.max_queue)
+        .history_size(spec.history)
+        .enable_safe_overflow(true)
+}
+
+/// A subscriber port of `service` keeping up to `queue` samples, within the topic's bound.
+fn subscriber_port<P, H>(
+    service: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, P, H>,
+    spec: &TopicSpec,
+    queue: usize,
+) -> Result<iceoryx2::port::subscriber::Subscriber<Svc, P, H>, BusError>
+where
+    P: core::fmt::Debug + IceoryxSend + ?Sized,
+    H: core::fmt::Debug + ZeroCopySend,
+{
+    service
+        .subscriber_builder()
+        .buffer_size(queue.clamp(1, spec.max_queue))
+        .create()
+        .map_err(|e| topic_err(spec, e))
 }
 
 /// The iceoryx2 configuration of a domain: the global configuration with the domain as prefix.

@@ -2,23 +2,25 @@
 //! sphere worlds like the paper's Table 1 and over a point-cloud terrain; one evaluation of each
 //! cost term; and the distance-map build (EDT) throughput.
 
-use std::f64::consts::FRAC_PI_2;
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use std::hint::black_box;
 use std::sync::Arc;
 
-use cinepilot_planner::actor::{self, ActorSample};
+use cinepilot_planner::actor::ActorSample;
 use cinepilot_planner::cost::obstacle::ObstacleCost;
 use cinepilot_planner::cost::occlusion::OcclusionCost;
 use cinepilot_planner::cost::shot::ShotCost;
 use cinepilot_planner::cost::smooth::SmoothCost;
 use cinepilot_planner::cost::SpeedWeight;
 use cinepilot_planner::{
-    DroneState, GridSpec, OccupancyGrid, PlanRequest, Planner, PlannerConfig, Shot, ShotParams,
-    ShotScale, SignedDistanceMap,
+    DroneState, OccupancyGrid, PlanRequest, Planner, PlannerConfig, Shot, SignedDistanceMap,
 };
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Vector3;
 use rand::{rngs::StdRng, Rng, SeedableRng};
+use support::{drone_on_shot, side_shot, walking_actor, world_grid};
 use world::geometry::{Primitive, Sphere};
 
 fn sphere_world(count: usize) -> Arc<SignedDistanceMap> {
@@ -35,13 +37,7 @@ fn sphere_world(count: usize) -> Arc<SignedDistanceMap> {
             })
         })
         .collect();
-    let grid = GridSpec::from_bounds(
-        Vector3::new(-10.0, -15.0, -2.0),
-        Vector3::new(40.0, 25.0, 20.0),
-        0.25,
-    )
-    .unwrap();
-    Arc::new(SignedDistanceMap::from_primitives(grid, &spheres, 5.0).unwrap())
+    Arc::new(SignedDistanceMap::from_primitives(world_grid(0.25), &spheres, 5.0).unwrap())
 }
 
 /// A rolling terrain sampled as a point cloud every 0.2 m, as a survey scan would give.
@@ -60,42 +56,16 @@ fn terrain_points() -> Vec<Vector3<f64>> {
 }
 
 fn terrain_occupancy(voxel: f64) -> OccupancyGrid {
-    let grid = GridSpec::from_bounds(
-        Vector3::new(-10.0, -15.0, -2.0),
-        Vector3::new(40.0, 25.0, 20.0),
-        voxel,
-    )
-    .unwrap();
-    let mut occ = OccupancyGrid::new(grid);
+    let mut occ = OccupancyGrid::new(world_grid(voxel));
     occ.insert_points(&terrain_points());
     occ
 }
 
+/// The behaviour tests' side shot of the walking actor, the drone starting on it.
 fn scene() -> (Vec<ActorSample>, Shot, DroneState) {
-    let forecast = actor::from_timed_positions(&[
-        (0.0, Vector3::new(0.0, 0.0, 1.0)),
-        (12.0, Vector3::new(24.0, 0.0, 1.0)),
-    ]);
-    let shot = Shot::Static {
-        params: ShotParams {
-            scale: ShotScale::Fraction(0.2),
-            phi_rel_rad: FRAC_PI_2,
-            theta_rel_rad: 0.15,
-            screen_x: 0.5,
-            screen_y: 0.5,
-        },
-    };
-    let start = shot
-        .geometry_at(0.0, &PlannerConfig::default().framing)
-        .camera_position(&forecast[0].position, 0.0);
-    (
-        forecast,
-        shot,
-        DroneState {
-            position: start,
-            velocity: Vector3::new(2.0, 0.0, 0.0),
-        },
-    )
+    let (forecast, shot) = (walking_actor(), side_shot());
+    let drone = drone_on_shot(&shot, &forecast, &PlannerConfig::default().framing);
+    (forecast, shot, drone)
 }
 
 fn replans(c: &mut Criterion) {

@@ -1,66 +1,44 @@
 //! Planner behaviour in small worlds built from exact primitives: the map the planner reads is
 //! the voxel distance map, the checks use exact geometry.
 
-use std::f64::consts::FRAC_PI_2;
+mod support;
+
 use std::sync::Arc;
 
 use cinepilot_planner::{
-    actor, DroneState, GridSpec, PlanRequest, PlanResult, Planner, PlannerConfig, Shot, ShotParams,
+    actor, DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, Shot, ShotParams,
     ShotScale, SignedDistanceMap,
 };
 use nalgebra::Vector3;
+use support::{drone_on_shot, side_shot, walking_actor, world_grid, ACTOR_SPEED_M_S};
 use world::geometry::{self, AxisAlignedBox, Primitive, Sphere};
 
-const ACTOR_SPEED: f64 = 2.0;
-
 fn map_of(primitives: &[Primitive]) -> Arc<SignedDistanceMap> {
-    let grid = GridSpec::from_bounds(
-        Vector3::new(-10.0, -15.0, -2.0),
-        Vector3::new(40.0, 25.0, 20.0),
-        0.25,
-    )
-    .unwrap();
-    Arc::new(SignedDistanceMap::from_primitives(grid, primitives, 5.0).unwrap())
+    Arc::new(SignedDistanceMap::from_primitives(world_grid(0.25), primitives, 5.0).unwrap())
 }
 
-/// A side shot of an actor walking east along y = 0 at 1 m height.
-fn side_shot() -> Shot {
-    Shot::Static {
-        params: ShotParams {
-            scale: ShotScale::Fraction(0.2),
-            phi_rel_rad: FRAC_PI_2,
-            theta_rel_rad: 0.15,
-            screen_x: 0.5,
-            screen_y: 0.5,
-        },
-    }
-}
-
-fn walking_actor() -> Vec<actor::ActorSample> {
-    actor::from_timed_positions(&[
-        (0.0, Vector3::new(0.0, 0.0, 1.0)),
-        (12.0, Vector3::new(12.0 * ACTOR_SPEED, 0.0, 1.0)),
-    ])
-}
-
-fn plan(map: Arc<SignedDistanceMap>, config: PlannerConfig) -> PlanResult {
+/// A planner on `map` and its first plan: the side shot of the walking actor, from the start
+/// on the shot.
+fn planner_and_first_plan(
+    map: Arc<SignedDistanceMap>,
+    config: PlannerConfig,
+) -> (Planner, PlanResult) {
     let forecast = walking_actor();
     let shot = side_shot();
-    let framing = config.framing;
-    let start = shot
-        .geometry_at(0.0, &framing)
-        .camera_position(&forecast[0].position, 0.0);
+    let drone = drone_on_shot(&shot, &forecast, &config.framing);
     let mut planner = Planner::new(map, config).unwrap();
     let request = PlanRequest {
         t0: 0.0,
-        drone: DroneState {
-            position: start,
-            velocity: Vector3::new(ACTOR_SPEED, 0.0, 0.0),
-        },
+        drone,
         actor_forecast: &forecast,
         shot: &shot,
     };
-    planner.plan(&request, None).unwrap()
+    let result = planner.plan(&request, None).unwrap();
+    (planner, result)
+}
+
+fn plan(map: Arc<SignedDistanceMap>, config: PlannerConfig) -> PlanResult {
+    planner_and_first_plan(map, config).1
 }
 
 fn occluded_segments(result: &PlanResult, obstacles: &[Primitive]) -> usize {
@@ -167,28 +145,9 @@ fn planned_path_goes_around_a_wall_across_the_ideal_path() {
 #[test]
 fn warm_started_replan_continues_the_previous_plan_in_fewer_iterations() {
     let obstacles = occluder();
-    let map = map_of(&obstacles);
+    let (mut planner, first) = planner_and_first_plan(map_of(&obstacles), PlannerConfig::default());
     let forecast = walking_actor();
     let shot = side_shot();
-    let config = PlannerConfig::default();
-    let start = shot
-        .geometry_at(0.0, &config.framing)
-        .camera_position(&forecast[0].position, 0.0);
-    let mut planner = Planner::new(map, config).unwrap();
-    let first = planner
-        .plan(
-            &PlanRequest {
-                t0: 0.0,
-                drone: DroneState {
-                    position: start,
-                    velocity: Vector3::new(ACTOR_SPEED, 0.0, 0.0),
-                },
-                actor_forecast: &forecast,
-                shot: &shot,
-            },
-            None,
-        )
-        .unwrap();
     let prev = &first.trajectory;
     let request = PlanRequest {
         t0: 0.2,
@@ -305,7 +264,7 @@ fn ideal_shot_path_never_goes_below_the_minimum_altitude() {
     // the ideal camera position near the ground.
     let forecast = actor::from_timed_positions(&[
         (0.0, Vector3::new(0.0, 0.0, -4.0)),
-        (12.0, Vector3::new(12.0 * ACTOR_SPEED, 0.0, -4.0)),
+        (12.0, Vector3::new(12.0 * ACTOR_SPEED_M_S, 0.0, -4.0)),
     ]);
     let shot = side_shot();
     let config = PlannerConfig {
@@ -344,7 +303,7 @@ fn ideal_shot_path_never_goes_below_the_minimum_altitude() {
 /// term holds the descent's plan inside the drone's radius.
 fn sphere_on_the_ideal_path() -> (Vec<Primitive>, PlannerConfig) {
     let framing = PlannerConfig::default().framing;
-    let actor_at_5s = Vector3::new(5.0 * ACTOR_SPEED, 0.0, 1.0);
+    let actor_at_5s = Vector3::new(5.0 * ACTOR_SPEED_M_S, 0.0, 1.0);
     let center = side_shot()
         .geometry_at(5.0, &framing)
         .camera_position(&actor_at_5s, 0.0);

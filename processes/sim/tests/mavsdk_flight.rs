@@ -1,13 +1,11 @@
 //! The simulator's MAVLink server flown by a client nobody here wrote: MAVSDK (the `mavsdk`
 //! PyPI package, its native library), over UDP on loopback.
 
-use std::net::UdpSocket;
-use std::process::Command;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+mod support;
 
-use cinepilot_sim::mavlink_server::{MavlinkServer, ServerConfig};
-use cinepilot_sim::SimConfig;
+use std::process::Command;
+
+use support::{free_udp_port, RunningServer};
 
 fn require_mavsdk() {
     let ok = Command::new("python3")
@@ -26,26 +24,8 @@ fn require_mavsdk() {
 fn mavsdk_arms_takes_off_and_flies_offboard_to_a_point() {
     require_mavsdk();
     // MAVSDK listens on its port; the server sends there from the start (udpout).
-    let mavsdk_port = UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let config = ServerConfig {
-        bind: "127.0.0.1:0".parse().unwrap(),
-        udpout: Some(format!("127.0.0.1:{mavsdk_port}").parse().unwrap()),
-        ..ServerConfig::default()
-    };
-    let mut server = MavlinkServer::new(config, &SimConfig::default(), Box::new(|_, _| 0.0))
-        .expect("server starts");
-    let stop = Arc::new(AtomicBool::new(false));
-    let runner = {
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            server.run(&stop);
-            server
-        })
-    };
+    let mavsdk_port = free_udp_port();
+    let server = RunningServer::start(mavsdk_port);
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mavsdk_flight.py");
     let out = Command::new("timeout")
         .args([
@@ -59,8 +39,7 @@ fn mavsdk_arms_takes_off_and_flies_offboard_to_a_point() {
         ])
         .output()
         .expect("python3 starts");
-    stop.store(true, Ordering::Relaxed);
-    let server = runner.join().unwrap();
+    let server = server.stop();
     let stdout = String::from_utf8_lossy(&out.stdout);
     eprintln!(
         "{stdout}\n{}",

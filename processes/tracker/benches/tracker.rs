@@ -2,12 +2,13 @@
 //! `track_width`; detections from the default detector every 5th frame, computed outside the
 //! timing). `cargo bench -p cinepilot-tracker --bench tracker`; prints p50/p90/p99/max.
 
+/// The detector's footage reader: vtest.avi at 640x480, as its tests and benchmark read it.
+#[path = "../../detector/tests/common/mod.rs"]
+mod vtest;
+
 use cinepilot_detector::{Detector, DetectorParams, Found};
 use cinepilot_tracker::{gimbal_command, GimbalPd, Target, TargetTracker, TrackerParams};
-use opencv::core::{Mat, Size};
-use opencv::imgproc;
-use opencv::prelude::*;
-use opencv::videoio::{VideoCapture, CAP_ANY};
+use opencv::core::Mat;
 use shared_types::{ActorKind, Detection};
 use std::time::Instant;
 
@@ -31,31 +32,21 @@ fn main() {
         return;
     }
     opencv::core::set_num_threads(1).unwrap();
-    let mut cap =
-        VideoCapture::from_file("/usr/share/doc/opencv-doc/examples/data/vtest.avi", CAP_ANY)
-            .unwrap();
     let mut det = Detector::new(&DetectorParams::default()).unwrap();
-    let (mut raw, mut frames) = (Mat::default(), Vec::new());
-    while frames.len() < 300 && cap.read(&mut raw).unwrap() && !raw.empty() {
-        let mut f = Mat::default();
-        imgproc::resize(
-            &raw,
-            &mut f,
-            Size::new(640, 480),
-            0.0,
-            0.0,
-            imgproc::INTER_AREA,
-        )
-        .unwrap();
-        let dets: Option<Vec<Detection>> = frames.len().is_multiple_of(5).then(|| {
-            det.detect(&f)
-                .unwrap()
-                .iter()
-                .map(Found::to_detection)
-                .collect()
-        });
-        frames.push((f, dets));
-    }
+    let frames: Vec<(Mat, Option<Vec<Detection>>)> = vtest::vtest_frames(1, 300)
+        .into_iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let dets = k.is_multiple_of(5).then(|| {
+                det.detect(&f)
+                    .unwrap()
+                    .iter()
+                    .map(Found::to_detection)
+                    .collect()
+            });
+            (f, dets)
+        })
+        .collect();
     let target = Target {
         kind: ActorKind::Person,
         sp_x: 0.5,

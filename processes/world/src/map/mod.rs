@@ -1,5 +1,6 @@
 //! Reading obstacle maps from files: point clouds (PLY, PCD, XYZ) and height maps (text grids, PGM).
 
+mod header;
 pub mod heightmap;
 pub mod pcd;
 pub mod ply;

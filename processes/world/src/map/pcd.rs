@@ -7,6 +7,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
+use super::header::HeaderLines;
 use crate::error::MapError;
 
 #[derive(Debug)]
@@ -40,20 +41,17 @@ pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
 
 fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
     let text_err = super::text_error(path);
-    let mut pos = 0;
-    let mut line_no = 0;
+    let mut header = HeaderLines::new(bytes);
     let (mut names, mut sizes, mut kinds, mut counts) = (None, None, None, None);
     let mut points_declared = None;
     let (mut width, mut height) = (None, None);
     let binary = loop {
-        let Some(len) = bytes[pos..].iter().position(|&b| b == b'\n') else {
-            return Err(text_err(line_no + 1, "header has no 'DATA' line".into()));
+        let Some((line_no, line)) = header.next_line() else {
+            return Err(text_err(
+                header.line_no() + 1,
+                "header has no 'DATA' line".into(),
+            ));
         };
-        line_no += 1;
-        let line = String::from_utf8_lossy(&bytes[pos..pos + len])
-            .trim()
-            .to_string();
-        pos += len + 1;
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
@@ -111,6 +109,7 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             other => return Err(text_err(line_no, format!("unknown header key '{other}'"))),
         }
     };
+    let (pos, line_no) = (header.data_start(), header.line_no());
     let names = names.ok_or_else(|| text_err(line_no, "header has no FIELDS line".into()))?;
     let sizes = sizes.ok_or_else(|| text_err(line_no, "header has no SIZE line".into()))?;
     let kinds = kinds.ok_or_else(|| text_err(line_no, "header has no TYPE line".into()))?;

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
+use super::header::HeaderLines;
 use crate::error::MapError;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,21 +98,16 @@ pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
 fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
     let text_err = super::text_error(path);
     // Header: ASCII lines up to and including "end_header".
-    let mut pos = 0;
-    let mut line_no = 0;
+    let mut header = HeaderLines::new(bytes);
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
     loop {
-        let Some(len) = bytes[pos..].iter().position(|&b| b == b'\n') else {
+        let Some((line_no, line)) = header.next_line() else {
             return Err(text_err(
-                line_no + 1,
+                header.line_no() + 1,
                 "header has no 'end_header' line".into(),
             ));
         };
-        line_no += 1;
-        let line = String::from_utf8_lossy(&bytes[pos..pos + len]);
-        let line = line.trim_end_matches('\r').trim();
-        pos += len + 1;
         let tokens: Vec<&str> = line.split_whitespace().collect();
         if line_no == 1 {
             if line != "ply" {
@@ -173,6 +169,7 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             }
         }
     }
+    let (mut pos, line_no) = (header.data_start(), header.line_no());
     let encoding =
         encoding.ok_or_else(|| text_err(line_no, "header has no 'format' line".into()))?;
     let vertex = elements

@@ -125,9 +125,16 @@ impl Message for ActorForecast {
 }
 
 /// The drone's state as reported by the flight controller, converted to ENU.
+///
+/// A flight controller that sends positions but no attitude (no ATTITUDE, ATTITUDE_QUATERNION
+/// or ODOMETRY) still yields a state, so holds and plans keep working: `attitude_known` is then
+/// 0, `yaw_enu_rad` is the heading of the horizontal velocity when the vehicle moves (else the
+/// last yaw published, 0 at first) and `q_enu_flu` is the level rotation by that yaw, so the two
+/// agree. Neither is measured then: a consumer that needs the real attitude (a camera pose)
+/// must check the flag.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("cinepilot.VehicleState.v1")]
+#[type_name("cinepilot.VehicleState.v2")]
 pub struct VehicleState {
     pub stamp: Stamp,
     /// [m] position, ENU.
@@ -144,7 +151,10 @@ pub struct VehicleState {
     pub offboard: u8,
     /// 1 when the flight controller reports being landed.
     pub landed: u8,
-    pub _pad: [u8; 5],
+    /// 1 when `q_enu_flu` is the attitude the flight controller reported; 0 when it reported
+    /// none (see the type's doc for what the attitude fields hold then).
+    pub attitude_known: u8,
+    pub _pad: [u8; 4],
 }
 
 impl Message for VehicleState {
@@ -164,6 +174,12 @@ impl Message for VehicleState {
             });
         }
         in_range("yaw_enu_rad", self.yaw_enu_rad, -10.0, 10.0)?;
+        if self.attitude_known > 1 {
+            return Err(Invalid {
+                field: "attitude_known",
+                reason: "a flag is 0 or 1",
+            });
+        }
         Ok(())
     }
 }

@@ -4,7 +4,7 @@
 //! topic, units and frames in field names (`pos_enu_m`, `t_origin_ns`). Every message starts with a
 //! [`Stamp`]: a sequence number and the monotonic time of the *measurement it derives from*, so that
 //! each receiver can record end-to-end latency, not only its own compute time. A type's
-//! iceoryx2 type name carries a version (`cinepilot.VehicleState.v1`): changing a layout means a
+//! iceoryx2 type name carries a version (`cinepilot.VehicleState.v2`): changing a layout means a
 //! new version, and a process built against the old one refuses to connect instead of
 //! misreading memory.
 //!

@@ -2,8 +2,9 @@
 //! manager, then stream the tracker's rates as GIMBAL_MANAGER_SET_PITCHYAW.
 //!
 //! The manager obeys only its primary controller, so nothing is sent before
-//! MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE has been accepted (it is repeated once a second until
-//! then). Angles are NaN (unused) and rates set: the tracker closes the loop on the image. A
+//! MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE has been accepted. Until then it is repeated with a
+//! doubling back-off (1, 2, 4, ... s, at most 60 s): a vehicle without a gimbal manager never
+//! answers, and is asked ever more rarely and warned about once, not every second. Angles are NaN (unused) and rates set: the tracker closes the loop on the image. A
 //! stale or holding `gimbal_cmd` becomes zero rates, so the gimbal stops where it points when
 //! the tracker dies. Yaw follows the vehicle (YAW_IN_VEHICLE_FRAME): the drone's own yaw faces
 //! the actor, and the gimbal corrects around it; pitch and roll are horizon-stabilised.
@@ -11,8 +12,12 @@
 use mavlink::dialects::ardupilotmega::{GimbalManagerFlags, MavResult};
 use shared_types::GimbalCmd;
 
-/// DO_GIMBAL_MANAGER_CONFIGURE is repeated this often until accepted.
+/// [ns] the first retry of DO_GIMBAL_MANAGER_CONFIGURE; the delay doubles per attempt...
 const CONFIGURE_RETRY_NS: u64 = 1_000_000_000;
+/// [ns] ...up to this.
+const MAX_CONFIGURE_RETRY_NS: u64 = 60_000_000_000;
+/// Unanswered claims after which the vehicle is said not to answer (once).
+const UNANSWERED_WARNING_AFTER: u32 = 3;
 
 /// Rates for one GIMBAL_MANAGER_SET_PITCHYAW.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,6 +41,9 @@ pub struct GimbalOutput {
     /// Send MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE (claim primary control).
     pub configure: bool,
     pub rates: Option<PitchYawRates>,
+    /// Set once per process, when this many claims went unanswered: warn that the vehicle
+    /// does not answer and how to turn the gimbal manager off.
+    pub unanswered: Option<u32>,
 }
 
 /// Gimbal-manager control, on an explicit clock (ns).
@@ -43,6 +51,11 @@ pub struct GimbalControl {
     max_age_ns: u64,
     configured: bool,
     next_configure_ns: u64,
+    /// [ns] the delay before the next claim.
+    retry_ns: u64,
+    /// Claims sent since the last answer.
+    unanswered: u32,
+    warned: bool,
     latest: Option<GimbalCmd>,
 }
 
@@ -52,6 +65,9 @@ impl GimbalControl {
             max_age_ns: (max_cmd_age_s * 1e9) as u64,
             configured: false,
             next_configure_ns: 0,
+            retry_ns: CONFIGURE_RETRY_NS,
+            unanswered: 0,
+            warned: false,
             latest: None,
         }
     }
@@ -68,24 +84,35 @@ impl GimbalControl {
     /// COMMAND_ACK for DO_GIMBAL_MANAGER_CONFIGURE.
     pub fn configure_ack(&mut self, result: MavResult) {
         self.configured = result == MavResult::MAV_RESULT_ACCEPTED;
+        self.unanswered = 0;
     }
 
-    /// The flight controller was lost: claim control again when it is back.
+    /// The flight controller was lost: claim control again, at once, when it is back.
     pub fn vehicle_lost(&mut self) {
         self.configured = false;
         self.next_configure_ns = 0;
+        self.retry_ns = CONFIGURE_RETRY_NS;
+        self.unanswered = 0;
     }
 
     /// Called at the setpoint rate.
     pub fn poll(&mut self, now_ns: u64) -> GimbalOutput {
         if !self.configured {
             let configure = now_ns >= self.next_configure_ns;
+            let mut unanswered = None;
             if configure {
-                self.next_configure_ns = now_ns + CONFIGURE_RETRY_NS;
+                self.next_configure_ns = now_ns + self.retry_ns;
+                self.retry_ns = (2 * self.retry_ns).min(MAX_CONFIGURE_RETRY_NS);
+                if self.unanswered >= UNANSWERED_WARNING_AFTER && !self.warned {
+                    self.warned = true;
+                    unanswered = Some(self.unanswered);
+                }
+                self.unanswered += 1;
             }
             return GimbalOutput {
                 configure,
                 rates: None,
+                unanswered,
             };
         }
         let Some(cmd) = self.latest else {
@@ -108,6 +135,7 @@ impl GimbalControl {
         GimbalOutput {
             configure: false,
             rates: Some(rates),
+            unanswered: None,
         }
     }
 }
@@ -141,7 +169,8 @@ mod tests {
             g.poll(0),
             GimbalOutput {
                 configure: true,
-                rates: None
+                rates: None,
+                unanswered: None,
             }
         );
         assert_eq!(
@@ -151,7 +180,8 @@ mod tests {
         );
         assert!(g.poll(1000 * MS).configure, "repeated after 1 s");
         g.configure_ack(MavResult::MAV_RESULT_DENIED);
-        assert!(g.poll(2000 * MS).configure);
+        assert!(!g.poll(2000 * MS).configure, "then after 2 s more");
+        assert!(g.poll(3000 * MS).configure);
         g.configure_ack(MavResult::MAV_RESULT_ACCEPTED);
         assert!(g.configured());
         g.vehicle_lost();
@@ -159,6 +189,27 @@ mod tests {
             g.poll(2100 * MS).configure,
             "claimed again after a lost vehicle"
         );
+    }
+
+    #[test]
+    fn an_unanswered_claim_backs_off_to_a_minute_and_is_warned_about_once() {
+        let mut g = GimbalControl::new(0.3);
+        let mut sent = Vec::new();
+        let mut warnings = Vec::new();
+        for t_s in 0..400u64 {
+            let o = g.poll(t_s * 1000 * MS);
+            if o.configure {
+                sent.push(t_s);
+            }
+            warnings.extend(o.unanswered.map(|n| (t_s, n)));
+        }
+        assert_eq!(sent, [0, 1, 3, 7, 15, 31, 63, 123, 183, 243, 303, 363]);
+        assert_eq!(warnings, [(7, 3)], "once, at the fourth claim");
+        // Back after a lost vehicle: claimed at once, and the schedule starts over.
+        g.vehicle_lost();
+        assert!(g.poll(400_000 * MS).configure);
+        assert!(g.poll(401_000 * MS).configure);
+        assert_eq!(g.poll(402_000 * MS).unanswered, None, "warned already");
     }
 
     #[test]

@@ -8,13 +8,16 @@
 //! the README for the rules (hold when the trajectory runs out, stream before asking for
 //! offboard).
 
+pub mod actor_gate;
 pub mod gimbal;
 pub mod link;
 pub mod offboard;
 pub mod params;
+pub mod peer_clock;
 pub mod session;
 pub mod setpoint;
 pub mod telemetry;
+pub mod waits;
 
 pub use link::{AutopilotLink, LinkError};
 pub use params::{AutopilotKind, AutopilotParams, ParamsError};

@@ -64,6 +64,17 @@ pub struct AutopilotParams {
     /// [m] takeoff altitude above ground for `arm_and_takeoff` (ArduPilot's NAV_TAKEOFF
     /// param7; PX4 uses its own MIS_TAKEOFF_ALT).
     pub takeoff_altitude_m: f64,
+    // issue 11: telemetry and actor gates
+    /// [s] a position stamped further ahead of the flight controller's stream than this (by
+    /// its `time_boot_ms` against our reception clock) is refused; also how far back a
+    /// reordered datagram may be before it counts as a clock restart.
+    pub telemetry_time_tolerance_s: f64,
+    /// [m/s] the fastest the actor can move (40 = a car): a fix implying more, beyond the
+    /// fixes' accuracy, or claiming more, is refused.
+    pub max_actor_speed_m_s: f64,
+    /// Refused actor fixes consistent with each other, in a row, after which the gate follows
+    /// them (the first fix was the wrong one).
+    pub actor_reanchor_fixes: u32,
 }
 
 impl Default for AutopilotParams {
@@ -87,6 +98,10 @@ impl Default for AutopilotParams {
             heartbeat_timeout_s: 3.0,
             arm_and_takeoff: false,
             takeoff_altitude_m: 5.0,
+            // issue 11: telemetry and actor gates
+            telemetry_time_tolerance_s: 0.5,
+            max_actor_speed_m_s: 40.0,
+            actor_reanchor_fixes: 5,
         }
     }
 }
@@ -168,6 +183,22 @@ impl AutopilotParams {
                 format!("{v} must be positive"),
             )?;
         }
+        // issue 11: telemetry and actor gates
+        check(
+            (0.05..=10.0).contains(&self.telemetry_time_tolerance_s),
+            "telemetry_time_tolerance_s",
+            format!("{} is outside 0.05..=10 s", self.telemetry_time_tolerance_s),
+        )?;
+        check(
+            (1.0..=150.0).contains(&self.max_actor_speed_m_s),
+            "max_actor_speed_m_s",
+            format!("{} is outside 1..=150 m/s", self.max_actor_speed_m_s),
+        )?;
+        check(
+            (2..=100).contains(&self.actor_reanchor_fixes),
+            "actor_reanchor_fixes",
+            format!("{} is outside 2..=100", self.actor_reanchor_fixes),
+        )?;
         Ok(())
     }
 

@@ -4,8 +4,9 @@
 //!
 //! Per [`Session::tick`]: HEARTBEAT at 1 Hz (MAV_TYPE_ONBOARD_CONTROLLER), a setpoint at the
 //! configured rate (the trajectory sampled now, or a hold), the mode request when due, the
-//! take-off sequence if configured, and the gimbal's claim and rates. Received messages become
-//! bus messages through [`Session::receive`].
+//! take-off sequence if configured, and the gimbal's claim and rates; and every reason it is
+//! waiting instead, logged once ([`Session::waiting`] has the current ones). Received messages
+//! become bus messages through [`Session::receive`].
 
 use mav_conventions::fields::time_boot_ms;
 use mav_conventions::frames::{enu_to_ned, yaw_enu_to_ned};
@@ -26,6 +27,7 @@ use crate::offboard::{
 use crate::params::{AutopilotKind, AutopilotParams};
 use crate::setpoint::{SetpointEnu, SetpointSource};
 use crate::telemetry::{Parsed, RxCounters, Telemetry};
+use crate::waits::{Wait, Waits};
 
 const HEARTBEAT_PERIOD_NS: u64 = 1_000_000_000;
 
@@ -76,6 +78,7 @@ pub struct Session {
     next_setpoint_ns: u64,
     last_fc_heartbeat_ns: Option<u64>,
     last_setpoint: Option<SetpointEnu>,
+    waits: Waits,
     counters: LinkCounters,
 }
 
@@ -103,6 +106,7 @@ impl Session {
             next_setpoint_ns: now_ns,
             last_fc_heartbeat_ns: None,
             last_setpoint: None,
+            waits: Waits::new(),
             counters: LinkCounters::default(),
         }
     }
@@ -126,6 +130,12 @@ impl Session {
     /// The last setpoint sent, in ENU.
     pub fn last_setpoint(&self) -> Option<&SetpointEnu> {
         self.last_setpoint.as_ref()
+    }
+
+    /// What the link waits for (each reason as logged, `; `-separated), as of the last tick;
+    /// `None` when it waits for nothing. Short enough for the `stats` topic.
+    pub fn waiting(&self) -> Option<String> {
+        self.waits.summary()
     }
 
     /// The header of everything we send.
@@ -237,6 +247,7 @@ impl Session {
     pub fn tick(&mut self, now_ns: u64) -> Vec<MavMessage> {
         let mut out = Vec::new();
         self.check_vehicle_heartbeat(now_ns);
+        self.update_waits(now_ns);
         if now_ns >= self.next_heartbeat_ns {
             self.next_heartbeat_ns = now_ns + HEARTBEAT_PERIOD_NS;
             self.counters.tx_heartbeats += 1;
@@ -268,6 +279,68 @@ impl Session {
         self.mode_step(now_ns, &mut out);
         self.gimbal_step(now_ns, &mut out);
         out
+    }
+
+    /// States every reason the link may be waiting for; [`Waits`] logs the changes.
+    fn update_waits(&mut self, now_ns: u64) {
+        let ready = self.mode_ready();
+        let (p, t, w) = (&self.params, &self.telemetry, &mut self.waits);
+        let rx = t.counters;
+        let heard = self.last_fc_heartbeat_ns.is_some();
+        w.update(now_ns, Wait::FcHeartbeat, !heard, || {
+            let when = if rx.heartbeats == 0 {
+                "yet"
+            } else {
+                "since the link was lost"
+            };
+            format!(
+                "no HEARTBEAT from the flight controller (system {} component {}) {when}: \
+                 no setpoints ({} messages from it, {} from other systems)",
+                p.target_system, p.target_component, rx.messages, rx.foreign
+            )
+        });
+        let has_position = t.pose().is_some();
+        w.update(
+            now_ns,
+            Wait::VehiclePosition,
+            heard && !has_position,
+            || {
+                format!(
+                    "no setpoints: no vehicle position yet ({} heartbeats received, no \
+                 LOCAL_POSITION_NED or ODOMETRY accepted; {} ahead of the stream, {} invalid)",
+                    rx.heartbeats, rx.ahead_of_stream, rx.invalid
+                )
+            },
+        );
+        w.update(
+            now_ns,
+            Wait::Attitude,
+            has_position && !t.attitude_known(),
+            || {
+                format!(
+                    "waiting for ATTITUDE: {} LOCAL_POSITION_NED received, none yet; vehicle \
+                     state published without attitude (yaw from the velocity)",
+                    rx.vehicle_states
+                )
+            },
+        );
+        let mode = mode_name(p.autopilot);
+        let streaming = heard && self.offboard.phase() == ModePhase::Streaming;
+        let delay_s = p.offboard_request_delay_s;
+        let stream_s = self
+            .offboard
+            .stream_since()
+            .map(|t0| now_ns.saturating_sub(t0) as f64 * 1e-9);
+        let short = stream_s.is_none_or(|s| s < delay_s);
+        w.update(now_ns, Wait::SetpointStream, streaming && short, || {
+            format!(
+                "{mode} request waiting for the setpoint stream ({:.1} s of {delay_s} s)",
+                stream_s.unwrap_or(0.0)
+            )
+        });
+        w.update(now_ns, Wait::Arming, streaming && !short && !ready, || {
+            format!("{mode} request waiting for the vehicle to be armed (by the pilot)")
+        });
     }
 
     fn check_vehicle_heartbeat(&mut self, now_ns: u64) {
@@ -310,13 +383,19 @@ impl Session {
         out.push(cmd);
     }
 
-    fn mode_step(&mut self, now_ns: u64, out: &mut Vec<MavMessage>) {
-        let ready = match self.params.autopilot {
+    /// Whether the vehicle may be put in the link's mode: PX4 armed (and airborne if the link
+    /// took off itself); ArduPilot takes GUIDED before arming.
+    fn mode_ready(&self) -> bool {
+        match self.params.autopilot {
             AutopilotKind::Px4 => {
                 self.telemetry.armed() && self.takeoff.as_ref().is_none_or(|s| s.done())
             }
             AutopilotKind::Ardupilot => true,
-        };
+        }
+    }
+
+    fn mode_step(&mut self, now_ns: u64, out: &mut Vec<MavMessage>) {
+        let ready = self.mode_ready();
         let (request, event) = self.offboard.poll(now_ns, ready);
         if let Some(ModeEvent::RequestFailed { result }) = event {
             self.counters.mode_requests_failed += 1;
@@ -341,6 +420,15 @@ impl Session {
         let Some(g) = &mut self.gimbal else { return };
         let o = g.poll(now_ns);
         let p = &self.params;
+        if let Some(claims) = o.unanswered {
+            warn!(
+                claims,
+                "the vehicle does not answer the gimbal-manager claim \
+                 (MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE): retrying ever more rarely, up to once a \
+                 minute; if it has no gimbal manager, set `gimbal_manager = false` under \
+                 [autopilot]"
+            );
+        }
         if o.configure {
             let (sys, comp, dev) = (
                 p.system_id as f32,
@@ -415,6 +503,14 @@ impl Session {
     }
 }
 
+/// The mode the link flies in, as its flight stack names it.
+fn mode_name(kind: AutopilotKind) -> &'static str {
+    match kind {
+        AutopilotKind::Px4 => "OFFBOARD",
+        AutopilotKind::Ardupilot => "GUIDED",
+    }
+}
+
 /// Our HEARTBEAT: an onboard controller, not an autopilot.
 fn heartbeat() -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
@@ -428,193 +524,4 @@ fn heartbeat() -> MavMessage {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::setpoint::tests::eastward;
-    use mavlink::dialects::ardupilotmega::*;
-
-    const MS: u64 = 1_000_000;
-
-    fn fc() -> MavHeader {
-        MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: 0,
-        }
-    }
-
-    fn feed_vehicle(s: &mut Session, now: u64, custom_mode: u32) {
-        let mut out = LinkOutput::default();
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode,
-            mavtype: MavType::MAV_TYPE_QUADROTOR,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
-            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        });
-        s.receive(now, &fc(), &hb, &mut out);
-        s.receive(
-            now,
-            &fc(),
-            &MavMessage::ATTITUDE(ATTITUDE_DATA::default()),
-            &mut out,
-        );
-        let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-            time_boot_ms: (now / MS) as u32,
-            x: 3.0,
-            y: 4.0,
-            z: -10.0,
-            ..Default::default()
-        });
-        s.receive(now, &fc(), &pos, &mut out);
-    }
-
-    fn setpoints(msgs: &[MavMessage]) -> Vec<SET_POSITION_TARGET_LOCAL_NED_DATA> {
-        msgs.iter()
-            .filter_map(|m| match m {
-                MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => Some(sp.clone()),
-                _ => None,
-            })
-            .collect()
-    }
-
-    /// Ticks every 10 ms over [from, to) ms, feeding the vehicle every 100 ms.
-    fn run(s: &mut Session, from_ms: u64, to_ms: u64, mode: u32) -> Vec<(u64, MavMessage)> {
-        let mut sent = Vec::new();
-        for t in (from_ms..to_ms).step_by(10) {
-            if t % 100 == 0 {
-                feed_vehicle(s, t * MS, mode);
-            }
-            sent.extend(s.tick(t * MS).into_iter().map(|m| (t, m)));
-        }
-        sent
-    }
-
-    #[test]
-    fn session_streams_setpoints_at_the_configured_rate_with_heartbeats_at_1_hz() {
-        let params = AutopilotParams {
-            gimbal_manager: false,
-            ..Default::default()
-        };
-        let mut s = Session::new(&params, 0);
-        let sent = run(&mut s, 0, 3000, 3 << 16);
-        let msgs: Vec<_> = sent.iter().map(|(_, m)| m.clone()).collect();
-        let n_sp = setpoints(&msgs).len();
-        assert!((88..=91).contains(&n_sp), "30 Hz for 3 s: {n_sp}");
-        let hbs = msgs.iter().filter(|m| matches!(m, MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_ONBOARD_CONTROLLER)).count();
-        assert_eq!(hbs, 3);
-    }
-
-    #[test]
-    fn session_requests_offboard_after_streaming_and_holds_when_the_plan_stops() {
-        let mut s = Session::new(&AutopilotParams::default(), 0);
-        s.set_trajectory(&eastward(0, 101, 1));
-        let sent = run(&mut s, 0, 2000, 3 << 16);
-        let first_sp = sent
-            .iter()
-            .find(|(_, m)| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)))
-            .unwrap()
-            .0;
-        let (t_req, req) = sent
-            .iter()
-            .find_map(|(t, m)| match m {
-                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
-                    Some((*t, c.clone()))
-                }
-                _ => None,
-            })
-            .expect("offboard requested");
-        assert!(t_req - first_sp > 1500, "{t_req} vs {first_sp}");
-        assert_eq!((req.param1, req.param2, req.param3), (1.0, 6.0, 0.0));
-        let sps = setpoints(&sent.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>());
-        let sp = &sps[0];
-        assert_eq!(sp.type_mask.bits(), masks::TRAJECTORY);
-        assert_eq!(
-            (sp.x, sp.y, sp.z),
-            (20.0, 10.0, -5.0),
-            "trajectory point 0 in NED"
-        );
-        assert_eq!((sp.vx, sp.vy), (0.0, 2.0));
-
-        // The plan is 1 s old at 1 s: from then on, holds at the vehicle's position.
-        let later = run(&mut s, 2000, 2500, 6 << 16);
-        let sps = setpoints(&later.into_iter().map(|(_, m)| m).collect::<Vec<_>>());
-        for sp in &sps {
-            assert_eq!(sp.type_mask.bits(), masks::HOLD);
-            assert_eq!((sp.x, sp.y, sp.z), (3.0, 4.0, -10.0));
-            assert_eq!((sp.vx, sp.vy, sp.vz), (0.0, 0.0, 0.0));
-        }
-        assert_eq!(s.counters().offboard_entered, 1);
-    }
-
-    #[test]
-    fn setpoints_wait_for_the_flight_controller_and_its_stream_counts_from_then() {
-        let mut s = Session::new(&AutopilotParams::default(), 0);
-        s.set_trajectory(&eastward(0, 101, 1));
-        // 2 s with a plan but no flight controller heard: nothing but our heartbeats.
-        let early: Vec<MavMessage> = (0..200).flat_map(|i| s.tick(i * 10 * MS)).collect();
-        assert!(setpoints(&early).is_empty(), "no setpoints into the void");
-        // The vehicle appears at 2 s: the offboard request still waits a full delay after that.
-        let sent = run(&mut s, 2000, 6000, 3 << 16);
-        let first_sp = sent
-            .iter()
-            .find(|(_, m)| matches!(m, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)))
-            .unwrap()
-            .0;
-        let request = sent
-            .iter()
-            .find(|(_, m)| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE))
-            .expect("offboard requested")
-            .0;
-        assert!(first_sp >= 2000);
-        assert!(
-            request - first_sp > 1000,
-            "request {request} ms, first setpoint {first_sp} ms"
-        );
-    }
-
-    #[test]
-    fn session_claims_the_gimbal_and_sends_rates_once_accepted() {
-        let mut s = Session::new(&AutopilotParams::default(), 0);
-        let sent = run(&mut s, 0, 100, 0);
-        let configure = sent.iter().find_map(|(_, m)| match m {
-            MavMessage::COMMAND_LONG(c)
-                if c.command == MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE =>
-            {
-                Some(c.clone())
-            }
-            _ => None,
-        });
-        let c = configure.expect("claims control");
-        assert_eq!((c.param1, c.param2, c.param3), (1.0, 191.0, -1.0));
-        let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-            command: MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
-            result: MavResult::MAV_RESULT_ACCEPTED,
-            ..Default::default()
-        });
-        s.receive(100 * MS, &fc(), &ack, &mut LinkOutput::default());
-        s.set_gimbal_cmd(&shared_types::GimbalCmd {
-            stamp: shared_types::Stamp {
-                seq: 1,
-                t_origin_ns: 100 * MS,
-                t_publish_ns: 100 * MS,
-            },
-            yaw_rate_rad_s: 0.2,
-            pitch_rate_rad_s: -0.1,
-            hold: 0,
-            _pad: [0; 7],
-        });
-        let sent = run(&mut s, 110, 200, 0);
-        let py = sent
-            .iter()
-            .find_map(|(_, m)| match m {
-                MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(p) => Some(p.clone()),
-                _ => None,
-            })
-            .expect("rates sent");
-        assert_eq!((py.yaw_rate, py.pitch_rate), (0.2, -0.1));
-        assert!(py.pitch.is_nan() && py.yaw.is_nan());
-    }
-}
+mod tests;

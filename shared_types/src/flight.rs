@@ -379,3 +379,26 @@ impl Message for SimTruth {
         finite("actor_yaw_enu_rad", self.actor_yaw_enu_rad)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn level_state() -> VehicleState {
+        let mut s = VehicleState::zeroed();
+        s.q_enu_flu = [1.0, 0.0, 0.0, 0.0];
+        s
+    }
+
+    #[test]
+    fn vehicle_state_keeps_its_layout_with_the_attitude_flag() {
+        assert_eq!(core::mem::size_of::<VehicleState>(), 24 + 8 * 11 + 8);
+        assert_eq!(core::mem::align_of::<VehicleState>(), 8);
+        let mut s = level_state();
+        s.validate().unwrap();
+        s.attitude_known = 1;
+        s.validate().unwrap();
+        s.attitude_known = 2;
+        assert_eq!(s.validate().unwrap_err().field, "attitude_known");
+    }
+}

@@ -78,12 +78,24 @@ impl AutopilotStage {
         if self.last_report.elapsed() > Duration::from_secs(10) {
             self.last_report = Instant::now();
             let c = self.link.counters();
+            let rx = c.rx;
             tracing::info!(
                 setpoints = c.tx_setpoints,
                 holds = c.tx_hold_setpoints,
+                without_position = c.setpoints_without_position,
                 malformed = c.rx_malformed,
                 offboard_entered = c.offboard_entered,
                 offboard_lost = c.offboard_lost,
+                states = rx.vehicle_states,
+                no_attitude = rx.no_attitude_yet,
+                reordered = rx.reordered,
+                ahead_of_stream = rx.ahead_of_stream,
+                behind_stream = rx.behind_stream,
+                clock_resyncs = rx.clock_resyncs,
+                actor_fixes = rx.actor_fixes,
+                actor_implausible = rx.actor_implausible,
+                actor_reanchors = rx.actor_reanchors,
+                foreign = rx.foreign + rx.foreign_global_position,
                 "link counters"
             );
         }

@@ -186,3 +186,94 @@ fn session_claims_the_gimbal_and_sends_rates_once_accepted() {
     assert_eq!((py.yaw_rate, py.pitch_rate), (0.2, -0.1));
     assert!(py.pitch.is_nan() && py.yaw.is_nan());
 }
+
+fn px4_heartbeat(custom_mode: u32) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+#[test]
+fn a_vehicle_without_attitude_is_flown_and_the_missing_attitude_is_said() {
+    let params = AutopilotParams {
+        gimbal_manager: false,
+        ..Default::default()
+    };
+    let mut s = Session::new(&params, 0);
+    let mut states = Vec::new();
+    let mut sent = Vec::new();
+    for t in (0..4000u64).step_by(10) {
+        if t % 100 == 0 {
+            let mut out = LinkOutput::default();
+            s.receive(t * MS, &fc(), &px4_heartbeat(3 << 16), &mut out);
+            let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms: (t + 7000) as u32,
+                x: 3.0,
+                y: 4.0,
+                z: -10.0,
+                ..Default::default()
+            });
+            s.receive(t * MS, &fc(), &pos, &mut out);
+            states.extend(out.vehicle_states);
+        }
+        sent.extend(s.tick(t * MS));
+    }
+    assert_eq!(states.len(), 40);
+    assert!(states.iter().all(|v| v.attitude_known == 0));
+    let sps = setpoints(&sent);
+    assert!(sps.len() > 100, "{} setpoints", sps.len());
+    assert!(sps.iter().all(|sp| (sp.x, sp.y, sp.z) == (3.0, 4.0, -10.0)));
+    assert!(sent.iter().any(
+        |m| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)
+    ));
+    let waiting = s.waiting().expect("waits for the attitude");
+    assert!(
+        waiting.contains("waiting for ATTITUDE: 21 LOCAL_POSITION_NED received, none yet"),
+        "{waiting}"
+    );
+    let mut out = LinkOutput::default();
+    let attitude = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
+    s.receive(4000 * MS, &fc(), &attitude, &mut out);
+    s.tick(4000 * MS);
+    assert_eq!(s.waiting(), None);
+}
+
+#[test]
+fn waits_name_the_missing_heartbeat_then_the_missing_position() {
+    let params = AutopilotParams {
+        gimbal_manager: false,
+        ..Default::default()
+    };
+    let mut s = Session::new(&params, 0);
+    for t in (0..3000u64).step_by(10) {
+        s.tick(t * MS);
+    }
+    let w = s.waiting().unwrap();
+    assert!(
+        w.contains("no HEARTBEAT from the flight controller (system 1 component 1) yet"),
+        "{w}"
+    );
+    for t in (3000..6000u64).step_by(10) {
+        if t % 1000 == 0 {
+            s.receive(
+                t * MS,
+                &fc(),
+                &px4_heartbeat(3 << 16),
+                &mut LinkOutput::default(),
+            );
+        }
+        s.tick(t * MS);
+    }
+    let w = s.waiting().unwrap();
+    assert!(
+        w.starts_with("no setpoints: no vehicle position yet (3 heartbeats received"),
+        "{w}"
+    );
+    assert!(setpoints(&s.tick(6000 * MS)).is_empty());
+}

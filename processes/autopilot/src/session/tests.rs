@@ -15,31 +15,27 @@ fn fc() -> MavHeader {
 }
 
 fn feed_vehicle(s: &mut Session, now: u64, custom_mode: u32) {
+    feed(s, now, custom_mode, true, (now / MS) as u32);
+}
+
+/// The armed vehicle's HEARTBEAT, ATTITUDE if `attitude`, and LOCAL_POSITION_NED at
+/// (3, 4, -10) NED stamped `boot_ms`, received at `now`.
+fn feed(s: &mut Session, now: u64, custom_mode: u32, attitude: bool, boot_ms: u32) -> LinkOutput {
     let mut out = LinkOutput::default();
-    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode,
-        mavtype: MavType::MAV_TYPE_QUADROTOR,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
-        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    });
-    s.receive(now, &fc(), &hb, &mut out);
-    s.receive(
-        now,
-        &fc(),
-        &MavMessage::ATTITUDE(ATTITUDE_DATA::default()),
-        &mut out,
-    );
+    s.receive(now, &fc(), &px4_heartbeat(custom_mode), &mut out);
+    if attitude {
+        let att = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
+        s.receive(now, &fc(), &att, &mut out);
+    }
     let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-        time_boot_ms: (now / MS) as u32,
+        time_boot_ms: boot_ms,
         x: 3.0,
         y: 4.0,
         z: -10.0,
         ..Default::default()
     });
     s.receive(now, &fc(), &pos, &mut out);
+    out
 }
 
 fn setpoints(msgs: &[MavMessage]) -> Vec<SET_POSITION_TARGET_LOCAL_NED_DATA> {
@@ -210,16 +206,7 @@ fn a_vehicle_without_attitude_is_flown_and_the_missing_attitude_is_said() {
     let mut sent = Vec::new();
     for t in (0..4000u64).step_by(10) {
         if t % 100 == 0 {
-            let mut out = LinkOutput::default();
-            s.receive(t * MS, &fc(), &px4_heartbeat(3 << 16), &mut out);
-            let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-                time_boot_ms: (t + 7000) as u32,
-                x: 3.0,
-                y: 4.0,
-                z: -10.0,
-                ..Default::default()
-            });
-            s.receive(t * MS, &fc(), &pos, &mut out);
+            let out = feed(&mut s, t * MS, 3 << 16, false, (t + 7000) as u32);
             states.extend(out.vehicle_states);
         }
         sent.extend(s.tick(t * MS));

@@ -295,7 +295,7 @@ impl Session {
             };
             format!(
                 "no HEARTBEAT from the flight controller (system {} component {}) {when}: \
-                 no setpoints ({} messages from it, {} from other systems)",
+                 no setpoints ({} messages handled, {} from other systems or components)",
                 p.target_system, p.target_component, rx.messages, rx.foreign
             )
         });

@@ -47,7 +47,7 @@ pub struct LatencySeries {
 /// One process's summary.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("cinepilot.StageStats.v1")]
+#[type_name("cinepilot.StageStats.v2")]
 pub struct StageStats {
     pub stamp: Stamp,
     pub process: Name,
@@ -56,6 +56,29 @@ pub struct StageStats {
     /// [s] since the process started.
     pub uptime_s: f64,
     pub series: [LatencySeries; MAX_SERIES],
+    /// What the stage is waiting for, if anything ("waiting for ATTITUDE: ..."), NUL-padded
+    /// UTF-8, cut at [`STATUS_LEN`] bytes; empty when it is not waiting.
+    pub status: [u8; STATUS_LEN],
+}
+
+/// Room for a stage's status line [bytes].
+pub const STATUS_LEN: usize = 160;
+
+/// Writes `s` into a status field, cut at a character boundary.
+pub fn status(s: &str) -> [u8; STATUS_LEN] {
+    let mut out = [0u8; STATUS_LEN];
+    let mut end = s.len().min(STATUS_LEN);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    out[..end].copy_from_slice(&s.as_bytes()[..end]);
+    out
+}
+
+/// Reads a status field back (up to the first NUL; invalid UTF-8 is replaced).
+pub fn status_str(s: &[u8; STATUS_LEN]) -> String {
+    let end = s.iter().position(|&b| b == 0).unwrap_or(s.len());
+    String::from_utf8_lossy(&s[..end]).into_owned()
 }
 
 impl Message for StageStats {

@@ -56,6 +56,10 @@ impl Stage for AutopilotStage {
             self.pending_gimbal = g.take_latest().or(self.pending_gimbal);
         } else if event == Event::Tick {
             self.tick(cycle.now_ns);
+            let waiting = self.link.session().waiting().unwrap_or_default();
+            if cycle.recorder.status != waiting {
+                cycle.recorder.status = waiting;
+            }
         }
         Control::Continue
     }
@@ -100,6 +104,26 @@ impl AutopilotStage {
                 actor_reanchors = rx.actor_reanchors,
                 foreign = rx.foreign + rx.foreign_global_position,
                 "link counters"
+            );
+            let t = self.link.transport_counters();
+            let g = t.gate;
+            tracing::info!(
+                datagrams = g.datagrams,
+                accepted = g.accepted,
+                garbage = g.garbage,
+                foreign_system = g.foreign_system,
+                foreign_address = g.foreign_address,
+                before_lock = g.before_lock,
+                unsigned = g.unsigned,
+                mavlink1 = g.mavlink1,
+                bad_signature = g.bad_signature,
+                replayed = g.replayed,
+                stale = g.stale,
+                undecodable = g.undecodable,
+                peer_changes = g.peer_changes,
+                queue_full = t.rx_queue_full,
+                no_peer = t.tx_no_peer,
+                "link gate: refused by reason"
             );
         }
     }

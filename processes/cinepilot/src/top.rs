@@ -3,7 +3,7 @@
 use harness::latency::{columns, COLUMNS};
 use harness::Bus;
 use rt_config::SystemConfig;
-use shared_types::stats::{name_str, StageStats};
+use shared_types::stats::{name_str, status_str, StageStats};
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::io::IsTerminal;
@@ -34,6 +34,10 @@ pub fn table(latest: &BTreeMap<String, StageStats>) -> String {
                 name_str(&s.name),
                 columns(s)
             );
+        }
+        let status = status_str(&st.status);
+        if !status.is_empty() {
+            let _ = writeln!(out, "{:<12} {:>7} {status}", "", "");
         }
     }
     out

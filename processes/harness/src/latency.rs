@@ -134,6 +134,8 @@ pub struct Recorder {
     /// [ns] the compute time above which a cycle counts as a miss.
     pub cycle_deadline_ns: Option<u64>,
     pub extra: Vec<Series>,
+    /// What the stage says it is waiting for (on the stats topic); empty: nothing.
+    pub status: String,
     started_ns: u64,
 }
 
@@ -144,6 +146,7 @@ impl Recorder {
             cycle: Series::new("cycle"),
             cycle_deadline_ns,
             extra: Vec::new(),
+            status: String::new(),
             started_ns: shared_types::monotonic_ns(),
         }
     }
@@ -184,6 +187,7 @@ impl Recorder {
             n += 1;
         }
         s.n_series = n.min(MAX_SERIES) as u32;
+        s.status = shared_types::stats::status(&self.status);
         s
     }
 

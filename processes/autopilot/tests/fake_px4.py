@@ -32,6 +32,8 @@ def main():
     ap.add_argument("--port", type=int, required=True, help="UDP port the link listens on")
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--timeout", type=float, default=20.0, help="give up without setpoints")
+    ap.add_argument("--no-attitude", action="store_true",
+                    help="never send ATTITUDE (a flight controller without an attitude stream)")
     args = ap.parse_args()
 
     mav = mavutil.mavlink_connection(
@@ -85,7 +87,8 @@ def main():
         if t >= next_pos:
             next_pos = t + 0.05
             mav.mav.local_position_ned_send(boot_ms(), *POS_NED, 0.0, 0.0, 0.0)
-            mav.mav.attitude_send(boot_ms(), 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
+            if not args.no_attitude:
+                mav.mav.attitude_send(boot_ms(), 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
         entered = report["offboard_entered_t"]
         if custom_mode == OFFBOARD and entered and report["failsafe_t"] is None and t - entered > 2.0:
             custom_mode = LOITER

@@ -220,3 +220,62 @@ fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_agains
         "NaN angles: {last}"
     );
 }
+
+#[test]
+fn without_attitude_the_link_still_publishes_states_streams_setpoints_and_says_what_is_missing() {
+    require_pymavlink();
+    let port = free_udp_port();
+    let params = AutopilotParams {
+        connection: format!("udpin:127.0.0.1:{port}"),
+        ..Default::default()
+    };
+    let mut link = AutopilotLink::open(&params).expect("link opens");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fake_px4.py");
+    let mut child = Command::new("python3")
+        .arg(script)
+        .args(["--port", &port.to_string(), "--duration", "4", "--no-attitude"])
+        .env("MAVLINK20", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("python3 starts");
+    let mut child_stdout = child.stdout.take().unwrap();
+    let report = std::thread::spawn(move || {
+        let mut s = String::new();
+        child_stdout.read_to_string(&mut s).map(|_| s)
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut states = Vec::new();
+    let mut waits = Vec::new();
+    let status = loop {
+        let out = link.tick(monotonic_ns(), None, None);
+        states.extend(out.vehicle_states);
+        if let Some(w) = link.session().waiting() {
+            if waits.last() != Some(&w) {
+                waits.push(w);
+            }
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "fake_px4.py did not finish");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert!(status.success());
+    let r: Value = serde_json::from_str(report.join().unwrap().unwrap().trim()).unwrap();
+    let setpoints = r["setpoints"].as_array().unwrap().len();
+    eprintln!(
+        "{} states, {setpoints} setpoints, waits said: {waits:?}",
+        states.len()
+    );
+    assert!(states.len() > 40, "{} vehicle states", states.len());
+    assert!(states.iter().all(|s| s.attitude_known == 0));
+    // The position is right even without an attitude (NED (3, 4, -10) -> ENU (4, 3, 10)).
+    assert_eq!(states[0].pos_enu_m, [4.0, 3.0, 10.0]);
+    assert!(setpoints > 60, "{setpoints} setpoints reached the vehicle");
+    assert!(
+        waits.iter().any(|w| w.contains("ATTITUDE")),
+        "the link never said that ATTITUDE is missing: {waits:?}"
+    );
+    assert!(link.counters().rx.no_attitude_yet > 40);
+}

@@ -23,7 +23,10 @@ fn link_port(out: &Path, deadline: Instant) -> u16 {
                 return port;
             }
         }
-        assert!(Instant::now() < deadline, "no config.toml with the link's port");
+        assert!(
+            Instant::now() < deadline,
+            "no config.toml with the link's port"
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
 }
@@ -53,7 +56,14 @@ fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measure
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/hostile_link.py");
     let hostile = Command::new("python3")
         .arg(script)
-        .args(["--port", &port.to_string(), "--duration", "40", "--rate", "2000"])
+        .args([
+            "--port",
+            &port.to_string(),
+            "--duration",
+            "40",
+            "--rate",
+            "2000",
+        ])
         .env("MAVLINK20", "1")
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -75,7 +85,12 @@ fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measure
     let lines = sim.seen.lock().unwrap().clone();
     assert!(status.success(), "cinepilot sim failed: {lines:#?}");
     eprintln!("the hostile process sent {sent}");
-    let total: f64 = sent.as_object().expect("a report").values().map(|v| v.as_f64().unwrap()).sum();
+    let total: f64 = sent
+        .as_object()
+        .expect("a report")
+        .values()
+        .map(|v| v.as_f64().unwrap())
+        .sum();
     assert!(total > 40_000.0, "the attack hardly ran: {sent}");
 
     let report: Value =
@@ -115,6 +130,9 @@ fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measure
     };
     eprintln!("{gate}");
     assert!(count("garbage") > 10_000, "{gate}");
-    assert!(count("unsigned") + count("bad_signature") > 10_000, "{gate}");
+    assert!(
+        count("unsigned") + count("bad_signature") > 10_000,
+        "{gate}"
+    );
     assert!(count("mavlink1") > 1_000, "{gate}");
 }

@@ -339,9 +339,15 @@ mod tests {
     fn an_unsigned_heartbeat_moves_the_lock_only_after_the_peer_fell_silent() {
         let mut g = gate(None, false);
         count(&mut g, 0, addr(1000), &bytes(1, 1, &hb(), None));
-        assert_eq!(count(&mut g, 4 * S, addr(2000), &bytes(1, 1, &hb(), None)), 0);
+        assert_eq!(
+            count(&mut g, 4 * S, addr(2000), &bytes(1, 1, &hb(), None)),
+            0
+        );
         assert_eq!(g.fc_peer(), addr(1000));
-        assert_eq!(count(&mut g, 6 * S, addr(2000), &bytes(1, 1, &hb(), None)), 1);
+        assert_eq!(
+            count(&mut g, 6 * S, addr(2000), &bytes(1, 1, &hb(), None)),
+            1
+        );
         assert_eq!(g.fc_peer(), addr(2000));
         assert_eq!(g.counters.peer_changes, 1);
     }
@@ -359,7 +365,12 @@ mod tests {
         // Signed with another key: refused whatever `require` says.
         let mut forger = Signer::new(key(6), 0, 0);
         assert_eq!(
-            count(&mut g, S, addr(3000), &bytes(1, 1, &hb(), Some(&mut forger))),
+            count(
+                &mut g,
+                S,
+                addr(3000),
+                &bytes(1, 1, &hb(), Some(&mut forger))
+            ),
             0
         );
         assert_eq!(g.counters.bad_signature, 1);
@@ -391,10 +402,21 @@ mod tests {
     fn signed_actor_fixes_come_from_anywhere_unsigned_ones_only_from_its_address() {
         let mut g = gate(Some(9), false);
         let mut actor = Signer::new(key(9), 0, 0);
-        assert_eq!(count(&mut g, 0, addr(1000), &bytes(42, 220, &fix(), None)), 1);
-        assert_eq!(count(&mut g, 1, addr(7777), &bytes(42, 220, &fix(), None)), 0);
         assert_eq!(
-            count(&mut g, 2, addr(7777), &bytes(42, 220, &fix(), Some(&mut actor))),
+            count(&mut g, 0, addr(1000), &bytes(42, 220, &fix(), None)),
+            1
+        );
+        assert_eq!(
+            count(&mut g, 1, addr(7777), &bytes(42, 220, &fix(), None)),
+            0
+        );
+        assert_eq!(
+            count(
+                &mut g,
+                2,
+                addr(7777),
+                &bytes(42, 220, &fix(), Some(&mut actor))
+            ),
             1
         );
         assert_eq!(g.counters.foreign_address, 1);

@@ -173,11 +173,10 @@ fn check(ok: bool, key: &'static str, reason: impl Into<String>) -> Result<(), P
 impl AutopilotParams {
     /// Refuses values the link cannot work with.
     pub fn validate(&self) -> Result<(), ParamsError> {
-        crate::transport::Endpoint::parse(&self.connection)
-            .map_err(|reason| ParamsError {
-                key: "connection",
-                reason,
-            })?;
+        crate::transport::Endpoint::parse(&self.connection).map_err(|reason| ParamsError {
+            key: "connection",
+            reason,
+        })?;
         for (key, s) in [
             ("signing.require", &self.signing),
             ("actor_signing.require", &self.actor_signing),

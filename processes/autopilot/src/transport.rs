@@ -48,11 +48,10 @@ impl Endpoint {
                 let (device, baud) = rest
                     .rsplit_once(':')
                     .ok_or_else(|| format!("'{s}' must be serial:DEVICE:BAUD"))?;
-                let baud: u32 = baud
-                    .parse()
-                    .ok()
-                    .filter(|&b| b > 0)
-                    .ok_or_else(|| format!("'{s}': baud rate '{baud}' is not a positive number"))?;
+                let baud: u32 =
+                    baud.parse().ok().filter(|&b| b > 0).ok_or_else(|| {
+                        format!("'{s}': baud rate '{baud}' is not a positive number")
+                    })?;
                 if device.is_empty() {
                     return Err(format!("'{s}': no device"));
                 }
@@ -128,12 +127,14 @@ pub fn open(
             Ok((RxHalf::Udp(rx), TxHalf::Udp { socket, peer }))
         }
         Endpoint::TcpOut(addr) => {
-            let stream =
-                TcpStream::connect_timeout(addr, Duration::from_secs(3)).map_err(err)?;
+            let stream = TcpStream::connect_timeout(addr, Duration::from_secs(3)).map_err(err)?;
             stream.set_read_timeout(Some(READ_TIMEOUT)).map_err(err)?;
             stream.set_nodelay(true).map_err(err)?;
             let tx = stream.try_clone().map_err(err)?;
-            Ok((RxHalf::Stream(Box::new(stream)), TxHalf::Stream(Box::new(tx))))
+            Ok((
+                RxHalf::Stream(Box::new(stream)),
+                TxHalf::Stream(Box::new(tx)),
+            ))
         }
         Endpoint::Serial { device, baud } => {
             let port = serialport::new(device.to_string_lossy(), *baud)
@@ -195,7 +196,9 @@ mod tests {
                 baud: 921_600
             }
         );
-        assert!(Endpoint::parse("udpin:0.0.0.0:14540").unwrap().learns_peer());
+        assert!(Endpoint::parse("udpin:0.0.0.0:14540")
+            .unwrap()
+            .learns_peer());
         assert!(!Endpoint::parse("udpout:127.0.0.1:14540")
             .unwrap()
             .learns_peer());

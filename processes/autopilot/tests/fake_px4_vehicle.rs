@@ -233,7 +233,13 @@ fn without_attitude_the_link_still_publishes_states_streams_setpoints_and_says_w
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fake_px4.py");
     let mut child = Command::new("python3")
         .arg(script)
-        .args(["--port", &port.to_string(), "--duration", "4", "--no-attitude"])
+        .args([
+            "--port",
+            &port.to_string(),
+            "--duration",
+            "4",
+            "--no-attitude",
+        ])
         .env("MAVLINK20", "1")
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())

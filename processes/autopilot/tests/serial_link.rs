@@ -51,9 +51,15 @@ fn the_link_flies_a_serial_flight_controller_and_names_a_missing_device() {
     assert_eq!(r["bad"], 0, "{r}");
 
     let gone = AutopilotParams {
-        connection: format!("{}-gone:921600", params.connection.trim_end_matches(":921600")),
+        connection: format!(
+            "{}-gone:921600",
+            params.connection.trim_end_matches(":921600")
+        ),
         ..Default::default()
     };
-    let e = AutopilotLink::open(&gone).err().expect("a missing device fails").to_string();
+    let e = AutopilotLink::open(&gone)
+        .err()
+        .expect("a missing device fails")
+        .to_string();
     assert!(e.contains(&format!("{device}-gone")), "{e}");
 }

@@ -36,7 +36,12 @@ fn write_key(dir: &std::path::Path, name: &str) -> (std::path::PathBuf, String) 
 /// CPU time of this process so far [s] (user + system, all threads).
 fn cpu_s() -> f64 {
     let stat = std::fs::read_to_string("/proc/self/stat").unwrap();
-    let fields: Vec<&str> = stat.rsplit_once(')').unwrap().1.split_whitespace().collect();
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .unwrap()
+        .1
+        .split_whitespace()
+        .collect();
     let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
     ticks / 100.0
 }
@@ -108,7 +113,10 @@ fn signed_link_flies_with_signed_peers_and_ignores_forged_replayed_spoofed_and_f
             max_up_m = max_up_m.max(s.pos_enu_m[2]);
         }
         fixes.extend(out.actor_fixes);
-        if usage.last().is_none_or(|&(t, _, _)| now as f64 * 1e-9 - t > 0.25) {
+        if usage
+            .last()
+            .is_none_or(|&(t, _, _)| now as f64 * 1e-9 - t > 0.25)
+        {
             usage.push((now as f64 * 1e-9, cpu_s(), rss_mib()));
         }
         if let Some(status) = child.try_wait().unwrap() {
@@ -118,8 +126,8 @@ fn signed_link_flies_with_signed_peers_and_ignores_forged_replayed_spoofed_and_f
         std::thread::sleep(Duration::from_millis(5));
     };
     assert!(status.success(), "signed_px4.py failed: {status}");
-    let report: Value = serde_json::from_str(report.join().unwrap().unwrap().trim())
-        .expect("one JSON report");
+    let report: Value =
+        serde_json::from_str(report.join().unwrap().unwrap().trim()).expect("one JSON report");
     let counters = link.counters();
     let gate = link.transport_counters().gate;
     eprintln!("report: {}", {
@@ -184,7 +192,10 @@ fn signed_link_flies_with_signed_peers_and_ignores_forged_replayed_spoofed_and_f
     let window: Vec<_> = usage.iter().filter(in_window).collect();
     let (first, last) = (window.first().unwrap(), window.last().unwrap());
     let cores = (last.1 - first.1) / (last.0 - first.0);
-    assert!(cores < 1.0, "the link used {cores:.2} cores during the flood");
+    assert!(
+        cores < 1.0,
+        "the link used {cores:.2} cores during the flood"
+    );
     assert!(
         last.2 - first.2 < 16.0,
         "memory grew {:.1} MiB during the flood",

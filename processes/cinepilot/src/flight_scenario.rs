@@ -181,7 +181,12 @@ impl FlightKeys {
             actor: dir.join("actor_gps.key"),
         };
         for k in [&keys.fc, &keys.actor] {
-            for old in [k.clone(), mav_conventions::keyfile::TimestampFile::beside(k).path().to_path_buf()] {
+            for old in [
+                k.clone(),
+                mav_conventions::keyfile::TimestampFile::beside(k)
+                    .path()
+                    .to_path_buf(),
+            ] {
                 match std::fs::remove_file(&old) {
                     Ok(()) => {}
                     Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
@@ -228,12 +233,32 @@ pub fn system_config(
     if let Some(k) = at.keys {
         let path = |p: &Path| toml::Value::from(p.display().to_string());
         for (link, key) in [("signing", &k.fc), ("actor_signing", &k.actor)] {
-            set(&mut cfg, &["autopilot", "params", link, "key_file"], path(key));
-            set(&mut cfg, &["autopilot", "params", link, "require"], true.into());
+            set(
+                &mut cfg,
+                &["autopilot", "params", link, "key_file"],
+                path(key),
+            );
+            set(
+                &mut cfg,
+                &["autopilot", "params", link, "require"],
+                true.into(),
+            );
         }
-        set(&mut cfg, &["sim", "params", "signing", "key_file"], path(&k.fc));
-        set(&mut cfg, &["sim", "params", "signing", "actor_key_file"], path(&k.actor));
-        set(&mut cfg, &["sim", "params", "signing", "require"], true.into());
+        set(
+            &mut cfg,
+            &["sim", "params", "signing", "key_file"],
+            path(&k.fc),
+        );
+        set(
+            &mut cfg,
+            &["sim", "params", "signing", "actor_key_file"],
+            path(&k.actor),
+        );
+        set(
+            &mut cfg,
+            &["sim", "params", "signing", "require"],
+            true.into(),
+        );
     }
     let world = ["sim", "params", "world"];
     set(

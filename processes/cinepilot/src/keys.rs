@@ -81,9 +81,8 @@ fn provision(a: &ProvisionArgs) -> Result<ExitCode, String> {
         ));
     }
     let peer = Default::default();
-    let (rx, mut tx) =
-        transport::open(&a.connection, &endpoint, std::sync::Arc::clone(&peer))
-            .map_err(|e| e.to_string())?;
+    let (rx, mut tx) = transport::open(&a.connection, &endpoint, std::sync::Arc::clone(&peer))
+        .map_err(|e| e.to_string())?;
     let header = MavHeader {
         system_id: 1,
         component_id: mav_conventions::ids::COMP_ONBOARD_COMPUTER,
@@ -115,7 +114,8 @@ fn provision(a: &ProvisionArgs) -> Result<ExitCode, String> {
         if Instant::now() >= next_send {
             next_send = Instant::now() + Duration::from_millis(500);
             let frame = signing::encode(header, &setup(timestamp_now()), None, 0);
-            tx.send(frame.raw_bytes()).map_err(|e| format!("{}: {e}", a.connection))?;
+            tx.send(frame.raw_bytes())
+                .map_err(|e| format!("{}: {e}", a.connection))?;
         }
         let frames: Vec<mavlink::MAVLinkMessageRaw> = match (&socket, &mut stream_reader) {
             (Some(s), _) => match s.recv_from(&mut buf) {

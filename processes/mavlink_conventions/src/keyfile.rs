@@ -193,10 +193,7 @@ mod tests {
         let raw = dir.path().join("raw.key");
         fs::write(&raw, [9u8; 32]).unwrap();
         fs::set_permissions(&raw, fs::Permissions::from_mode(0o400)).unwrap();
-        assert_eq!(
-            load_key(&raw).unwrap(),
-            SecretKey::from_bytes([9; KEY_LEN])
-        );
+        assert_eq!(load_key(&raw).unwrap(), SecretKey::from_bytes([9; KEY_LEN]));
     }
 
     #[test]

@@ -156,6 +156,9 @@ def main():
         first = report["mode_requests"][0]["link_ms"]
         report["first_mode_request_after_first_setpoint_s"] = (first - sps[0]["ms"]) / 1000.0
     report["vehicle_position_ned"] = POS_NED
+    # FAKE_PX4_DUMP=FILE keeps a copy of the report (setpoint arrival times for jitter figures).
+    if os.environ.get("FAKE_PX4_DUMP"):
+        json.dump(report, open(os.environ["FAKE_PX4_DUMP"], "w"))
     json.dump(report, sys.stdout)
     sys.stdout.write("\n")
 

@@ -225,3 +225,67 @@ pub fn ipc_files(domain: &str) -> usize {
     }
     n
 }
+
+/// Fails (does not skip) when python3 cannot import `module`: the reference peers are part of
+/// the set-up (`bash .ci/setup`).
+pub fn require_python_module(module: &str) {
+    let ok = Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "python3 with {module} is required (`bash .ci/setup`)");
+}
+
+/// A Python peer script (pymavlink speaking MAVLink 2: `MAVLINK20=1`) whose stdout is read
+/// in the background, since its report may be larger than a pipe buffer.
+pub struct PythonPeer {
+    pub child: Child,
+    stdout: Option<std::thread::JoinHandle<std::io::Result<String>>>,
+}
+
+impl PythonPeer {
+    pub fn spawn(script: &str, args: &[&str]) -> Self {
+        let mut child = Command::new("python3")
+            .arg(script)
+            .args(args)
+            .env("MAVLINK20", "1")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("python3 starts");
+        let mut out = child.stdout.take().expect("piped stdout");
+        let stdout = std::thread::spawn(move || {
+            let mut s = String::new();
+            std::io::Read::read_to_string(&mut out, &mut s).map(|_| s)
+        });
+        Self {
+            child,
+            stdout: Some(stdout),
+        }
+    }
+
+    /// Everything the script printed (after it exited).
+    pub fn output(&mut self) -> String {
+        let reader = self.stdout.take().expect("output read once");
+        reader
+            .join()
+            .expect("reader thread")
+            .expect("stdout readable")
+    }
+}
+
+impl Drop for PythonPeer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The number at a dotted `path` of a JSON report (`score.distance_to_shot_m.median`); panics
+/// naming the path when it is missing or not a number.
+pub fn report_number(v: &serde_json::Value, path: &str) -> f64 {
+    path.split('.')
+        .fold(v, |v, k| &v[k])
+        .as_f64()
+        .unwrap_or_else(|| panic!("report field {path} is not a number: {v:#}"))
+}

@@ -18,26 +18,12 @@ import json
 import os
 import random
 import socket
+import sys
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-SIGNING_EPOCH = 1420070400
-
-
-class Sink:
-    def write(self, _buf):
-        pass
-
-
-def endpoint(sys_id, comp_id, key=None):
-    m = mavlink2.MAVLink(Sink(), srcSystem=sys_id, srcComponent=comp_id)
-    if key is not None:
-        m.signing.secret_key = key
-        m.signing.sign_outgoing = True
-        m.signing.timestamp = int((time.time() - SIGNING_EPOCH) * 100_000)
-    return m
+# The peers' shared encoder lives beside the autopilot link's own tests.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "../../processes/autopilot/tests"))
+from mav_peer import endpoint, mavlink2  # noqa: E402
 
 
 def main():

@@ -7,7 +7,6 @@
 
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::*;
 
@@ -32,19 +31,12 @@ fn link_port(out: &Path, deadline: Instant) -> u16 {
 }
 
 fn f(v: &Value, path: &str) -> f64 {
-    path.split('.')
-        .fold(v, |v, k| &v[k])
-        .as_f64()
-        .unwrap_or_else(|| panic!("report field {path} is not a number: {v:#}"))
+    report_number(v, path)
 }
 
 #[test]
 fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measures() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(ok, "python3 with pymavlink is required (`bash .ci/setup`)");
+    require_python_module("pymavlink");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().display().to_string();
     let mut sim = Proc::spawn(
@@ -54,21 +46,11 @@ fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measure
     let start = Instant::now();
     let port = link_port(dir.path(), start + Duration::from_secs(60));
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/hostile_link.py");
-    let hostile = Command::new("python3")
-        .arg(script)
-        .args([
-            "--port",
-            &port.to_string(),
-            "--duration",
-            "40",
-            "--rate",
-            "2000",
-        ])
-        .env("MAVLINK20", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("python3 starts");
+    let port_arg = port.to_string();
+    let mut hostile = PythonPeer::spawn(
+        script,
+        &["--port", &port_arg, "--duration", "40", "--rate", "2000"],
+    );
     let status = loop {
         if let Ok(Some(status)) = sim.child.try_wait() {
             break status;
@@ -79,8 +61,8 @@ fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measure
         );
         std::thread::sleep(Duration::from_millis(200));
     };
-    let sent = hostile.wait_with_output().expect("hostile process ran");
-    let sent: Value = serde_json::from_slice(&sent.stdout).unwrap_or(Value::Null);
+    hostile.child.wait().expect("hostile process ran");
+    let sent: Value = serde_json::from_str(hostile.output().trim()).unwrap_or(Value::Null);
     std::thread::sleep(Duration::from_millis(200));
     let lines = sim.seen.lock().unwrap().clone();
     assert!(status.success(), "cinepilot sim failed: {lines:#?}");

@@ -36,10 +36,7 @@ fn fly(out: &Path, args: &[&str], timeout: Duration) -> (Value, Vec<String>) {
 }
 
 fn f(v: &Value, path: &str) -> f64 {
-    path.split('.')
-        .fold(v, |v, k| &v[k])
-        .as_f64()
-        .unwrap_or_else(|| panic!("report field {path} is not a number: {v:#}"))
+    report_number(v, path)
 }
 
 #[test]

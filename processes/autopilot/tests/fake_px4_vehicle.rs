@@ -2,33 +2,13 @@
 //! on loopback. The link is driven in real time, as `main.rs` would drive it.
 
 mod common;
-// This test takes only the free port from the simulator tests' support, not their server.
-#[allow(dead_code)]
-#[path = "../../sim/tests/support/mod.rs"]
-mod sim_support;
-
-use std::io::Read;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use autopilot::{AutopilotLink, AutopilotParams};
 use common::hold_trajectory;
 use serde_json::Value;
 use shared_types::{monotonic_ns, GimbalCmd, Stamp, Trajectory};
-use sim_support::free_udp_port;
-
-fn require_pymavlink() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "python3 with pymavlink is required for this test (install with `bash .ci/setup` or \
-         `python3 -m pip install pymavlink`)"
-    );
-}
+use system_tests::{free_udp_port, require_python_module, PythonPeer};
 
 /// Eastward at 1 m/s from ENU (20, 10, 5), starting now.
 fn trajectory(t_start_ns: u64, seq: u64) -> Trajectory {
@@ -46,7 +26,7 @@ fn f(v: &Value) -> f64 {
 
 #[test]
 fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_against_pymavlink_px4() {
-    require_pymavlink();
+    require_python_module("pymavlink");
     let port = free_udp_port();
     let params = AutopilotParams {
         connection: format!("udpin:127.0.0.1:{port}"),
@@ -54,20 +34,7 @@ fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_agains
     };
     let mut link = AutopilotLink::open(&params).expect("link opens");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fake_px4.py");
-    let mut child = Command::new("python3")
-        .arg(script)
-        .args(["--port", &port.to_string(), "--duration", "8"])
-        .env("MAVLINK20", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("python3 starts");
-    // The report is larger than a pipe buffer: read it while the vehicle runs.
-    let mut child_stdout = child.stdout.take().unwrap();
-    let report = std::thread::spawn(move || {
-        let mut s = String::new();
-        child_stdout.read_to_string(&mut s).map(|_| s)
-    });
+    let mut peer = PythonPeer::spawn(script, &["--port", &port.to_string(), "--duration", "8"]);
 
     // Feed a fresh plan every 200 ms for 3 s after the first vehicle state, then stop.
     let deadline = Instant::now() + Duration::from_secs(40);
@@ -99,16 +66,15 @@ fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_agains
         if first_state_ns.is_none() && !out.vehicle_states.is_empty() {
             first_state_ns = Some(now);
         }
-        if let Some(status) = child.try_wait().unwrap() {
+        if let Some(status) = peer.child.try_wait().unwrap() {
             break status;
         }
         if Instant::now() > deadline {
-            child.kill().ok();
             panic!("fake vehicle did not finish in time");
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    let stdout = report.join().unwrap().expect("report readable");
+    let stdout = peer.output();
     assert!(
         status.success(),
         "fake vehicle failed (its stderr is above)"
@@ -223,7 +189,7 @@ fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_agains
 
 #[test]
 fn without_attitude_the_link_still_publishes_states_streams_setpoints_and_says_what_is_missing() {
-    require_pymavlink();
+    require_python_module("pymavlink");
     let port = free_udp_port();
     let params = AutopilotParams {
         connection: format!("udpin:127.0.0.1:{port}"),
@@ -231,25 +197,11 @@ fn without_attitude_the_link_still_publishes_states_streams_setpoints_and_says_w
     };
     let mut link = AutopilotLink::open(&params).expect("link opens");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fake_px4.py");
-    let mut child = Command::new("python3")
-        .arg(script)
-        .args([
-            "--port",
-            &port.to_string(),
-            "--duration",
-            "4",
-            "--no-attitude",
-        ])
-        .env("MAVLINK20", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("python3 starts");
-    let mut child_stdout = child.stdout.take().unwrap();
-    let report = std::thread::spawn(move || {
-        let mut s = String::new();
-        child_stdout.read_to_string(&mut s).map(|_| s)
-    });
+    let port_arg = port.to_string();
+    let mut peer = PythonPeer::spawn(
+        script,
+        &["--port", &port_arg, "--duration", "4", "--no-attitude"],
+    );
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut states = Vec::new();
     let mut waits = Vec::new();
@@ -261,14 +213,14 @@ fn without_attitude_the_link_still_publishes_states_streams_setpoints_and_says_w
                 waits.push(w);
             }
         }
-        if let Some(status) = child.try_wait().unwrap() {
+        if let Some(status) = peer.child.try_wait().unwrap() {
             break status;
         }
         assert!(Instant::now() < deadline, "fake_px4.py did not finish");
         std::thread::sleep(Duration::from_millis(10));
     };
     assert!(status.success());
-    let r: Value = serde_json::from_str(report.join().unwrap().unwrap().trim()).unwrap();
+    let r: Value = serde_json::from_str(peer.output().trim()).unwrap();
     let setpoints = r["setpoints"].as_array().unwrap().len();
     eprintln!(
         "{} states, {setpoints} setpoints, waits said: {waits:?}",

@@ -11,11 +11,7 @@ use shared_types::monotonic_ns;
 
 #[test]
 fn the_link_flies_a_serial_flight_controller_and_names_a_missing_device() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(ok, "python3 with pymavlink is required (`bash .ci/setup`)");
+    system_tests::require_python_module("pymavlink");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/serial_px4.py");
     let mut child = Command::new("python3")
         .args([script, "--duration", "5"])

@@ -4,23 +4,13 @@
 //! and a garbage flood. The link runs in this process, driven in real time as `main.rs` drives
 //! it.
 
-use std::io::Read;
-use std::net::UdpSocket;
 use std::os::unix::fs::PermissionsExt;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use autopilot::{AutopilotLink, AutopilotParams, SigningParams};
 use serde_json::Value;
 use shared_types::monotonic_ns;
-
-fn free_udp_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+use system_tests::{free_udp_port, require_python_module, PythonPeer};
 
 fn write_key(dir: &std::path::Path, name: &str) -> (std::path::PathBuf, String) {
     let path = dir.join(name);
@@ -59,11 +49,7 @@ fn f(v: &Value) -> f64 {
 
 #[test]
 fn signed_link_flies_with_signed_peers_and_ignores_forged_replayed_spoofed_and_flooded_traffic() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(ok, "python3 with pymavlink is required (`bash .ci/setup`)");
+    require_python_module("pymavlink");
     let dir = tempfile::tempdir().unwrap();
     let (fc_key, fc_hex) = write_key(dir.path(), "fc.key");
     let (actor_key, actor_hex) = write_key(dir.path(), "actor.key");
@@ -84,20 +70,10 @@ fn signed_link_flies_with_signed_peers_and_ignores_forged_replayed_spoofed_and_f
     };
     let mut link = AutopilotLink::open(&params).expect("link opens");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/signed_px4.py");
-    let mut child = Command::new("python3")
-        .arg(script)
-        .args(["--port", &port.to_string(), "--duration", "13"])
-        .args(["--key", &fc_hex, "--actor-key", &actor_hex])
-        .env("MAVLINK20", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("python3 starts");
-    let mut child_stdout = child.stdout.take().unwrap();
-    let report = std::thread::spawn(move || {
-        let mut s = String::new();
-        child_stdout.read_to_string(&mut s).map(|_| s)
-    });
+    let port_arg = port.to_string();
+    let args = ["--port", &port_arg, "--duration", "13"];
+    let keys = ["--key", &fc_hex, "--actor-key", &actor_hex];
+    let mut peer = PythonPeer::spawn(script, &[&args[..], &keys[..]].concat());
 
     let deadline = Instant::now() + Duration::from_secs(40);
     let mut fixes = Vec::new();
@@ -119,15 +95,14 @@ fn signed_link_flies_with_signed_peers_and_ignores_forged_replayed_spoofed_and_f
         {
             usage.push((now as f64 * 1e-9, cpu_s(), rss_mib()));
         }
-        if let Some(status) = child.try_wait().unwrap() {
+        if let Some(status) = peer.child.try_wait().unwrap() {
             break status;
         }
         assert!(Instant::now() < deadline, "pymavlink peers did not finish");
         std::thread::sleep(Duration::from_millis(5));
     };
     assert!(status.success(), "signed_px4.py failed: {status}");
-    let report: Value =
-        serde_json::from_str(report.join().unwrap().unwrap().trim()).expect("one JSON report");
+    let report: Value = serde_json::from_str(peer.output().trim()).expect("one JSON report");
     let counters = link.counters();
     let gate = link.transport_counters().gate;
     eprintln!("report: {}", {

@@ -23,44 +23,17 @@ Times are time.monotonic() (CLOCK_MONOTONIC), the clock of the Rust test.
 """
 import argparse
 import json
-import os
 import random
 import socket
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from mav_peer import endpoint, mavlink2, pack
 
 POSCTL = 3 << 16
 OFFBOARD = 6 << 16
 POS_NED = (3.0, 4.0, -10.0)
 ACTOR = (47.3977420, 8.5455940, 488.5)
 PHANTOM = (47.3980570, 8.5455940, 488.5)  # 35 m north
-SIGNING_EPOCH = 1420070400
-
-
-class Sink:
-    """A file-like that keeps nothing: frames are packed, then sent by hand."""
-
-    def write(self, _buf):
-        pass
-
-
-def endpoint(sys_id, comp_id, key=None):
-    m = mavlink2.MAVLink(Sink(), srcSystem=sys_id, srcComponent=comp_id)
-    m.robust_parsing = True
-    if key is not None:
-        m.signing.secret_key = key
-        m.signing.sign_outgoing = True
-        m.signing.link_id = 0
-        m.signing.timestamp = int((time.time() - SIGNING_EPOCH) * 100_000)
-    return m
-
-
-def pack(m, msg, v1=False):
-    buf = msg.pack(m, force_mavlink1=v1)
-    m.seq = (m.seq + 1) % 256
-    return bytes(buf)
 
 
 def main():

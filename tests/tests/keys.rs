@@ -6,6 +6,19 @@ use std::os::unix::fs::PermissionsExt;
 use std::process::Command;
 use system_tests::*;
 
+/// `cinepilot keys provision --key KEY --connection CONNECTION` with `extra` arguments.
+fn provision(key: &str, connection: &str, extra: &[&str]) -> (bool, String) {
+    let args = [
+        "keys",
+        "provision",
+        "--key",
+        key,
+        "--connection",
+        connection,
+    ];
+    cinepilot(&[&args[..], extra].concat())
+}
+
 fn cinepilot(args: &[&str]) -> (bool, String) {
     let out = Command::new(bin("cinepilot")).args(args).output().unwrap();
     let text =
@@ -30,14 +43,7 @@ fn keys_new_writes_a_private_key_and_provision_hands_it_to_a_flight_controller()
 
     let port = free_udp_port();
     let connection = format!("udpout:127.0.0.1:{port}");
-    let (ok, text) = cinepilot(&[
-        "keys",
-        "provision",
-        "--key",
-        &key_s,
-        "--connection",
-        &connection,
-    ]);
+    let (ok, text) = provision(&key_s, &connection, &[]);
     assert!(
         !ok && text.contains("--allow-network"),
         "a network link is refused: {text}"
@@ -47,15 +53,7 @@ fn keys_new_writes_a_private_key_and_provision_hands_it_to_a_flight_controller()
     let port_arg = port.to_string();
     let mut fc = PythonPeer::spawn(script, &["--port", &port_arg, "--duration", "5"]);
     std::thread::sleep(std::time::Duration::from_millis(500));
-    let (ok, text) = cinepilot(&[
-        "keys",
-        "provision",
-        "--key",
-        &key_s,
-        "--connection",
-        &connection,
-        "--allow-network",
-    ]);
+    let (ok, text) = provision(&key_s, &connection, &["--allow-network"]);
     assert!(ok, "provisioning failed: {text}");
     assert!(text.contains("provisioned"), "{text}");
     fc.child.wait().unwrap();
@@ -67,16 +65,7 @@ fn keys_new_writes_a_private_key_and_provision_hands_it_to_a_flight_controller()
 
     // Against a flight controller that does not take it: a clear failure.
     let port = free_udp_port();
-    let (ok, text) = cinepilot(&[
-        "keys",
-        "provision",
-        "--key",
-        &key_s,
-        "--connection",
-        &format!("udpout:127.0.0.1:{port}"),
-        "--allow-network",
-        "--timeout",
-        "1",
-    ]);
+    let silent = format!("udpout:127.0.0.1:{port}");
+    let (ok, text) = provision(&key_s, &silent, &["--allow-network", "--timeout", "1"]);
     assert!(!ok && text.contains("no HEARTBEAT signed"), "{text}");
 }

@@ -20,21 +20,28 @@ fn trajectory(t_start_ns: u64, seq: u64) -> Trajectory {
     t
 }
 
-fn f(v: &Value) -> f64 {
-    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
-}
-
-#[test]
-fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_against_pymavlink_px4() {
+/// The link on a fresh `udpin` port with default params, and `fake_px4.py` sending to it.
+fn link_and_fake_px4(args: &[&str]) -> (AutopilotParams, AutopilotLink, PythonPeer) {
     require_python_module("pymavlink");
     let port = free_udp_port();
     let params = AutopilotParams {
         connection: format!("udpin:127.0.0.1:{port}"),
         ..Default::default()
     };
-    let mut link = AutopilotLink::open(&params).expect("link opens");
+    let link = AutopilotLink::open(&params).expect("link opens");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fake_px4.py");
-    let mut peer = PythonPeer::spawn(script, &["--port", &port.to_string(), "--duration", "8"]);
+    let port_arg = port.to_string();
+    let peer = PythonPeer::spawn(script, &[&["--port", port_arg.as_str()][..], args].concat());
+    (params, link, peer)
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+#[test]
+fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_against_pymavlink_px4() {
+    let (params, mut link, mut peer) = link_and_fake_px4(&["--duration", "8"]);
 
     // Feed a fresh plan every 200 ms for 3 s after the first vehicle state, then stop.
     let deadline = Instant::now() + Duration::from_secs(40);
@@ -189,19 +196,7 @@ fn link_streams_setpoints_requests_offboard_and_holds_when_the_plan_stops_agains
 
 #[test]
 fn without_attitude_the_link_still_publishes_states_streams_setpoints_and_says_what_is_missing() {
-    require_python_module("pymavlink");
-    let port = free_udp_port();
-    let params = AutopilotParams {
-        connection: format!("udpin:127.0.0.1:{port}"),
-        ..Default::default()
-    };
-    let mut link = AutopilotLink::open(&params).expect("link opens");
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fake_px4.py");
-    let port_arg = port.to_string();
-    let mut peer = PythonPeer::spawn(
-        script,
-        &["--port", &port_arg, "--duration", "4", "--no-attitude"],
-    );
+    let (_, mut link, mut peer) = link_and_fake_px4(&["--duration", "4", "--no-attitude"]);
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut states = Vec::new();
     let mut waits = Vec::new();

@@ -144,7 +144,7 @@ fn plan(scenario: &std::path::Path, out: &std::path::Path) -> Result<ExitCode, S
     println!(
         "actor visible {:.1} %, max speed {:.2} m/s{}; wrote {}",
         report.actor_visibility * 100.0,
-        report.limits.max_speed_mps,
+        report.limits.max_speed_m_s,
         if report.limits.within_limits {
             ""
         } else {

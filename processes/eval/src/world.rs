@@ -24,7 +24,7 @@ pub mod rules {
     /// Height of the actor's centre above the ground plane z = 0, m.
     pub const ACTOR_HEIGHT_M: f64 = 1.0;
     /// Actor speed range, m/s: a brisk walk to an easy bicycle ride.
-    pub const SPEED_MPS: (f64, f64) = (1.5, 5.0);
+    pub const SPEED_M_S: (f64, f64) = (1.5, 5.0);
     /// Share of configurations whose actor turns at a constant rate.
     pub const CURVED_SHARE: f64 = 0.5;
     /// Turn-rate magnitude range of a curved path, rad/s.
@@ -62,7 +62,7 @@ pub struct ActorMotion {
     pub start: Vector3<f64>,
     /// Heading at t = 0, rad (ENU yaw).
     pub heading_rad: f64,
-    pub speed_mps: f64,
+    pub speed_m_s: f64,
     /// Turn rate, rad/s, positive counter-clockwise.
     pub turn_rate_rad_s: f64,
 }
@@ -75,7 +75,7 @@ impl ActorMotion {
 
     /// Position at `t` (any `t`, also before 0), m.
     pub fn position_at(&self, t: f64) -> Vector3<f64> {
-        let (h0, w, v) = (self.heading_rad, self.turn_rate_rad_s, self.speed_mps);
+        let (h0, w, v) = (self.heading_rad, self.turn_rate_rad_s, self.speed_m_s);
         let offset = if w.abs() < 1e-12 {
             Vector3::new(h0.cos(), h0.sin(), 0.0) * (v * t)
         } else {
@@ -88,7 +88,7 @@ impl ActorMotion {
     /// Velocity at `t`, m/s.
     pub fn velocity_at(&self, t: f64) -> Vector3<f64> {
         let h = self.heading_at(t);
-        Vector3::new(h.cos(), h.sin(), 0.0) * self.speed_mps
+        Vector3::new(h.cos(), h.sin(), 0.0) * self.speed_m_s
     }
 
     /// True samples `dt` apart from `t0` to `t1` inclusive: the perfect forecast.
@@ -221,7 +221,7 @@ pub fn generate(
     framing: &Framing,
 ) -> Result<World, EvalError> {
     let mut rng = stream(seed, spheres, index);
-    let speed = rng.random_range(rules::SPEED_MPS.0..=rules::SPEED_MPS.1);
+    let speed = rng.random_range(rules::SPEED_M_S.0..=rules::SPEED_M_S.1);
     let heading = rng.random_range(-PI..PI);
     let curved = rng.random_bool(rules::CURVED_SHARE);
     let rate = rng.random_range(rules::TURN_RATE_RAD_S.0..=rules::TURN_RATE_RAD_S.1);
@@ -229,7 +229,7 @@ pub fn generate(
     let actor = ActorMotion {
         start: Vector3::new(0.0, 0.0, rules::ACTOR_HEIGHT_M),
         heading_rad: heading,
-        speed_mps: speed,
+        speed_m_s: speed,
         turn_rate_rad_s: if curved { sign * rate } else { 0.0 },
     };
 
@@ -355,7 +355,7 @@ mod tests {
         let m = ActorMotion {
             start: Vector3::new(0.0, 0.0, 1.0),
             heading_rad: 0.3,
-            speed_mps: 3.0,
+            speed_m_s: 3.0,
             turn_rate_rad_s: 0.1,
         };
         let h = 1e-5;

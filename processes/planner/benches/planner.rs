@@ -138,7 +138,7 @@ fn costs(c: &mut Criterion) {
         .collect();
     let speed = SpeedWeight {
         dt: config.dt_s,
-        floor: config.speed_floor_mps,
+        floor: config.speed_floor_m_s,
     };
     let smooth = SmoothCost {
         n,

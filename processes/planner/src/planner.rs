@@ -125,9 +125,11 @@ pub struct PlannerConfig {
     /// Radius of the sphere the drone keeps away from the actor, m.
     pub actor_radius_m: f64,
     /// Floor of the speed weighting of `J_obs` and `J_occ`, m/s.
-    pub speed_floor_mps: f64,
+    #[serde(alias = "speed_floor_mps")]
+    pub speed_floor_m_s: f64,
     /// Below this horizontal speed the actor's heading is held, m/s.
-    pub heading_hold_speed_mps: f64,
+    #[serde(alias = "heading_hold_speed_mps")]
+    pub heading_hold_speed_m_s: f64,
     /// Lowest altitude (ENU z, m) the ideal shot path may ask for. A ground actor's GPS altitude
     /// is noisy by metres; without a floor the shot's tilt above that noise can put the ideal
     /// camera position near or below the ground. None: no floor.
@@ -153,8 +155,8 @@ impl Default for PlannerConfig {
             occlusion_samples: 10,
             drone_radius_m: 0.5,
             actor_radius_m: 1.0,
-            speed_floor_mps: 1.0,
-            heading_hold_speed_mps: 0.3,
+            speed_floor_m_s: 1.0,
+            heading_hold_speed_m_s: 0.3,
             min_altitude_m: None,
             framing: Framing::default(),
             optimizer: OptimizerConfig::default(),
@@ -195,7 +197,7 @@ impl PlannerConfig {
             ),
             ("drone_radius_m", self.drone_radius_m),
             ("actor_radius_m", self.actor_radius_m),
-            ("speed_floor_mps", self.speed_floor_mps),
+            ("speed_floor_m_s", self.speed_floor_m_s),
             ("safety.margin_m", self.safety.margin_m),
         ];
         for (field, v) in non_negative {
@@ -348,7 +350,7 @@ impl Planner {
     ) -> Objective<'a> {
         let speed = SpeedWeight {
             dt: config.dt_s,
-            floor: config.speed_floor_mps,
+            floor: config.speed_floor_m_s,
         };
         Objective {
             config,
@@ -445,7 +447,7 @@ impl Planner {
         }
         actor::headings(
             &self.actor_velocity,
-            self.config.heading_hold_speed_mps,
+            self.config.heading_hold_speed_m_s,
             self.last_heading,
             &mut self.headings,
         );

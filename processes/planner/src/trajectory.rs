@@ -8,15 +8,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DynamicLimits {
-    pub max_speed_mps: f64,
-    pub max_acceleration_mps2: f64,
+    #[serde(alias = "max_speed_mps")]
+    pub max_speed_m_s: f64,
+    #[serde(alias = "max_acceleration_mps2")]
+    pub max_acceleration_m_s2: f64,
 }
 
 impl Default for DynamicLimits {
     fn default() -> Self {
         Self {
-            max_speed_mps: 7.5,
-            max_acceleration_mps2: 5.0,
+            max_speed_m_s: 7.5,
+            max_acceleration_m_s2: 5.0,
         }
     }
 }
@@ -24,8 +26,10 @@ impl Default for DynamicLimits {
 /// The largest speed and acceleration along a trajectory and whether they respect the limits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LimitCheck {
-    pub max_speed_mps: f64,
-    pub max_acceleration_mps2: f64,
+    #[serde(alias = "max_speed_mps")]
+    pub max_speed_m_s: f64,
+    #[serde(alias = "max_acceleration_mps2")]
+    pub max_acceleration_m_s2: f64,
     pub within_limits: bool,
 }
 
@@ -86,9 +90,9 @@ impl Trajectory {
         let max_norm = |v: &[Vector3<f64>]| v.iter().map(|x| x.norm()).fold(0.0, f64::max);
         let (speed, accel) = (max_norm(&self.velocities), max_norm(&self.accelerations));
         LimitCheck {
-            max_speed_mps: speed,
-            max_acceleration_mps2: accel,
-            within_limits: speed <= limits.max_speed_mps && accel <= limits.max_acceleration_mps2,
+            max_speed_m_s: speed,
+            max_acceleration_m_s2: accel,
+            within_limits: speed <= limits.max_speed_m_s && accel <= limits.max_acceleration_m_s2,
         }
     }
 }
@@ -110,6 +114,6 @@ mod tests {
         assert!(tr.accelerations.iter().all(|x| (x - a).norm() < 1e-9));
         assert!((tr.position_at(3.05) - (v0 * 0.05 + a * 0.00125)).norm() < 3e-3);
         let check = tr.check_limits(&DynamicLimits::default());
-        assert!(check.within_limits && check.max_speed_mps > 2.0);
+        assert!(check.within_limits && check.max_speed_m_s > 2.0);
     }
 }

@@ -165,3 +165,24 @@ fn scenario_round_trips_through_json() {
     let back: Scenario = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
     assert_eq!(s, back);
 }
+
+#[test]
+fn scenario_written_with_the_old_mps_spelling_loads_as_the_new_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let old = write_scenario(dir.path(), |v| {
+        v["planner"] = serde_json::json!({
+            "speed_floor_mps": 2.0, "heading_hold_speed_mps": 0.5,
+            "limits": { "max_speed_mps": 6.0, "max_acceleration_mps2": 4.0 }
+        })
+    });
+    let old = load_scenario(&old).unwrap();
+    let new = write_scenario(dir.path(), |v| {
+        v["planner"] = serde_json::json!({
+            "speed_floor_m_s": 2.0, "heading_hold_speed_m_s": 0.5,
+            "limits": { "max_speed_m_s": 6.0, "max_acceleration_m_s2": 4.0 }
+        })
+    });
+    let new = load_scenario(&new).unwrap();
+    assert_eq!(old, new);
+    assert_eq!(new.planner.limits.max_speed_m_s, 6.0);
+}

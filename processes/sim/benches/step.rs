@@ -17,7 +17,7 @@ fn models(c: &mut Criterion) {
     let flat = |_: f64, _: f64| 0.0;
     let mut vehicle = Vehicle::new(VehicleConfig::default(), Vector3::zeros(), 0.0);
     let sp = Setpoint {
-        vel_enu_mps: Vector3::new(2.0, 1.0, 0.0),
+        vel_enu_m_s: Vector3::new(2.0, 1.0, 0.0),
         ..Setpoint::position(Vector3::new(50.0, 20.0, 10.0), 1.0)
     };
     let mut gimbal = Gimbal::new(GimbalConfig::default());

@@ -31,12 +31,12 @@ pub enum ActorKind {
 /// Typical motion limits of an actor kind.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KindLimits {
-    pub cruise_speed_mps: f64,
-    pub max_speed_mps: f64,
-    pub max_accel_mps2: f64,
-    pub max_decel_mps2: f64,
+    pub cruise_speed_m_s: f64,
+    pub max_speed_m_s: f64,
+    pub max_accel_m_s2: f64,
+    pub max_decel_m_s2: f64,
     pub max_turn_rate_radps: f64,
-    pub max_lateral_accel_mps2: f64,
+    pub max_lateral_accel_m_s2: f64,
 }
 
 impl ActorKind {
@@ -48,12 +48,12 @@ impl ActorKind {
             Self::Car => (12.0, 30.0, 3.0, 6.0, 30.0, 4.0),
         };
         KindLimits {
-            cruise_speed_mps: cruise,
-            max_speed_mps: max,
-            max_accel_mps2: accel,
-            max_decel_mps2: decel,
+            cruise_speed_m_s: cruise,
+            max_speed_m_s: max,
+            max_accel_m_s2: accel,
+            max_decel_m_s2: decel,
             max_turn_rate_radps: f64::to_radians(turn_deg),
-            max_lateral_accel_mps2: lateral,
+            max_lateral_accel_m_s2: lateral,
         }
     }
 }
@@ -121,8 +121,8 @@ pub struct ActorScript {
     #[serde(default)]
     pub heading_deg: f64,
     /// Commanded speed [m/s]; the kind's cruise speed when absent.
-    #[serde(default)]
-    pub speed_mps: Option<f64>,
+    #[serde(default, alias = "speed_mps")]
+    pub speed_m_s: Option<f64>,
     pub pattern: Pattern,
     #[serde(default)]
     pub wander: Wander,
@@ -136,7 +136,7 @@ impl Default for ActorScript {
             kind: ActorKind::Walk,
             start_enu_m: [0.0, 0.0],
             heading_deg: 0.0,
-            speed_mps: None,
+            speed_m_s: None,
             pattern: Pattern::Straight {},
             wander: Wander::default(),
             seed: 0,
@@ -157,10 +157,10 @@ pub struct ScriptError {
 pub struct ActorState {
     pub t_s: f64,
     pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
+    pub vel_enu_m_s: Vector3<f64>,
     /// [rad], 0 = east, counter-clockwise positive.
     pub heading_rad: f64,
-    pub speed_mps: f64,
+    pub speed_m_s: f64,
 }
 
 /// Gain of the heading loop toward the pattern's heading [1/s].
@@ -189,7 +189,7 @@ impl Actor {
     pub fn new(script: ActorScript, terrain: &Terrain) -> Result<Self, ScriptError> {
         validate(&script)?;
         let limits = script.kind.limits();
-        let cruise = script.speed_mps.unwrap_or(limits.cruise_speed_mps);
+        let cruise = script.speed_m_s.unwrap_or(limits.cruise_speed_m_s);
         let [x, y] = script.start_enu_m;
         Ok(Self {
             limits,
@@ -213,9 +213,9 @@ impl Actor {
         ActorState {
             t_s: self.t,
             pos_enu_m: Vector3::new(self.xy.x, self.xy.y, self.z),
-            vel_enu_mps: Vector3::new(dir.x, dir.y, self.vz),
+            vel_enu_m_s: Vector3::new(dir.x, dir.y, self.vz),
             heading_rad: self.heading,
-            speed_mps: self.speed,
+            speed_m_s: self.speed,
         }
     }
 
@@ -225,14 +225,14 @@ impl Actor {
         self.advance_wander(dt);
         let heading_cmd = heading_cmd + self.wander_heading;
         let speed_cmd =
-            (speed_cmd * (1.0 + self.wander_speed)).clamp(0.0, self.limits.max_speed_mps);
+            (speed_cmd * (1.0 + self.wander_speed)).clamp(0.0, self.limits.max_speed_m_s);
 
         let l = &self.limits;
         let dv = speed_cmd - self.speed;
-        self.speed += dv.clamp(-l.max_decel_mps2 * dt, l.max_accel_mps2 * dt);
+        self.speed += dv.clamp(-l.max_decel_m_s2 * dt, l.max_accel_m_s2 * dt);
         let max_turn = l
             .max_turn_rate_radps
-            .min(l.max_lateral_accel_mps2 / self.speed.max(0.1));
+            .min(l.max_lateral_accel_m_s2 / self.speed.max(0.1));
         let turn = (HEADING_GAIN * wrap_pi(heading_cmd - self.heading)).clamp(-max_turn, max_turn);
         self.heading = wrap_pi(self.heading + turn * dt);
 
@@ -318,11 +318,11 @@ fn validate(s: &ActorScript) -> Result<(), ScriptError> {
     if !(s.start_enu_m.iter().all(|c| c.is_finite()) && s.heading_deg.is_finite()) {
         return bad("start_enu_m/heading_deg", "must be finite");
     }
-    let max = s.kind.limits().max_speed_mps;
-    if let Some(v) = s.speed_mps {
+    let max = s.kind.limits().max_speed_m_s;
+    if let Some(v) = s.speed_m_s {
         if !(v.is_finite() && (0.0..=max).contains(&v)) {
             return bad(
-                "speed_mps",
+                "speed_m_s",
                 &format!("must be within 0..={max} m/s for {:?}", s.kind),
             );
         }
@@ -408,13 +408,13 @@ mod tests {
             };
             let states = run(script(kind, zig), 120.0);
             let after_start = &states[2000..];
-            let max = after_start.iter().map(|s| s.speed_mps).fold(0.0, f64::max);
+            let max = after_start.iter().map(|s| s.speed_m_s).fold(0.0, f64::max);
             let mean =
-                after_start.iter().map(|s| s.speed_mps).sum::<f64>() / after_start.len() as f64;
-            assert!(max <= l.max_speed_mps, "{kind:?}: {max}");
+                after_start.iter().map(|s| s.speed_m_s).sum::<f64>() / after_start.len() as f64;
+            assert!(max <= l.max_speed_m_s, "{kind:?}: {max}");
             // Wander is 5 % of the speed: the mean stays within 5 % of cruise.
             assert!(
-                (mean / l.cruise_speed_mps - 1.0).abs() < 0.05,
+                (mean / l.cruise_speed_m_s - 1.0).abs() < 0.05,
                 "{kind:?}: mean {mean}"
             );
         }
@@ -425,9 +425,9 @@ mod tests {
         for kind in [ActorKind::Walk, ActorKind::Car] {
             let l = kind.limits();
             let bound = l
-                .max_accel_mps2
-                .max(l.max_decel_mps2)
-                .hypot(l.max_lateral_accel_mps2);
+                .max_accel_m_s2
+                .max(l.max_decel_m_s2)
+                .hypot(l.max_lateral_accel_m_s2);
             let states = run(
                 script(
                     kind,
@@ -450,7 +450,7 @@ mod tests {
             );
             for s in [states, zig] {
                 for w in s.windows(2) {
-                    let a = (w[1].vel_enu_mps - w[0].vel_enu_mps).norm() / DT;
+                    let a = (w[1].vel_enu_m_s - w[0].vel_enu_m_s).norm() / DT;
                     assert!(a <= bound * 1.01, "{kind:?}: {a} m/s² at {} s", w[1].t_s);
                 }
             }
@@ -469,9 +469,9 @@ mod tests {
         assert!(wrap_pi(before - std::f64::consts::FRAC_PI_2).abs() < 0.15);
         assert!(wrap_pi(after.heading_rad - before - std::f64::consts::PI).abs() < 0.15);
         assert!(
-            after.vel_enu_mps.y < -3.0,
+            after.vel_enu_m_s.y < -3.0,
             "running back south: {:?}",
-            after.vel_enu_mps
+            after.vel_enu_m_s
         );
     }
 
@@ -489,9 +489,9 @@ mod tests {
         );
         // Braking from 6 m/s at 3 m/s² takes 2 s: stopped from 12 s to 16 s.
         for s in &states[1250..1600] {
-            assert_eq!(s.speed_mps, 0.0, "at {} s", s.t_s);
+            assert_eq!(s.speed_m_s, 0.0, "at {} s", s.t_s);
         }
-        assert!(states[2500].speed_mps > 5.0);
+        assert!(states[2500].speed_m_s > 5.0);
     }
 
     #[test]
@@ -546,7 +546,7 @@ mod tests {
             at(20.0)
         );
         assert!(
-            states.last().unwrap().speed_mps < 0.01,
+            states.last().unwrap().speed_m_s < 0.01,
             "stops after the last point"
         );
     }
@@ -578,7 +578,7 @@ mod tests {
         }
         let s = a.state();
         assert!((s.pos_enu_m.z - 0.1 * s.pos_enu_m.x).abs() < 1e-12);
-        assert!((s.vel_enu_mps.z - 0.1 * s.vel_enu_mps.x).abs() < 0.05);
+        assert!((s.vel_enu_m_s.z - 0.1 * s.vel_enu_m_s.x).abs() < 0.05);
     }
 
     #[test]
@@ -608,10 +608,10 @@ mod tests {
             toml::from_str::<ActorScript>("colour = 1\n[pattern]\ntype = \"straight\"\n").is_err()
         );
         let too_fast = ActorScript {
-            speed_mps: Some(5.0),
+            speed_m_s: Some(5.0),
             ..ActorScript::default()
         };
-        assert_eq!(Actor::new(too_fast, &flat).unwrap_err().field, "speed_mps");
+        assert_eq!(Actor::new(too_fast, &flat).unwrap_err().field, "speed_m_s");
         let backwards = Pattern::Waypoints {
             points: vec![
                 Waypoint {

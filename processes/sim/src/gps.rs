@@ -35,7 +35,8 @@ pub struct GpsConfig {
     /// Correlation time of the bias [s].
     pub bias_correlation_s: f64,
     /// White velocity noise per axis [m/s] (Doppler velocity is far better than position).
-    pub vel_std_mps: f64,
+    #[serde(alias = "vel_std_mps")]
+    pub vel_std_m_s: f64,
     pub seed: u64,
 }
 
@@ -50,7 +51,7 @@ impl Default for GpsConfig {
             bias_h_std_m: 2.0,
             bias_v_std_m: 3.0,
             bias_correlation_s: 60.0,
-            vel_std_mps: 0.2,
+            vel_std_m_s: 0.2,
             seed: 1,
         }
     }
@@ -65,7 +66,7 @@ pub struct GpsFix {
     /// The same measured position in the local ENU frame [m].
     pub pos_enu_m: Vector3<f64>,
     /// Measured velocity, ENU [m/s].
-    pub vel_enu_mps: Vector3<f64>,
+    pub vel_enu_m_s: Vector3<f64>,
     /// Claimed per-axis horizontal std dev [m].
     pub h_acc_m: f64,
     /// Claimed vertical std dev [m].
@@ -140,13 +141,13 @@ impl Gps {
         let white = Vector3::new(c.white_h_std_m, c.white_h_std_m, c.white_v_std_m);
         let pos_noise = white.map(|s| s * self.rng.sample::<f64, _>(StandardNormal));
         let vel_noise =
-            Vector3::from_fn(|_, _| c.vel_std_mps * self.rng.sample::<f64, _>(StandardNormal));
+            Vector3::from_fn(|_, _| c.vel_std_m_s * self.rng.sample::<f64, _>(StandardNormal));
         let pos = true_pos + self.bias + pos_noise;
         Some(GpsFix {
             t_s,
             geodetic: self.frame.to_geodetic(&pos),
             pos_enu_m: pos,
-            vel_enu_mps: true_vel + vel_noise,
+            vel_enu_m_s: true_vel + vel_noise,
             h_acc_m: c.white_h_std_m.hypot(c.bias_h_std_m),
             v_acc_m: c.white_v_std_m.hypot(c.bias_v_std_m),
         })
@@ -216,7 +217,7 @@ mod tests {
                 (total_est / total - 1.0).abs() < 0.10,
                 "axis {axis}: total {total_est}"
             );
-            let vel: Vec<f64> = fixes.iter().map(|f| f.vel_enu_mps[axis]).collect();
+            let vel: Vec<f64> = fixes.iter().map(|f| f.vel_enu_m_s[axis]).collect();
             assert!((std_dev(&vel) / 0.2 - 1.0).abs() < 0.03);
         }
         assert_eq!((fixes[0].h_acc_m, fixes[0].v_acc_m), (2.5, 18f64.sqrt()));

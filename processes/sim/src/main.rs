@@ -101,8 +101,8 @@ impl Stage for SimStage {
             let sent = self.truth.send_with(now, |m| {
                 m.t_sim_s = sim.t_s();
                 m.drone_pos_enu_m = v.pos_enu_m.into();
-                m.drone_vel_enu_m_s = v.vel_enu_mps.into();
-                m.drone_acc_enu_m_s2 = v.acc_enu_mps2.into();
+                m.drone_vel_enu_m_s = v.vel_enu_m_s.into();
+                m.drone_acc_enu_m_s2 = v.acc_enu_m_s2.into();
                 m.drone_q_enu_flu = q(&v.attitude);
                 m.camera_q_enu_flu = q(&cam);
                 m.actor_pos_enu_m = a.pos_enu_m.into();

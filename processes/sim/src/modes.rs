@@ -136,9 +136,11 @@ pub struct ModesConfig {
     /// Deceleration assumed when choosing where a hold stops [m/s²]: entering Hold at speed
     /// holds the point the vehicle can brake to, not the point it was at (it would overshoot
     /// and come back).
-    pub hold_braking_mps2: f64,
+    #[serde(alias = "hold_braking_mps2")]
+    pub hold_braking_m_s2: f64,
     /// Landing descent speed [m/s] (MPC_LAND_SPEED).
-    pub land_speed_mps: f64,
+    #[serde(alias = "land_speed_mps")]
+    pub land_speed_m_s: f64,
     /// Offboard setpoints must arrive at least this often to count as a stream [Hz].
     pub offboard_min_rate_hz: f64,
     /// ... for at least this long before Offboard may be entered [s].
@@ -158,8 +160,8 @@ impl Default for ModesConfig {
         Self {
             takeoff_altitude_m: 2.5,
             takeoff_tolerance_m: 0.2,
-            hold_braking_mps2: 2.0,
-            land_speed_mps: 0.7,
+            hold_braking_m_s2: 2.0,
+            land_speed_m_s: 0.7,
             offboard_min_rate_hz: 2.0,
             offboard_warmup_s: 1.0,
             offboard_loss_timeout_s: 1.0,
@@ -361,7 +363,7 @@ impl FlightModes {
             }
             FlightMode::Land => Setpoint {
                 pos_enu_m: Vector3::new(pos.x, pos.y, f64::NAN),
-                vel_enu_mps: Vector3::new(f64::NAN, f64::NAN, -self.config.land_speed_mps),
+                vel_enu_m_s: Vector3::new(f64::NAN, f64::NAN, -self.config.land_speed_m_s),
                 ..Setpoint::position(pos, yaw)
             },
         }
@@ -405,8 +407,8 @@ impl FlightModes {
 
     fn enter(&mut self, mode: FlightMode, vehicle: &VehicleState) {
         self.mode = mode;
-        let v = vehicle.vel_enu_mps;
-        let stopping = v * (v.norm() / (2.0 * self.config.hold_braking_mps2));
+        let v = vehicle.vel_enu_m_s;
+        let stopping = v * (v.norm() / (2.0 * self.config.hold_braking_m_s2));
         self.hold = (vehicle.pos_enu_m + stopping, vehicle.yaw_rad);
     }
 }
@@ -562,7 +564,7 @@ mod tests {
         // Hold hovers where the failsafe struck (the test vehicle is not moving).
         let sp = m.setpoint();
         assert_eq!((sp.pos_enu_m, sp.yaw_rad), (air.pos_enu_m, air.yaw_rad));
-        assert!(sp.vel_enu_mps.x.is_nan());
+        assert!(sp.vel_enu_m_s.x.is_nan());
 
         // After landing and disarming, the pending failsafe blocks arming until the operator
         // selects a mode.
@@ -604,7 +606,7 @@ mod tests {
             })
         );
         assert_eq!(m.mode(), FlightMode::Land);
-        assert_eq!(m.setpoint().vel_enu_mps.z, -0.7);
+        assert_eq!(m.setpoint().vel_enu_m_s.z, -0.7);
     }
 
     #[test]
@@ -675,7 +677,7 @@ mod tests {
         let sp = m.setpoint();
         assert_eq!((sp.pos_enu_m.x, sp.pos_enu_m.y), (1.0, 2.0));
         assert!(sp.pos_enu_m.z.is_nan());
-        assert_eq!(sp.vel_enu_mps.z, -0.7);
+        assert_eq!(sp.vel_enu_m_s.z, -0.7);
         assert_eq!(
             m.command(1.0, Command::Arm, &on_ground()),
             CommandResult::Accepted,

@@ -18,7 +18,7 @@ use serde::Deserialize;
 use world::angle::wrap_pi;
 
 /// Standard gravity [m/s²].
-pub const GRAVITY_MPS2: f64 = 9.806_65;
+pub const GRAVITY_M_S2: f64 = 9.806_65;
 
 /// Vehicle limits and controller gains (`[sim.vehicle]`); defaults follow PX4's multicopter
 /// position controller (MPC_*) where the brief does not say otherwise.
@@ -26,17 +26,23 @@ pub const GRAVITY_MPS2: f64 = 9.806_65;
 #[serde(deny_unknown_fields, default)]
 pub struct VehicleConfig {
     /// Horizontal speed limit [m/s] (MPC_XY_VEL_MAX).
-    pub max_speed_h_mps: f64,
+    #[serde(alias = "max_speed_h_mps")]
+    pub max_speed_h_m_s: f64,
     /// Climb rate limit [m/s] (MPC_Z_VEL_MAX_UP).
-    pub max_speed_up_mps: f64,
+    #[serde(alias = "max_speed_up_mps")]
+    pub max_speed_up_m_s: f64,
     /// Descent rate limit [m/s] (MPC_Z_VEL_MAX_DN).
-    pub max_speed_down_mps: f64,
+    #[serde(alias = "max_speed_down_mps")]
+    pub max_speed_down_m_s: f64,
     /// Horizontal acceleration limit [m/s²] (MPC_ACC_HOR_MAX).
-    pub max_accel_h_mps2: f64,
+    #[serde(alias = "max_accel_h_mps2")]
+    pub max_accel_h_m_s2: f64,
     /// Upward acceleration limit [m/s²] (MPC_ACC_UP_MAX).
-    pub max_accel_up_mps2: f64,
+    #[serde(alias = "max_accel_up_mps2")]
+    pub max_accel_up_m_s2: f64,
     /// Downward acceleration limit [m/s²] (MPC_ACC_DOWN_MAX).
-    pub max_accel_down_mps2: f64,
+    #[serde(alias = "max_accel_down_mps2")]
+    pub max_accel_down_m_s2: f64,
     /// Tilt limit [deg] (MPC_TILTMAX_AIR).
     pub max_tilt_deg: f64,
     /// Position gain, horizontal [1/s] (MPC_XY_P).
@@ -66,12 +72,12 @@ pub struct VehicleConfig {
 impl Default for VehicleConfig {
     fn default() -> Self {
         Self {
-            max_speed_h_mps: 8.0,
-            max_speed_up_mps: 3.0,
-            max_speed_down_mps: 1.5,
-            max_accel_h_mps2: 4.0,
-            max_accel_up_mps2: 4.0,
-            max_accel_down_mps2: 3.0,
+            max_speed_h_m_s: 8.0,
+            max_speed_up_m_s: 3.0,
+            max_speed_down_m_s: 1.5,
+            max_accel_h_m_s2: 4.0,
+            max_accel_up_m_s2: 4.0,
+            max_accel_down_m_s2: 3.0,
             max_tilt_deg: 35.0,
             pos_gain_h: 0.95,
             pos_gain_v: 1.0,
@@ -90,8 +96,8 @@ impl Default for VehicleConfig {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Setpoint {
     pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
-    pub acc_enu_mps2: Vector3<f64>,
+    pub vel_enu_m_s: Vector3<f64>,
+    pub acc_enu_m_s2: Vector3<f64>,
     /// Heading [rad], ENU: 0 = east, counter-clockwise positive.
     pub yaw_rad: f64,
     /// Used only when `yaw_rad` is NaN [rad/s].
@@ -103,8 +109,8 @@ impl Setpoint {
     pub fn none() -> Self {
         Self {
             pos_enu_m: Vector3::repeat(f64::NAN),
-            vel_enu_mps: Vector3::repeat(f64::NAN),
-            acc_enu_mps2: Vector3::repeat(f64::NAN),
+            vel_enu_m_s: Vector3::repeat(f64::NAN),
+            acc_enu_m_s2: Vector3::repeat(f64::NAN),
             yaw_rad: f64::NAN,
             yaw_rate_radps: f64::NAN,
         }
@@ -120,16 +126,16 @@ impl Setpoint {
     }
 
     /// Fly a velocity, keeping the heading.
-    pub fn velocity(vel_enu_mps: Vector3<f64>) -> Self {
+    pub fn velocity(vel_enu_m_s: Vector3<f64>) -> Self {
         Self {
-            vel_enu_mps,
+            vel_enu_m_s,
             ..Self::none()
         }
     }
 
     /// Usable: no infinities, and at least one position, velocity or acceleration component.
     pub fn is_valid(&self) -> bool {
-        let fields = [&self.pos_enu_m, &self.vel_enu_mps, &self.acc_enu_mps2];
+        let fields = [&self.pos_enu_m, &self.vel_enu_m_s, &self.acc_enu_m_s2];
         let no_inf = fields.iter().all(|v| v.iter().all(|c| !c.is_infinite()))
             && !self.yaw_rad.is_infinite()
             && !self.yaw_rate_radps.is_infinite();
@@ -141,9 +147,9 @@ impl Setpoint {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VehicleState {
     pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
+    pub vel_enu_m_s: Vector3<f64>,
     /// Achieved acceleration [m/s²].
-    pub acc_enu_mps2: Vector3<f64>,
+    pub acc_enu_m_s2: Vector3<f64>,
     /// Body (x forward, y left, z up) to ENU.
     pub attitude: UnitQuaternion<f64>,
     /// Heading [rad], ENU: 0 = east, counter-clockwise positive.
@@ -174,8 +180,8 @@ impl Vehicle {
     pub fn new(config: VehicleConfig, pos_enu_m: Vector3<f64>, yaw_rad: f64) -> Self {
         let state = VehicleState {
             pos_enu_m,
-            vel_enu_mps: Vector3::zeros(),
-            acc_enu_mps2: Vector3::zeros(),
+            vel_enu_m_s: Vector3::zeros(),
+            acc_enu_m_s2: Vector3::zeros(),
             attitude: UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_rad),
             yaw_rad,
             yaw_rate_radps: 0.0,
@@ -224,7 +230,7 @@ impl Vehicle {
         } else {
             cmd.thrust
         };
-        let gravity = Vector3::new(0.0, 0.0, GRAVITY_MPS2);
+        let gravity = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
         let mut acc = self.thrust - gravity;
 
         let s = &mut self.state;
@@ -233,19 +239,19 @@ impl Vehicle {
         if s.landed {
             // The ground carries the weight; friction stops sliding.
             acc = Vector3::zeros();
-            s.vel_enu_mps = Vector3::zeros();
+            s.vel_enu_m_s = Vector3::zeros();
             self.vel_integral = Vector3::zeros();
         } else {
             s.yaw_rad = wrap_pi(s.yaw_rad + cmd.yaw_rate * h);
         }
         s.yaw_rate_radps = if s.landed { 0.0 } else { cmd.yaw_rate };
-        s.vel_enu_mps += acc * h;
-        s.pos_enu_m += s.vel_enu_mps * h;
+        s.vel_enu_m_s += acc * h;
+        s.pos_enu_m += s.vel_enu_m_s * h;
         if s.pos_enu_m.z < ground_z {
             s.pos_enu_m.z = ground_z;
-            s.vel_enu_mps.z = s.vel_enu_mps.z.max(0.0);
+            s.vel_enu_m_s.z = s.vel_enu_m_s.z.max(0.0);
         }
-        s.acc_enu_mps2 = acc;
+        s.acc_enu_m_s2 = acc;
         s.attitude = attitude_from_thrust(&self.thrust, s.yaw_rad);
     }
 
@@ -259,18 +265,18 @@ impl Vehicle {
         let mut vel_sp = Vector3::zeros();
         for a in 0..3 {
             let has_pos = pos_err[a].is_finite();
-            let has_vel = sp.vel_enu_mps[a].is_finite();
-            let acc_only = !has_pos && !has_vel && sp.acc_enu_mps2[a].is_finite();
+            let has_vel = sp.vel_enu_m_s[a].is_finite();
+            let acc_only = !has_pos && !has_vel && sp.acc_enu_m_s2[a].is_finite();
             vel_axis[a] = !acc_only;
             if has_pos {
                 p_term[a] = if a < 2 { c.pos_gain_h } else { c.pos_gain_v } * pos_err[a];
             }
             if has_vel {
-                vel_sp[a] = sp.vel_enu_mps[a];
+                vel_sp[a] = sp.vel_enu_m_s[a];
             }
         }
         // Braking-distance limit: never ask for more speed than can be shed before the target.
-        let brake_h = c.braking_fraction * c.max_accel_h_mps2;
+        let brake_h = c.braking_fraction * c.max_accel_h_m_s2;
         let e_h = Vector2::new(pos_err.x, pos_err.y).map(|e| if e.is_finite() { e } else { 0.0 });
         let p_h = Vector2::new(p_term.x, p_term.y);
         let limit_h = (2.0 * brake_h * e_h.norm()).sqrt();
@@ -282,37 +288,37 @@ impl Vehicle {
         if pos_err.z.is_finite() {
             let brake_v = c.braking_fraction
                 * if pos_err.z > 0.0 {
-                    c.max_accel_down_mps2
+                    c.max_accel_down_m_s2
                 } else {
-                    c.max_accel_up_mps2
+                    c.max_accel_up_m_s2
                 };
             let limit_v = (2.0 * brake_v * pos_err.z.abs()).sqrt();
             p_term.z = p_term.z.clamp(-limit_v, limit_v);
         }
         vel_sp += p_term;
         let vh = Vector2::new(vel_sp.x, vel_sp.y);
-        if vh.norm() > c.max_speed_h_mps {
-            let scaled = vh * (c.max_speed_h_mps / vh.norm());
+        if vh.norm() > c.max_speed_h_m_s {
+            let scaled = vh * (c.max_speed_h_m_s / vh.norm());
             vel_sp.x = scaled.x;
             vel_sp.y = scaled.y;
         }
-        vel_sp.z = vel_sp.z.clamp(-c.max_speed_down_mps, c.max_speed_up_mps);
+        vel_sp.z = vel_sp.z.clamp(-c.max_speed_down_m_s, c.max_speed_up_m_s);
 
-        let vel_err = vel_sp - s.vel_enu_mps;
+        let vel_err = vel_sp - s.vel_enu_m_s;
         let mut acc_sp = Vector3::zeros();
         for a in 0..3 {
             let [kp, ki, kd] = if a < 2 { c.vel_pid_h } else { c.vel_pid_v };
             if vel_axis[a] {
-                acc_sp[a] = kp * vel_err[a] + ki * self.vel_integral[a] - kd * s.acc_enu_mps2[a];
+                acc_sp[a] = kp * vel_err[a] + ki * self.vel_integral[a] - kd * s.acc_enu_m_s2[a];
             }
-            if sp.acc_enu_mps2[a].is_finite() {
-                acc_sp[a] += sp.acc_enu_mps2[a];
+            if sp.acc_enu_m_s2[a].is_finite() {
+                acc_sp[a] += sp.acc_enu_m_s2[a];
             }
         }
         let unclamped = acc_sp;
-        acc_sp.z = acc_sp.z.clamp(-c.max_accel_down_mps2, c.max_accel_up_mps2);
-        let tilt_limit = (GRAVITY_MPS2 + acc_sp.z) * c.max_tilt_deg.to_radians().tan();
-        let max_h = c.max_accel_h_mps2.min(tilt_limit);
+        acc_sp.z = acc_sp.z.clamp(-c.max_accel_down_m_s2, c.max_accel_up_m_s2);
+        let tilt_limit = (GRAVITY_M_S2 + acc_sp.z) * c.max_tilt_deg.to_radians().tan();
+        let max_h = c.max_accel_h_m_s2.min(tilt_limit);
         let ah = Vector2::new(acc_sp.x, acc_sp.y);
         if ah.norm() > max_h {
             let scaled = ah * (max_h / ah.norm());
@@ -335,7 +341,7 @@ impl Vehicle {
             0.0
         };
         Command {
-            thrust: acc_sp + Vector3::new(0.0, 0.0, GRAVITY_MPS2),
+            thrust: acc_sp + Vector3::new(0.0, 0.0, GRAVITY_M_S2),
             yaw_rate,
         }
     }
@@ -382,8 +388,8 @@ mod tests {
         for _ in 0..3000 {
             v.step(DT, &sp, true, 0.0);
             let s = v.state();
-            max_h = max_h.max(s.vel_enu_mps.xy().norm());
-            max_up = max_up.max(s.vel_enu_mps.z);
+            max_h = max_h.max(s.vel_enu_m_s.xy().norm());
+            max_up = max_up.max(s.vel_enu_m_s.z);
             overshoot = overshoot.max((s.pos_enu_m - target).xy().dot(&dir));
         }
         assert!(max_h <= 8.0 + 1e-6, "horizontal speed {max_h}");
@@ -406,7 +412,7 @@ mod tests {
             v.step(DT, &sp, true, 0.0);
         }
         // 5 m/s horizontally at 4 m/s² takes 1.25 s plus the loop's settling.
-        let err = v.state().vel_enu_mps - sp.vel_enu_mps;
+        let err = v.state().vel_enu_m_s - sp.vel_enu_m_s;
         assert!(err.norm() < 0.1, "velocity error {err:?} after 3 s");
     }
 
@@ -420,8 +426,8 @@ mod tests {
             let (s, c) = (w * t).sin_cos();
             Setpoint {
                 pos_enu_m: Vector3::new(r * c, r * s, 10.0),
-                vel_enu_mps: Vector3::new(-r * w * s, r * w * c, 0.0),
-                acc_enu_mps2: Vector3::new(-r * w * w * c, -r * w * w * s, 0.0),
+                vel_enu_m_s: Vector3::new(-r * w * s, r * w * c, 0.0),
+                acc_enu_m_s2: Vector3::new(-r * w * w * c, -r * w * w * s, 0.0),
                 ..Setpoint::none()
             }
         };
@@ -451,17 +457,17 @@ mod tests {
                 v.step(DT, &sp, true, 0.0);
                 let s = v.state();
                 assert!(
-                    s.vel_enu_mps.xy().norm() <= c.max_speed_h_mps + 1e-6,
+                    s.vel_enu_m_s.xy().norm() <= c.max_speed_h_m_s + 1e-6,
                     "{s:?}"
                 );
-                assert!(s.vel_enu_mps.z <= c.max_speed_up_mps + 1e-6, "{s:?}");
-                assert!(s.vel_enu_mps.z >= -c.max_speed_down_mps - 1e-6, "{s:?}");
+                assert!(s.vel_enu_m_s.z <= c.max_speed_up_m_s + 1e-6, "{s:?}");
+                assert!(s.vel_enu_m_s.z >= -c.max_speed_down_m_s - 1e-6, "{s:?}");
                 assert!(
-                    s.acc_enu_mps2.xy().norm() <= c.max_accel_h_mps2 + 1e-6,
+                    s.acc_enu_m_s2.xy().norm() <= c.max_accel_h_m_s2 + 1e-6,
                     "{s:?}"
                 );
-                assert!(s.acc_enu_mps2.z <= c.max_accel_up_mps2 + 1e-6, "{s:?}");
-                assert!(s.acc_enu_mps2.z >= -c.max_accel_down_mps2 - 1e-6, "{s:?}");
+                assert!(s.acc_enu_m_s2.z <= c.max_accel_up_m_s2 + 1e-6, "{s:?}");
+                assert!(s.acc_enu_m_s2.z >= -c.max_accel_down_m_s2 - 1e-6, "{s:?}");
                 let tilt = s
                     .attitude
                     .transform_vector(&Vector3::z())
@@ -475,14 +481,14 @@ mod tests {
     fn acceleration_lags_the_command_by_the_time_constant() {
         let mut v = hovering_at(Vector3::new(0.0, 0.0, 10.0));
         let sp = Setpoint {
-            acc_enu_mps2: Vector3::new(2.0, 0.0, f64::NAN),
+            acc_enu_m_s2: Vector3::new(2.0, 0.0, f64::NAN),
             ..Setpoint::none()
         };
         for _ in 0..15 {
             v.step(DT, &sp, true, 0.0);
         }
         // After one time constant: 1 - 1/e of the step.
-        let a = v.state().acc_enu_mps2.x;
+        let a = v.state().acc_enu_m_s2.x;
         assert!(
             (a - 2.0 * (1.0 - (-1.0f64).exp())).abs() < 0.05,
             "acceleration {a}"
@@ -541,7 +547,7 @@ mod tests {
         }
         let s = v.state();
         assert!(
-            s.landed && s.pos_enu_m.z == 0.0 && s.vel_enu_mps == Vector3::zeros(),
+            s.landed && s.pos_enu_m.z == 0.0 && s.vel_enu_m_s == Vector3::zeros(),
             "{s:?}"
         );
     }
@@ -563,7 +569,7 @@ mod tests {
         assert!(!Setpoint::none().is_valid());
         assert!(Setpoint::velocity(Vector3::new(1.0, f64::NAN, f64::NAN)).is_valid());
         let mut inf = Setpoint::position(Vector3::zeros(), 0.0);
-        inf.vel_enu_mps.x = f64::INFINITY;
+        inf.vel_enu_m_s.x = f64::INFINITY;
         assert!(!inf.is_valid());
     }
 }

@@ -118,7 +118,7 @@ impl SimState {
         self.gimbal.step(dt, self.vehicle.state().yaw_rad);
         self.actor.step(dt, &*self.terrain);
         let a = self.actor.state();
-        let gps_fix = self.gps.poll(t, &a.pos_enu_m, &a.vel_enu_mps);
+        let gps_fix = self.gps.poll(t, &a.pos_enu_m, &a.vel_enu_m_s);
         StepEvents {
             gps_fix,
             mode_event,
@@ -212,7 +212,7 @@ mod tests {
                 w.offboard_setpoint(north);
             }
         });
-        assert!((w.vehicle().state().vel_enu_mps.y - 2.0).abs() < 0.05);
+        assert!((w.vehicle().state().vel_enu_m_s.y - 2.0).abs() < 0.05);
 
         // The stream stops: 1 s later (COM_OF_LOSS_T) the vehicle brakes and holds near the
         // point of loss.
@@ -232,7 +232,7 @@ mod tests {
         assert_eq!(w.modes().mode(), FlightMode::Hold);
         assert!(w.modes().failsafe());
         let s = w.vehicle().state();
-        assert!(s.vel_enu_mps.norm() < 0.1, "{s:?}");
+        assert!(s.vel_enu_m_s.norm() < 0.1, "{s:?}");
         assert!(
             (s.pos_enu_m - lost_pos).norm() < 1.5,
             "held {:?} vs lost at {lost_pos:?}",
@@ -269,11 +269,11 @@ mod tests {
     fn config_parses_from_toml_with_defaults_and_refuses_unknown_keys() {
         let c: SimConfig = toml::from_str(
             "origin = { lat_deg = 40.0, lon_deg = -3.7, alt_m = 650.0 }\n\
-             [vehicle]\nmax_speed_h_mps = 10.0\n\
+             [vehicle]\nmax_speed_h_m_s = 10.0\n\
              [actor]\nkind = \"bicycle\"\npattern = { type = \"u_turn\", after_s = 20.0 }\n",
         )
         .unwrap();
-        assert_eq!(c.vehicle.max_speed_h_mps, 10.0);
+        assert_eq!(c.vehicle.max_speed_h_m_s, 10.0);
         assert_eq!(c.gps, GpsConfig::default());
         assert!(toml::from_str::<SimConfig>("[gps]\nrate = 5\n").is_err());
         let bad_origin = SimConfig {
@@ -288,5 +288,20 @@ mod tests {
             SimState::new(&bad_origin, Box::new(|_, _| 0.0)),
             Err(SimError::Origin(_))
         ));
+    }
+
+    #[test]
+    fn config_written_with_the_old_mps_spelling_loads_as_the_new_one() {
+        let new = "[vehicle]\n\
+                   max_speed_h_m_s = 9.0\nmax_speed_up_m_s = 2.0\nmax_speed_down_m_s = 1.0\n\
+                   max_accel_h_m_s2 = 5.0\nmax_accel_up_m_s2 = 3.0\nmax_accel_down_m_s2 = 2.0\n\
+                   [modes]\nhold_braking_m_s2 = 1.5\nland_speed_m_s = 0.5\n\
+                   [gps]\nvel_std_m_s = 0.3\n\
+                   [actor]\nspeed_m_s = 1.2\npattern = { type = \"straight\" }\n";
+        let old = new.replace("_m_s", "_mps");
+        let new: SimConfig = toml::from_str(new).unwrap();
+        assert_eq!(toml::from_str::<SimConfig>(&old).unwrap(), new);
+        assert_eq!(new.vehicle.max_accel_down_m_s2, 2.0);
+        assert_eq!(new.actor.speed_m_s, Some(1.2));
     }
 }

@@ -48,7 +48,7 @@ impl MavlinkServer {
             ("COM_OF_LOSS_T", 1.0),
             (
                 "MPC_XY_VEL_MAX",
-                self.sim.vehicle().config().max_speed_h_mps as f32,
+                self.sim.vehicle().config().max_speed_h_m_s as f32,
             ),
         ]
     }

@@ -30,12 +30,12 @@ pub fn setpoint_from_local_ned(sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> Optio
             (sp.y, M::POSITION_TARGET_TYPEMASK_Y_IGNORE),
             (sp.z, M::POSITION_TARGET_TYPEMASK_Z_IGNORE),
         ),
-        vel_enu_mps: enu(
+        vel_enu_m_s: enu(
             (sp.vx, M::POSITION_TARGET_TYPEMASK_VX_IGNORE),
             (sp.vy, M::POSITION_TARGET_TYPEMASK_VY_IGNORE),
             (sp.vz, M::POSITION_TARGET_TYPEMASK_VZ_IGNORE),
         ),
-        acc_enu_mps2: enu(
+        acc_enu_m_s2: enu(
             (sp.afx, M::POSITION_TARGET_TYPEMASK_AX_IGNORE),
             (sp.afy, M::POSITION_TARGET_TYPEMASK_AY_IGNORE),
             (sp.afz, M::POSITION_TARGET_TYPEMASK_AZ_IGNORE),
@@ -101,9 +101,9 @@ mod tests {
         };
         let s = setpoint_from_local_ned(&sp).unwrap();
         assert_eq!(s.pos_enu_m, Vector3::new(2.0, 1.0, 3.0));
-        assert_eq!(s.vel_enu_mps.y, 0.5, "NED vx is ENU north");
-        assert!(s.vel_enu_mps.x.is_nan() && s.vel_enu_mps.z.is_nan());
-        assert!(s.acc_enu_mps2.iter().all(|a| a.is_nan()));
+        assert_eq!(s.vel_enu_m_s.y, 0.5, "NED vx is ENU north");
+        assert!(s.vel_enu_m_s.x.is_nan() && s.vel_enu_m_s.z.is_nan());
+        assert!(s.acc_enu_m_s2.iter().all(|a| a.is_nan()));
         assert!((s.yaw_rad - FRAC_PI_2).abs() < 1e-12, "NED yaw 0 = north");
         assert!(s.yaw_rate_radps.is_nan());
         let body = SET_POSITION_TARGET_LOCAL_NED_DATA {

@@ -157,7 +157,7 @@ pub fn attitude_quaternion(src: &StreamSource) -> FromComponent {
 pub fn local_position_ned(src: &StreamSource) -> FromComponent {
     let s = src.sim.vehicle().state();
     let [x, y, z] = enu_to_ned(s.pos_enu_m);
-    let [vx, vy, vz] = enu_to_ned(s.vel_enu_mps);
+    let [vx, vy, vz] = enu_to_ned(s.vel_enu_m_s);
     let msg = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
         time_boot_ms: src.time_boot_ms(),
         x,
@@ -174,7 +174,7 @@ pub fn local_position_ned(src: &StreamSource) -> FromComponent {
 pub fn global_position_int(src: &StreamSource) -> FromComponent {
     let s = src.sim.vehicle().state();
     let geo = src.sim.frame().to_geodetic(&s.pos_enu_m);
-    let [vx, vy, vz] = enu_to_ned(s.vel_enu_mps).map(m_s_to_cm_s);
+    let [vx, vy, vz] = enu_to_ned(s.vel_enu_m_s).map(m_s_to_cm_s);
     let msg = MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
         time_boot_ms: src.time_boot_ms(),
         lat: deg_to_e7(geo.lat_deg),
@@ -225,9 +225,9 @@ pub fn extended_sys_state(src: &StreamSource) -> FromComponent {
 pub fn gps_raw_int(src: &StreamSource) -> FromComponent {
     let s = src.sim.vehicle().state();
     let geo = src.sim.frame().to_geodetic(&s.pos_enu_m);
-    let speed = s.vel_enu_mps.xy().norm();
+    let speed = s.vel_enu_m_s.xy().norm();
     // Course over ground: the velocity's NED heading, atan2(east, north).
-    let cog = s.vel_enu_mps.x.atan2(s.vel_enu_mps.y);
+    let cog = s.vel_enu_m_s.x.atan2(s.vel_enu_m_s.y);
     let msg = MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
         time_usec: time_usec_from_s(src.sim.t_s()),
         lat: deg_to_e7(geo.lat_deg),
@@ -300,7 +300,7 @@ pub fn gimbal_device_attitude_status(src: &StreamSource) -> FromComponent {
 
 /// The actor's GPS module's GLOBAL_POSITION_INT for one noisy fix; no heading.
 pub fn actor_fix(fix: &GpsFix) -> MavMessage {
-    let [vx, vy, vz] = enu_to_ned(fix.vel_enu_mps).map(m_s_to_cm_s);
+    let [vx, vy, vz] = enu_to_ned(fix.vel_enu_m_s).map(m_s_to_cm_s);
     MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
         time_boot_ms: time_boot_ms_from_s(fix.t_s),
         lat: deg_to_e7(fix.geodetic.lat_deg),

@@ -70,11 +70,11 @@ system_config! {
     forecaster: toml::Table,
     /// The director publishes the shot to film (`cinepilot_director::DirectorParams`).
     director: toml::Table,
-    /// The planner's params are `cinepilot_planner::process::PlannerParams`.
+    /// The planner's params are `cinepilot_planner::params::PlannerParams`.
     planner: toml::Table,
     /// The autopilot link's params are `autopilot::AutopilotParams`.
     autopilot: toml::Table,
-    /// The simulator's params are `cinepilot_sim::process::SimParams`.
+    /// The simulator's params are `cinepilot_sim::params::SimParams`.
     sim: toml::Table,
 }
 

@@ -8,9 +8,9 @@ use rt_config::{Params, SystemConfig};
 /// Parses and validates the params of every process whose library owns its params type.
 pub fn check(cfg: &SystemConfig) -> Result<(), String> {
     checked::<cinepilot_forecaster::ForecasterConfig>(cfg, "forecaster")?;
-    checked::<cinepilot_planner::process::PlannerParams>(cfg, "planner")?;
+    checked::<cinepilot_planner::params::PlannerParams>(cfg, "planner")?;
     checked::<autopilot::AutopilotParams>(cfg, "autopilot")?;
-    checked::<cinepilot_sim::process::SimParams>(cfg, "sim")?;
+    checked::<cinepilot_sim::params::SimParams>(cfg, "sim")?;
     checked::<cinepilot_detector::DetectorParams>(cfg, "detector")?;
     checked::<cinepilot_tracker::params::TrackerParams>(cfg, "tracker")?;
     if cfg.director.enabled {

@@ -4,7 +4,7 @@
 //! trajectory and says why, once (the decision is `cinepilot_planner::hold`).
 
 use cinepilot_planner::hold::{decide, HoldChange, HoldLog, MaxAges, PlanOutcome};
-use cinepilot_planner::process::{
+use cinepilot_planner::params::{
     fill_hold, fill_message, forecast_samples, shot_from_message, transition, PlannerParams,
 };
 use cinepilot_planner::{ActorSample, DroneState, PlanRequest, Planner, PlannerConfig, Shot};

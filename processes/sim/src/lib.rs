@@ -7,7 +7,7 @@ pub mod gimbal;
 pub mod gps;
 pub mod mavlink_server;
 pub mod modes;
-pub mod process;
+pub mod params;
 pub mod vehicle;
 pub mod world;
 

@@ -4,7 +4,7 @@
 //! with ground truth on `sim_truth` and a collision watch.
 
 use cinepilot_sim::mavlink_server::MavlinkServer;
-use cinepilot_sim::process::SimParams;
+use cinepilot_sim::params::SimParams;
 use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{ActorKind, SimTruth};
 use std::sync::Arc;

@@ -3,7 +3,7 @@
 //! scoring samples the report and the figures share.
 
 use cinepilot_eval::metrics::PathSample;
-use cinepilot_planner::process::PlannerParams;
+use cinepilot_planner::params::PlannerParams;
 use harness::{Bus, FrameSubscriber, Subscriber};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shared_types::{ActorForecast, Detections, SimTruth, Track, Trajectory};

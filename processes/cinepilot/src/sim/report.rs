@@ -9,7 +9,7 @@ use cinepilot_eval::figures::flight::{FlightFigures, PlanLine};
 use cinepilot_eval::metrics::{
     self, actor_visible, clearance_m, FlightScore, FramingScore, PathSample, Pinhole, ScoreConfig,
 };
-use cinepilot_planner::process::PlannerParams;
+use cinepilot_planner::params::PlannerParams;
 use nalgebra::Vector3;
 use serde::Serialize;
 use shared_types::stats::name_str;

@@ -83,7 +83,7 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
         }
         None => WorldMap::default(),
     };
-    let planner: cinepilot_planner::process::PlannerParams = cfg
+    let planner: cinepilot_planner::params::PlannerParams = cfg
         .params("planner", &cfg.planner.params)
         .map_err(|e| e.to_string())?;
     let autopilot: autopilot::AutopilotParams = cfg

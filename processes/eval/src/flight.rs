@@ -7,7 +7,7 @@ use std::sync::Arc;
 use cinepilot_forecaster::{Fix, Forecaster, ForecasterConfig};
 use cinepilot_planner::{
     ActorSample, DroneState, Framing, PlanRequest, Planner, PlannerConfig, Shot, SignedDistanceMap,
-    Trajectory,
+    TimedTrajectory,
 };
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -125,7 +125,7 @@ pub struct Scene<'a> {
 
 impl Scene<'_> {
     /// Point `i` of `tr` with the truth at its time.
-    fn truth(&self, tr: &Trajectory, i: usize) -> PathSample {
+    fn truth(&self, tr: &TimedTrajectory, i: usize) -> PathSample {
         let t = tr.t0 + i as f64 * tr.dt;
         PathSample {
             t_s: t,
@@ -252,7 +252,7 @@ pub fn receding_horizon(
     };
     let mut next_fix = 0.0;
     let mut drone = scene.start_state();
-    let mut previous: Option<Trajectory> = None;
+    let mut previous: Option<TimedTrajectory> = None;
     for k in 0..replans {
         let t = k as f64 * replan_dt;
         while next_fix <= t + 1e-9 {
@@ -319,12 +319,12 @@ pub fn receding_horizon(
 }
 
 /// A trajectory that stays at `position` over the times of `plan`.
-fn hold(plan: &Trajectory, position: Vector3<f64>) -> Trajectory {
-    Trajectory::from_positions(plan.t0, plan.dt, vec![position; plan.positions.len()])
+fn hold(plan: &TimedTrajectory, position: Vector3<f64>) -> TimedTrajectory {
+    TimedTrajectory::from_positions(plan.t0, plan.dt, vec![position; plan.positions.len()])
 }
 
 /// Velocity of `tr` at `t` by linear interpolation of its sampled velocities.
-fn velocity_at(tr: &Trajectory, t: f64) -> Vector3<f64> {
+fn velocity_at(tr: &TimedTrajectory, t: f64) -> Vector3<f64> {
     let last = (tr.velocities.len() - 1) as f64;
     let u = ((t - tr.t0) / tr.dt).clamp(0.0, last);
     let i = (u.floor() as usize).min(tr.velocities.len() - 2);

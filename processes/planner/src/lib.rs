@@ -39,4 +39,4 @@ pub use planner::{
 pub use scenario::{plan_scenario, PlanReport, Scenario};
 pub use sdf::SignedDistanceMap;
 pub use shot::{Framing, Shot, ShotParams, ShotScale};
-pub use trajectory::{DynamicLimits, LimitCheck, Trajectory};
+pub use trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};

@@ -29,7 +29,7 @@ struct PlannerStage {
     forecast: Option<ActorForecast>,
     state: Option<VehicleState>,
     shot: Shot,
-    previous: Option<cinepilot_planner::Trajectory>,
+    previous: Option<cinepilot_planner::TimedTrajectory>,
     holding: HoldLog,
 }
 

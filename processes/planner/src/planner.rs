@@ -22,7 +22,7 @@ use crate::error::PlanError;
 use crate::optimizer::{covariant_descent, DescentBuffers, OptimizerConfig, StopReason};
 use crate::sdf::SignedDistanceMap;
 use crate::shot::{ideal_path, Framing, Shot};
-use crate::trajectory::{DynamicLimits, LimitCheck, Trajectory};
+use crate::trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};
 
 /// `λ1, λ2, λ3` of `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -263,7 +263,7 @@ pub struct CostBreakdown {
 /// A plan and how it was reached.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlanResult {
-    pub trajectory: Trajectory,
+    pub trajectory: TimedTrajectory,
     /// `ξ_shot` at the trajectory's times.
     pub ideal_path: Vec<Vector3<f64>>,
     /// Actor positions at the trajectory's times.
@@ -427,7 +427,7 @@ impl Planner {
     pub fn plan(
         &mut self,
         request: &PlanRequest,
-        warm_start: Option<&Trajectory>,
+        warm_start: Option<&TimedTrajectory>,
     ) -> Result<PlanResult, PlanError> {
         let started = Instant::now();
         actor::validate(request.actor_forecast)?;
@@ -529,7 +529,7 @@ impl Planner {
             .chunks_exact(3)
             .map(Vector3::from_column_slice)
             .collect();
-        let trajectory = Trajectory::from_positions(request.t0, dt, positions);
+        let trajectory = TimedTrajectory::from_positions(request.t0, dt, positions);
         let limits = trajectory.check_limits(&self.config.limits);
         Ok(PlanResult {
             trajectory,
@@ -557,7 +557,7 @@ impl Planner {
     /// smoothness cost then spends many iterations undoing). Cold: the ideal path, offset so it
     /// starts at the drone and the offset fading out linearly over the horizon (also used when
     /// the previous plan does not cover `t0`). Either way point 0 is the drone's position.
-    fn initialise(&mut self, request: &PlanRequest, warm_start: Option<&Trajectory>) {
+    fn initialise(&mut self, request: &PlanRequest, warm_start: Option<&TimedTrajectory>) {
         let (n, dt) = (self.config.points, self.config.dt_s);
         let start = request.drone.position;
         for i in 0..n {
@@ -626,7 +626,7 @@ fn raise_weights_near_the_map(
 
 /// Whether `previous` can warm-start a plan at `t0`: it must have begun by then and not yet
 /// ended (a stale plan extrapolated for seconds would start the descent far from anything).
-fn covers(previous: &Trajectory, t0: f64) -> bool {
+fn covers(previous: &TimedTrajectory, t0: f64) -> bool {
     previous.positions.len() >= 3 && previous.t0 <= t0 && t0 < previous.end_time()
 }
 

@@ -33,9 +33,10 @@ pub struct LimitCheck {
     pub within_limits: bool,
 }
 
-/// Drone states at `t0 + i dt`.
+/// Drone states at `t0 + i dt`, in seconds of the plan's clock (the bus message built from it is
+/// `shared_types::Trajectory`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
+pub struct TimedTrajectory {
     /// Time of the first point, s (the plan's clock).
     pub t0: f64,
     /// Spacing of the points, s.
@@ -48,7 +49,7 @@ pub struct Trajectory {
     pub accelerations: Vec<Vector3<f64>>,
 }
 
-impl Trajectory {
+impl TimedTrajectory {
     /// Differentiates `positions` (at least 3 points).
     pub fn from_positions(t0: f64, dt: f64, positions: Vec<Vector3<f64>>) -> Self {
         let n = positions.len();
@@ -109,7 +110,7 @@ mod tests {
             let t = i as f64 * 0.1;
             v0 * t + a * (0.5 * t * t)
         });
-        let tr = Trajectory::from_positions(3.0, 0.1, pos.collect());
+        let tr = TimedTrajectory::from_positions(3.0, 0.1, pos.collect());
         assert!((tr.velocities[5] - (v0 + a * 0.5)).norm() < 1e-12);
         assert!(tr.accelerations.iter().all(|x| (x - a).norm() < 1e-9));
         assert!((tr.position_at(3.05) - (v0 * 0.05 + a * 0.00125)).norm() < 3e-3);

@@ -3,7 +3,7 @@
 
 use std::hint::black_box;
 
-use cinepilot_sim::actor::{Actor, ActorKind, ActorScript, Pattern};
+use cinepilot_sim::actor::{Actor, MotionKind, ActorScript, Pattern};
 use cinepilot_sim::gimbal::{Gimbal, GimbalConfig, GimbalSetpoint, YawFrame};
 use cinepilot_sim::modes::Command;
 use cinepilot_sim::vehicle::{Setpoint, Vehicle, VehicleConfig};
@@ -23,7 +23,7 @@ fn models(c: &mut Criterion) {
     let mut gimbal = Gimbal::new(GimbalConfig::default());
     gimbal.command(&GimbalSetpoint::rates(0.1, 0.2, YawFrame::Earth), 0.0);
     let script = ActorScript {
-        kind: ActorKind::Run,
+        kind: MotionKind::Run,
         pattern: Pattern::ZigZag {
             leg_s: 5.0,
             angle_deg: 30.0,

@@ -17,10 +17,11 @@ use world::angle::wrap_pi;
 /// Height of the ground [m] at an ENU (x east, y north) position [m].
 pub type Terrain = dyn Fn(f64, f64) -> f64 + Send;
 
-/// What the actor is.
+/// How the actor moves (the `kind` key of `[sim.actor]`): walking, running, cycling or driving,
+/// each with its own motion limits. What the actor is, on the bus, is `shared_types::ActorKind`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
-pub enum ActorKind {
+pub enum MotionKind {
     #[default]
     Walk,
     Run,
@@ -28,7 +29,7 @@ pub enum ActorKind {
     Car,
 }
 
-/// Typical motion limits of an actor kind.
+/// Typical motion limits of a motion kind.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KindLimits {
     pub cruise_speed_m_s: f64,
@@ -39,7 +40,7 @@ pub struct KindLimits {
     pub max_lateral_accel_m_s2: f64,
 }
 
-impl ActorKind {
+impl MotionKind {
     pub fn limits(self) -> KindLimits {
         let (cruise, max, accel, decel, turn_deg, lateral) = match self {
             Self::Walk => (1.4, 2.2, 1.0, 1.5, 120.0, 2.0),
@@ -113,7 +114,7 @@ impl Default for Wander {
 #[serde(deny_unknown_fields)]
 pub struct ActorScript {
     #[serde(default)]
-    pub kind: ActorKind,
+    pub kind: MotionKind,
     /// Start position, east and north [m].
     #[serde(default)]
     pub start_enu_m: [f64; 2],
@@ -133,7 +134,7 @@ pub struct ActorScript {
 impl Default for ActorScript {
     fn default() -> Self {
         Self {
-            kind: ActorKind::Walk,
+            kind: MotionKind::Walk,
             start_enu_m: [0.0, 0.0],
             heading_deg: 0.0,
             speed_m_s: None,
@@ -373,7 +374,7 @@ mod tests {
         0.0
     }
 
-    fn script(kind: ActorKind, pattern: Pattern) -> ActorScript {
+    fn script(kind: MotionKind, pattern: Pattern) -> ActorScript {
         ActorScript {
             kind,
             pattern,
@@ -396,10 +397,10 @@ mod tests {
     #[test]
     fn speeds_stay_in_range_and_near_cruise_for_every_kind() {
         for kind in [
-            ActorKind::Walk,
-            ActorKind::Run,
-            ActorKind::Bicycle,
-            ActorKind::Car,
+            MotionKind::Walk,
+            MotionKind::Run,
+            MotionKind::Bicycle,
+            MotionKind::Car,
         ] {
             let l = kind.limits();
             let zig = Pattern::ZigZag {
@@ -422,7 +423,7 @@ mod tests {
 
     #[test]
     fn acceleration_is_bounded_by_the_kind_limits() {
-        for kind in [ActorKind::Walk, ActorKind::Car] {
+        for kind in [MotionKind::Walk, MotionKind::Car] {
             let l = kind.limits();
             let bound = l
                 .max_accel_m_s2
@@ -461,7 +462,7 @@ mod tests {
     fn u_turn_reverses_heading() {
         let s = ActorScript {
             heading_deg: 90.0,
-            ..script(ActorKind::Run, Pattern::UTurn { after_s: 10.0 })
+            ..script(MotionKind::Run, Pattern::UTurn { after_s: 10.0 })
         };
         let states = run(s, 30.0);
         let before = states[999].heading_rad;
@@ -479,7 +480,7 @@ mod tests {
     fn stop_and_go_comes_to_a_full_stop_and_moves_again() {
         let states = run(
             script(
-                ActorKind::Bicycle,
+                MotionKind::Bicycle,
                 Pattern::StopAndGo {
                     go_s: 10.0,
                     stop_s: 6.0,
@@ -504,7 +505,7 @@ mod tests {
         let s = ActorScript {
             wander,
             ..script(
-                ActorKind::Walk,
+                MotionKind::Walk,
                 Pattern::Curve {
                     turn_rate_deg_s: 10.0,
                 },
@@ -533,7 +534,7 @@ mod tests {
                 y_m: 12.0,
             },
         ];
-        let states = run(script(ActorKind::Walk, Pattern::Waypoints { points }), 30.0);
+        let states = run(script(MotionKind::Walk, Pattern::Waypoints { points }), 30.0);
         let at = |t: f64| states[(t / DT).round() as usize - 1].pos_enu_m;
         assert!(
             (at(10.0) - Vector3::new(10.0, 0.0, 0.0)).norm() < 1.5,
@@ -555,7 +556,7 @@ mod tests {
     fn same_seed_gives_the_same_track_and_another_seed_another() {
         let zig = || {
             script(
-                ActorKind::Walk,
+                MotionKind::Walk,
                 Pattern::ZigZag {
                     leg_s: 4.0,
                     angle_deg: 20.0,
@@ -572,7 +573,7 @@ mod tests {
     #[test]
     fn actor_follows_the_terrain() {
         let slope = |x: f64, _: f64| 0.1 * x;
-        let mut a = Actor::new(script(ActorKind::Run, Pattern::Straight {}), &slope).unwrap();
+        let mut a = Actor::new(script(MotionKind::Run, Pattern::Straight {}), &slope).unwrap();
         for _ in 0..1000 {
             a.step(DT, &slope);
         }
@@ -588,7 +589,7 @@ mod tests {
              [pattern]\ntype = \"zig_zag\"\nleg_s = 5.0\nangle_deg = 20.0\n",
         )
         .unwrap();
-        assert_eq!(s.kind, ActorKind::Car);
+        assert_eq!(s.kind, MotionKind::Car);
         assert_eq!(
             s.pattern,
             Pattern::ZigZag {
@@ -626,6 +627,6 @@ mod tests {
                 },
             ],
         };
-        assert!(Actor::new(script(ActorKind::Walk, backwards), &flat).is_err());
+        assert!(Actor::new(script(MotionKind::Walk, backwards), &flat).is_err());
     }
 }

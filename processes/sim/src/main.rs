@@ -119,11 +119,11 @@ impl Stage for SimStage {
 }
 
 fn actor_kind(params: &SimParams) -> ActorKind {
-    use cinepilot_sim::actor::ActorKind as Sim;
+    use cinepilot_sim::actor::MotionKind;
     match params.world.actor.kind {
-        Sim::Walk | Sim::Run => ActorKind::Person,
-        Sim::Bicycle => ActorKind::Bicycle,
-        Sim::Car => ActorKind::Car,
+        MotionKind::Walk | MotionKind::Run => ActorKind::Person,
+        MotionKind::Bicycle => ActorKind::Bicycle,
+        MotionKind::Car => ActorKind::Car,
     }
 }
 

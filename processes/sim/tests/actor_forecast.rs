@@ -3,14 +3,14 @@
 //! 10 s forecasts stay within a bound of where the actor really goes.
 
 use cinepilot_forecaster::{Fix, Forecaster, ForecasterConfig};
-use cinepilot_sim::actor::{ActorKind, ActorScript, Pattern};
+use cinepilot_sim::actor::{MotionKind, ActorScript, Pattern};
 use cinepilot_sim::{SimConfig, SimState};
 
 #[test]
 fn forecaster_follows_the_simulated_actor_gps() {
     let config = SimConfig {
         actor: ActorScript {
-            kind: ActorKind::Run,
+            kind: MotionKind::Run,
             pattern: Pattern::ZigZag {
                 leg_s: 30.0,
                 angle_deg: 20.0,

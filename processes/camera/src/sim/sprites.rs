@@ -30,7 +30,7 @@ pub struct Sprite {
 }
 
 /// A person followed over consecutive frames: a walk cycle, walking to the right.
-pub struct Track {
+pub struct SpriteTrack {
     pub frames: Vec<Sprite>,
     /// [px] median height of the person in the source video.
     pub height_px: f32,
@@ -38,7 +38,7 @@ pub struct Track {
 
 /// The people cut out of the video, longest track first.
 pub struct SpriteSet {
-    pub tracks: Vec<Track>,
+    pub tracks: Vec<SpriteTrack>,
 }
 
 /// Frames sampled for the background median.
@@ -116,7 +116,7 @@ impl SpriteSet {
         let Ok(index) = std::fs::read_to_string(dir.join("index.txt")) else {
             return Ok(None);
         };
-        let mut tracks: Vec<Track> = Vec::new();
+        let mut tracks: Vec<SpriteTrack> = Vec::new();
         for line in index.lines() {
             let f: Vec<&str> = line.split_whitespace().collect();
             let [t, i, anchor, height] = f[..] else {
@@ -137,7 +137,7 @@ impl SpriteSet {
             let mut bgr = Mat::default();
             core::merge(&channels, &mut bgr).map_err(|e| e.to_string())?;
             if tracks.len() <= t {
-                tracks.resize_with(t + 1, || Track {
+                tracks.resize_with(t + 1, || SpriteTrack {
                     frames: Vec::new(),
                     height_px,
                 });
@@ -381,7 +381,7 @@ fn find_tracks(
     cap: &mut VideoCapture,
     background: &Mat,
     frames: usize,
-) -> opencv::Result<Vec<Track>> {
+) -> opencv::Result<Vec<SpriteTrack>> {
     let (mut frame, mut mask, mut labels) = (Mat::default(), Mat::default(), Mat::default());
     let mut open: Vec<Building> = Vec::new();
     let mut done: Vec<Building> = Vec::new();
@@ -444,7 +444,7 @@ fn find_tracks(
             } else {
                 t.sprites
             };
-            Ok(Track {
+            Ok(SpriteTrack {
                 frames,
                 height_px: heights[heights.len() / 2] as f32,
             })

@@ -33,8 +33,7 @@ pub struct LimitCheck {
     pub within_limits: bool,
 }
 
-/// Drone states at `t0 + i dt`, in seconds of the plan's clock (the bus message built from it is
-/// `shared_types::Trajectory`).
+/// Drone states at `t0 + i dt` (the bus message built from it is `shared_types::Trajectory`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TimedTrajectory {
     /// Time of the first point, s (the plan's clock).

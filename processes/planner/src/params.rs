@@ -172,7 +172,11 @@ pub fn transition(from: Shot, to: Shot, t_now: f64, duration_s: f64) -> Shot {
 }
 
 /// Writes `tr` into a trajectory message, yaw facing the actor at each point.
-pub fn fill_message(tr: &TimedTrajectory, actor: &[Vector3<f64>], m: &mut shared_types::Trajectory) {
+pub fn fill_message(
+    tr: &TimedTrajectory,
+    actor: &[Vector3<f64>],
+    m: &mut shared_types::Trajectory,
+) {
     let n = tr.positions.len().min(shared_types::MAX_HORIZON_POINTS);
     m.t_start_ns = (tr.t0 * 1e9).round() as u64;
     m.dt_s = tr.dt;

@@ -3,7 +3,7 @@
 
 use std::hint::black_box;
 
-use cinepilot_sim::actor::{Actor, MotionKind, ActorScript, Pattern};
+use cinepilot_sim::actor::{Actor, ActorScript, MotionKind, Pattern};
 use cinepilot_sim::gimbal::{Gimbal, GimbalConfig, GimbalSetpoint, YawFrame};
 use cinepilot_sim::modes::Command;
 use cinepilot_sim::vehicle::{Setpoint, Vehicle, VehicleConfig};

@@ -534,7 +534,10 @@ mod tests {
                 y_m: 12.0,
             },
         ];
-        let states = run(script(MotionKind::Walk, Pattern::Waypoints { points }), 30.0);
+        let states = run(
+            script(MotionKind::Walk, Pattern::Waypoints { points }),
+            30.0,
+        );
         let at = |t: f64| states[(t / DT).round() as usize - 1].pos_enu_m;
         assert!(
             (at(10.0) - Vector3::new(10.0, 0.0, 0.0)).norm() < 1.5,

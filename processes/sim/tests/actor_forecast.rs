@@ -3,7 +3,7 @@
 //! 10 s forecasts stay within a bound of where the actor really goes.
 
 use cinepilot_forecaster::{Fix, Forecaster, ForecasterConfig};
-use cinepilot_sim::actor::{MotionKind, ActorScript, Pattern};
+use cinepilot_sim::actor::{ActorScript, MotionKind, Pattern};
 use cinepilot_sim::{SimConfig, SimState};
 
 #[test]

@@ -20,8 +20,8 @@ pub mod hold;
 pub mod map;
 pub mod occupancy;
 pub mod optimizer;
+pub mod params;
 pub mod planner;
-pub mod process;
 pub mod scenario;
 pub mod sdf;
 pub mod shot;
@@ -39,4 +39,4 @@ pub use planner::{
 pub use scenario::{plan_scenario, PlanReport, Scenario};
 pub use sdf::SignedDistanceMap;
 pub use shot::{Framing, Shot, ShotParams, ShotScale};
-pub use trajectory::{DynamicLimits, LimitCheck, Trajectory};
+pub use trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};

@@ -22,7 +22,7 @@ use crate::error::PlanError;
 use crate::optimizer::{covariant_descent, DescentBuffers, OptimizerConfig, StopReason};
 use crate::sdf::SignedDistanceMap;
 use crate::shot::{ideal_path, Framing, Shot};
-use crate::trajectory::{DynamicLimits, LimitCheck, Trajectory};
+use crate::trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};
 
 /// `λ1, λ2, λ3` of `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -125,9 +125,11 @@ pub struct PlannerConfig {
     /// Radius of the sphere the drone keeps away from the actor, m.
     pub actor_radius_m: f64,
     /// Floor of the speed weighting of `J_obs` and `J_occ`, m/s.
-    pub speed_floor_mps: f64,
+    #[serde(alias = "speed_floor_mps")]
+    pub speed_floor_m_s: f64,
     /// Below this horizontal speed the actor's heading is held, m/s.
-    pub heading_hold_speed_mps: f64,
+    #[serde(alias = "heading_hold_speed_mps")]
+    pub heading_hold_speed_m_s: f64,
     /// Lowest altitude (ENU z, m) the ideal shot path may ask for. A ground actor's GPS altitude
     /// is noisy by metres; without a floor the shot's tilt above that noise can put the ideal
     /// camera position near or below the ground. None: no floor.
@@ -153,8 +155,8 @@ impl Default for PlannerConfig {
             occlusion_samples: 10,
             drone_radius_m: 0.5,
             actor_radius_m: 1.0,
-            speed_floor_mps: 1.0,
-            heading_hold_speed_mps: 0.3,
+            speed_floor_m_s: 1.0,
+            heading_hold_speed_m_s: 0.3,
             min_altitude_m: None,
             framing: Framing::default(),
             optimizer: OptimizerConfig::default(),
@@ -195,7 +197,7 @@ impl PlannerConfig {
             ),
             ("drone_radius_m", self.drone_radius_m),
             ("actor_radius_m", self.actor_radius_m),
-            ("speed_floor_mps", self.speed_floor_mps),
+            ("speed_floor_m_s", self.speed_floor_m_s),
             ("safety.margin_m", self.safety.margin_m),
         ];
         for (field, v) in non_negative {
@@ -261,7 +263,7 @@ pub struct CostBreakdown {
 /// A plan and how it was reached.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlanResult {
-    pub trajectory: Trajectory,
+    pub trajectory: TimedTrajectory,
     /// `ξ_shot` at the trajectory's times.
     pub ideal_path: Vec<Vector3<f64>>,
     /// Actor positions at the trajectory's times.
@@ -348,7 +350,7 @@ impl Planner {
     ) -> Objective<'a> {
         let speed = SpeedWeight {
             dt: config.dt_s,
-            floor: config.speed_floor_mps,
+            floor: config.speed_floor_m_s,
         };
         Objective {
             config,
@@ -425,7 +427,7 @@ impl Planner {
     pub fn plan(
         &mut self,
         request: &PlanRequest,
-        warm_start: Option<&Trajectory>,
+        warm_start: Option<&TimedTrajectory>,
     ) -> Result<PlanResult, PlanError> {
         let started = Instant::now();
         actor::validate(request.actor_forecast)?;
@@ -445,7 +447,7 @@ impl Planner {
         }
         actor::headings(
             &self.actor_velocity,
-            self.config.heading_hold_speed_mps,
+            self.config.heading_hold_speed_m_s,
             self.last_heading,
             &mut self.headings,
         );
@@ -527,7 +529,7 @@ impl Planner {
             .chunks_exact(3)
             .map(Vector3::from_column_slice)
             .collect();
-        let trajectory = Trajectory::from_positions(request.t0, dt, positions);
+        let trajectory = TimedTrajectory::from_positions(request.t0, dt, positions);
         let limits = trajectory.check_limits(&self.config.limits);
         Ok(PlanResult {
             trajectory,
@@ -555,7 +557,7 @@ impl Planner {
     /// smoothness cost then spends many iterations undoing). Cold: the ideal path, offset so it
     /// starts at the drone and the offset fading out linearly over the horizon (also used when
     /// the previous plan does not cover `t0`). Either way point 0 is the drone's position.
-    fn initialise(&mut self, request: &PlanRequest, warm_start: Option<&Trajectory>) {
+    fn initialise(&mut self, request: &PlanRequest, warm_start: Option<&TimedTrajectory>) {
         let (n, dt) = (self.config.points, self.config.dt_s);
         let start = request.drone.position;
         for i in 0..n {
@@ -624,7 +626,7 @@ fn raise_weights_near_the_map(
 
 /// Whether `previous` can warm-start a plan at `t0`: it must have begun by then and not yet
 /// ended (a stale plan extrapolated for seconds would start the descent far from anything).
-fn covers(previous: &Trajectory, t0: f64) -> bool {
+fn covers(previous: &TimedTrajectory, t0: f64) -> bool {
     previous.positions.len() >= 3 && previous.t0 <= t0 && t0 < previous.end_time()
 }
 

@@ -8,15 +8,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DynamicLimits {
-    pub max_speed_mps: f64,
-    pub max_acceleration_mps2: f64,
+    #[serde(alias = "max_speed_mps")]
+    pub max_speed_m_s: f64,
+    #[serde(alias = "max_acceleration_mps2")]
+    pub max_acceleration_m_s2: f64,
 }
 
 impl Default for DynamicLimits {
     fn default() -> Self {
         Self {
-            max_speed_mps: 7.5,
-            max_acceleration_mps2: 5.0,
+            max_speed_m_s: 7.5,
+            max_acceleration_m_s2: 5.0,
         }
     }
 }
@@ -24,14 +26,16 @@ impl Default for DynamicLimits {
 /// The largest speed and acceleration along a trajectory and whether they respect the limits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LimitCheck {
-    pub max_speed_mps: f64,
-    pub max_acceleration_mps2: f64,
+    #[serde(alias = "max_speed_mps")]
+    pub max_speed_m_s: f64,
+    #[serde(alias = "max_acceleration_mps2")]
+    pub max_acceleration_m_s2: f64,
     pub within_limits: bool,
 }
 
-/// Drone states at `t0 + i dt`.
+/// Drone states at `t0 + i dt` (the bus message built from it is `shared_types::Trajectory`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
+pub struct TimedTrajectory {
     /// Time of the first point, s (the plan's clock).
     pub t0: f64,
     /// Spacing of the points, s.
@@ -44,7 +48,7 @@ pub struct Trajectory {
     pub accelerations: Vec<Vector3<f64>>,
 }
 
-impl Trajectory {
+impl TimedTrajectory {
     /// Differentiates `positions` (at least 3 points).
     pub fn from_positions(t0: f64, dt: f64, positions: Vec<Vector3<f64>>) -> Self {
         let n = positions.len();
@@ -86,9 +90,9 @@ impl Trajectory {
         let max_norm = |v: &[Vector3<f64>]| v.iter().map(|x| x.norm()).fold(0.0, f64::max);
         let (speed, accel) = (max_norm(&self.velocities), max_norm(&self.accelerations));
         LimitCheck {
-            max_speed_mps: speed,
-            max_acceleration_mps2: accel,
-            within_limits: speed <= limits.max_speed_mps && accel <= limits.max_acceleration_mps2,
+            max_speed_m_s: speed,
+            max_acceleration_m_s2: accel,
+            within_limits: speed <= limits.max_speed_m_s && accel <= limits.max_acceleration_m_s2,
         }
     }
 }
@@ -105,11 +109,11 @@ mod tests {
             let t = i as f64 * 0.1;
             v0 * t + a * (0.5 * t * t)
         });
-        let tr = Trajectory::from_positions(3.0, 0.1, pos.collect());
+        let tr = TimedTrajectory::from_positions(3.0, 0.1, pos.collect());
         assert!((tr.velocities[5] - (v0 + a * 0.5)).norm() < 1e-12);
         assert!(tr.accelerations.iter().all(|x| (x - a).norm() < 1e-9));
         assert!((tr.position_at(3.05) - (v0 * 0.05 + a * 0.00125)).norm() < 3e-3);
         let check = tr.check_limits(&DynamicLimits::default());
-        assert!(check.within_limits && check.max_speed_mps > 2.0);
+        assert!(check.within_limits && check.max_speed_m_s > 2.0);
     }
 }

@@ -3,7 +3,7 @@
 
 use std::hint::black_box;
 
-use cinepilot_sim::actor::{Actor, ActorKind, ActorScript, Pattern};
+use cinepilot_sim::actor::{Actor, ActorScript, MotionKind, Pattern};
 use cinepilot_sim::gimbal::{Gimbal, GimbalConfig, GimbalSetpoint, YawFrame};
 use cinepilot_sim::modes::Command;
 use cinepilot_sim::vehicle::{Setpoint, Vehicle, VehicleConfig};
@@ -17,13 +17,13 @@ fn models(c: &mut Criterion) {
     let flat = |_: f64, _: f64| 0.0;
     let mut vehicle = Vehicle::new(VehicleConfig::default(), Vector3::zeros(), 0.0);
     let sp = Setpoint {
-        vel_enu_mps: Vector3::new(2.0, 1.0, 0.0),
+        vel_enu_m_s: Vector3::new(2.0, 1.0, 0.0),
         ..Setpoint::position(Vector3::new(50.0, 20.0, 10.0), 1.0)
     };
     let mut gimbal = Gimbal::new(GimbalConfig::default());
     gimbal.command(&GimbalSetpoint::rates(0.1, 0.2, YawFrame::Earth), 0.0);
     let script = ActorScript {
-        kind: ActorKind::Run,
+        kind: MotionKind::Run,
         pattern: Pattern::ZigZag {
             leg_s: 5.0,
             angle_deg: 30.0,

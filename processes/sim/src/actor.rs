@@ -17,10 +17,11 @@ use world::angle::wrap_pi;
 /// Height of the ground [m] at an ENU (x east, y north) position [m].
 pub type Terrain = dyn Fn(f64, f64) -> f64 + Send;
 
-/// What the actor is.
+/// How the actor moves (the `kind` key of `[sim.actor]`): walking, running, cycling or driving,
+/// each with its own motion limits. What the actor is, on the bus, is `shared_types::ActorKind`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
-pub enum ActorKind {
+pub enum MotionKind {
     #[default]
     Walk,
     Run,
@@ -28,18 +29,18 @@ pub enum ActorKind {
     Car,
 }
 
-/// Typical motion limits of an actor kind.
+/// Typical motion limits of a motion kind.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KindLimits {
-    pub cruise_speed_mps: f64,
-    pub max_speed_mps: f64,
-    pub max_accel_mps2: f64,
-    pub max_decel_mps2: f64,
+    pub cruise_speed_m_s: f64,
+    pub max_speed_m_s: f64,
+    pub max_accel_m_s2: f64,
+    pub max_decel_m_s2: f64,
     pub max_turn_rate_radps: f64,
-    pub max_lateral_accel_mps2: f64,
+    pub max_lateral_accel_m_s2: f64,
 }
 
-impl ActorKind {
+impl MotionKind {
     pub fn limits(self) -> KindLimits {
         let (cruise, max, accel, decel, turn_deg, lateral) = match self {
             Self::Walk => (1.4, 2.2, 1.0, 1.5, 120.0, 2.0),
@@ -48,12 +49,12 @@ impl ActorKind {
             Self::Car => (12.0, 30.0, 3.0, 6.0, 30.0, 4.0),
         };
         KindLimits {
-            cruise_speed_mps: cruise,
-            max_speed_mps: max,
-            max_accel_mps2: accel,
-            max_decel_mps2: decel,
+            cruise_speed_m_s: cruise,
+            max_speed_m_s: max,
+            max_accel_m_s2: accel,
+            max_decel_m_s2: decel,
             max_turn_rate_radps: f64::to_radians(turn_deg),
-            max_lateral_accel_mps2: lateral,
+            max_lateral_accel_m_s2: lateral,
         }
     }
 }
@@ -113,7 +114,7 @@ impl Default for Wander {
 #[serde(deny_unknown_fields)]
 pub struct ActorScript {
     #[serde(default)]
-    pub kind: ActorKind,
+    pub kind: MotionKind,
     /// Start position, east and north [m].
     #[serde(default)]
     pub start_enu_m: [f64; 2],
@@ -121,8 +122,8 @@ pub struct ActorScript {
     #[serde(default)]
     pub heading_deg: f64,
     /// Commanded speed [m/s]; the kind's cruise speed when absent.
-    #[serde(default)]
-    pub speed_mps: Option<f64>,
+    #[serde(default, alias = "speed_mps")]
+    pub speed_m_s: Option<f64>,
     pub pattern: Pattern,
     #[serde(default)]
     pub wander: Wander,
@@ -133,10 +134,10 @@ pub struct ActorScript {
 impl Default for ActorScript {
     fn default() -> Self {
         Self {
-            kind: ActorKind::Walk,
+            kind: MotionKind::Walk,
             start_enu_m: [0.0, 0.0],
             heading_deg: 0.0,
-            speed_mps: None,
+            speed_m_s: None,
             pattern: Pattern::Straight {},
             wander: Wander::default(),
             seed: 0,
@@ -157,10 +158,10 @@ pub struct ScriptError {
 pub struct ActorState {
     pub t_s: f64,
     pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
+    pub vel_enu_m_s: Vector3<f64>,
     /// [rad], 0 = east, counter-clockwise positive.
     pub heading_rad: f64,
-    pub speed_mps: f64,
+    pub speed_m_s: f64,
 }
 
 /// Gain of the heading loop toward the pattern's heading [1/s].
@@ -189,7 +190,7 @@ impl Actor {
     pub fn new(script: ActorScript, terrain: &Terrain) -> Result<Self, ScriptError> {
         validate(&script)?;
         let limits = script.kind.limits();
-        let cruise = script.speed_mps.unwrap_or(limits.cruise_speed_mps);
+        let cruise = script.speed_m_s.unwrap_or(limits.cruise_speed_m_s);
         let [x, y] = script.start_enu_m;
         Ok(Self {
             limits,
@@ -213,9 +214,9 @@ impl Actor {
         ActorState {
             t_s: self.t,
             pos_enu_m: Vector3::new(self.xy.x, self.xy.y, self.z),
-            vel_enu_mps: Vector3::new(dir.x, dir.y, self.vz),
+            vel_enu_m_s: Vector3::new(dir.x, dir.y, self.vz),
             heading_rad: self.heading,
-            speed_mps: self.speed,
+            speed_m_s: self.speed,
         }
     }
 
@@ -225,14 +226,14 @@ impl Actor {
         self.advance_wander(dt);
         let heading_cmd = heading_cmd + self.wander_heading;
         let speed_cmd =
-            (speed_cmd * (1.0 + self.wander_speed)).clamp(0.0, self.limits.max_speed_mps);
+            (speed_cmd * (1.0 + self.wander_speed)).clamp(0.0, self.limits.max_speed_m_s);
 
         let l = &self.limits;
         let dv = speed_cmd - self.speed;
-        self.speed += dv.clamp(-l.max_decel_mps2 * dt, l.max_accel_mps2 * dt);
+        self.speed += dv.clamp(-l.max_decel_m_s2 * dt, l.max_accel_m_s2 * dt);
         let max_turn = l
             .max_turn_rate_radps
-            .min(l.max_lateral_accel_mps2 / self.speed.max(0.1));
+            .min(l.max_lateral_accel_m_s2 / self.speed.max(0.1));
         let turn = (HEADING_GAIN * wrap_pi(heading_cmd - self.heading)).clamp(-max_turn, max_turn);
         self.heading = wrap_pi(self.heading + turn * dt);
 
@@ -318,11 +319,11 @@ fn validate(s: &ActorScript) -> Result<(), ScriptError> {
     if !(s.start_enu_m.iter().all(|c| c.is_finite()) && s.heading_deg.is_finite()) {
         return bad("start_enu_m/heading_deg", "must be finite");
     }
-    let max = s.kind.limits().max_speed_mps;
-    if let Some(v) = s.speed_mps {
+    let max = s.kind.limits().max_speed_m_s;
+    if let Some(v) = s.speed_m_s {
         if !(v.is_finite() && (0.0..=max).contains(&v)) {
             return bad(
-                "speed_mps",
+                "speed_m_s",
                 &format!("must be within 0..={max} m/s for {:?}", s.kind),
             );
         }
@@ -373,7 +374,7 @@ mod tests {
         0.0
     }
 
-    fn script(kind: ActorKind, pattern: Pattern) -> ActorScript {
+    fn script(kind: MotionKind, pattern: Pattern) -> ActorScript {
         ActorScript {
             kind,
             pattern,
@@ -396,10 +397,10 @@ mod tests {
     #[test]
     fn speeds_stay_in_range_and_near_cruise_for_every_kind() {
         for kind in [
-            ActorKind::Walk,
-            ActorKind::Run,
-            ActorKind::Bicycle,
-            ActorKind::Car,
+            MotionKind::Walk,
+            MotionKind::Run,
+            MotionKind::Bicycle,
+            MotionKind::Car,
         ] {
             let l = kind.limits();
             let zig = Pattern::ZigZag {
@@ -408,13 +409,13 @@ mod tests {
             };
             let states = run(script(kind, zig), 120.0);
             let after_start = &states[2000..];
-            let max = after_start.iter().map(|s| s.speed_mps).fold(0.0, f64::max);
+            let max = after_start.iter().map(|s| s.speed_m_s).fold(0.0, f64::max);
             let mean =
-                after_start.iter().map(|s| s.speed_mps).sum::<f64>() / after_start.len() as f64;
-            assert!(max <= l.max_speed_mps, "{kind:?}: {max}");
+                after_start.iter().map(|s| s.speed_m_s).sum::<f64>() / after_start.len() as f64;
+            assert!(max <= l.max_speed_m_s, "{kind:?}: {max}");
             // Wander is 5 % of the speed: the mean stays within 5 % of cruise.
             assert!(
-                (mean / l.cruise_speed_mps - 1.0).abs() < 0.05,
+                (mean / l.cruise_speed_m_s - 1.0).abs() < 0.05,
                 "{kind:?}: mean {mean}"
             );
         }
@@ -422,12 +423,12 @@ mod tests {
 
     #[test]
     fn acceleration_is_bounded_by_the_kind_limits() {
-        for kind in [ActorKind::Walk, ActorKind::Car] {
+        for kind in [MotionKind::Walk, MotionKind::Car] {
             let l = kind.limits();
             let bound = l
-                .max_accel_mps2
-                .max(l.max_decel_mps2)
-                .hypot(l.max_lateral_accel_mps2);
+                .max_accel_m_s2
+                .max(l.max_decel_m_s2)
+                .hypot(l.max_lateral_accel_m_s2);
             let states = run(
                 script(
                     kind,
@@ -450,7 +451,7 @@ mod tests {
             );
             for s in [states, zig] {
                 for w in s.windows(2) {
-                    let a = (w[1].vel_enu_mps - w[0].vel_enu_mps).norm() / DT;
+                    let a = (w[1].vel_enu_m_s - w[0].vel_enu_m_s).norm() / DT;
                     assert!(a <= bound * 1.01, "{kind:?}: {a} m/s² at {} s", w[1].t_s);
                 }
             }
@@ -461,7 +462,7 @@ mod tests {
     fn u_turn_reverses_heading() {
         let s = ActorScript {
             heading_deg: 90.0,
-            ..script(ActorKind::Run, Pattern::UTurn { after_s: 10.0 })
+            ..script(MotionKind::Run, Pattern::UTurn { after_s: 10.0 })
         };
         let states = run(s, 30.0);
         let before = states[999].heading_rad;
@@ -469,9 +470,9 @@ mod tests {
         assert!(wrap_pi(before - std::f64::consts::FRAC_PI_2).abs() < 0.15);
         assert!(wrap_pi(after.heading_rad - before - std::f64::consts::PI).abs() < 0.15);
         assert!(
-            after.vel_enu_mps.y < -3.0,
+            after.vel_enu_m_s.y < -3.0,
             "running back south: {:?}",
-            after.vel_enu_mps
+            after.vel_enu_m_s
         );
     }
 
@@ -479,7 +480,7 @@ mod tests {
     fn stop_and_go_comes_to_a_full_stop_and_moves_again() {
         let states = run(
             script(
-                ActorKind::Bicycle,
+                MotionKind::Bicycle,
                 Pattern::StopAndGo {
                     go_s: 10.0,
                     stop_s: 6.0,
@@ -489,9 +490,9 @@ mod tests {
         );
         // Braking from 6 m/s at 3 m/s² takes 2 s: stopped from 12 s to 16 s.
         for s in &states[1250..1600] {
-            assert_eq!(s.speed_mps, 0.0, "at {} s", s.t_s);
+            assert_eq!(s.speed_m_s, 0.0, "at {} s", s.t_s);
         }
-        assert!(states[2500].speed_mps > 5.0);
+        assert!(states[2500].speed_m_s > 5.0);
     }
 
     #[test]
@@ -504,7 +505,7 @@ mod tests {
         let s = ActorScript {
             wander,
             ..script(
-                ActorKind::Walk,
+                MotionKind::Walk,
                 Pattern::Curve {
                     turn_rate_deg_s: 10.0,
                 },
@@ -533,7 +534,10 @@ mod tests {
                 y_m: 12.0,
             },
         ];
-        let states = run(script(ActorKind::Walk, Pattern::Waypoints { points }), 30.0);
+        let states = run(
+            script(MotionKind::Walk, Pattern::Waypoints { points }),
+            30.0,
+        );
         let at = |t: f64| states[(t / DT).round() as usize - 1].pos_enu_m;
         assert!(
             (at(10.0) - Vector3::new(10.0, 0.0, 0.0)).norm() < 1.5,
@@ -546,7 +550,7 @@ mod tests {
             at(20.0)
         );
         assert!(
-            states.last().unwrap().speed_mps < 0.01,
+            states.last().unwrap().speed_m_s < 0.01,
             "stops after the last point"
         );
     }
@@ -555,7 +559,7 @@ mod tests {
     fn same_seed_gives_the_same_track_and_another_seed_another() {
         let zig = || {
             script(
-                ActorKind::Walk,
+                MotionKind::Walk,
                 Pattern::ZigZag {
                     leg_s: 4.0,
                     angle_deg: 20.0,
@@ -572,13 +576,13 @@ mod tests {
     #[test]
     fn actor_follows_the_terrain() {
         let slope = |x: f64, _: f64| 0.1 * x;
-        let mut a = Actor::new(script(ActorKind::Run, Pattern::Straight {}), &slope).unwrap();
+        let mut a = Actor::new(script(MotionKind::Run, Pattern::Straight {}), &slope).unwrap();
         for _ in 0..1000 {
             a.step(DT, &slope);
         }
         let s = a.state();
         assert!((s.pos_enu_m.z - 0.1 * s.pos_enu_m.x).abs() < 1e-12);
-        assert!((s.vel_enu_mps.z - 0.1 * s.vel_enu_mps.x).abs() < 0.05);
+        assert!((s.vel_enu_m_s.z - 0.1 * s.vel_enu_m_s.x).abs() < 0.05);
     }
 
     #[test]
@@ -588,7 +592,7 @@ mod tests {
              [pattern]\ntype = \"zig_zag\"\nleg_s = 5.0\nangle_deg = 20.0\n",
         )
         .unwrap();
-        assert_eq!(s.kind, ActorKind::Car);
+        assert_eq!(s.kind, MotionKind::Car);
         assert_eq!(
             s.pattern,
             Pattern::ZigZag {
@@ -608,10 +612,10 @@ mod tests {
             toml::from_str::<ActorScript>("colour = 1\n[pattern]\ntype = \"straight\"\n").is_err()
         );
         let too_fast = ActorScript {
-            speed_mps: Some(5.0),
+            speed_m_s: Some(5.0),
             ..ActorScript::default()
         };
-        assert_eq!(Actor::new(too_fast, &flat).unwrap_err().field, "speed_mps");
+        assert_eq!(Actor::new(too_fast, &flat).unwrap_err().field, "speed_m_s");
         let backwards = Pattern::Waypoints {
             points: vec![
                 Waypoint {
@@ -626,6 +630,6 @@ mod tests {
                 },
             ],
         };
-        assert!(Actor::new(script(ActorKind::Walk, backwards), &flat).is_err());
+        assert!(Actor::new(script(MotionKind::Walk, backwards), &flat).is_err());
     }
 }

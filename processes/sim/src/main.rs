@@ -4,7 +4,7 @@
 //! with ground truth on `sim_truth` and a collision watch.
 
 use cinepilot_sim::mavlink_server::MavlinkServer;
-use cinepilot_sim::process::SimParams;
+use cinepilot_sim::params::SimParams;
 use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{ActorKind, SimTruth};
 use std::sync::Arc;
@@ -101,8 +101,8 @@ impl Stage for SimStage {
             let sent = self.truth.send_with(now, |m| {
                 m.t_sim_s = sim.t_s();
                 m.drone_pos_enu_m = v.pos_enu_m.into();
-                m.drone_vel_enu_m_s = v.vel_enu_mps.into();
-                m.drone_acc_enu_m_s2 = v.acc_enu_mps2.into();
+                m.drone_vel_enu_m_s = v.vel_enu_m_s.into();
+                m.drone_acc_enu_m_s2 = v.acc_enu_m_s2.into();
                 m.drone_q_enu_flu = q(&v.attitude);
                 m.camera_q_enu_flu = q(&cam);
                 m.actor_pos_enu_m = a.pos_enu_m.into();
@@ -119,11 +119,11 @@ impl Stage for SimStage {
 }
 
 fn actor_kind(params: &SimParams) -> ActorKind {
-    use cinepilot_sim::actor::ActorKind as Sim;
+    use cinepilot_sim::actor::MotionKind;
     match params.world.actor.kind {
-        Sim::Walk | Sim::Run => ActorKind::Person,
-        Sim::Bicycle => ActorKind::Bicycle,
-        Sim::Car => ActorKind::Car,
+        MotionKind::Walk | MotionKind::Run => ActorKind::Person,
+        MotionKind::Bicycle => ActorKind::Bicycle,
+        MotionKind::Car => ActorKind::Car,
     }
 }
 

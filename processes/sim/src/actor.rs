@@ -36,7 +36,7 @@ pub struct KindLimits {
     pub max_speed_m_s: f64,
     pub max_accel_m_s2: f64,
     pub max_decel_m_s2: f64,
-    pub max_turn_rate_radps: f64,
+    pub max_turn_rate_rad_s: f64,
     pub max_lateral_accel_m_s2: f64,
 }
 
@@ -53,7 +53,7 @@ impl MotionKind {
             max_speed_m_s: max,
             max_accel_m_s2: accel,
             max_decel_m_s2: decel,
-            max_turn_rate_radps: f64::to_radians(turn_deg),
+            max_turn_rate_rad_s: f64::to_radians(turn_deg),
             max_lateral_accel_m_s2: lateral,
         }
     }
@@ -232,7 +232,7 @@ impl Actor {
         let dv = speed_cmd - self.speed;
         self.speed += dv.clamp(-l.max_decel_m_s2 * dt, l.max_accel_m_s2 * dt);
         let max_turn = l
-            .max_turn_rate_radps
+            .max_turn_rate_rad_s
             .min(l.max_lateral_accel_m_s2 / self.speed.max(0.1));
         let turn = (HEADING_GAIN * wrap_pi(heading_cmd - self.heading)).clamp(-max_turn, max_turn);
         self.heading = wrap_pi(self.heading + turn * dt);

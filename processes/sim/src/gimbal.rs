@@ -57,8 +57,8 @@ pub enum YawFrame {
 pub struct GimbalSetpoint {
     pub pitch_rad: f64,
     pub yaw_rad: f64,
-    pub pitch_rate_radps: f64,
-    pub yaw_rate_radps: f64,
+    pub pitch_rate_rad_s: f64,
+    pub yaw_rate_rad_s: f64,
     pub yaw_frame: YawFrame,
 }
 
@@ -68,19 +68,19 @@ impl GimbalSetpoint {
         Self {
             pitch_rad,
             yaw_rad,
-            pitch_rate_radps: f64::NAN,
-            yaw_rate_radps: f64::NAN,
+            pitch_rate_rad_s: f64::NAN,
+            yaw_rate_rad_s: f64::NAN,
             yaw_frame,
         }
     }
 
     /// Turn at these rates (what the tracker's PD loop sends).
-    pub fn rates(pitch_rate_radps: f64, yaw_rate_radps: f64, yaw_frame: YawFrame) -> Self {
+    pub fn rates(pitch_rate_rad_s: f64, yaw_rate_rad_s: f64, yaw_frame: YawFrame) -> Self {
         Self {
             pitch_rad: f64::NAN,
             yaw_rad: f64::NAN,
-            pitch_rate_radps,
-            yaw_rate_radps,
+            pitch_rate_rad_s,
+            yaw_rate_rad_s,
             yaw_frame,
         }
     }
@@ -137,13 +137,13 @@ impl Gimbal {
         if sp.yaw_rad.is_finite() {
             self.target_yaw = wrap_pi(sp.yaw_rad);
         }
-        self.pitch_rate = if sp.pitch_rate_radps.is_finite() {
-            sp.pitch_rate_radps
+        self.pitch_rate = if sp.pitch_rate_rad_s.is_finite() {
+            sp.pitch_rate_rad_s
         } else {
             0.0
         };
-        self.yaw_rate = if sp.yaw_rate_radps.is_finite() {
-            sp.yaw_rate_radps
+        self.yaw_rate = if sp.yaw_rate_rad_s.is_finite() {
+            sp.yaw_rate_rad_s
         } else {
             0.0
         };

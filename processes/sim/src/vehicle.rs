@@ -101,7 +101,7 @@ pub struct Setpoint {
     /// Heading [rad], ENU: 0 = east, counter-clockwise positive.
     pub yaw_rad: f64,
     /// Used only when `yaw_rad` is NaN [rad/s].
-    pub yaw_rate_radps: f64,
+    pub yaw_rate_rad_s: f64,
 }
 
 impl Setpoint {
@@ -112,7 +112,7 @@ impl Setpoint {
             vel_enu_m_s: Vector3::repeat(f64::NAN),
             acc_enu_m_s2: Vector3::repeat(f64::NAN),
             yaw_rad: f64::NAN,
-            yaw_rate_radps: f64::NAN,
+            yaw_rate_rad_s: f64::NAN,
         }
     }
 
@@ -138,7 +138,7 @@ impl Setpoint {
         let fields = [&self.pos_enu_m, &self.vel_enu_m_s, &self.acc_enu_m_s2];
         let no_inf = fields.iter().all(|v| v.iter().all(|c| !c.is_infinite()))
             && !self.yaw_rad.is_infinite()
-            && !self.yaw_rate_radps.is_infinite();
+            && !self.yaw_rate_rad_s.is_infinite();
         no_inf && fields.iter().any(|v| v.iter().any(|c| c.is_finite()))
     }
 }
@@ -154,7 +154,7 @@ pub struct VehicleState {
     pub attitude: UnitQuaternion<f64>,
     /// Heading [rad], ENU: 0 = east, counter-clockwise positive.
     pub yaw_rad: f64,
-    pub yaw_rate_radps: f64,
+    pub yaw_rate_rad_s: f64,
     /// Resting on the ground (in contact and not lifting off).
     pub landed: bool,
 }
@@ -184,7 +184,7 @@ impl Vehicle {
             acc_enu_m_s2: Vector3::zeros(),
             attitude: UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_rad),
             yaw_rad,
-            yaw_rate_radps: 0.0,
+            yaw_rate_rad_s: 0.0,
             landed: true,
         };
         Self {
@@ -244,7 +244,7 @@ impl Vehicle {
         } else {
             s.yaw_rad = wrap_pi(s.yaw_rad + cmd.yaw_rate * h);
         }
-        s.yaw_rate_radps = if s.landed { 0.0 } else { cmd.yaw_rate };
+        s.yaw_rate_rad_s = if s.landed { 0.0 } else { cmd.yaw_rate };
         s.vel_enu_m_s += acc * h;
         s.pos_enu_m += s.vel_enu_m_s * h;
         if s.pos_enu_m.z < ground_z {
@@ -335,8 +335,8 @@ impl Vehicle {
         let max_rate = c.max_yaw_rate_deg_s.to_radians();
         let yaw_rate = if sp.yaw_rad.is_finite() {
             (c.yaw_gain * wrap_pi(sp.yaw_rad - s.yaw_rad)).clamp(-max_rate, max_rate)
-        } else if sp.yaw_rate_radps.is_finite() {
-            sp.yaw_rate_radps.clamp(-max_rate, max_rate)
+        } else if sp.yaw_rate_rad_s.is_finite() {
+            sp.yaw_rate_rad_s.clamp(-max_rate, max_rate)
         } else {
             0.0
         };
@@ -524,7 +524,7 @@ mod tests {
         let mut max_rate = 0.0f64;
         for _ in 0..1000 {
             v.step(DT, &sp, true, 0.0);
-            max_rate = max_rate.max(v.state().yaw_rate_radps.abs());
+            max_rate = max_rate.max(v.state().yaw_rate_rad_s.abs());
         }
         assert!(max_rate <= 45f64.to_radians() + 1e-9);
         assert!((v.state().yaw_rad - std::f64::consts::PI * 0.9).abs() < 1e-3);

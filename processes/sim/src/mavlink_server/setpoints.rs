@@ -41,7 +41,7 @@ pub fn setpoint_from_local_ned(sp: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> Optio
             (sp.afz, M::POSITION_TARGET_TYPEMASK_AZ_IGNORE),
         ),
         yaw_rad: yaw_ned_to_enu(pick(sp.yaw, M::POSITION_TARGET_TYPEMASK_YAW_IGNORE) as f64),
-        yaw_rate_radps: flip_yaw_sense(pick(
+        yaw_rate_rad_s: flip_yaw_sense(pick(
             sp.yaw_rate,
             M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
         ) as f64),
@@ -65,8 +65,8 @@ pub fn gimbal_setpoint(g: &GIMBAL_MANAGER_SET_PITCHYAW_DATA) -> GimbalSetpoint {
         } else {
             flip_yaw_sense(yaw)
         },
-        pitch_rate_radps: g.pitch_rate as f64,
-        yaw_rate_radps: flip_yaw_sense(g.yaw_rate as f64),
+        pitch_rate_rad_s: g.pitch_rate as f64,
+        yaw_rate_rad_s: flip_yaw_sense(g.yaw_rate as f64),
         yaw_frame: if earth {
             YawFrame::Earth
         } else {
@@ -105,7 +105,7 @@ mod tests {
         assert!(s.vel_enu_m_s.x.is_nan() && s.vel_enu_m_s.z.is_nan());
         assert!(s.acc_enu_m_s2.iter().all(|a| a.is_nan()));
         assert!((s.yaw_rad - FRAC_PI_2).abs() < 1e-12, "NED yaw 0 = north");
-        assert!(s.yaw_rate_radps.is_nan());
+        assert!(s.yaw_rate_rad_s.is_nan());
         let body = SET_POSITION_TARGET_LOCAL_NED_DATA {
             coordinate_frame: MavFrame::MAV_FRAME_BODY_FRD,
             ..sp
@@ -128,10 +128,10 @@ mod tests {
         let s = gimbal_setpoint(&g);
         assert_eq!(s.yaw_frame, YawFrame::Vehicle);
         assert!(
-            (s.yaw_rate_radps + 0.3).abs() < 1e-6,
+            (s.yaw_rate_rad_s + 0.3).abs() < 1e-6,
             "right = clockwise = negative ENU"
         );
-        assert!((s.pitch_rate_radps - 0.1).abs() < 1e-6);
+        assert!((s.pitch_rate_rad_s - 0.1).abs() < 1e-6);
         assert!(s.pitch_rad.is_nan() && s.yaw_rad.is_nan());
     }
 }

@@ -131,7 +131,7 @@ pub fn attitude(src: &StreamSource) -> FromComponent {
         roll: roll as f32,
         pitch: pitch as f32,
         yaw: yaw as f32,
-        yawspeed: flip_yaw_sense(s.yaw_rate_radps) as f32,
+        yawspeed: flip_yaw_sense(s.yaw_rate_rad_s) as f32,
         ..Default::default()
     });
     (COMP_AUTOPILOT, msg)
@@ -147,7 +147,7 @@ pub fn attitude_quaternion(src: &StreamSource) -> FromComponent {
         q2,
         q3,
         q4,
-        yawspeed: flip_yaw_sense(s.yaw_rate_radps) as f32,
+        yawspeed: flip_yaw_sense(s.yaw_rate_rad_s) as f32,
         ..Default::default()
     });
     (COMP_AUTOPILOT, msg)

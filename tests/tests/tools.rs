@@ -94,7 +94,12 @@ fn systemd_units_are_generated_for_each_enabled_process_from_the_config() {
         "{camera}"
     );
     for line in [
-        "Restart=always",
+        "Type=notify",
+        "NotifyAccess=main",
+        "WatchdogSec=3s",
+        "Restart=on-failure",
+        "RestartPreventExitStatus=2",
+        "StartLimitBurst=20",
         "RestartSec=250ms",
         "User=pilot",
         "RemoveIPC=no",
@@ -114,6 +119,23 @@ fn systemd_units_are_generated_for_each_enabled_process_from_the_config() {
         target.contains("Wants=cinepilot-camera.service"),
         "{target}"
     );
+    // The installed systemd finds nothing to say about them (no unknown key, no bad value).
+    let verify = std::process::Command::new("systemd-analyze")
+        .args(["verify", "--man=no"])
+        .arg(out.join("cinepilot-camera.service"))
+        .arg(out.join("cinepilot.target"))
+        .output();
+    match verify {
+        Ok(v) => {
+            let said = String::from_utf8_lossy(&v.stdout).to_string()
+                + &String::from_utf8_lossy(&v.stderr);
+            assert!(
+                v.status.success() && said.trim().is_empty(),
+                "systemd-analyze verify: {said}"
+            );
+        }
+        Err(e) => eprintln!("systemd-analyze not available ({e}): units not verified"),
+    }
 }
 
 #[test]

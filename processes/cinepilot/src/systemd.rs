@@ -2,6 +2,13 @@
 //! configuration, plus a `cinepilot.target` that starts them together. On the drone systemd
 //! restarts a dead process, as `cinepilot up` does on a development machine, with the same
 //! backoff settings from `[launcher]`.
+//!
+//! The units are `Type=notify`: a process is started once it said READY=1 (its ports are up),
+//! and it pings WATCHDOG=1 from its loop's stats tick, so a loop that stops cycling (a hang,
+//! SIGSTOP) is killed and restarted after `WatchdogSec`. Exit code 2 (a configuration error,
+//! which a restart cannot fix) is never restarted; crashes are, with a start limit.
+//! `RestartSteps`/`RestartMaxDelaySec` (exponential backoff) are written only for a systemd
+//! that knows them (254 and newer), so that `systemd-analyze verify` stays silent on 252.
 
 use rt_config::SystemConfig;
 use std::path::{Path, PathBuf};
@@ -22,8 +29,19 @@ pub fn units(
     config_path: &Path,
     bin_dir: &Path,
     user: &str,
+    systemd_version: Option<u32>,
 ) -> Vec<(String, String)> {
     let l = &cfg.launcher;
+    // Pings come once per stats period; three missed ones (at least 3 s) mean a stopped loop.
+    let watchdog_s = (3.0 * cfg.system.stats_period_ms / 1000.0).max(3.0).ceil() as u64;
+    let backoff = if systemd_version.is_some_and(|v| v >= 254) {
+        format!(
+            "RestartSteps=8\nRestartMaxDelaySec={}ms\n",
+            l.restart_max_ms
+        )
+    } else {
+        "# Exponential backoff (RestartSteps, RestartMaxDelaySec) needs systemd >= 254.\n".into()
+    };
     let mut out = Vec::new();
     let mut wants = Vec::new();
     for node in cfg.graph().enabled() {
@@ -45,17 +63,22 @@ pub fn units(
                  Description=CinePilot {name} (publishes: {publishes}; reads: {reads})\n\
                  PartOf=cinepilot.target\n\
                  After=network.target\n\
-                 StartLimitIntervalSec=0\n\
+                 # A crash loop stops after 20 starts in a minute (`systemctl reset-failed` to retry).\n\
+                 StartLimitIntervalSec=60\n\
+                 StartLimitBurst=20\n\
                  \n\
                  [Service]\n\
-                 Type=simple\n\
+                 Type=notify\n\
+                 NotifyAccess=main\n\
+                 WatchdogSec={watchdog_s}s\n\
+                 TimeoutStartSec=60s\n\
                  User={user}\n\
                  ExecStart={bin} --config {config}\n\
-                 Restart=always\n\
+                 Restart=on-failure\n\
+                 # Exit 2 is a configuration error: restarting cannot fix it.\n\
+                 RestartPreventExitStatus=2\n\
                  RestartSec={initial}ms\n\
-                 # Exponential backoff needs systemd >= 254; older versions ignore these two.\n\
-                 RestartSteps=8\n\
-                 RestartMaxDelaySec={max}ms\n\
+                 {backoff}\
                  KillSignal=SIGTERM\n\
                  TimeoutStopSec={stop}ms\n\
                  # iceoryx2 keeps its services in shared memory owned by this user: systemd must\n\
@@ -70,7 +93,6 @@ pub fn units(
                 reads = or_none(&reads.join(", ")),
                 bin = bin_dir.join(format!("cinepilot-{name}")).display(),
                 initial = l.restart_initial_ms,
-                max = l.restart_max_ms,
                 stop = l.stop_timeout_ms,
             ),
         ));
@@ -92,6 +114,16 @@ pub fn units(
     out
 }
 
+/// The version of the installed systemd (`systemctl --version`: "systemd 252 (...)"), if any.
+pub fn installed_systemd_version() -> Option<u32> {
+    let out = std::process::Command::new("systemctl")
+        .arg("--version")
+        .output()
+        .ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.split_whitespace().nth(1)?.parse().ok()
+}
+
 /// Writes the units into `out_dir` and returns their paths.
 pub fn write(
     cfg: &SystemConfig,
@@ -102,7 +134,8 @@ pub fn write(
 ) -> Result<Vec<PathBuf>, String> {
     std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
     let mut written = Vec::new();
-    for (name, text) in units(cfg, config_path, bin_dir, user) {
+    let version = installed_systemd_version();
+    for (name, text) in units(cfg, config_path, bin_dir, user, version) {
         let path = out_dir.join(name);
         std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
         written.push(path);

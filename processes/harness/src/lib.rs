@@ -13,6 +13,7 @@
 pub mod any;
 pub mod bus;
 pub mod latency;
+mod notify;
 pub mod process;
 pub mod run;
 pub mod stage;

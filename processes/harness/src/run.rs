@@ -145,6 +145,8 @@ impl<'b> Loop<'b> {
                     if let Err(e) = stats_pub.send(summary, monotonic_ns()) {
                         tracing::warn!("cannot publish stats: {e}");
                     }
+                    // The loop cycles: tell systemd's watchdog, with the stage's status.
+                    crate::notify::alive(&recorder.status);
                 }
                 if control == Control::Stop {
                     stopped = true;

@@ -285,6 +285,7 @@ pub fn run<S: Stage>(name: &'static str) {
     if let Err(e) = stage.start() {
         exit_start(&ctx, e)
     }
+    crate::notify::ready();
     let inputs: Vec<LoopInput<'_>> = ports
         .iter()
         .map(|(port, deadline)| LoopInput {
@@ -309,6 +310,7 @@ pub fn run<S: Stage>(name: &'static str) {
         };
         stage.process(event, &mut cycle)
     });
+    crate::notify::stopping();
     match result {
         Ok(exit) => stage.stop(exit),
         Err(e) => exit_start(&ctx, StartError::from(e)),

@@ -6,13 +6,13 @@
 
 use std::net::SocketAddr;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use mav_conventions::keyfile::{self, KeyFileError, TimestampFile};
-use mav_conventions::signing::{self, timestamp_now, Signer, Verifier};
+use mav_conventions::signing::{self, timestamp_now, SecretKey, Signer, Verifier};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, MavlinkReader};
 use shared_types::{monotonic_ns, GimbalCmd, Trajectory};
@@ -76,8 +76,11 @@ pub struct AutopilotLink {
     rx: Receiver<Received>,
     shared: Arc<Mutex<Shared>>,
     stop: Arc<AtomicBool>,
-    signer: Option<(Signer, TimestampFile)>,
-    next_persist_ns: u64,
+    rx_thread: Option<std::thread::JoinHandle<()>>,
+    signer: Option<Signer>,
+    /// The signer's last timestamp, for the receive thread to keep in its file (file I/O
+    /// stays off this real-time loop).
+    signed_up_to: Arc<AtomicU64>,
     sequence: u8,
     /// Messages not sent because a `udpin` link has no peer yet.
     unsent: u64,
@@ -95,11 +98,8 @@ pub struct TransportCounters {
 }
 
 /// The key of one link, if it has one.
-fn verifier(s: &SigningParams) -> Result<Option<Verifier>, KeyFileError> {
-    s.key_file
-        .as_deref()
-        .map(|k| keyfile::load_key(k).map(Verifier::new))
-        .transpose()
+fn key(s: &SigningParams) -> Result<Option<SecretKey>, KeyFileError> {
+    s.key_file.as_deref().map(keyfile::load_key).transpose()
 }
 
 fn timestamp_file(s: &SigningParams, key_file: &Path) -> TimestampFile {
@@ -117,25 +117,31 @@ impl AutopilotLink {
             key: "connection",
             reason,
         })?;
+        let fc_key = key(&params.signing)?;
+        let signed_up_to = Arc::new(AtomicU64::new(0));
+        let (signer, persist) = match (&fc_key, &params.signing.key_file) {
+            (Some(k), Some(key_file)) if params.signing.sign_outgoing => {
+                let file = timestamp_file(&params.signing, key_file);
+                let signer = Signer::new(k.clone(), params.signing.link_id, file.load_floor()?);
+                // Written once now, so that an unwritable folder is found before the flight.
+                file.store(signer.last_timestamp().max(timestamp_now()))?;
+                signed_up_to.store(signer.last_timestamp(), Ordering::Relaxed);
+                let persist = TimestampKeeper {
+                    file,
+                    last: Arc::clone(&signed_up_to),
+                    next_ns: 0,
+                };
+                (Some(signer), Some(persist))
+            }
+            _ => (None, None),
+        };
         let fc = SourcePolicy {
-            verifier: verifier(&params.signing)?,
+            verifier: fc_key.map(Verifier::new),
             require_signed: params.signing.require,
         };
         let actor = SourcePolicy {
-            verifier: verifier(&params.actor_signing)?,
+            verifier: key(&params.actor_signing)?.map(Verifier::new),
             require_signed: params.actor_signing.require,
-        };
-        let signer = match (&params.signing.key_file, params.signing.sign_outgoing) {
-            (Some(key_file), true) => {
-                let key = keyfile::load_key(key_file)?;
-                let stamps = timestamp_file(&params.signing, key_file);
-                let floor = stamps.load_floor()?;
-                // Written once now, so that an unwritable folder is found before the flight.
-                let signer = Signer::new(key, params.signing.link_id, floor);
-                stamps.store(signer.last_timestamp().max(timestamp_now()))?;
-                Some((signer, stamps))
-            }
-            _ => None,
         };
         let gate = Gate::new(
             GateConfig {
@@ -159,8 +165,9 @@ impl AutopilotLink {
             queue,
             shared: shared.clone(),
             stop: stop.clone(),
+            persist,
         };
-        std::thread::Builder::new()
+        let rx_thread = std::thread::Builder::new()
             .name("mavlink-rx".into())
             .spawn(move || receiver.run(rx_half))
             .map_err(|source| OpenError {
@@ -180,8 +187,9 @@ impl AutopilotLink {
             rx,
             shared,
             stop,
+            rx_thread: Some(rx_thread),
             signer,
-            next_persist_ns: 0,
+            signed_up_to,
             sequence: 0,
             unsent: 0,
         })
@@ -216,7 +224,10 @@ impl AutopilotLink {
         for msg in self.session.tick(now_ns) {
             self.send(&msg);
         }
-        self.persist_timestamp(now_ns);
+        if let Some(s) = &self.signer {
+            self.signed_up_to
+                .store(s.last_timestamp(), Ordering::Relaxed);
+        }
         out
     }
 
@@ -226,12 +237,7 @@ impl AutopilotLink {
             ..self.session.header()
         };
         self.sequence = self.sequence.wrapping_add(1);
-        let frame = signing::encode(
-            header,
-            msg,
-            self.signer.as_mut().map(|(s, _)| s),
-            timestamp_now(),
-        );
+        let frame = signing::encode(header, msg, self.signer.as_mut(), timestamp_now());
         match self.tx.send(frame.raw_bytes()) {
             Ok(true) => {}
             // udpin before the flight controller's first HEARTBEAT: nobody to send to.
@@ -242,19 +248,6 @@ impl AutopilotLink {
                     warn!(%e, errors, "MAVLink send failed");
                 }
             }
-        }
-    }
-
-    fn persist_timestamp(&mut self, now_ns: u64) {
-        let Some((signer, file)) = &self.signer else {
-            return;
-        };
-        if now_ns < self.next_persist_ns {
-            return;
-        }
-        self.next_persist_ns = now_ns + PERSIST_PERIOD_NS;
-        if let Err(e) = file.store(signer.last_timestamp()) {
-            warn!(%e, "cannot keep the signing timestamp");
         }
     }
 
@@ -281,12 +274,36 @@ impl AutopilotLink {
 
 impl Drop for AutopilotLink {
     fn drop(&mut self) {
-        // Reads time out, so the receive thread ends within transport::READ_TIMEOUT.
+        if let Some(s) = &self.signer {
+            self.signed_up_to
+                .store(s.last_timestamp(), Ordering::Relaxed);
+        }
+        // Reads time out, so the receive thread ends within transport::READ_TIMEOUT, after
+        // keeping the last signing timestamp.
         self.stop.store(true, Ordering::Relaxed);
-        if let Some((signer, file)) = &self.signer {
-            if let Err(e) = file.store(signer.last_timestamp()) {
-                warn!(%e, "cannot keep the signing timestamp");
-            }
+        if let Some(t) = self.rx_thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Keeps the signer's last timestamp in its file about once a second, from the receive
+/// thread.
+struct TimestampKeeper {
+    file: TimestampFile,
+    last: Arc<AtomicU64>,
+    next_ns: u64,
+}
+
+impl TimestampKeeper {
+    /// Writes when a period has passed, or always with `now_ns = u64::MAX` (the last write).
+    fn keep(&mut self, now_ns: u64) {
+        if now_ns < self.next_ns {
+            return;
+        }
+        self.next_ns = now_ns.saturating_add(PERSIST_PERIOD_NS);
+        if let Err(e) = self.file.store(self.last.load(Ordering::Relaxed)) {
+            warn!(%e, "cannot keep the signing timestamp");
         }
     }
 }
@@ -299,6 +316,7 @@ struct RxThread {
     queue: SyncSender<Received>,
     shared: Arc<Mutex<Shared>>,
     stop: Arc<AtomicBool>,
+    persist: Option<TimestampKeeper>,
 }
 
 impl RxThread {
@@ -307,11 +325,22 @@ impl RxThread {
             RxHalf::Udp(socket) => self.datagrams(&socket),
             RxHalf::Stream(stream) => self.stream(stream),
         }
+        if let Some(p) = &mut self.persist {
+            p.keep(u64::MAX);
+        }
+    }
+
+    /// Between reads (at least every transport::READ_TIMEOUT).
+    fn housekeeping(&mut self) {
+        if let Some(p) = &mut self.persist {
+            p.keep(monotonic_ns());
+        }
     }
 
     fn datagrams(&mut self, socket: &std::net::UdpSocket) {
         let mut buf = [0u8; 2048];
         while !self.stop.load(Ordering::Relaxed) {
+            self.housekeeping();
             let (n, from) = match socket.recv_from(&mut buf) {
                 Ok(r) => r,
                 Err(e) if is_timeout(&e) => continue,
@@ -335,6 +364,7 @@ impl RxThread {
     fn stream(&mut self, stream: Box<dyn std::io::Read + Send>) {
         let mut reader = MavlinkReader::new(stream);
         while !self.stop.load(Ordering::Relaxed) {
+            self.housekeeping();
             let raw = match reader.read_any_raw_message::<MavMessage>() {
                 Ok(raw) => raw,
                 Err(mavlink::error::MessageReadError::Io(e)) if is_timeout(&e) => continue,
@@ -377,10 +407,7 @@ impl RxThread {
         shared.queue_full += full;
         drop(shared);
         if let Some(p) = self.gate.fc_peer() {
-            let mut peer = self.peer.lock().unwrap_or_else(|p| p.into_inner());
-            if *peer != Some(p) {
-                *peer = Some(p);
-            }
+            *self.peer.lock().unwrap_or_else(|p| p.into_inner()) = Some(p);
         }
     }
 }

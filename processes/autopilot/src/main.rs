@@ -56,10 +56,7 @@ impl Stage for AutopilotStage {
             self.pending_gimbal = g.take_latest().or(self.pending_gimbal);
         } else if event == Event::Tick {
             self.tick(cycle.now_ns);
-            let waiting = self.link.session().waiting().unwrap_or_default();
-            if cycle.recorder.status != waiting {
-                cycle.recorder.status = waiting;
-            }
+            cycle.recorder.status = self.link.session().waiting().unwrap_or_default();
         }
         Control::Continue
     }

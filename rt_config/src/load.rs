@@ -137,6 +137,18 @@ fn validate(cfg: &SystemConfig) -> Result<(), Bad> {
         ));
     }
     positive("system.stats_period_ms", cfg.system.stats_period_ms)?;
+    if let Some(w) = cfg.system.watchdog_ms {
+        if !(w.is_finite() && w >= 2.0 * cfg.system.stats_period_ms && w <= 3_600_000.0) {
+            return Err((
+                "system.watchdog_ms".into(),
+                format!(
+                    "{w} must lie between twice system.stats_period_ms ({} ms: the loop pings once \
+                     per stats period) and one hour",
+                    2.0 * cfg.system.stats_period_ms
+                ),
+            ));
+        }
+    }
     let l = &cfg.launcher;
     if l.restart_initial_ms == 0 || l.restart_max_ms < l.restart_initial_ms {
         return Err((
@@ -269,6 +281,25 @@ deadline_ms = 200
         let e = parse(&GOOD.replace("30.0", "-5.0")).unwrap_err();
         assert_eq!(e.key.as_deref(), Some("camera.rate_hz"), "{e}");
         assert!(e.message.contains("-5"), "{e}");
+    }
+
+    #[test]
+    fn watchdog_defaults_to_three_stats_periods_and_refuses_one_shorter_than_two() {
+        use std::time::Duration;
+        assert_eq!(parse(GOOD).unwrap().watchdog(), Duration::from_secs(3));
+        let slow = GOOD.replace(
+            "domain = \"cinepilot_test\"",
+            "domain = \"cinepilot_test\"\nstats_period_ms = 2000.0",
+        );
+        assert_eq!(parse(&slow).unwrap().watchdog(), Duration::from_secs(6));
+        let set = GOOD.replace(
+            "domain = \"cinepilot_test\"",
+            "domain = \"cinepilot_test\"\nwatchdog_ms = 1500.0\nstats_period_ms = 500.0",
+        );
+        assert_eq!(parse(&set).unwrap().watchdog(), Duration::from_millis(1500));
+        let e = parse(&set.replace("1500.0", "900.0")).unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("system.watchdog_ms"), "{e}");
+        assert!(e.message.contains("twice"), "{e}");
     }
 
     #[test]

@@ -97,6 +97,15 @@ impl SystemConfig {
             .map(|(_, c)| c)
     }
 
+    /// How long a process's loop may stop before it counts as hung (`system.watchdog_ms`).
+    pub fn watchdog(&self) -> std::time::Duration {
+        let ms = self
+            .system
+            .watchdog_ms
+            .unwrap_or((3.0 * self.system.stats_period_ms).max(3000.0));
+        std::time::Duration::from_secs_f64(ms / 1000.0)
+    }
+
     /// The dataflow this configuration declares: who publishes and who reads each topic.
     pub fn graph(&self) -> crate::graph::Graph<'_> {
         crate::graph::Graph::of(self)
@@ -124,6 +133,11 @@ pub struct System {
     /// [ms] how often each process publishes its latency summary.
     #[serde(default = "default_stats_period_ms")]
     pub stats_period_ms: f64,
+    /// [ms] a process whose loop has not cycled for this long is hung: `cinepilot up` and
+    /// systemd (`WatchdogSec`) kill and restart it. The loop pings once per stats period, so
+    /// this must be at least twice `stats_period_ms`. Default: three stats periods, at least 3 s.
+    #[serde(default)]
+    pub watchdog_ms: Option<f64>,
     /// Make a refused real-time setting (priority, affinity, memory lock) a hard error.
     #[serde(default)]
     pub rt_required: bool,

@@ -231,9 +231,12 @@ where
 pub fn domain_config(domain: &str) -> Result<Config, String> {
     // The system TOML is CinePilot's one configuration: iceoryx2 runs on its defaults (no
     // iceoryx2 config file is looked for), with the domain as the prefix of every resource.
+    // The '.' ends the prefix: iceoryx2 appends node ids (digits) and service hashes (hex) to
+    // it without a separator, so without one domain `a_1` would read as a prefix of `a_12`'s
+    // files and cleaning one domain could touch another's.
     let mut config = Config::default();
-    config.global.prefix =
-        FileName::new(domain.as_bytes()).map_err(|e| format!("not a valid domain name: {e:?}"))?;
+    config.global.prefix = FileName::new(format!("{domain}.").as_bytes())
+        .map_err(|e| format!("not a valid domain name: {e:?}"))?;
     Ok(config)
 }
 

@@ -12,6 +12,7 @@
 
 pub mod any;
 pub mod bus;
+pub mod clean;
 pub mod latency;
 mod notify;
 pub mod process;

@@ -16,8 +16,13 @@ fn status_line(status: &str) -> String {
 }
 
 fn send(states: &[NotifyState<'_>]) {
+    static WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
     if let Err(e) = sd_notify::notify(false, states) {
-        tracing::warn!("cannot notify systemd: {e}");
+        // Once: a supervisor that went away (a killed launcher) would otherwise be reported
+        // every stats period.
+        if !WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
+            tracing::warn!("cannot notify the supervisor (systemd or cinepilot up): {e}");
+        }
     }
 }
 

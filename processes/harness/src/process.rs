@@ -1,6 +1,13 @@
 //! What every process does before its loop: parse its arguments, load and validate the system
 //! configuration (exit code 2 on error), start logging, join the bus, and apply its real-time
 //! settings once its memory is allocated.
+//!
+//! The exit codes are a contract with whatever restarts the process (`cinepilot up`, systemd):
+//! 0 a requested stop; [`EXIT_CONFIG`] (2) a start-up failure that a restart cannot fix (the
+//! configuration, a missing file, device or model, an address that cannot be bound), never
+//! restarted; [`EXIT_RT_REFUSED`] (3) a required real-time setting refused, never restarted
+//! either; [`EXIT_RUNTIME`] (1) a failure that may pass (the shared-memory bus could not be
+//! opened, the loop failed), restarted with backoff, as are crashes and hangs.
 
 use crate::bus::Bus;
 use crate::run::Loop;
@@ -11,8 +18,11 @@ use std::time::Duration;
 
 /// Exit code when `system.rt_required` is set and the OS refused a real-time setting.
 pub const EXIT_RT_REFUSED: i32 = 3;
-/// Exit code for a failure at start-up other than configuration (bus, device, file).
-pub const EXIT_STARTUP: i32 = 1;
+/// Exit code for a failure that a restart may cure: the bus could not be opened, the loop
+/// failed while running.
+pub const EXIT_RUNTIME: i32 = 1;
+/// The exit codes that mean "fix something first": the launcher and systemd never restart them.
+pub const EXIT_NO_RESTART: [i32; 2] = [EXIT_CONFIG, EXIT_RT_REFUSED];
 
 /// The command line every CinePilot process accepts.
 #[derive(Debug, Parser)]
@@ -51,7 +61,8 @@ impl ProcessContext {
         iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
         let bus = Bus::open(&config.system.domain, name).unwrap_or_else(|e| {
             tracing::error!("{e}");
-            std::process::exit(EXIT_STARTUP);
+            eprintln!("cinepilot-{name}: {e}");
+            std::process::exit(EXIT_RUNTIME);
         });
         tracing::info!(domain = %config.system.domain, pid = std::process::id(), "{name} started");
         Self { name, config, bus }
@@ -71,23 +82,20 @@ impl ProcessContext {
             .map(|hz| Duration::from_secs_f64(1.0 / hz))
     }
 
-    /// Applies the real-time settings; call after creating ports and buffers. Exits with
-    /// [`EXIT_RT_REFUSED`] when a setting is refused and `system.rt_required` is set.
-    pub fn apply_rt(&self) {
-        match rt_config::apply_rt(self.common().rt, self.config.system.rt_required) {
-            Ok(outcome) if !outcome.applied.is_empty() => {
-                tracing::info!(applied = ?outcome.applied, "real-time settings in effect")
-            }
-            Ok(_) => {}
-            Err(e) => {
-                tracing::error!("{e}");
-                std::process::exit(EXIT_RT_REFUSED);
-            }
+    /// Applies the real-time settings; call after creating ports and buffers. Refused (the
+    /// caller exits with [`EXIT_RT_REFUSED`]) when a setting is refused and
+    /// `system.rt_required` is set.
+    pub fn apply_rt(&self) -> Result<(), String> {
+        let outcome = rt_config::apply_rt(self.common().rt, self.config.system.rt_required)
+            .map_err(|e| e.to_string())?;
+        if !outcome.applied.is_empty() {
+            tracing::info!(applied = ?outcome.applied, "real-time settings in effect")
         }
+        Ok(())
     }
 
     /// The event loop of this process, with its cycle deadline and stats settings.
-    pub fn new_loop(&self) -> Loop<'_> {
+    pub fn new_loop(&self) -> Result<Loop<'_>, crate::BusError> {
         let common = self.common();
         Loop::new(
             &self.bus,
@@ -98,10 +106,6 @@ impl ProcessContext {
             Duration::from_secs_f64(self.config.system.stats_period_ms / 1000.0),
             Some(self.config.system.stats_dir.clone()),
         )
-        .unwrap_or_else(|e| {
-            tracing::error!("{e}");
-            std::process::exit(EXIT_STARTUP);
-        })
     }
 }
 

@@ -1,7 +1,7 @@
 //! The event loop every process runs: it sleeps in an iceoryx2 WaitSet until an input has data,
 //! an input's deadline passes, or an interval ticks; it times each cycle, counts deadline misses,
 //! publishes a latency summary about once a second, and returns on SIGTERM/SIGINT after writing
-//! the full histograms.
+//! the full histograms. Other signals (a SIGSTOP/SIGCONT pair) only interrupt a wait.
 
 use crate::bus::{Bus, BusError, Publisher, Svc, Waitable};
 use crate::latency::{InputStats, Recorder};
@@ -121,41 +121,52 @@ impl<'b> Loop<'b> {
             }
             control
         };
-        let result = waitset
-            .wait_and_process(|id| {
-                let mut control = Control::Continue;
-                for (i, guard) in guards.iter().enumerate() {
-                    if id.has_event_from(guard) {
-                        inputs[i].source.clear_events();
-                        control = timed(Wake::Data(i), recorder);
-                    } else if id.has_missed_deadline(guard) {
-                        inputs[i].source.stats().borrow_mut().e2e.misses += 1;
-                        control = timed(Wake::Missed(i), recorder);
-                    }
+        let mut on_wake = |id: iceoryx2::waitset::WaitSetAttachmentId<Svc>| {
+            let mut control = Control::Continue;
+            for (i, guard) in guards.iter().enumerate() {
+                if id.has_event_from(guard) {
+                    inputs[i].source.clear_events();
+                    control = timed(Wake::Data(i), recorder);
+                } else if id.has_missed_deadline(guard) {
+                    inputs[i].source.stats().borrow_mut().e2e.misses += 1;
+                    control = timed(Wake::Missed(i), recorder);
                 }
-                if tick.as_ref().is_some_and(|t| id.has_event_from(t)) {
-                    control = timed(Wake::Tick, recorder);
+            }
+            if tick.as_ref().is_some_and(|t| id.has_event_from(t)) {
+                control = timed(Wake::Tick, recorder);
+            }
+            if id.has_event_from(&stats_tick) {
+                let input_stats: Vec<InputStats> = inputs
+                    .iter()
+                    .map(|i| i.source.stats().borrow().clone())
+                    .collect();
+                let summary = recorder.summary(&input_stats);
+                if let Err(e) = stats_pub.send(summary, monotonic_ns()) {
+                    tracing::warn!("cannot publish stats: {e}");
                 }
-                if id.has_event_from(&stats_tick) {
-                    let input_stats: Vec<InputStats> = inputs
-                        .iter()
-                        .map(|i| i.source.stats().borrow().clone())
-                        .collect();
-                    let summary = recorder.summary(&input_stats);
-                    if let Err(e) = stats_pub.send(summary, monotonic_ns()) {
-                        tracing::warn!("cannot publish stats: {e}");
-                    }
-                    // The loop cycles: tell systemd's watchdog, with the stage's status.
-                    crate::notify::alive(&recorder.status);
-                }
-                if control == Control::Stop {
-                    stopped = true;
-                    CallbackProgression::Stop
-                } else {
-                    CallbackProgression::Continue
-                }
-            })
-            .map_err(|e| werr(&e))?;
+                // The loop cycles: tell systemd's watchdog, with the stage's status.
+                crate::notify::alive(&recorder.status);
+            }
+            if control == Control::Stop {
+                stopped = true;
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        };
+        let result = loop {
+            match waitset
+                .wait_and_process(&mut on_wake)
+                .map_err(|e| werr(&e))?
+            {
+                // The wait was interrupted by a signal. Only SIGTERM and SIGINT end the loop,
+                // and those are seen by the next wait (TerminationRequest); anything else
+                // (SIGCONT after a SIGSTOP from Ctrl-Z, a debugger or strace, SIGCHLD,
+                // SIGWINCH) costs only the time the process was held.
+                WaitSetRunResult::Interrupt => continue,
+                other => break other,
+            }
+        };
         drop(guards);
         self.write_histograms(inputs);
         Ok(match result {

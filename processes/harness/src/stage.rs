@@ -9,7 +9,7 @@
 use crate::any::AnySubscriber;
 use crate::bus::{Bus, BusError, FramePublisher, FrameSubscriber, Publisher, Subscriber, Waitable};
 use crate::latency::Recorder;
-use crate::process::{ProcessContext, EXIT_STARTUP};
+use crate::process::{ProcessContext, EXIT_RT_REFUSED, EXIT_RUNTIME};
 use crate::run::{Control, Exit, LoopInput, Wake};
 use rt_config::{ConfigError, ParamError, Params, SystemConfig, EXIT_CONFIG};
 use shared_types::{monotonic_ns, Message};
@@ -45,8 +45,13 @@ pub enum StartError {
     Param(ParamError),
     /// Any other configuration error, with its full message: exit 2.
     Config(String),
-    /// A bus, device, file or link failure: exit 1.
+    /// A device, file, model or address the process cannot use: exit 2, since restarting
+    /// cannot make it appear (the message says what to fix).
     Startup(String),
+    /// The shared-memory bus or the loop failed: exit 1, restarted with backoff.
+    Bus(String),
+    /// `system.rt_required` and the OS refused a real-time setting: exit 3, not restarted.
+    RealTime(String),
 }
 
 impl From<ParamError> for StartError {
@@ -63,7 +68,7 @@ impl From<ConfigError> for StartError {
 
 impl From<BusError> for StartError {
     fn from(e: BusError) -> Self {
-        Self::Startup(e.to_string())
+        Self::Bus(e.to_string())
     }
 }
 
@@ -266,26 +271,50 @@ pub trait Stage: Sized {
     fn stop(&mut self, _exit: Exit) {}
 }
 
-/// Runs process `name` as stage `S` until SIGTERM/SIGINT or until the stage stops. Exits with
-/// [`EXIT_CONFIG`] for a configuration or params error, [`EXIT_STARTUP`] for another start-up
-/// failure, [`crate::process::EXIT_RT_REFUSED`] when a required real-time setting is refused.
+/// Runs process `name` as stage `S` until SIGTERM/SIGINT or until the stage stops. A start-up
+/// failure exits with its code (see [`crate::process`]): 2 for a configuration, file, device or
+/// model the process cannot use, 3 when a required real-time setting is refused, 1 when the bus
+/// failed. Every port and the node are closed before the process exits, so a process that
+/// cannot start leaves nothing behind in shared memory.
 pub fn run<S: Stage>(name: &'static str) {
     let ctx = ProcessContext::init(name);
-    let params: S::Params = ctx
-        .config
-        .checked_params(name)
-        .unwrap_or_else(|e| exit_start(&ctx, StartError::from(e)));
+    let failed = drive::<S>(&ctx).err();
+    crate::notify::stopping();
+    let code = failed.map(|e| {
+        let (message, code) = match e {
+            StartError::Param(e) => (ctx.config.param_error(ctx.name, e).to_string(), EXIT_CONFIG),
+            StartError::Config(m) | StartError::Startup(m) => (m, EXIT_CONFIG),
+            StartError::RealTime(m) => (m, EXIT_RT_REFUSED),
+            StartError::Bus(m) => (m, EXIT_RUNTIME),
+        };
+        tracing::error!("{message}");
+        // One line a person sees even with logging filtered or redirected.
+        eprintln!("cinepilot-{name}: {message}");
+        code
+    });
+    // The node and its files go before the exit, which would skip their destructors; the
+    // last process of a domain to end takes the domain's remaining files with it.
+    let domain = ctx.config.system.domain.clone();
+    drop(ctx);
+    let cleaned = crate::clean::clean_domain(&domain);
+    tracing::debug!(%cleaned, "shared memory at exit");
+    if let Some(code) = code {
+        std::process::exit(code)
+    }
+}
+
+/// Builds, starts and runs the stage; every port it opened is closed when this returns.
+fn drive<S: Stage>(ctx: &ProcessContext) -> Result<(), StartError> {
+    let name = ctx.name;
+    let params: S::Params = ctx.config.checked_params(name)?;
     let mut setup = Setup {
-        ctx: &ctx,
+        ctx,
         inputs: Vec::new(),
     };
-    let mut stage = S::new(params, &mut setup).unwrap_or_else(|e| exit_start(&ctx, e));
+    let mut stage = S::new(params, &mut setup)?;
     let ports = setup.inputs;
-    ctx.apply_rt();
-    if let Err(e) = stage.start() {
-        exit_start(&ctx, e)
-    }
-    crate::notify::ready();
+    ctx.apply_rt().map_err(StartError::RealTime)?;
+    stage.start()?;
     let inputs: Vec<LoopInput<'_>> = ports
         .iter()
         .map(|(port, deadline)| LoopInput {
@@ -297,8 +326,9 @@ pub fn run<S: Stage>(name: &'static str) {
         Schedule::OnData => None,
         Schedule::Every(default) => Some(ctx.interval().unwrap_or(default)),
     };
-    let mut lp = ctx.new_loop();
-    let result = lp.run(&inputs, interval, |wake, recorder| {
+    let mut lp = ctx.new_loop()?;
+    crate::notify::ready();
+    let exit = lp.run(&inputs, interval, |wake, recorder| {
         let event = match wake {
             Wake::Data(i) => Event::Data(inputs[i].source.topic()),
             Wake::Missed(i) => Event::Missed(inputs[i].source.topic()),
@@ -309,34 +339,19 @@ pub fn run<S: Stage>(name: &'static str) {
             recorder,
         };
         stage.process(event, &mut cycle)
-    });
-    crate::notify::stopping();
-    match result {
-        Ok(exit) => stage.stop(exit),
-        Err(e) => exit_start(&ctx, StartError::from(e)),
-    }
-}
-
-fn exit_start(ctx: &ProcessContext, e: StartError) -> ! {
-    let (message, code) = match e {
-        StartError::Param(e) => (ctx.config.param_error(ctx.name, e).to_string(), EXIT_CONFIG),
-        StartError::Config(m) => (m, EXIT_CONFIG),
-        StartError::Startup(m) => (m, EXIT_STARTUP),
-    };
-    tracing::error!("{message}");
-    if code == EXIT_CONFIG {
-        eprintln!("cinepilot-{}: {message}", ctx.name);
-    }
-    std::process::exit(code)
+    })?;
+    stage.stop(exit);
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::process::EXIT_RT_REFUSED;
+    use crate::process::EXIT_NO_RESTART;
 
     #[test]
     fn exit_codes_keep_their_values() {
-        assert_eq!((EXIT_CONFIG, EXIT_STARTUP, EXIT_RT_REFUSED), (2, 1, 3));
+        assert_eq!((EXIT_CONFIG, EXIT_RUNTIME, EXIT_RT_REFUSED), (2, 1, 3));
+        assert_eq!(EXIT_NO_RESTART, [2, 3]);
     }
 }

@@ -1,6 +1,7 @@
 //! `cinepilot`: the user's entry point to the process set.
 
 mod bench_ipc;
+mod chaos;
 mod echo;
 mod eval;
 mod flight_scenario;
@@ -44,6 +45,11 @@ enum Command {
     /// from ground truth, every stage's latency and deadline misses) printed and written as
     /// JSON with PNG views.
     Sim(sim::SimArgs),
+    /// Fly a scenario while a random process is SIGKILLed (or SIGSTOPped) every few seconds,
+    /// then judge the flight: no collision, no expired trajectory flown, every process back
+    /// within 1 s, OFFBOARD within 2 s of the autopilot's return, plans within 1 s of the
+    /// planner's, no shared-memory growth. Exit 0 only when every rule holds.
+    Chaos(chaos::ChaosArgs),
     /// Prints the process graph the configuration declares (processes, topics, rates,
     /// deadlines, who publishes what); `--check` only checks it, `--dot F` writes Graphviz.
     Graph(graph::GraphArgs),
@@ -100,6 +106,13 @@ enum Command {
     Keys {
         #[command(subcommand)]
         which: keys::Keys,
+    },
+    /// Remove the shared memory that dead processes left behind: the stale resources of dead
+    /// nodes in every domain, and whole domains whose nodes are all dead; says what it removed.
+    Clean {
+        /// Only this domain.
+        #[arg(long)]
+        domain: Option<String>,
     },
     /// Benchmarks.
     Bench {
@@ -179,6 +192,7 @@ fn main() -> ExitCode {
             launcher::run(&args, cfg, duration)
         }
         Command::Sim(a) => sim::run(a),
+        Command::Chaos(a) => chaos::run(a),
         Command::Graph(a) => graph::run(a),
         Command::Top { args, count } => top::run(&config(&args), count),
         Command::Echo {
@@ -189,6 +203,24 @@ fn main() -> ExitCode {
         } => echo::run(&config(&args), &topic, count, timeout),
         Command::Plan { scenario, out } => plan(&scenario, &out),
         Command::Keys { which } => keys::run(which),
+        Command::Clean { domain } => {
+            iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+            let cleaned = match domain {
+                Some(d) => vec![harness::clean::clean_domain(&d)],
+                None => harness::clean::clean_all(),
+            };
+            if cleaned.is_empty() {
+                println!("nothing to clean: no dead node and no abandoned domain");
+            }
+            for c in &cleaned {
+                println!("{c}");
+            }
+            Ok(if cleaned.iter().all(|c| c.failures.is_empty()) {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
         Command::Eval {
             which: Eval::Table1(a),
         } => eval::table1(a),

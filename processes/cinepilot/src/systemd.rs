@@ -5,8 +5,9 @@
 //!
 //! The units are `Type=notify`: a process is started once it said READY=1 (its ports are up),
 //! and it pings WATCHDOG=1 from its loop's stats tick, so a loop that stops cycling (a hang,
-//! SIGSTOP) is killed and restarted after `WatchdogSec`. Exit code 2 (a configuration error,
-//! which a restart cannot fix) is never restarted; crashes are, with a start limit.
+//! SIGSTOP) is killed and restarted after `WatchdogSec` (`system.watchdog_ms`). Exit codes 2
+//! (a start-up failure: configuration, file, device, model, address) and 3 (real-time settings
+//! refused), which a restart cannot fix, are never restarted; crashes are, with a start limit.
 //! `RestartSteps`/`RestartMaxDelaySec` (exponential backoff) are written only for a systemd
 //! that knows them (254 and newer), so that `systemd-analyze verify` stays silent on 252.
 
@@ -32,8 +33,8 @@ pub fn units(
     systemd_version: Option<u32>,
 ) -> Vec<(String, String)> {
     let l = &cfg.launcher;
-    // Pings come once per stats period; three missed ones (at least 3 s) mean a stopped loop.
-    let watchdog_s = (3.0 * cfg.system.stats_period_ms / 1000.0).max(3.0).ceil() as u64;
+    // Pings come once per stats period; `system.watchdog_ms` of silence means a stopped loop.
+    let watchdog_ms = cfg.watchdog().as_millis();
     let backoff = if systemd_version.is_some_and(|v| v >= 254) {
         format!(
             "RestartSteps=8\nRestartMaxDelaySec={}ms\n",
@@ -70,13 +71,14 @@ pub fn units(
                  [Service]\n\
                  Type=notify\n\
                  NotifyAccess=main\n\
-                 WatchdogSec={watchdog_s}s\n\
+                 WatchdogSec={watchdog_ms}ms\n\
                  TimeoutStartSec=60s\n\
                  User={user}\n\
                  ExecStart={bin} --config {config}\n\
                  Restart=on-failure\n\
-                 # Exit 2 is a configuration error: restarting cannot fix it.\n\
-                 RestartPreventExitStatus=2\n\
+                 # Exit 2 (configuration, file, device, model, address) and 3 (real-time\n\
+                 # settings refused) are start-up failures that a restart cannot fix.\n\
+                 RestartPreventExitStatus=2 3\n\
                  RestartSec={initial}ms\n\
                  {backoff}\
                  KillSignal=SIGTERM\n\

@@ -1,12 +1,21 @@
 //! `cinepilot up`: a thin development launcher. It starts every enabled process as its own OS
 //! process, restarts any that dies (exponential backoff, reset once a process has run for
-//! `stable_after_ms`), stops them all on SIGTERM/SIGINT, and prints one status line per change.
-//! On the drone systemd does the restarting; this stays small on purpose.
+//! `stable_after_ms`) except after an exit that says "fix something first" (2, 3), kills and
+//! restarts a process whose loop stopped for longer than its watchdog (the same notify
+//! protocol systemd uses, see [`watchdog`]), stops them all on SIGTERM/SIGINT, and prints one
+//! status line per change. On the drone systemd does the restarting; this stays small on
+//! purpose.
+//!
+//! [`runs`]: latency summaries kept across restarts; [`watchdog`]: the notify sockets.
 
-use harness::process::ProcessArgs;
+pub mod runs;
+pub mod watchdog;
+
+use harness::process::{ProcessArgs, EXIT_NO_RESTART};
 use harness::Bus;
 use rt_config::SystemConfig;
-use shared_types::stats::{name_str, StageStats};
+use runs::RunHistory;
+use shared_types::stats::StageStats;
 use std::collections::BTreeMap;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::PathBuf;
@@ -14,6 +23,7 @@ use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use watchdog::{Hang, Liveness, NotifySocket, SocketDir};
 
 struct Managed {
     name: &'static str,
@@ -22,6 +32,45 @@ struct Managed {
     restarts: u32,
     backoff: Duration,
     restart_at: Option<Instant>,
+    /// Where the child's notify messages arrive (None: the socket could not be made, so the
+    /// child runs without a watchdog, which the launcher said when it started).
+    notify: Option<NotifySocket>,
+    live: Liveness,
+    hangs: u32,
+    /// Set when the launcher killed the child as hung, so its death is told as a hang.
+    hung: Option<Hang>,
+    /// Fault injection: when a SIGSTOPped child gets its SIGCONT.
+    cont_at: Option<Instant>,
+}
+
+/// What happened to a process, with the time it happened (for fault reports).
+#[derive(Debug, Clone, PartialEq)]
+pub enum EventKind {
+    Started {
+        pid: u32,
+    },
+    /// It said READY (its ports are up).
+    Ready,
+    /// It ended; `hung` when the launcher killed it for a silent watchdog.
+    Ended {
+        how: String,
+        hung: bool,
+    },
+    /// It will not be restarted (exit 2 or 3).
+    GivenUp {
+        code: i32,
+    },
+    /// Fault injection: SIGKILL, SIGSTOP, SIGCONT.
+    Injected {
+        signal: &'static str,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    pub at: Instant,
+    pub process: &'static str,
+    pub kind: EventKind,
 }
 
 /// The directory the process binaries live in: beside this executable.
@@ -73,10 +122,21 @@ impl Clock {
     }
 }
 
-fn spawn(m: &mut Managed, args: &[String], clock: &Clock, log_dir: Option<&std::path::Path>) {
+fn spawn(
+    m: &mut Managed,
+    args: &[String],
+    clock: &Clock,
+    log_dir: Option<&std::path::Path>,
+    events: &mut Vec<Event>,
+) {
     let exe = bin_dir().join(format!("cinepilot-{}", m.name));
     let mut cmd = Command::new(&exe);
     cmd.args(args).stdin(Stdio::null());
+    if let Some(n) = &m.notify {
+        // What the last run said is not this run's news.
+        n.drain();
+        cmd.env("NOTIFY_SOCKET", n.path());
+    }
     if let Some(dir) = log_dir {
         // Appended, so a restarted process's lines follow those of the one that died.
         let path = dir.join(format!("{}.log", m.name));
@@ -120,8 +180,15 @@ fn spawn(m: &mut Managed, args: &[String], clock: &Clock, log_dir: Option<&std::
                 m.name,
                 child.id()
             ));
+            events.push(Event {
+                at: Instant::now(),
+                process: m.name,
+                kind: EventKind::Started { pid: child.id() },
+            });
             m.child = Some(child);
             m.started = Instant::now();
+            m.live = Liveness::new(m.started);
+            m.hung = None;
         }
         Err(e) => {
             clock.line(format_args!(
@@ -154,16 +221,27 @@ pub struct Launcher {
     stop_timeout: Duration,
     stats: harness::Subscriber<StageStats>,
     log_dir: Option<PathBuf>,
-    /// The latest latency summary of every process, by name.
-    pub latest: BTreeMap<String, StageStats>,
+    watchdog: Duration,
+    domain: String,
+    history: RunHistory,
+    /// Everything that happened to the processes, in order.
+    pub events: Vec<Event>,
     _bus: Bus,
+    // Last: the sockets close before their directory goes.
+    _sockets: Option<SocketDir>,
 }
 
 /// What the launcher saw, for the report at the end.
 pub struct Outcome {
     /// Restarts per process.
     pub restarts: Vec<(&'static str, u32)>,
+    /// Times a process was killed as hung, per process.
+    pub hangs: Vec<(&'static str, u32)>,
+    /// Every process's latency summary, its runs merged ([`runs`]).
     pub latest: BTreeMap<String, StageStats>,
+    /// Runs per process that published a summary.
+    pub runs: BTreeMap<String, usize>,
+    pub events: Vec<Event>,
 }
 
 impl Launcher {
@@ -180,12 +258,19 @@ impl Launcher {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         }
         let clock = Clock::new(print);
+        // What killed runs left behind (this domain's included) goes before anything starts.
+        for c in harness::clean::clean_all() {
+            clock.line(format_args!("cleaned up {c}"));
+        }
         let l = &cfg.launcher;
         let initial = Duration::from_millis(l.restart_initial_ms);
         let bus = Bus::open(&cfg.system.domain, "launcher").map_err(|e| e.to_string())?;
         let stats = bus
             .subscriber::<StageStats>(shared_types::topics::STATS.max_queue)
             .map_err(|e| e.to_string())?;
+        let sockets = SocketDir::create(&cfg.system.domain)
+            .map_err(|e| clock.line(format_args!("no watchdog (cannot make its sockets): {e}")))
+            .ok();
         let managed: Vec<Managed> = cfg
             .graph()
             .enabled()
@@ -196,15 +281,27 @@ impl Launcher {
                 restarts: 0,
                 backoff: initial,
                 restart_at: Some(Instant::now()),
+                notify: sockets.as_ref().and_then(|dir| {
+                    NotifySocket::bind(dir, node.name)
+                        .map_err(|e| {
+                            clock.line(format_args!("{}: no watchdog socket: {e}", node.name))
+                        })
+                        .ok()
+                }),
+                live: Liveness::new(Instant::now()),
+                hangs: 0,
+                hung: None,
+                cont_at: None,
             })
             .collect();
         if managed.is_empty() {
             return Err("the configuration enables no process".into());
         }
         clock.line(format_args!(
-            "cinepilot up: domain '{}', {} processes",
+            "cinepilot up: domain '{}', {} processes, watchdog {:.1} s",
             cfg.system.domain,
-            managed.len()
+            managed.len(),
+            cfg.watchdog().as_secs_f64()
         ));
         Ok(Self {
             clock,
@@ -216,25 +313,87 @@ impl Launcher {
             stop_timeout: Duration::from_millis(l.stop_timeout_ms),
             stats,
             log_dir,
-            latest: BTreeMap::new(),
+            watchdog: cfg.watchdog(),
+            domain: cfg.system.domain.clone(),
+            history: RunHistory::default(),
+            events: Vec::new(),
             _bus: bus,
+            _sockets: sockets,
         })
     }
 
-    /// One round: reaps processes that died, restarts those due, collects latency summaries.
+    /// One round: hears the children's notify messages, kills the hung, reaps processes that
+    /// died, restarts those due, ends fault-injection stops, collects latency summaries.
     pub fn poll(&mut self) {
         let clock = &self.clock;
+        let events = &mut self.events;
+        let now = Instant::now();
         for m in self.managed.iter_mut() {
+            if let Some(n) = &m.notify {
+                for notice in n.drain() {
+                    if notice == watchdog::Notice::Ready && !m.live.ready() && m.child.is_some() {
+                        events.push(Event {
+                            at: now,
+                            process: m.name,
+                            kind: EventKind::Ready,
+                        });
+                    }
+                    m.live.hear(notice, now);
+                }
+            }
+            if m.cont_at.is_some_and(|t| now >= t) {
+                m.cont_at = None;
+                if let Some(child) = &m.child {
+                    signal(child, nix::sys::signal::Signal::SIGCONT);
+                    events.push(Event {
+                        at: now,
+                        process: m.name,
+                        kind: EventKind::Injected { signal: "SIGCONT" },
+                    });
+                }
+            }
             if let Some(child) = m.child.as_mut() {
+                if m.hung.is_none() && m.notify.is_some() {
+                    if let Some(hang) = m.live.hang(now, self.watchdog) {
+                        clock.line(format_args!(
+                            "{}: {hang}; SIGKILL to pid {}",
+                            m.name,
+                            child.id()
+                        ));
+                        let _ = child.kill();
+                        m.hung = Some(hang);
+                        m.hangs += 1;
+                    }
+                }
                 if let Ok(Some(status)) = child.try_wait() {
                     let ran = m.started.elapsed();
                     m.child = None;
-                    if status.code() == Some(rt_config::EXIT_CONFIG) {
-                        // A configuration error does not fix itself: restarting would only spin.
+                    m.cont_at = None;
+                    let how = match m.hung {
+                        Some(hang) => hang.to_string(),
+                        None => describe(status),
+                    };
+                    events.push(Event {
+                        at: now,
+                        process: m.name,
+                        kind: EventKind::Ended {
+                            how: how.clone(),
+                            hung: m.hung.is_some(),
+                        },
+                    });
+                    if let Some(code) = status.code().filter(|c| EXIT_NO_RESTART.contains(c)) {
+                        // A configuration, file, device or real-time refusal does not fix
+                        // itself: restarting would only spin.
                         clock.line(format_args!(
-                            "{}: refused its configuration (exit code 2, see its message); not restarting",
+                            "{}: exited with code {code} at start-up (see its message: fix it, \
+                             then start again); not restarting",
                             m.name
                         ));
+                        events.push(Event {
+                            at: now,
+                            process: m.name,
+                            kind: EventKind::GivenUp { code },
+                        });
                         m.restart_at = None;
                         continue;
                     }
@@ -248,9 +407,8 @@ impl Launcher {
                     // A process held down by fault injection restarts when the hold ends.
                     m.restart_at = Some(m.restart_at.map_or(at, |held| held.max(at)));
                     clock.line(format_args!(
-                        "{}: {} after {:.2} s; restart {} in {} ms",
+                        "{}: {how} after {:.2} s; restart {} in {} ms",
                         m.name,
-                        describe(status),
                         ran.as_secs_f64(),
                         m.restarts,
                         m.restart_at.map_or(0, |t| t
@@ -261,13 +419,36 @@ impl Launcher {
             }
             if m.child.is_none() && m.restart_at.is_some_and(|t| Instant::now() >= t) {
                 m.restart_at = None;
-                spawn(m, &self.child_args, clock, self.log_dir.as_deref());
+                spawn(m, &self.child_args, clock, self.log_dir.as_deref(), events);
             }
         }
-        let latest = &mut self.latest;
-        self.stats.take_each(|st| {
-            latest.insert(name_str(&st.process), *st);
+        let history = &mut self.history;
+        self.stats.take_each(|st| history.take(st));
+    }
+
+    /// The names of the managed processes, in start order.
+    pub fn names(&self) -> Vec<&'static str> {
+        self.managed.iter().map(|m| m.name).collect()
+    }
+
+    /// Fault injection: SIGSTOPs the process `name` and SIGCONTs it after `held` (unless the
+    /// watchdog kills it first, when `held` is longer than the watchdog). Returns its pid.
+    pub fn suspend(&mut self, name: &str, held: Duration) -> Option<u32> {
+        let m = self.managed.iter_mut().find(|m| m.name == name)?;
+        let child = m.child.as_ref()?;
+        let pid = child.id();
+        signal(child, nix::sys::signal::Signal::SIGSTOP);
+        m.cont_at = Some(Instant::now() + held);
+        self.events.push(Event {
+            at: Instant::now(),
+            process: m.name,
+            kind: EventKind::Injected { signal: "SIGSTOP" },
         });
+        self.clock.line(format_args!(
+            "{name}: fault injection: SIGSTOP to pid {pid} for {} ms",
+            held.as_millis()
+        ));
+        Some(pid)
     }
 
     /// Fault injection: SIGKILLs the process `name` and keeps it down for at least `down`
@@ -278,6 +459,11 @@ impl Launcher {
         let pid = child.id();
         let _ = child.kill();
         m.restart_at = Some(Instant::now() + down);
+        self.events.push(Event {
+            at: Instant::now(),
+            process: m.name,
+            kind: EventKind::Injected { signal: "SIGKILL" },
+        });
         self.clock.line(format_args!(
             "{name}: fault injection: SIGKILL to pid {pid}, held down {} ms",
             down.as_millis()
@@ -291,10 +477,9 @@ impl Launcher {
         clock.line(format_args!("stopping"));
         for m in &self.managed {
             if let Some(child) = &m.child {
-                let _ = nix::sys::signal::kill(
-                    nix::unistd::Pid::from_raw(child.id() as i32),
-                    nix::sys::signal::Signal::SIGTERM,
-                );
+                signal(child, nix::sys::signal::Signal::SIGTERM);
+                // A child held by fault injection must run to hear the SIGTERM.
+                signal(child, nix::sys::signal::Signal::SIGCONT);
             }
         }
         let t0 = Instant::now();
@@ -320,15 +505,35 @@ impl Launcher {
             }
         }
         // The last summaries the processes published on their way out.
-        let latest = &mut self.latest;
-        self.stats.take_each(|st| {
-            latest.insert(name_str(&st.process), *st);
-        });
-        Outcome {
+        let history = &mut self.history;
+        self.stats.take_each(|st| history.take(st));
+        let names: Vec<&'static str> = self.names();
+        let outcome = Outcome {
             restarts: self.managed.iter().map(|m| (m.name, m.restarts)).collect(),
-            latest: std::mem::take(&mut self.latest),
+            hangs: self.managed.iter().map(|m| (m.name, m.hangs)).collect(),
+            latest: self.history.merged(),
+            runs: names
+                .iter()
+                .map(|n| (n.to_string(), self.history.runs(n)))
+                .collect(),
+            events: std::mem::take(&mut self.events),
+        };
+        // Every process has ended; with the launcher's own ports closed, nothing of the
+        // domain is left in use, and its last file (the node counter) can go.
+        let domain = self.domain.clone();
+        drop(self.stats);
+        drop(self._bus);
+        let cleaned = harness::clean::clean_domain(&domain);
+        if !cleaned.domain_removed {
+            self.clock
+                .line(format_args!("shared memory not fully removed: {cleaned}"));
         }
+        outcome
     }
+}
+
+fn signal(child: &Child, sig: nix::sys::signal::Signal) {
+    let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), sig);
 }
 
 /// Signals that ask the launcher to stop (SIGTERM, SIGINT), as a flag.
@@ -356,15 +561,14 @@ pub fn run(
     }
     let outcome = launcher.stop();
     println!();
-    println!(
-        "restarts: {}",
-        outcome
-            .restarts
-            .iter()
+    let per = |list: &[(&str, u32)]| {
+        list.iter()
             .map(|(name, n)| format!("{name} {n}"))
             .collect::<Vec<_>>()
             .join(", ")
-    );
+    };
+    println!("restarts: {}", per(&outcome.restarts));
+    println!("hangs (killed by the watchdog): {}", per(&outcome.hangs));
     println!("{}", crate::top::table(&outcome.latest));
     Ok(ExitCode::SUCCESS)
 }

@@ -324,7 +324,7 @@ impl Message for Trajectory {
 /// The simulator's ground truth at one physics step.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("cinepilot.SimTruth.v2")]
+#[type_name("cinepilot.SimTruth.v3")]
 pub struct SimTruth {
     pub stamp: Stamp,
     /// [s] simulated time since the start of the scenario.
@@ -347,7 +347,30 @@ pub struct SimTruth {
     pub actor_height_m: f64,
     /// An [`ActorKind`] as u8.
     pub actor_kind: u8,
-    pub _pad: [u8; 7],
+    /// 1 while the vehicle is armed and in OFFBOARD: the link is in control.
+    pub offboard: u8,
+    pub _pad: [u8; 6],
+    /// The last position setpoint the flight controller accepted.
+    pub setpoint: SetpointSeen,
+}
+
+/// A setpoint as the simulated flight controller received it, so that what the vehicle was
+/// told can be checked against the trajectories it may have come from (`cinepilot chaos`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.SetpointSeen.v1")]
+pub struct SetpointSeen {
+    /// Setpoints accepted so far (0: none yet; the fields below are then zero).
+    pub count: u64,
+    /// [ns, CLOCK_MONOTONIC] when it arrived.
+    pub rx_ns: u64,
+    /// The sender's `time_boot_ms`.
+    pub time_boot_ms: u32,
+    pub _pad: u32,
+    /// [m] ENU (NaN where the setpoint left the axis free).
+    pub pos_enu_m: [f64; 3],
+    /// [m/s] ENU (NaN where free).
+    pub vel_enu_m_s: [f64; 3],
 }
 
 impl Message for SimTruth {

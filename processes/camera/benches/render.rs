@@ -56,7 +56,9 @@ fn orbit(r: &mut Renderer) -> (Vec<f64>, Vec<f64>) {
             actor_yaw_enu_rad: 0.0,
             actor_height_m: 1.8,
             actor_kind: 0,
-            _pad: [0; 7],
+            offboard: 0,
+            _pad: [0; 6],
+            setpoint: Default::default(),
         };
         let (started, cpu0) = (Instant::now(), thread_cpu_ms());
         r.render(&truth).unwrap();

@@ -74,7 +74,9 @@ fn truth(eye: [f64; 3], q: [f64; 4], actor: [f64; 3], yaw: f64) -> SimTruth {
         actor_yaw_enu_rad: yaw,
         actor_height_m: 1.8,
         actor_kind: 0,
-        _pad: [0; 7],
+        offboard: 0,
+        _pad: [0; 6],
+        setpoint: Default::default(),
     }
 }
 

@@ -4,6 +4,7 @@
 //! with ground truth on `sim_truth` and a collision watch.
 
 use cinepilot_sim::mavlink_server::MavlinkServer;
+use cinepilot_sim::modes::FlightMode;
 use cinepilot_sim::params::SimParams;
 use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{ActorKind, SimTruth};
@@ -98,6 +99,8 @@ impl Stage for SimStage {
             let cam = sim.gimbal().camera_attitude(v.yaw_rad);
             let q = |q: &nalgebra::UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
             let kind = self.actor_kind;
+            let offboard = sim.modes().armed() && sim.modes().mode() == FlightMode::Offboard;
+            let setpoint = self.server.last_setpoint();
             let sent = self.truth.send_with(now, |m| {
                 m.t_sim_s = sim.t_s();
                 m.drone_pos_enu_m = v.pos_enu_m.into();
@@ -109,6 +112,8 @@ impl Stage for SimStage {
                 m.actor_yaw_enu_rad = a.heading_rad;
                 m.actor_height_m = actor_height(kind);
                 m.actor_kind = kind as u8;
+                m.offboard = offboard as u8;
+                m.setpoint = setpoint;
             });
             if let Err(e) = sent {
                 tracing::warn!("cannot publish sim truth: {e}");

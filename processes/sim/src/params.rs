@@ -105,6 +105,22 @@ impl SimParams {
                 ),
             ));
         }
+        let [x, y] = self.world.vehicle_start_enu_m;
+        if !(x.is_finite() && y.is_finite() && x.abs() <= 1e5 && y.abs() <= 1e5) {
+            return Err(ParamError::new(
+                "world.vehicle_start_enu_m",
+                format!("[{x}, {y}] must be finite east, north metres within 100 km of the origin"),
+            ));
+        }
+        if !self.world.vehicle_start_yaw_deg.is_finite() {
+            return Err(ParamError::new(
+                "world.vehicle_start_yaw_deg",
+                format!(
+                    "{} is not a number of degrees",
+                    self.world.vehicle_start_yaw_deg
+                ),
+            ));
+        }
         if self.system_id == self.actor_gps_system_id {
             return Err(ParamError::new(
                 "actor_gps_system_id",

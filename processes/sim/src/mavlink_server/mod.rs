@@ -117,6 +117,8 @@ pub struct MavlinkServer {
     counters: ServerCounters,
     /// Checks the link's signatures (the flight controller's key).
     verifier: Option<Verifier>,
+    /// The last setpoint accepted, as received (for checks of what the vehicle was told).
+    last_setpoint: shared_types::SetpointSeen,
 }
 
 /// Why the server could not start.
@@ -168,6 +170,7 @@ impl MavlinkServer {
             gimbal_primary: (0, 0),
             counters: ServerCounters::default(),
             verifier,
+            last_setpoint: shared_types::SetpointSeen::default(),
         })
     }
 
@@ -177,6 +180,11 @@ impl MavlinkServer {
 
     pub fn sim(&self) -> &SimState {
         &self.sim
+    }
+
+    /// The last position setpoint accepted, with its arrival time and the sender's clock.
+    pub fn last_setpoint(&self) -> shared_types::SetpointSeen {
+        self.last_setpoint
     }
 
     pub fn counters(&self) -> ServerCounters {
@@ -283,9 +291,18 @@ impl MavlinkServer {
                 self.command(header, c.command, p);
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) if self.for_us(sp.target_system) => {
-                let ok = setpoint_from_local_ned(sp).is_some_and(|s| self.sim.offboard_setpoint(s));
-                if ok {
+                let decoded = setpoint_from_local_ned(sp);
+                let ok = decoded.is_some_and(|s| self.sim.offboard_setpoint(s));
+                if let (true, Some(s)) = (ok, decoded) {
                     self.counters.setpoints_accepted += 1;
+                    self.last_setpoint = shared_types::SetpointSeen {
+                        count: self.counters.setpoints_accepted,
+                        rx_ns: shared_types::monotonic_ns(),
+                        time_boot_ms: sp.time_boot_ms,
+                        _pad: 0,
+                        pos_enu_m: s.pos_enu_m.into(),
+                        vel_enu_m_s: s.vel_enu_m_s.into(),
+                    };
                 } else {
                     self.counters.setpoints_rejected += 1;
                 }

@@ -38,7 +38,8 @@ pub struct AutopilotParams {
     /// [Hz] SET_POSITION_TARGET_LOCAL_NED stream rate; PX4 needs >= 2 Hz, the design >= 20.
     pub setpoint_rate_hz: f64,
     /// [s] how long the setpoint stream must run before OFFBOARD/GUIDED is requested (> 1 s:
-    /// PX4 refuses offboard without an established stream).
+    /// PX4 refuses offboard without an established stream). Kept short so that a restarted
+    /// link has control back within 2 s (`cinepilot chaos` checks it).
     pub offboard_request_delay_s: f64,
     /// [s] first retry delay after a refused or unanswered mode request; doubles per failure
     /// up to 8x.
@@ -99,7 +100,7 @@ impl Default for AutopilotParams {
             target_component: COMP_AUTOPILOT,
             autopilot: AutopilotKind::Px4,
             setpoint_rate_hz: 30.0,
-            offboard_request_delay_s: 1.5,
+            offboard_request_delay_s: 1.2,
             mode_retry_s: 0.5,
             reengage_offboard: true,
             actor_gps_system_id: 42,

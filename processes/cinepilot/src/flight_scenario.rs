@@ -89,6 +89,16 @@ pub struct Loaded {
 }
 
 /// Reads and checks a scenario file (`None`: the built-in default).
+/// The system configuration a scenario is injected into: the file, or the embedded sim profile.
+pub fn base_config(path: Option<&Path>) -> Result<String, String> {
+    match path {
+        Some(p) => {
+            std::fs::read_to_string(p).map_err(|e| format!("--config '{}': {e}", p.display()))
+        }
+        None => Ok(rt_config::profile("sim").expect("embedded").to_string()),
+    }
+}
+
 pub fn load(path: Option<&Path>) -> Result<Loaded, String> {
     let (text, name, base) = match path {
         Some(p) => (

@@ -31,32 +31,88 @@ pub struct SimArgs {
     /// Fault injection, repeatable: `NAME@T` kills process NAME with SIGKILL T seconds into the
     /// flight; `NAME@T+D` also keeps it down D seconds before the launcher restarts it.
     #[arg(long, value_parser = parse_kill)]
-    pub kill: Vec<Kill>,
+    pub kill: Vec<Fault>,
+    /// Fault injection, repeatable: `NAME@T+H` stops process NAME with SIGSTOP T seconds into
+    /// the flight and resumes it (SIGCONT) H seconds later; a hold longer than the watchdog
+    /// (`system.watchdog_ms`) gets it killed and restarted as hung.
+    #[arg(long, value_parser = parse_stop)]
+    pub stop: Vec<Fault>,
+}
+
+impl SimArgs {
+    /// Every fault to inject, in the order given.
+    pub fn faults(&self) -> Vec<Fault> {
+        self.kill.iter().chain(&self.stop).cloned().collect()
+    }
+}
+
+/// What a fault does to its process.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "signal", rename_all = "SCREAMING_SNAKE_CASE")]
+pub enum FaultAction {
+    /// SIGKILL, then the process stays down at least `down_s`.
+    Sigkill { down_s: f64 },
+    /// SIGSTOP, SIGCONT `held_s` later.
+    Sigstop { held_s: f64 },
 }
 
 /// One fault to inject.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Kill {
+pub struct Fault {
     pub process: String,
     pub at_s: f64,
-    pub down_s: f64,
+    pub action: FaultAction,
 }
 
-fn parse_kill(s: &str) -> Result<Kill, String> {
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.action {
+            FaultAction::Sigkill { down_s } => write!(
+                f,
+                "SIGKILL {} at {:.1} s (down {:.1} s)",
+                self.process, self.at_s, down_s
+            ),
+            FaultAction::Sigstop { held_s } => write!(
+                f,
+                "SIGSTOP {} at {:.1} s for {:.1} s",
+                self.process, self.at_s, held_s
+            ),
+        }
+    }
+}
+
+fn parse_spec(s: &str, what: &str) -> Result<(String, f64, f64), String> {
     let (process, rest) = s
         .split_once('@')
-        .ok_or_else(|| format!("'{s}': expected NAME@SECONDS[+DOWN_SECONDS]"))?;
-    let (at, down) = rest.split_once('+').unwrap_or((rest, "0"));
+        .ok_or_else(|| format!("'{s}': expected NAME@SECONDS[+{what}]"))?;
+    let (at, extra) = rest.split_once('+').unwrap_or((rest, "0"));
     let num = |v: &str, what: &str| {
         v.parse::<f64>()
             .ok()
-            .filter(|x| x.is_finite() && *x >= 0.0)
+            .filter(|x| x.is_finite() && *x >= 0.0 && *x < 1e6)
             .ok_or_else(|| format!("'{s}': {what} '{v}' is not a number of seconds >= 0"))
     };
-    Ok(Kill {
-        process: process.to_string(),
-        at_s: num(at, "time")?,
-        down_s: num(down, "down time")?,
+    Ok((process.to_string(), num(at, "time")?, num(extra, what)?))
+}
+
+fn parse_kill(s: &str) -> Result<Fault, String> {
+    let (process, at_s, down_s) = parse_spec(s, "DOWN_SECONDS")?;
+    Ok(Fault {
+        process,
+        at_s,
+        action: FaultAction::Sigkill { down_s },
+    })
+}
+
+fn parse_stop(s: &str) -> Result<Fault, String> {
+    let (process, at_s, held_s) = parse_spec(s, "HELD_SECONDS")?;
+    if held_s <= 0.0 {
+        return Err(format!("'{s}': a stop needs +HELD_SECONDS > 0"));
+    }
+    Ok(Fault {
+        process,
+        at_s,
+        action: FaultAction::Sigstop { held_s },
     })
 }
 
@@ -65,17 +121,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn kill_specs_parse_and_bad_ones_say_why() {
+    fn fault_specs_parse_and_bad_ones_say_why() {
         assert_eq!(
             parse_kill("planner@20+3").unwrap(),
-            Kill {
+            Fault {
                 process: "planner".into(),
                 at_s: 20.0,
-                down_s: 3.0
+                action: FaultAction::Sigkill { down_s: 3.0 }
             }
         );
-        assert_eq!(parse_kill("camera@5").unwrap().down_s, 0.0);
+        assert_eq!(
+            parse_kill("camera@5").unwrap().action,
+            FaultAction::Sigkill { down_s: 0.0 }
+        );
+        assert_eq!(
+            parse_stop("tracker@5+0.2").unwrap().action,
+            FaultAction::Sigstop { held_s: 0.2 }
+        );
         assert!(parse_kill("planner").unwrap_err().contains("NAME@SECONDS"));
         assert!(parse_kill("planner@soon").unwrap_err().contains("soon"));
+        assert!(parse_stop("planner@4")
+            .unwrap_err()
+            .contains("HELD_SECONDS"));
+        assert!(parse_kill("planner@inf").is_err());
     }
 }

@@ -9,10 +9,10 @@
 //! written with the figures. Scores and figures come from `cinepilot_eval`, the same layer the
 //! Table-1 evaluation uses.
 
-mod args;
-mod record;
-mod report;
-mod run;
+pub mod args;
+pub mod record;
+pub mod report;
+pub mod run;
 
 pub use args::SimArgs;
 pub use run::run;

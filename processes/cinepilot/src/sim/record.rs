@@ -37,6 +37,8 @@ pub struct Recording {
     pub detections: Vec<Detections>,
     /// Every `track` message's frame time and status.
     pub tracks: Vec<(u64, u8)>,
+    /// Every trajectory in full, as it arrived (what the vehicle's setpoints may come from).
+    pub trajectories: Vec<Box<Trajectory>>,
 }
 
 impl Recording {
@@ -166,6 +168,7 @@ impl Recorder {
             }
         }
         self.trajectories.take_each(|t| {
+            rec.trajectories.push(Box::new(*t));
             let n = (t.n as usize).min(t.pos_enu_m.len());
             let step = ((0.5 / t.dt_s).round() as usize).max(1);
             rec.plans.push(PlanRecord {

@@ -16,11 +16,11 @@ use shared_types::stats::name_str;
 use shared_types::{track_status, SimTruth};
 use world::WorldMap;
 
-use super::args::Kill;
+use super::args::{Fault, FaultAction};
 use super::record::{actor_centre, camera_pose, Recording};
 use crate::flight_scenario::Loaded;
 use crate::flight_video::VideoRecorder;
-use crate::launcher::Outcome;
+use crate::launcher::{EventKind, Outcome};
 
 /// What the flight was set up with.
 pub struct Setup<'a> {
@@ -33,30 +33,54 @@ pub struct Setup<'a> {
     pub max_trajectory_age_s: f64,
     /// The simulated camera, for the framing and vision scores.
     pub camera: Pinhole,
-    pub kills: &'a [Kill],
+    pub faults: &'a [Fault],
 }
 
 /// What the flight left behind.
 pub struct Flown<'a> {
     pub recording: &'a Recording,
-    /// [s] when each of `Setup::kills` was sent (None: the process was not running).
-    pub killed_at_s: &'a [Option<f64>],
+    /// Flight time 0.
+    pub started: std::time::Instant,
+    /// [s] when each of `Setup::faults` was injected (None: the process was not running).
+    pub injected_at_s: &'a [Option<f64>],
     pub outcome: &'a Outcome,
     pub video: Option<&'a VideoRecorder>,
+}
+
+impl Flown<'_> {
+    fn flight_s(&self, at: std::time::Instant) -> f64 {
+        match at.checked_duration_since(self.started) {
+            Some(d) => d.as_secs_f64(),
+            None => -self.started.duration_since(at).as_secs_f64(),
+        }
+    }
 }
 
 /// What the fault did and how the flight loop coped.
 #[derive(Debug, Clone, Serialize)]
 pub struct FaultOutcome {
-    pub kill: Kill,
-    /// [s] when the kill was sent (None: the process was not running).
-    pub killed_at_s: Option<f64>,
-    /// [s] arrival of the last trajectory before the kill.
+    pub fault: Fault,
+    /// [s] when it was injected (None: the process was not running).
+    pub injected_at_s: Option<f64>,
+    /// [s] when the process ended: the SIGKILL, or the watchdog's kill of a process held
+    /// stopped too long (None: a stop it survived).
+    pub ended_s: Option<f64>,
+    /// The watchdog killed it as hung.
+    pub hung: bool,
+    /// [s] the process was back: READY again after a restart, or resumed by SIGCONT.
+    pub back_s: Option<f64>,
+    /// [s] arrival of the last trajectory before the fault.
     pub last_trajectory_s: Option<f64>,
     /// [s] when the autopilot link stops flying it: arrival + `max_trajectory_age_s`.
     pub trajectory_expiry_s: Option<f64>,
-    /// [s] first trajectory after the kill (the process is back).
+    /// [s] the first trajectory after the process was back: plans resumed.
     pub resumed_s: Option<f64>,
+    /// [s] the vehicle was out of OFFBOARD (the link not in control) in the 10 s after the
+    /// fault.
+    pub offboard_lost_s: f64,
+    /// [s] the first moment after the process was back with the vehicle in OFFBOARD and new
+    /// setpoints arriving: the link is in control again.
+    pub control_regained_s: Option<f64>,
     /// [s] from the expiry until the drone is at rest (speed below 0.3 m/s).
     pub at_rest_after_expiry_s: Option<f64>,
     /// [m/s] largest drone speed from 1 s after the expiry until the resume.
@@ -73,6 +97,9 @@ pub struct FaultOutcome {
 #[derive(Debug, Clone, Serialize)]
 pub struct StageLatency {
     pub process: String,
+    /// Runs of the process this covers (restarts + 1): counts and misses add up over them,
+    /// percentiles are the worst run's.
+    pub runs: usize,
     pub series: String,
     pub count: u64,
     pub p50_us: u64,
@@ -104,6 +131,10 @@ pub struct FlightReport {
     pub plans: usize,
     pub holds: usize,
     pub restarts: Vec<(String, u32)>,
+    /// Times the watchdog killed a process as hung.
+    pub hangs: Vec<(String, u32)>,
+    /// [s] when the simulator (the vehicle) ended during the flight: the vehicle is lost.
+    pub vehicle_lost_s: Option<f64>,
     pub faults: Vec<FaultOutcome>,
     pub latency: Vec<StageLatency>,
     /// Point clouds in the map are scored through the planner's distance map, not exactly.
@@ -221,6 +252,7 @@ fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
         for s in &st.series[..st.n_series as usize] {
             latency.push(StageLatency {
                 process: process.clone(),
+                runs: flown.outcome.runs.get(process).copied().unwrap_or(1),
                 series: name_str(&s.name),
                 count: s.count,
                 p50_us: s.p50_us,
@@ -252,11 +284,23 @@ fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
             .iter()
             .map(|(n, r)| (n.to_string(), *r))
             .collect(),
+        hangs: flown
+            .outcome
+            .hangs
+            .iter()
+            .map(|(n, r)| (n.to_string(), *r))
+            .collect(),
+        vehicle_lost_s: flown
+            .outcome
+            .events
+            .iter()
+            .find(|e| e.process == "sim" && matches!(e.kind, EventKind::Ended { .. }))
+            .map(|e| flown.flight_s(e.at)),
         faults: fault_outcomes(
             rec,
             samples,
-            setup.kills,
-            flown.killed_at_s,
+            setup.faults,
+            flown,
             setup.max_trajectory_age_s,
         ),
         latency,
@@ -383,31 +427,72 @@ fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f
     }
 }
 
-/// How the flight loop coped with each injected fault, from the plans and the truth.
+/// How the flight loop coped with each injected fault, from the launcher's events, the plans
+/// and the truth.
 fn fault_outcomes(
     rec: &Recording,
     samples: &[PathSample],
-    specs: &[Kill],
-    killed: &[Option<f64>],
+    faults: &[Fault],
+    flown: &Flown<'_>,
     max_age_s: f64,
 ) -> Vec<FaultOutcome> {
-    specs
+    let events: Vec<(f64, &crate::launcher::Event)> = flown
+        .outcome
+        .events
         .iter()
-        .zip(killed)
-        .map(|(kill, &killed_at)| {
+        .map(|e| (flown.flight_s(e.at), e))
+        .collect();
+    faults
+        .iter()
+        .zip(flown.injected_at_s)
+        .map(|(fault, &injected_at)| {
             let mut f = FaultOutcome {
-                kill: kill.clone(),
-                killed_at_s: killed_at,
+                fault: fault.clone(),
+                injected_at_s: injected_at,
+                ended_s: None,
+                hung: false,
+                back_s: None,
                 last_trajectory_s: None,
                 trajectory_expiry_s: None,
                 resumed_s: None,
+                offboard_lost_s: 0.0,
+                control_regained_s: None,
                 at_rest_after_expiry_s: None,
                 max_speed_while_holding_m_s: None,
                 max_speed_after_rest_m_s: None,
                 drift_after_rest_m: None,
                 moved_after_resume_m: None,
             };
-            let Some(at) = killed_at else { return f };
+            let Some(at) = injected_at else { return f };
+            let of_process = || {
+                events
+                    .iter()
+                    .filter(|(t, e)| *t >= at - 1e-3 && e.process == fault.process)
+            };
+            let ended = of_process().find_map(|(t, e)| match &e.kind {
+                EventKind::Ended { hung, .. } => Some((*t, *hung)),
+                _ => None,
+            });
+            let resumed = of_process().find_map(|(t, e)| {
+                (e.kind == EventKind::Injected { signal: "SIGCONT" }).then_some(*t)
+            });
+            match (fault.action, ended, resumed) {
+                // A stop it survived: back when it was resumed.
+                (FaultAction::Sigstop { .. }, None, r)
+                | (FaultAction::Sigstop { .. }, Some(_), r @ Some(_))
+                    if r.is_some_and(|r| ended.is_none_or(|(t, _)| r < t)) =>
+                {
+                    f.back_s = r;
+                }
+                (_, Some((t, hung)), _) => {
+                    f.ended_s = Some(t);
+                    f.hung = hung;
+                    f.back_s = of_process()
+                        .find(|(tr, e)| *tr >= t && e.kind == EventKind::Ready)
+                        .map(|(tr, _)| *tr);
+                }
+                _ => {}
+            }
             f.last_trajectory_s = rec
                 .plans
                 .iter()
@@ -415,11 +500,30 @@ fn fault_outcomes(
                 .find(|p| !p.hold && p.received_s <= at)
                 .map(|p| p.received_s);
             f.trajectory_expiry_s = f.last_trajectory_s.map(|t| t + max_age_s);
+            let back = f.back_s.unwrap_or(f64::INFINITY);
             f.resumed_s = rec
                 .plans
                 .iter()
-                .find(|p| !p.hold && p.received_s > at)
+                .find(|p| !p.hold && p.received_s > at.max(back))
                 .map(|p| p.received_s);
+            let truth_at = |t: f64| rec.truth.iter().find(|(tt, _)| *tt >= t);
+            let sent_before = truth_at(at).map_or(0, |(_, m)| m.setpoint.count);
+            let mut prev_t = at;
+            for (t, m) in rec
+                .truth
+                .iter()
+                .filter(|(t, _)| *t >= at && *t <= at + 10.0)
+            {
+                if m.offboard == 0 {
+                    f.offboard_lost_s += t - prev_t;
+                }
+                prev_t = *t;
+            }
+            f.control_regained_s = rec
+                .truth
+                .iter()
+                .find(|(t, m)| *t >= back && m.offboard == 1 && m.setpoint.count > sent_before)
+                .map(|(t, _)| *t);
             let end = f.resumed_s.unwrap_or(f64::INFINITY);
             if let Some(expiry) = f.trajectory_expiry_s {
                 let window = |from: f64| {
@@ -450,6 +554,33 @@ fn fault_outcomes(
             f
         })
         .collect()
+}
+
+/// One line per fault for a person.
+fn fault_line(f: &FaultOutcome) -> String {
+    let Some(at) = f.injected_at_s else {
+        return format!("{}: not injected (the process was not running)", f.fault);
+    };
+    let rel = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("+{:.2} s", t - at));
+    let mut line = format!("{}:", f.fault);
+    if let Some(e) = f.ended_s {
+        line += &format!(
+            " {} {}",
+            if f.hung { "killed as hung" } else { "ended" },
+            rel(Some(e))
+        );
+    }
+    line += &format!(
+        ", back {}, plans resumed {}, OFFBOARD lost {:.1} s, control regained {}",
+        rel(f.back_s),
+        rel(f.resumed_s),
+        f.offboard_lost_s,
+        rel(f.control_regained_s)
+    );
+    if let Some(r) = f.at_rest_after_expiry_s {
+        line += &format!(", at rest {r:.1} s after its trajectory expired");
+    }
+    line
 }
 
 /// Prints `r` for a person at the terminal.
@@ -519,21 +650,32 @@ pub fn print(r: &FlightReport) {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    for f in &r.faults {
+    if r.hangs.iter().any(|(_, n)| *n > 0) {
         println!(
-            "  fault {}@{:.1}+{:.1}: {f:?}",
-            f.kill.process, f.kill.at_s, f.kill.down_s
+            "  hangs (killed by the watchdog): {}",
+            r.hangs
+                .iter()
+                .map(|(n, k)| format!("{n} {k}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
+    }
+    if let Some(t) = r.vehicle_lost_s {
+        println!("  VEHICLE LOST: the simulator (the vehicle and its flight controller) ended at {t:.1} s; the flight after it is not flown");
+    }
+    for f in &r.faults {
+        println!("  fault {}", fault_line(f));
     }
     println!();
     println!(
-        "  {:<12} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
-        "stage", "series", "count", "p50 us", "p99 us", "max us", "misses", "invalid"
+        "  {:<12} {:>4} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "stage", "runs", "series", "count", "p50 us", "p99 us", "max us", "misses", "invalid"
     );
     for l in &r.latency {
         println!(
-            "  {:<12} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
+            "  {:<12} {:>4} {:<22} {:>8} {:>9} {:>9} {:>9} {:>7} {:>7}",
             l.process,
+            l.runs,
             l.series,
             l.count,
             l.p50_us,

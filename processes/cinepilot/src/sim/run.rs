@@ -11,14 +11,53 @@ use harness::process::ProcessArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 use world::WorldMap;
 
-use super::args::{Kill, SimArgs};
+use super::args::{Fault, FaultAction, SimArgs};
 use super::record::{Recorder, Recording};
-use super::report::{self, Flown, Setup};
+use super::report::{self, FlightReport, Setup};
 use crate::flight_scenario::{self, Placement};
 use crate::flight_video::VideoRecorder;
-use crate::launcher::Launcher;
+use crate::launcher::{Launcher, Outcome};
 
+/// `cinepilot sim`.
 pub fn run(args: SimArgs) -> Result<ExitCode, String> {
+    let faults = args.faults();
+    let flight = fly_scenario(&args, &faults)?;
+    report::print(&flight.report);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One flown scenario, with everything a check of it needs.
+pub struct Flight {
+    pub report: FlightReport,
+    pub recording: Recording,
+    pub outcome: Outcome,
+    /// The output directory (absolute).
+    pub out: std::path::PathBuf,
+    /// [s] the autopilot link's `max_trajectory_age_s`.
+    pub max_trajectory_age_s: f64,
+    /// Flight time 0.
+    pub started: Instant,
+    /// [s] when each fault was injected (None: its process was not running).
+    pub injected_at_s: Vec<Option<f64>>,
+    /// The domain's shared-memory files (count, bytes) just before each fault was injected.
+    pub shm_before_fault: Vec<(usize, u64)>,
+    /// ... and once every process has ended and the launcher has cleaned up.
+    pub shm_after: (usize, u64),
+}
+
+impl Flight {
+    /// [s] flight time of `at`.
+    pub fn flight_s(&self, at: Instant) -> f64 {
+        match at.checked_duration_since(self.started) {
+            Some(d) => d.as_secs_f64(),
+            None => -self.started.duration_since(at).as_secs_f64(),
+        }
+    }
+}
+
+/// Flies the scenario of `args` with `faults` injected, writes the report's files, and returns
+/// the flight (the report is not printed).
+pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> {
     let loaded = flight_scenario::load(args.scenario.as_deref())?;
     let s = &loaded.scenario;
     let duration = args.duration.unwrap_or(s.duration_s);
@@ -30,12 +69,7 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("--out '{}': {e}", args.out.display()))?;
     let out = std::fs::canonicalize(&args.out).unwrap_or(args.out.clone());
-    let base = match &args.config {
-        Some(p) => {
-            std::fs::read_to_string(p).map_err(|e| format!("--config '{}': {e}", p.display()))?
-        }
-        None => rt_config::profile("sim").expect("embedded").to_string(),
-    };
+    let base = flight_scenario::base_config(args.config.as_deref())?;
     let domain = format!("cinepilot_sim_{}", std::process::id());
     let (sim_port, link_port) = (free_udp_port()?, free_udp_port()?);
     // Both links signed and checked, with keys that exist only for this flight.
@@ -66,10 +100,10 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     .map_err(|e| format!("{}: {e}", config_path.display()))?;
     let cfg = rt_config::load(&config_path).map_err(|e| e.to_string())?;
     crate::params::check(&cfg)?;
-    for k in &args.kill {
+    for k in faults {
         if cfg.common(&k.process).is_none_or(|c| !c.enabled) {
             return Err(format!(
-                "--kill {}: no enabled process of that name",
+                "fault '{}': no enabled process of that name",
                 k.process
             ));
         }
@@ -101,7 +135,7 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
             height_px: cfg.frames.height as f64,
             vertical_fov_rad: planner.planner.framing.vertical_fov_rad,
         },
-        kills: &args.kill,
+        faults,
     };
 
     println!(
@@ -112,7 +146,7 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     );
     let bar = ProgressBar::new((duration * 10.0) as u64);
     bar.set_style(
-        ProgressStyle::with_template("{bar:40} {elapsed:>4} of {len}ds  {msg}")
+        ProgressStyle::with_template("{bar:40} {prefix}  {msg}")
             .expect("template")
             .progress_chars("=> "),
     );
@@ -144,23 +178,43 @@ pub fn run(args: SimArgs) -> Result<ExitCode, String> {
     let mut video =
         (!args.no_video).then(|| VideoRecorder::new(&out.join("camera.avi"), 30.0, desired));
     let recorder = Recorder::open(&cfg.system.domain, video.is_some())?;
-    let (recording, killed_at_s) =
-        fly(&mut launcher, recorder, &setup, &bar, &stop, video.as_mut());
+    let flown = fly(&mut launcher, recorder, &setup, &bar, &stop, video.as_mut());
     if let Some(v) = video.as_mut() {
         v.finish();
     }
     bar.finish_and_clear();
     let outcome = launcher.stop();
+    let shm_after = harness::clean::domain_files(&domain);
+    let report = report::write(
+        &out,
+        &setup,
+        &report::Flown {
+            recording: &flown.recording,
+            started: flown.started,
+            injected_at_s: &flown.injected_at_s,
+            outcome: &outcome,
+            video: video.as_ref(),
+        },
+    )?;
+    Ok(Flight {
+        report,
+        recording: flown.recording,
+        outcome,
+        out,
+        max_trajectory_age_s: autopilot.max_trajectory_age_s,
+        started: flown.started,
+        injected_at_s: flown.injected_at_s,
+        shm_before_fault: flown.shm_before_fault,
+        shm_after,
+    })
+}
 
-    let flown = Flown {
-        recording: &recording,
-        killed_at_s: &killed_at_s,
-        outcome: &outcome,
-        video: video.as_ref(),
-    };
-    let report = report::write(&out, &setup, &flown)?;
-    report::print(&report);
-    Ok(ExitCode::SUCCESS)
+/// What [`fly`] brings back.
+struct Flew {
+    recording: Recording,
+    started: Instant,
+    injected_at_s: Vec<Option<f64>>,
+    shm_before_fault: Vec<(usize, u64)>,
 }
 
 fn free_udp_port() -> Result<u16, String> {
@@ -171,8 +225,6 @@ fn free_udp_port() -> Result<u16, String> {
 }
 
 /// Runs the flight: polls the launcher, records the bus, injects the faults, shows progress.
-/// Returns the recording and, for each of `setup.kills`, the flight time it was sent (None:
-/// the process was not running).
 fn fly(
     launcher: &mut Launcher,
     mut recorder: Recorder,
@@ -180,20 +232,28 @@ fn fly(
     bar: &ProgressBar,
     stop: &AtomicBool,
     mut video: Option<&mut VideoRecorder>,
-) -> (Recording, Vec<Option<f64>>) {
-    let kills: &[Kill] = setup.kills;
+) -> Flew {
+    let faults: &[Fault] = setup.faults;
     let started = Instant::now();
-    let mut killed: Vec<Option<f64>> = vec![None; kills.len()];
-    let mut pending: Vec<bool> = vec![true; kills.len()];
+    let mut injected: Vec<Option<f64>> = vec![None; faults.len()];
+    let mut shm_before_fault = vec![(0, 0); faults.len()];
+    let mut pending: Vec<bool> = vec![true; faults.len()];
     while started.elapsed().as_secs_f64() < setup.duration_s && !stop.load(Ordering::Relaxed) {
         launcher.poll();
         let now_s = started.elapsed().as_secs_f64();
-        for (i, k) in kills.iter().enumerate() {
+        for (i, k) in faults.iter().enumerate() {
             if pending[i] && now_s >= k.at_s {
                 pending[i] = false;
-                killed[i] = launcher
-                    .kill(&k.process, Duration::from_secs_f64(k.down_s))
-                    .map(|_| now_s);
+                shm_before_fault[i] = harness::clean::domain_files(setup.domain);
+                let pid = match k.action {
+                    FaultAction::Sigkill { down_s } => {
+                        launcher.kill(&k.process, Duration::from_secs_f64(down_s))
+                    }
+                    FaultAction::Sigstop { held_s } => {
+                        launcher.suspend(&k.process, Duration::from_secs_f64(held_s))
+                    }
+                };
+                injected[i] = pid.map(|_| now_s);
             }
         }
         recorder.take(now_s, video.as_deref_mut());
@@ -211,7 +271,13 @@ fn fly(
             ));
         }
         bar.set_position((now_s * 10.0) as u64);
+        bar.set_prefix(format!("{now_s:5.1} s of {:.0} s", setup.duration_s));
         std::thread::sleep(Duration::from_millis(20));
     }
-    (recorder.finish(), killed)
+    Flew {
+        recording: recorder.finish(),
+        started,
+        injected_at_s: injected,
+        shm_before_fault,
+    }
 }

@@ -70,6 +70,21 @@ impl TestConfig {
     }
 }
 
+/// A test's domain goes with it: what its processes left (a SIGKILLed launcher, a test that
+/// failed half-way) is removed once none of them is alive, so the suite leaves /dev/shm and
+/// /tmp/iceoryx2 as it found them.
+impl Drop for TestConfig {
+    fn drop(&mut self) {
+        // Children of a killed launcher get SIGTERM and need a moment to end.
+        for _ in 0..50 {
+            if harness::clean::clean_domain(&self.domain).alive_nodes == 0 {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
 /// A child process killed (SIGKILL) and reaped when dropped, with its stdout lines on a channel.
 pub struct Proc {
     pub child: Child,
@@ -208,22 +223,7 @@ pub fn eventually<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Opt
 
 /// Files of `domain` under /dev/shm and the iceoryx2 root directory.
 pub fn ipc_files(domain: &str) -> usize {
-    let mut n = 0;
-    let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
-    while let Some(dir) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            continue;
-        };
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if e.file_name().to_string_lossy().contains(domain) {
-                n += 1;
-            }
-        }
-    }
-    n
+    harness::clean::domain_files(domain).0
 }
 
 /// Fails (does not skip) when python3 cannot import `module`: the reference peers are part of

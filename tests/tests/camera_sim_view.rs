@@ -21,7 +21,9 @@ fn truth() -> SimTruth {
         actor_yaw_enu_rad: 1.0,
         actor_height_m: 1.8,
         actor_kind: 0,
-        _pad: [0; 7],
+        offboard: 0,
+        _pad: [0; 6],
+        setpoint: Default::default(),
     }
 }
 
@@ -112,7 +114,11 @@ fn missing_v4l2_device_stops_the_camera_naming_it() {
         .args(["--config", cfg.path.to_str().unwrap()])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1), "start-up failure");
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a start-up failure a restart cannot fix"
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("/dev/video99"), "{err}");
 }

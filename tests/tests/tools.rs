@@ -96,9 +96,9 @@ fn systemd_units_are_generated_for_each_enabled_process_from_the_config() {
     for line in [
         "Type=notify",
         "NotifyAccess=main",
-        "WatchdogSec=3s",
+        "WatchdogSec=3000ms",
         "Restart=on-failure",
-        "RestartPreventExitStatus=2",
+        "RestartPreventExitStatus=2 3",
         "StartLimitBurst=20",
         "RestartSec=250ms",
         "User=pilot",

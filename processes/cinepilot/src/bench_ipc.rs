@@ -1,36 +1,78 @@
-//! `cinepilot bench ipc`: publish-to-receive latency between two processes, iceoryx2 zero-copy
-//! against a copying baseline (a Unix domain socket), in the same run.
+//! `cinepilot bench ipc`: publish-to-usable latency between two processes, iceoryx2 zero-copy
+//! through the harness's own ports against a copying baseline (a Unix domain socket), in the
+//! same run, with a PASS/FAIL verdict per target of issue 12.
 //!
-//! For each payload size (64 B, 640x480x3, 1920x1080x3) and each pacing (30 Hz, and the highest
-//! sustainable rate: the next message leaves as soon as the receiver acknowledged the previous
-//! one, so no queue builds up), the sender fills the payload, stamps CLOCK_MONOTONIC and sends;
-//! the receiver stamps again once the message is usable (iceoryx2: woken by the event and
-//! holding the sample; socket: all bytes read) and checks the first and last payload bytes.
-//! Latency includes the event-driven wake-up in both cases.
+//! Two real OS processes: this one sends, `cinepilot bench ipc-peer` receives; each is pinned to
+//! its own CPU and runs at SCHED_FIFO when the OS allows it (the run prints what it got). For
+//! each payload size (a 64 B `Track`, 640x480x3 and 1920x1080x3 frames) and each pacing, the
+//! sender writes the whole payload, then the harness stamps `t_publish_ns` just before the send;
+//! the receiver, woken by the event in a WaitSet as every process is, stamps again once it holds
+//! the sample, then checks its first and last bytes and acknowledges. The socket side stamps
+//! just before its `write` and after the last byte is read.
+//!
+//! Pacings: `max` sends each message as soon as the previous one is acknowledged, after the same
+//! idle gap for every size; `30Hz` is a pacing check at a camera's rate (few samples by default,
+//! so its tail quantiles are shown as `-`).
+//!
+//! # Why the old `max` rows grew with the size, and the gap
+//!
+//! The first version sent back to back with no gap and found (p50) 3.4 us at 64 B, 39.6 us at
+//! 921,600 B and 77.7 us at 6,220,800 B. The stamp was already taken after the fill and the
+//! receiver's check after its stamp, and page faults, TLB or cache misses on a 6 MB loan cost
+//! microseconds, not tens; what grew with the size was the receiver's *idle time*: back to back,
+//! the receiver waits while the sender writes the next payload (about 4 us for 64 B, 35 us for
+//! 921 KB, 270 us for 6 MB), and on this machine (a KVM guest, `haltpoll` cpuidle) a CPU that
+//! slept longer is slower to wake: the wake-up cost grows with the sleep until it reaches the
+//! 90-120 us that every size shows at 30 Hz. `--gap-us 0` reproduces it; the bench's own
+//! idle-gap probe (64 B after idle gaps of 0, the 921 KB and the 6 MB fill time) prints it in
+//! every run. The fix is in the measurement: every `max` case waits the same gap (by default
+//! 1.25x the 90th percentile of the 6 MB fill time) between the acknowledgement and the send,
+//! filling the payload inside it, so every size is received by an equally rested CPU; the
+//! latency is then the same for every size, as zero copy predicts. The harness has no
+//! size-dependent cost.
 
-use hdrhistogram::Histogram;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::*;
-use serde::Serialize;
-use shared_types::monotonic_ns;
-use std::io::{BufRead, BufReader, Read, Write};
-use std::os::unix::net::{UnixListener, UnixStream};
-use std::process::{Command, ExitCode, Stdio};
+mod iox;
+mod report;
+mod socket;
+
+use harness::bus::Bus;
+use indicatif::{ProgressBar, ProgressStyle};
+use report::{Case, Pacing, Row, Transport};
+use rt_config::{apply_rt, Rt, RtOutcome};
+use serde::{Deserialize, Serialize};
+use std::io::Read;
+use std::os::unix::net::UnixListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
-type Svc = ipc::Service;
-
+/// [bytes] a `Track` (the tracker's message to the gimbal), a VGA and a full-HD BGR frame.
 pub const SIZES: [usize; 3] = [64, 640 * 480 * 3, 1920 * 1080 * 3];
+const LARGEST: usize = SIZES[2];
+
+/// Untimed messages before each case, and before the gap is calibrated: they fault in the
+/// pages of every loaned slot and warm the caches.
+const WARMUP_MESSAGES: u64 = 50;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Seconds per 30 Hz case.
-    #[arg(long, default_value_t = 10.0)]
-    pub seconds: f64,
-    /// Messages per max-rate case (at most 5 s each).
-    #[arg(long, default_value_t = 5000)]
+    /// Messages per max-rate case (10,000 gives a p99.9).
+    #[arg(long, default_value_t = 10_000)]
     pub max_rate_messages: u64,
+    /// Seconds per 30 Hz case (a pacing check: 2 s is 60 messages, too few for a p99).
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    /// [us] idle gap between an acknowledgement and the next send at the max rate, the same for
+    /// every size; default: 1.25x the 90th percentile of the largest frame's fill time. 0 sends
+    /// back to back (the receiver then rests longer before larger frames).
+    #[arg(long)]
+    pub gap_us: Option<f64>,
+    /// SCHED_FIFO priority of both processes; 0 keeps the normal scheduler.
+    #[arg(long, default_value_t = 80)]
+    pub priority: u8,
+    /// CPUs of the sender and of the receiver; empty (`--cpus ''`) leaves them unpinned.
+    #[arg(long, value_delimiter = ',', default_value = "0,1")]
+    pub cpus: Vec<usize>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -38,393 +80,400 @@ pub struct PeerArgs {
     #[arg(long)]
     domain: String,
     #[arg(long)]
-    socket: String,
+    socket: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    priority: u8,
+    #[arg(long)]
+    cpu: Option<usize>,
 }
 
-#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.BenchHeader.v1")]
-struct BenchHeader {
-    t_send_ns: u64,
-    seq: u64,
-    /// Case index; `DONE` ends the iceoryx2 phase.
-    case: u32,
-    _pad: u32,
+/// What the receiving process measured and got, as one JSON line on its stdout.
+#[derive(Debug, Serialize, Deserialize)]
+struct PeerReport {
+    frames: Vec<iox::Sample>,
+    tracks: Vec<iox::Sample>,
+    socket: Vec<iox::Sample>,
+    bad: u64,
+    rt_applied: Vec<String>,
+    rt_refused: Vec<String>,
 }
 
-const DONE: u32 = u32::MAX;
-/// Set in `case` for warm-up messages: sent and acknowledged but not recorded, so that first
-/// touches of fresh pages and cold caches of each case do not count as its latency.
-const WARMUP: u32 = 1 << 30;
-const WARMUP_MESSAGES: u64 = 20;
-
-#[derive(Debug, Clone, Serialize)]
-pub struct Row {
-    pub transport: &'static str,
-    pub bytes: usize,
-    pub pacing: &'static str,
-    pub count: u64,
-    pub rate_hz: f64,
-    pub p50_us: f64,
-    pub p99_us: f64,
-    pub p999_us: f64,
-    pub max_us: f64,
+fn rt(priority: u8, cpu: Option<usize>) -> RtOutcome {
+    let rt = Rt {
+        priority,
+        cpus: cpu.into_iter().collect(),
+        lock_memory: false,
+    };
+    // Never required: a bench without the privilege still runs and says so.
+    apply_rt(&rt, false).unwrap_or_default()
 }
 
-fn cases() -> Vec<(usize, bool)> {
-    SIZES
-        .iter()
-        .flat_map(|&s| [(s, false), (s, true)])
-        .collect()
+/// Removes, on every exit path, what the bench created: the receiving process, the socket file
+/// and every iceoryx2 file of the bench's private domain (a crashed peer leaves its own behind).
+struct Cleanup {
+    domain: String,
+    socket: PathBuf,
+    peer: Option<Child>,
 }
 
-fn hist() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("static bounds")
+impl Drop for Cleanup {
+    fn drop(&mut self) {
+        if let Some(peer) = &mut self.peer {
+            if !matches!(peer.try_wait(), Ok(Some(_))) {
+                let _ = peer.kill();
+                let _ = peer.wait();
+            }
+        }
+        let _ = std::fs::remove_file(&self.socket);
+        if let Ok(config) = harness::bus::domain_config(&self.domain) {
+            let root = PathBuf::from(config.global.root_path().to_string());
+            for dir in [Path::new("/dev/shm"), root.as_path()] {
+                remove_prefixed(dir, &self.domain);
+            }
+        }
+    }
 }
 
-fn services(domain: &str) -> Result<(Node<Svc>, ServiceName, ServiceName), String> {
-    let config = harness::bus::domain_config(domain)?;
-    let node = NodeBuilder::new()
-        .config(&config)
-        .create::<Svc>()
-        .map_err(|e| format!("{e:?}"))?;
-    let data = ServiceName::new("bench/data").map_err(|e| format!("{e:?}"))?;
-    let ack = ServiceName::new("bench/ack").map_err(|e| format!("{e:?}"))?;
-    Ok((node, data, ack))
+/// Deletes files under `dir` whose name starts with `prefix`, and the directories they leave
+/// empty (a dead node's own directory); never anything else.
+fn remove_prefixed(dir: &Path, prefix: &str) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    let mut removed = false;
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            if remove_prefixed(&path, prefix) {
+                let _ = std::fs::remove_dir(&path);
+            }
+        } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+            removed |= std::fs::remove_file(&path).is_ok();
+        }
+    }
+    removed
 }
 
-type DataService =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], BenchHeader>;
-
-fn data_service(node: &Node<Svc>, name: &ServiceName) -> Result<DataService, String> {
-    node.service_builder(name)
-        .publish_subscribe::<[u8]>()
-        .user_header::<BenchHeader>()
-        .subscriber_max_buffer_size(2)
-        .open_or_create()
-        .map_err(|e| format!("{e:?}"))
+fn spin_until(t: Instant) {
+    while Instant::now() < t {
+        std::hint::spin_loop();
+    }
 }
 
-fn event_ports(
-    node: &Node<Svc>,
-    name: &ServiceName,
-) -> Result<(Notifier<Svc>, Listener<Svc>), String> {
-    let svc = node
-        .service_builder(name)
-        .event()
-        .open_or_create()
-        .map_err(|e| format!("{e:?}"))?;
-    Ok((
-        svc.notifier_builder()
-            .create()
-            .map_err(|e| format!("{e:?}"))?,
-        svc.listener_builder()
-            .create()
-            .map_err(|e| format!("{e:?}"))?,
-    ))
+/// Runs one case: warm-up, then `n` timed messages, each sent by `send(index, not_before)` which
+/// writes the payload, waits until `not_before` and sends. Max rate: `not_before` is `gap` after
+/// the previous acknowledgement; 30 Hz: the sender sleeps until the message is due. Returns the
+/// case's index range and its achieved rate.
+fn paced(
+    pacing: Pacing,
+    n: u64,
+    gap: Duration,
+    next: &mut u64,
+    bar: &ProgressBar,
+    mut send: impl FnMut(u64, Instant) -> Result<(), String>,
+) -> Result<(std::ops::Range<u64>, f64), String> {
+    for _ in 0..WARMUP_MESSAGES {
+        send(*next, Instant::now() + gap)?;
+        *next += 1;
+    }
+    let first = *next;
+    let period = Duration::from_secs_f64(1.0 / 30.0);
+    let t0 = Instant::now();
+    for k in 0..n {
+        let not_before = match pacing {
+            Pacing::Max => Instant::now() + gap,
+            Pacing::Hz30 => {
+                let due = t0 + period * k as u32;
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
+                due
+            }
+        };
+        send(*next, not_before)?;
+        *next += 1;
+        bar.inc(1);
+    }
+    Ok((first..*next, n as f64 / t0.elapsed().as_secs_f64()))
+}
+
+/// [us] medians of the time to loan and fill each frame size, and the default gap: 1.25x the
+/// 90th percentile of the largest frame's, all measured over warm-up messages sent back to back.
+struct Fills {
+    p50: Vec<Duration>,
+    gap: Duration,
+}
+
+fn calibrate(sender: &iox::Sender, next: &mut u64) -> Result<Fills, String> {
+    let mut p50 = Vec::new();
+    let mut gap = Duration::ZERO;
+    for bytes in [SIZES[1], SIZES[2]] {
+        let mut fills = Vec::new();
+        for _ in 0..WARMUP_MESSAGES {
+            let t = Instant::now();
+            sender.send(bytes, *next, || fills.push(t.elapsed()))?;
+            *next += 1;
+        }
+        fills.sort();
+        p50.push(fills[fills.len() / 2]);
+        gap = fills[fills.len() * 9 / 10].mul_f64(1.25);
+    }
+    Ok(Fills { p50, gap })
 }
 
 pub fn run(args: Args) -> Result<ExitCode, String> {
-    let domain = format!("cinepilot_bench_{}", std::process::id());
-    let socket = std::env::temp_dir().join(format!("cinepilot-bench-{}.sock", std::process::id()));
-    let _ = std::fs::remove_file(&socket);
-    let unix =
-        UnixListener::bind(&socket).map_err(|e| format!("socket {}: {e}", socket.display()))?;
+    let pid = std::process::id();
+    // The trailing separator keeps this domain's prefix from matching another pid's.
+    let mut cleanup = Cleanup {
+        domain: format!("cinepilot_bench_{pid}_"),
+        socket: std::env::temp_dir().join(format!("cinepilot-bench-{pid}.sock")),
+        peer: None,
+    };
+    let _ = std::fs::remove_file(&cleanup.socket);
+    let unix = UnixListener::bind(&cleanup.socket)
+        .map_err(|e| format!("socket {}: {e}", cleanup.socket.display()))?;
+    let bus = Bus::open(&cleanup.domain, "bench_sender").map_err(|e| e.to_string())?;
+    let sender = iox::Sender::new(&bus, LARGEST)?;
 
-    let (node, data_name, ack_name) = services(&domain)?;
-    let data = data_service(&node, &data_name)?;
-    let publisher = data
-        .publisher_builder()
-        .initial_max_slice_len(*SIZES.last().expect("sizes"))
-        .allocation_strategy(AllocationStrategy::Static)
-        .create()
-        .map_err(|e| format!("{e:?}"))?;
-    let (data_notifier, _) = event_ports(&node, &data_name)?;
-    let (_, ack_listener) = event_ports(&node, &ack_name)?;
-
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let mut peer = Command::new(exe)
-        .args(["bench", "ipc-peer", "--domain", &domain, "--socket"])
-        .arg(&socket)
+    let mut peer = Command::new(std::env::current_exe().map_err(|e| e.to_string())?);
+    peer.args(["bench", "ipc-peer", "--domain", &cleanup.domain, "--socket"])
+        .arg(&cleanup.socket)
+        .args(["--priority", &args.priority.to_string()]);
+    if let Some(cpu) = args.cpus.get(1) {
+        peer.args(["--cpu", &cpu.to_string()]);
+    }
+    let child = peer
         .stdout(Stdio::piped())
         .spawn()
         .map_err(|e| format!("cannot start the receiving process: {e}"))?;
-    // The peer connects its socket once its iceoryx2 ports exist.
-    let (mut stream, _) = unix.accept().map_err(|e| e.to_string())?;
-    std::thread::sleep(Duration::from_millis(200));
-
-    let cases = cases();
-    let mut rates = Vec::new();
-    eprintln!("bench ipc: iceoryx2 ...");
-    for (ci, &(bytes, max_rate)) in cases.iter().enumerate() {
-        let rate = paced(&args, max_rate, |seq, warm| {
-            let mut sample = publisher
-                .loan_slice_uninit(bytes)
-                .map_err(|e| format!("{e:?}"))?;
-            let fill = (seq % 251) as u8;
-            // Write the payload as a camera would: every byte, into the loaned memory.
-            let pixels = sample.payload_mut();
-            for b in pixels.iter_mut() {
-                b.write(fill);
+    let child = cleanup.peer.insert(child);
+    // The peer connects once its subscribers exist, so nothing is sent before they do.
+    unix.set_nonblocking(true).map_err(|e| e.to_string())?;
+    let deadline = Instant::now() + iox::PEER_TIMEOUT;
+    let stream = loop {
+        match unix.accept() {
+            Ok((s, _)) => break s,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                if Instant::now() > deadline || matches!(child.try_wait(), Ok(Some(_))) {
+                    return Err("the receiving process did not connect".into());
+                }
+                std::thread::sleep(Duration::from_millis(10));
             }
-            // SAFETY: every byte was written just above.
-            let mut sample = unsafe { sample.assume_init() };
-            *sample.user_header_mut() = BenchHeader {
-                t_send_ns: monotonic_ns(),
-                seq,
-                case: ci as u32 | if warm { WARMUP } else { 0 },
-                _pad: 0,
-            };
-            sample.send().map_err(|e| format!("{e:?}"))?;
-            data_notifier.notify().map_err(|e| format!("{e:?}"))?;
-            let acks = ack_listener
-                .timed_wait(|_| {}, Duration::from_secs(2))
-                .map_err(|e| format!("{e:?}"))?;
-            if acks == 0 {
-                return Err("the receiver stopped acknowledging".into());
-            }
-            Ok(())
-        })?;
-        rates.push(rate);
-    }
-    let mut done = publisher
-        .loan_slice_uninit(1)
-        .map_err(|e| format!("{e:?}"))?;
-    done.payload_mut()[0].write(0);
-    // SAFETY: the one byte was written.
-    let mut done = unsafe { done.assume_init() };
-    done.user_header_mut().case = DONE;
-    done.send().map_err(|e| format!("{e:?}"))?;
-    data_notifier.notify().map_err(|e| format!("{e:?}"))?;
-
-    eprintln!("bench ipc: unix socket ...");
-    let mut buf = vec![0u8; *SIZES.last().expect("sizes")];
-    let mut ack = [0u8; 1];
-    for (ci, &(bytes, max_rate)) in cases.iter().enumerate() {
-        let rate = paced(&args, max_rate, |seq, warm| {
-            let fill = (seq % 251) as u8;
-            buf[..bytes].fill(fill);
-            let mut head = [0u8; 24];
-            head[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
-            head[8..16].copy_from_slice(&seq.to_le_bytes());
-            head[16..20]
-                .copy_from_slice(&(ci as u32 | if warm { WARMUP } else { 0 }).to_le_bytes());
-            head[20..24].copy_from_slice(&(bytes as u32).to_le_bytes());
-            stream.write_all(&head).map_err(|e| e.to_string())?;
-            stream.write_all(&buf[..bytes]).map_err(|e| e.to_string())?;
-            stream.read_exact(&mut ack).map_err(|e| e.to_string())?;
-            Ok(())
-        })?;
-        rates.push(rate);
-    }
-    drop(stream);
-
-    let mut line = String::new();
-    BufReader::new(peer.stdout.take().ok_or("no peer output")?)
-        .read_line(&mut line)
-        .map_err(|e| e.to_string())?;
-    let _ = peer.wait();
-    let _ = std::fs::remove_file(&socket);
-    let peer_rows: Vec<[f64; 5]> =
-        serde_json::from_str(&line).map_err(|e| format!("peer output '{line}': {e}"))?;
-
-    let mut rows = Vec::new();
-    for (i, r) in peer_rows.iter().enumerate() {
-        let (bytes, max_rate) = cases[i % cases.len()];
-        rows.push(Row {
-            transport: if i < cases.len() {
-                "iceoryx2"
-            } else {
-                "unix-socket"
-            },
-            bytes,
-            pacing: if max_rate { "max" } else { "30Hz" },
-            count: r[0] as u64,
-            rate_hz: rates[i],
-            p50_us: r[1],
-            p99_us: r[2],
-            p999_us: r[3],
-            max_us: r[4],
-        });
-    }
-    print_table(&rows);
-    Ok(ExitCode::SUCCESS)
-}
-
-/// Sends with `send(seq)` at 30 Hz for `args.seconds`, or back to back (each after the previous
-/// acknowledgement) for `args.max_rate_messages` or 5 s; returns the achieved rate.
-fn paced(
-    args: &Args,
-    max_rate: bool,
-    mut send: impl FnMut(u64, bool) -> Result<(), String>,
-) -> Result<f64, String> {
-    for seq in 0..WARMUP_MESSAGES {
-        send(seq, true)?;
-    }
-    let t0 = Instant::now();
-    let period = Duration::from_secs_f64(1.0 / 30.0);
-    let (n, limit) = if max_rate {
-        (args.max_rate_messages, Duration::from_secs(5))
-    } else {
-        (
-            (args.seconds * 30.0).ceil() as u64,
-            Duration::from_secs_f64(args.seconds + 5.0),
-        )
+            Err(e) => return Err(e.to_string()),
+        }
     };
-    let mut sent = 0;
-    for seq in 0..n {
-        if !max_rate {
-            let due = t0 + period * seq as u32;
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
-        }
-        send(WARMUP_MESSAGES + seq, false)?;
-        sent += 1;
-        if t0.elapsed() > limit {
-            break;
-        }
-    }
-    Ok(sent as f64 / t0.elapsed().as_secs_f64())
-}
+    stream.set_nonblocking(false).map_err(|e| e.to_string())?;
+    let mut socket = socket::Sender::new(stream, LARGEST)?;
+    let sender_rt = rt(args.priority, args.cpus.first().copied());
 
-fn print_table(rows: &[Row]) {
-    println!(
-        "{:<12} {:>10} {:>6} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "transport",
-        "bytes",
-        "pacing",
-        "count",
-        "rate Hz",
-        "p50 us",
-        "p99 us",
-        "p99.9 us",
-        "max us"
-    );
-    for r in rows {
-        println!(
-            "{:<12} {:>10} {:>6} {:>7} {:>9.0} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
-            r.transport,
-            r.bytes,
-            r.pacing,
-            r.count,
-            r.rate_hz,
-            r.p50_us,
-            r.p99_us,
-            r.p999_us,
-            r.max_us
-        );
-    }
-    let p99 = |t: &str, b: usize, pacing: &str| {
-        rows.iter()
-            .find(|r| r.transport == t && r.bytes == b && r.pacing == pacing)
-            .map_or(f64::NAN, |r| r.p99_us)
+    let mut next = 0u64;
+    let fills = calibrate(&sender, &mut next)?;
+    let gap = match args.gap_us {
+        Some(us) => Duration::from_secs_f64(us.max(0.0) / 1e6),
+        None => fills.gap,
     };
-    let flatness = |pacing: &str| {
-        let v: Vec<f64> = SIZES.iter().map(|&b| p99("iceoryx2", b, pacing)).collect();
-        v.iter().cloned().fold(0.0, f64::max) / v.iter().cloned().fold(f64::INFINITY, f64::min)
-    };
-    let (flat_30, flat_max) = (flatness("30Hz"), flatness("max"));
-    let big = *SIZES.last().expect("sizes");
-    let speedup = p99("unix-socket", big, "30Hz") / p99("iceoryx2", big, "30Hz");
-    let speedup_max = p99("unix-socket", big, "max") / p99("iceoryx2", big, "max");
-    println!(
-        "iceoryx2 p99 max/min across sizes: {flat_30:.2}x at 30 Hz, {flat_max:.2}x at max rate (target <= 1.5x)"
-    );
-    println!(
-        "unix-socket/iceoryx2 p99 at {big} B: {speedup:.1}x at 30 Hz, {speedup_max:.1}x at max rate (target >= 20x)"
-    );
-    println!(
-        "{}",
-        serde_json::json!({
-            "bench": "ipc",
-            "iceoryx2_p99_flatness_30hz": flat_30,
-            "iceoryx2_p99_flatness_max": flat_max,
-            "socket_over_iceoryx2_p99_6mb_30hz": speedup,
-            "socket_over_iceoryx2_p99_6mb_max": speedup_max,
-            "rows": rows
-        })
-    );
-}
-
-/// The receiving process: iceoryx2 phase, then the socket phase; prints one JSON line of
-/// `[count, p50, p99, p99.9, max]` (us) per case.
-pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
-    let (node, data_name, ack_name) = services(&args.domain)?;
-    let data = data_service(&node, &data_name)?;
-    let subscriber = data
-        .subscriber_builder()
-        .buffer_size(2)
-        .create()
-        .map_err(|e| format!("{e:?}"))?;
-    let (_, data_listener) = event_ports(&node, &data_name)?;
-    let (ack_notifier, _) = event_ports(&node, &ack_name)?;
-    let mut stream = UnixStream::connect(&args.socket).map_err(|e| e.to_string())?;
-
-    let n = cases().len();
-    let mut hists: Vec<Histogram<u64>> = (0..2 * n).map(|_| hist()).collect();
-    let mut bad = 0u64;
-    'iox: loop {
-        data_listener
-            .timed_wait(|_| {}, Duration::from_secs(30))
-            .map_err(|e| format!("{e:?}"))?;
-        while let Some(sample) = subscriber.receive().map_err(|e| format!("{e:?}"))? {
-            let now = monotonic_ns();
-            let h = *sample.user_header();
-            if h.case == DONE {
-                break 'iox;
-            }
-            let p = sample.payload();
-            let fill = (h.seq % 251) as u8;
-            if p.first() != Some(&fill) || p.last() != Some(&fill) {
-                bad += 1;
-            }
-            if h.case & WARMUP == 0 {
-                let _ = hists[h.case as usize].record(now.saturating_sub(h.t_send_ns).max(1));
-            }
-            drop(sample);
-            ack_notifier.notify().map_err(|e| format!("{e:?}"))?;
-        }
-    }
-    let mut buf = vec![0u8; *SIZES.last().expect("sizes")];
-    let mut head = [0u8; 24];
-    while stream.read_exact(&mut head).is_ok() {
-        let t_send = u64::from_le_bytes(head[..8].try_into().expect("8 bytes"));
-        let seq = u64::from_le_bytes(head[8..16].try_into().expect("8 bytes"));
-        let case = u32::from_le_bytes(head[16..20].try_into().expect("4 bytes"));
-        let len = u32::from_le_bytes(head[20..24].try_into().expect("4 bytes")) as usize;
-        stream
-            .read_exact(&mut buf[..len])
-            .map_err(|e| e.to_string())?;
-        let now = monotonic_ns();
-        let fill = (seq % 251) as u8;
-        if buf[0] != fill || buf[len - 1] != fill {
-            bad += 1;
-        }
-        if case & WARMUP == 0 {
-            let _ = hists[n + case as usize].record(now.saturating_sub(t_send).max(1));
-        }
-        stream.write_all(&[1]).map_err(|e| e.to_string())?;
-    }
-    if bad > 0 {
-        return Err(format!("{bad} messages arrived with wrong content"));
-    }
-    let rows: Vec<[f64; 5]> = hists
-        .iter()
-        .map(|h| {
-            let q = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
-            [
-                h.len() as f64,
-                q(0.5),
-                q(0.99),
-                q(0.999),
-                h.max() as f64 / 1000.0,
-            ]
+    let hz30_messages = (args.seconds * 30.0).ceil() as u64;
+    let plan: Vec<(Transport, usize, Pacing, u64)> = [Transport::Iceoryx2, Transport::UnixSocket]
+        .into_iter()
+        .flat_map(|t| {
+            SIZES.into_iter().flat_map(move |b| {
+                [
+                    (t, b, Pacing::Max, args.max_rate_messages),
+                    (t, b, Pacing::Hz30, hz30_messages),
+                ]
+            })
         })
         .collect();
+    let bar = ProgressBar::new(plan.iter().map(|c| c.3).sum());
+    bar.set_style(
+        ProgressStyle::with_template("bench ipc {bar:30} {pos}/{len} {elapsed}  {msg}")
+            .map_err(|e| e.to_string())?,
+    );
+    let mut cases = Vec::new();
+    let mut probe = None;
+    for &(transport, bytes, pacing, n) in &plan {
+        bar.set_message(format!("{transport:?} {bytes} B {pacing:?}"));
+        let (indices, rate_hz) = match transport {
+            Transport::Iceoryx2 => paced(pacing, n, gap, &mut next, &bar, |i, t| {
+                sender.send(bytes, i, || spin_until(t))
+            })?,
+            Transport::UnixSocket => paced(pacing, n, gap, &mut next, &bar, |i, t| {
+                socket.send(bytes, i, || spin_until(t))
+            })?,
+        };
+        cases.push(Case {
+            transport,
+            bytes,
+            pacing,
+            indices,
+            rate_hz,
+        });
+        if transport == Transport::Iceoryx2 && bytes == LARGEST && pacing == Pacing::Hz30 {
+            bar.set_message("idle-gap probe");
+            let idles = [Duration::ZERO, fills.p50[0], fills.p50[1]];
+            probe = Some(idle_probe(
+                &sender,
+                &idles,
+                &mut next,
+                &bar,
+                args.max_rate_messages,
+            )?);
+            sender.end()?;
+        }
+    }
+    bar.finish_and_clear();
+    drop(socket);
+
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .ok_or("no output from the receiving process")?
+        .read_to_string(&mut out)
+        .map_err(|e| e.to_string())?;
+    let status = child.wait().map_err(|e| e.to_string())?;
+    let peer: PeerReport = serde_json::from_str(out.trim())
+        .map_err(|e| format!("the receiving process ({status}) reported no result: {e}"))?;
+    if peer.bad > 0 {
+        return Err(format!("{} messages arrived with wrong content", peer.bad));
+    }
+    let rows: Vec<Row> = cases
+        .iter()
+        .map(|c| {
+            let samples = match (c.transport, c.bytes) {
+                (Transport::UnixSocket, _) => &peer.socket,
+                (Transport::Iceoryx2, 64) => &peer.tracks,
+                (Transport::Iceoryx2, _) => &peer.frames,
+            };
+            Row::of(c, samples)
+        })
+        .collect();
+    let probe = probe.map(|p| p.rows(&peer.tracks)).unwrap_or_default();
+
+    println!(
+        "real time: sender {}; receiver {}",
+        describe(&sender_rt.applied, &sender_rt.refused),
+        describe(&peer.rt_applied, &peer.rt_refused)
+    );
+    println!(
+        "max-rate gap: {:.0} us between an acknowledgement and the next send, every size{}",
+        gap.as_secs_f64() * 1e6,
+        if args.gap_us.is_some() {
+            " (--gap-us)"
+        } else {
+            " (1.25x the 6 MB fill p90)"
+        }
+    );
+    println!("idle-gap probe, iceoryx2 64 B: the receiver's wake-up grows with how long it slept");
+    for (idle_us, row) in &probe {
+        println!(
+            "  after {idle_us:>6.0} us idle: p50 {:>7.1} us, p99 {:>7.1} us ({} messages)",
+            row.p50_us, row.p99_us, row.count
+        );
+    }
+    let verdicts = report::verdicts(&rows, &SIZES);
+    report::print(
+        &rows,
+        &verdicts,
+        serde_json::json!({
+            "gap_us": gap.as_secs_f64() * 1e6,
+            "rt": {
+                "sender_applied": sender_rt.applied,
+                "sender_refused": sender_rt.refused,
+                "receiver_applied": peer.rt_applied,
+                "receiver_refused": peer.rt_refused,
+            },
+            "idle_probe": probe
+                .iter()
+                .map(|(idle_us, r)| serde_json::json!({"idle_us": idle_us, "p50_us": r.p50_us, "p99_us": r.p99_us, "count": r.count}))
+                .collect::<Vec<_>>(),
+        }),
+    );
+    Ok(if verdicts.iter().all(|v| v.pass) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn describe(applied: &[String], refused: &[String]) -> String {
+    let mut s = if applied.is_empty() {
+        "normal scheduler, unpinned".to_string()
+    } else {
+        applied.join(", ")
+    };
+    if !refused.is_empty() {
+        s += &format!(" (refused: {})", refused.join("; "));
+    }
+    s
+}
+
+/// The idle-gap probe's cases: 64 B tracks after idle gaps of 0 and of the two frames' fill
+/// times (the idle each size had when the bench sent back to back), `--max-rate-messages / 5`
+/// each.
+struct Probe {
+    cases: Vec<(f64, Case)>,
+}
+
+impl Probe {
+    fn rows(&self, tracks: &[iox::Sample]) -> Vec<(f64, Row)> {
+        self.cases
+            .iter()
+            .map(|(idle_us, c)| (*idle_us, Row::of(c, tracks)))
+            .collect()
+    }
+}
+
+fn idle_probe(
+    sender: &iox::Sender,
+    idles: &[Duration],
+    next: &mut u64,
+    bar: &ProgressBar,
+    max_rate_messages: u64,
+) -> Result<Probe, String> {
+    let n = (max_rate_messages / 5).max(1);
+    bar.inc_length(idles.len() as u64 * n);
+    let mut cases = Vec::new();
+    for &idle in idles {
+        let (indices, rate_hz) = paced(Pacing::Max, n, idle, next, bar, |i, t| {
+            sender.send(64, i, || spin_until(t))
+        })?;
+        cases.push((
+            idle.as_secs_f64() * 1e6,
+            Case {
+                transport: Transport::Iceoryx2,
+                bytes: 64,
+                pacing: Pacing::Max,
+                indices,
+                rate_hz,
+            },
+        ));
+    }
+    Ok(Probe { cases })
+}
+
+/// The receiving process: applies its real-time settings, creates its subscribers, connects the
+/// socket (which tells the sender it may start), receives the iceoryx2 phase, then the socket
+/// phase; prints one JSON line with every sample.
+pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
+    let got_rt = rt(args.priority, args.cpu);
+    let bus = Bus::open(&args.domain, "bench_receiver").map_err(|e| e.to_string())?;
+    let receiver = iox::Receiver::new(&bus)?;
+    let stream = std::os::unix::net::UnixStream::connect(&args.socket)
+        .map_err(|e| format!("socket {}: {e}", args.socket.display()))?;
+    let got = receiver.run()?;
+    let (socket, bad) = socket::receive(stream, LARGEST)?;
+    let report = PeerReport {
+        frames: got.frames,
+        tracks: got.tracks,
+        socket,
+        bad: got.bad + bad,
+        rt_applied: got_rt.applied,
+        rt_refused: got_rt.refused,
+    };
     println!(
         "{}",
-        serde_json::to_string(&rows).map_err(|e| e.to_string())?
+        serde_json::to_string(&report).map_err(|e| e.to_string())?
     );
     Ok(ExitCode::SUCCESS)
 }

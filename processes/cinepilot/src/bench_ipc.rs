@@ -31,10 +31,14 @@
 //! latency is then the same for every size, as zero copy predicts. The harness has no
 //! size-dependent cost.
 
+mod cleanup;
+mod conditions;
 mod iox;
 mod report;
 mod socket;
 
+use cleanup::Cleanup;
+use conditions::{Conditions, Scratch};
 use harness::bus::Bus;
 use indicatif::{ProgressBar, ProgressStyle};
 use report::{Case, Pacing, Row, Transport};
@@ -42,8 +46,8 @@ use rt_config::{apply_rt, Rt, RtOutcome};
 use serde::{Deserialize, Serialize};
 use std::io::Read;
 use std::os::unix::net::UnixListener;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitCode, Stdio};
+use std::path::PathBuf;
+use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 /// [bytes] a `Track` (the tracker's message to the gimbal), a VGA and a full-HD BGR frame.
@@ -62,17 +66,21 @@ pub struct Args {
     /// Seconds per 30 Hz case (a pacing check: 2 s is 60 messages, too few for a p99).
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
-    /// [us] idle gap between an acknowledgement and the next send at the max rate, the same for
-    /// every size; default: 1.25x the 90th percentile of the largest frame's fill time. 0 sends
-    /// back to back (the receiver then rests longer before larger frames).
+    /// [us] idle gap between an acknowledgement and the next send, the same for every size;
+    /// default: 1.25x the 90th percentile of the time to write the largest frame.
     #[arg(long)]
     pub gap_us: Option<f64>,
+    /// The first version's conditions: no gap, and each message writes only its own payload, so
+    /// larger frames arrive at a longer-rested receiver with colder caches (shows the size
+    /// dependence this bench used to report).
+    #[arg(long)]
+    pub raw: bool,
     /// SCHED_FIFO priority of both processes; 0 keeps the normal scheduler.
     #[arg(long, default_value_t = 80)]
     pub priority: u8,
-    /// CPUs of the sender and of the receiver; empty (`--cpus ''`) leaves them unpinned.
-    #[arg(long, value_delimiter = ',', default_value = "0,1")]
-    pub cpus: Vec<usize>,
+    /// CPUs of the sender and of the receiver, or `none` to leave both unpinned.
+    #[arg(long, default_value = "0,1")]
+    pub cpus: String,
 }
 
 #[derive(Debug, clap::Args)]
@@ -108,63 +116,21 @@ fn rt(priority: u8, cpu: Option<usize>) -> RtOutcome {
     apply_rt(&rt, false).unwrap_or_default()
 }
 
-/// Removes, on every exit path, what the bench created: the receiving process, the socket file
-/// and every iceoryx2 file of the bench's private domain (a crashed peer leaves its own behind).
-struct Cleanup {
-    domain: String,
-    socket: PathBuf,
-    peer: Option<Child>,
-}
-
-impl Drop for Cleanup {
-    fn drop(&mut self) {
-        if let Some(peer) = &mut self.peer {
-            if !matches!(peer.try_wait(), Ok(Some(_))) {
-                let _ = peer.kill();
-                let _ = peer.wait();
-            }
-        }
-        let _ = std::fs::remove_file(&self.socket);
-        if let Ok(config) = harness::bus::domain_config(&self.domain) {
-            let root = PathBuf::from(config.global.root_path().to_string());
-            for dir in [Path::new("/dev/shm"), root.as_path()] {
-                remove_prefixed(dir, &self.domain);
-            }
-        }
+fn parse_cpus(s: &str) -> Result<Vec<usize>, String> {
+    if s.is_empty() || s == "none" {
+        return Ok(Vec::new());
     }
+    s.split(',')
+        .map(|c| c.trim().parse().map_err(|_| format!("--cpus: '{c}' is not a CPU number")))
+        .collect()
 }
 
-/// Deletes files under `dir` whose name starts with `prefix`, and the directories they leave
-/// empty (a dead node's own directory); never anything else.
-fn remove_prefixed(dir: &Path, prefix: &str) -> bool {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return false;
-    };
-    let mut removed = false;
-    for entry in entries.flatten() {
-        let path = entry.path();
-        if path.is_dir() {
-            if remove_prefixed(&path, prefix) {
-                let _ = std::fs::remove_dir(&path);
-            }
-        } else if entry.file_name().to_string_lossy().starts_with(prefix) {
-            removed |= std::fs::remove_file(&path).is_ok();
-        }
-    }
-    removed
-}
-
-fn spin_until(t: Instant) {
-    while Instant::now() < t {
-        std::hint::spin_loop();
-    }
-}
-
-/// Runs one case: warm-up, then `n` timed messages, each sent by `send(index, not_before)` which
-/// writes the payload, waits until `not_before` and sends. Max rate: `not_before` is `gap` after
-/// the previous acknowledgement; 30 Hz: the sender sleeps until the message is due. Returns the
-/// case's index range and its achieved rate.
+/// Runs one case: warm-up, then `n` timed messages, each sent by `send(index, not_before)`,
+/// which writes the payload, finishes the conditions' work, waits until `not_before` and sends.
+/// Max rate: `not_before` is `gap` after the previous acknowledgement; 30 Hz: the sender sleeps
+/// until the message is due. Returns the case's index range and its achieved rate.
 fn paced(
+    bus: &Bus,
     pacing: Pacing,
     n: u64,
     gap: Duration,
@@ -180,6 +146,11 @@ fn paced(
     let period = Duration::from_secs_f64(1.0 / 30.0);
     let t0 = Instant::now();
     for k in 0..n {
+        // The iceoryx2 node takes SIGINT/SIGTERM as a request: honour it (now and then, it is a
+        // system call), so that `Cleanup` runs.
+        if k % 256 == 0 && bus.node().wait(Duration::ZERO).is_err() {
+            return Err("interrupted".into());
+        }
         let not_before = match pacing {
             Pacing::Max => Instant::now() + gap,
             Pacing::Hz30 => {
@@ -197,31 +168,46 @@ fn paced(
     Ok((first..*next, n as f64 / t0.elapsed().as_secs_f64()))
 }
 
-/// [us] medians of the time to loan and fill each frame size, and the default gap: 1.25x the
-/// 90th percentile of the largest frame's, all measured over warm-up messages sent back to back.
-struct Fills {
-    p50: Vec<Duration>,
-    gap: Duration,
+/// 1.25x the 90th percentile of the time to loan and write the largest frame, measured over
+/// warm-up messages sent back to back.
+fn calibrate_gap(sender: &iox::Sender, next: &mut u64) -> Result<Duration, String> {
+    let mut fills = Vec::new();
+    for _ in 0..WARMUP_MESSAGES {
+        let t = Instant::now();
+        sender.send(LARGEST, *next, || fills.push(t.elapsed()))?;
+        *next += 1;
+    }
+    fills.sort();
+    Ok(fills[fills.len() * 9 / 10].mul_f64(1.25))
 }
 
-fn calibrate(sender: &iox::Sender, next: &mut u64) -> Result<Fills, String> {
-    let mut p50 = Vec::new();
-    let mut gap = Duration::ZERO;
-    for bytes in [SIZES[1], SIZES[2]] {
-        let mut fills = Vec::new();
-        for _ in 0..WARMUP_MESSAGES {
-            let t = Instant::now();
-            sender.send(bytes, *next, || fills.push(t.elapsed()))?;
-            *next += 1;
-        }
-        fills.sort();
-        p50.push(fills[fills.len() / 2]);
-        gap = fills[fills.len() * 9 / 10].mul_f64(1.25);
-    }
-    Ok(Fills { p50, gap })
+/// The probe: 64 B through iceoryx2 under each part of the max-rate conditions in turn, so the
+/// run shows what a size used to cost: its rest and its writes, not its transport.
+fn probe_conditions(gap: Duration) -> [(&'static str, Conditions); 3] {
+    [
+        (
+            "64 B back to back, nothing else written",
+            Conditions {
+                written: 0,
+                gap: Duration::ZERO,
+            },
+        ),
+        (
+            "64 B after the idle gap, nothing else written",
+            Conditions { written: 0, gap },
+        ),
+        (
+            "64 B after the idle gap, 6,220,800 B written (the max-rate rows)",
+            Conditions {
+                written: LARGEST,
+                gap,
+            },
+        ),
+    ]
 }
 
 pub fn run(args: Args) -> Result<ExitCode, String> {
+    let cpus = parse_cpus(&args.cpus)?;
     let pid = std::process::id();
     // The trailing separator keeps this domain's prefix from matching another pid's.
     let mut cleanup = Cleanup {
@@ -239,7 +225,7 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
     peer.args(["bench", "ipc-peer", "--domain", &cleanup.domain, "--socket"])
         .arg(&cleanup.socket)
         .args(["--priority", &args.priority.to_string()]);
-    if let Some(cpu) = args.cpus.get(1) {
+    if let Some(cpu) = cpus.get(1) {
         peer.args(["--cpu", &cpu.to_string()]);
     }
     let child = peer
@@ -264,14 +250,25 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
     };
     stream.set_nonblocking(false).map_err(|e| e.to_string())?;
     let mut socket = socket::Sender::new(stream, LARGEST)?;
-    let sender_rt = rt(args.priority, args.cpus.first().copied());
+    let sender_rt = rt(args.priority, cpus.first().copied());
 
     let mut next = 0u64;
-    let fills = calibrate(&sender, &mut next)?;
-    let gap = match args.gap_us {
-        Some(us) => Duration::from_secs_f64(us.max(0.0) / 1e6),
-        None => fills.gap,
+    let calibrated = calibrate_gap(&sender, &mut next)?;
+    let max_rate = match (args.raw, args.gap_us) {
+        (true, _) => Conditions {
+            written: 0,
+            gap: Duration::ZERO,
+        },
+        (false, Some(us)) => Conditions {
+            written: LARGEST,
+            gap: Duration::from_secs_f64(us.max(0.0) / 1e6),
+        },
+        (false, None) => Conditions {
+            written: LARGEST,
+            gap: calibrated,
+        },
     };
+    let probe_n = (args.max_rate_messages / 5).max(1);
     let hz30_messages = (args.seconds * 30.0).ceil() as u64;
     let plan: Vec<(Transport, usize, Pacing, u64)> = [Transport::Iceoryx2, Transport::UnixSocket]
         .into_iter()
@@ -284,21 +281,37 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             })
         })
         .collect();
-    let bar = ProgressBar::new(plan.iter().map(|c| c.3).sum());
+    let bar = ProgressBar::new(plan.iter().map(|c| c.3).sum::<u64>() + 3 * probe_n);
     bar.set_style(
         ProgressStyle::with_template("bench ipc {bar:30} {pos}/{len} {elapsed}  {msg}")
             .map_err(|e| e.to_string())?,
     );
+    let mut scratch = Scratch::new(LARGEST);
+    let mut probe = Vec::new();
+    for (what, c) in probe_conditions(calibrated) {
+        bar.set_message(what);
+        let (indices, rate_hz) = paced(&bus, Pacing::Max, probe_n, c.gap, &mut next, &bar, |i, t| {
+            sender.send(64, i, || scratch.finish(c, 64, i, t))
+        })?;
+        let case = Case {
+            transport: Transport::Iceoryx2,
+            bytes: 64,
+            pacing: Pacing::Max,
+            indices,
+            rate_hz,
+        };
+        probe.push((what, case));
+    }
     let mut cases = Vec::new();
-    let mut probe = None;
     for &(transport, bytes, pacing, n) in &plan {
         bar.set_message(format!("{transport:?} {bytes} B {pacing:?}"));
+        let c = max_rate;
         let (indices, rate_hz) = match transport {
-            Transport::Iceoryx2 => paced(pacing, n, gap, &mut next, &bar, |i, t| {
-                sender.send(bytes, i, || spin_until(t))
+            Transport::Iceoryx2 => paced(&bus, pacing, n, c.gap, &mut next, &bar, |i, t| {
+                sender.send(bytes, i, || scratch.finish(c, bytes, i, t))
             })?,
-            Transport::UnixSocket => paced(pacing, n, gap, &mut next, &bar, |i, t| {
-                socket.send(bytes, i, || spin_until(t))
+            Transport::UnixSocket => paced(&bus, pacing, n, c.gap, &mut next, &bar, |i, t| {
+                socket.send(bytes, i, || scratch.finish(c, bytes, i, t))
             })?,
         };
         cases.push(Case {
@@ -309,15 +322,6 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             rate_hz,
         });
         if transport == Transport::Iceoryx2 && bytes == LARGEST && pacing == Pacing::Hz30 {
-            bar.set_message("idle-gap probe");
-            let idles = [Duration::ZERO, fills.p50[0], fills.p50[1]];
-            probe = Some(idle_probe(
-                &sender,
-                &idles,
-                &mut next,
-                &bar,
-                args.max_rate_messages,
-            )?);
             sender.end()?;
         }
     }
@@ -348,7 +352,10 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             Row::of(c, samples)
         })
         .collect();
-    let probe = probe.map(|p| p.rows(&peer.tracks)).unwrap_or_default();
+    let probe: Vec<(&str, Row)> = probe
+        .iter()
+        .map(|(what, c)| (*what, Row::of(c, &peer.tracks)))
+        .collect();
 
     println!(
         "real time: sender {}; receiver {}",
@@ -356,19 +363,16 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         describe(&peer.rt_applied, &peer.rt_refused)
     );
     println!(
-        "max-rate gap: {:.0} us between an acknowledgement and the next send, every size{}",
-        gap.as_secs_f64() * 1e6,
-        if args.gap_us.is_some() {
-            " (--gap-us)"
-        } else {
-            " (1.25x the 6 MB fill p90)"
-        }
+        "max rate: every message writes {} B (payload included) and is sent {:.0} us after the previous acknowledgement{}",
+        max_rate.written,
+        max_rate.gap.as_secs_f64() * 1e6,
+        if args.raw { " (--raw)" } else { "" }
     );
-    println!("idle-gap probe, iceoryx2 64 B: the receiver's wake-up grows with how long it slept");
-    for (idle_us, row) in &probe {
+    println!("what a 6 MB frame costs besides its transport (iceoryx2, p50 / p99 us):");
+    for (what, r) in &probe {
         println!(
-            "  after {idle_us:>6.0} us idle: p50 {:>7.1} us, p99 {:>7.1} us ({} messages)",
-            row.p50_us, row.p99_us, row.count
+            "  {what:<66} {:>7.1} / {:>7.1}  ({} messages)",
+            r.p50_us, r.p99_us, r.count
         );
     }
     let verdicts = report::verdicts(&rows, &SIZES);
@@ -376,16 +380,17 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         &rows,
         &verdicts,
         serde_json::json!({
-            "gap_us": gap.as_secs_f64() * 1e6,
+            "gap_us": max_rate.gap.as_secs_f64() * 1e6,
+            "written_bytes": max_rate.written,
             "rt": {
                 "sender_applied": sender_rt.applied,
                 "sender_refused": sender_rt.refused,
                 "receiver_applied": peer.rt_applied,
                 "receiver_refused": peer.rt_refused,
             },
-            "idle_probe": probe
+            "probe": probe
                 .iter()
-                .map(|(idle_us, r)| serde_json::json!({"idle_us": idle_us, "p50_us": r.p50_us, "p99_us": r.p99_us, "count": r.count}))
+                .map(|(what, r)| serde_json::json!({"conditions": what, "p50_us": r.p50_us, "p99_us": r.p99_us, "count": r.count}))
                 .collect::<Vec<_>>(),
         }),
     );
@@ -406,50 +411,6 @@ fn describe(applied: &[String], refused: &[String]) -> String {
         s += &format!(" (refused: {})", refused.join("; "));
     }
     s
-}
-
-/// The idle-gap probe's cases: 64 B tracks after idle gaps of 0 and of the two frames' fill
-/// times (the idle each size had when the bench sent back to back), `--max-rate-messages / 5`
-/// each.
-struct Probe {
-    cases: Vec<(f64, Case)>,
-}
-
-impl Probe {
-    fn rows(&self, tracks: &[iox::Sample]) -> Vec<(f64, Row)> {
-        self.cases
-            .iter()
-            .map(|(idle_us, c)| (*idle_us, Row::of(c, tracks)))
-            .collect()
-    }
-}
-
-fn idle_probe(
-    sender: &iox::Sender,
-    idles: &[Duration],
-    next: &mut u64,
-    bar: &ProgressBar,
-    max_rate_messages: u64,
-) -> Result<Probe, String> {
-    let n = (max_rate_messages / 5).max(1);
-    bar.inc_length(idles.len() as u64 * n);
-    let mut cases = Vec::new();
-    for &idle in idles {
-        let (indices, rate_hz) = paced(Pacing::Max, n, idle, next, bar, |i, t| {
-            sender.send(64, i, || spin_until(t))
-        })?;
-        cases.push((
-            idle.as_secs_f64() * 1e6,
-            Case {
-                transport: Transport::Iceoryx2,
-                bytes: 64,
-                pacing: Pacing::Max,
-                indices,
-                rate_hz,
-            },
-        ));
-    }
-    Ok(Probe { cases })
 }
 
 /// The receiving process: applies its real-time settings, creates its subscribers, connects the

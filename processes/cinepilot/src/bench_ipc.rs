@@ -63,6 +63,10 @@ pub struct Args {
     /// Messages per max-rate case (10,000 gives a p99.9).
     #[arg(long, default_value_t = 10_000)]
     pub max_rate_messages: u64,
+    /// Messages per max-rate case of the Unix socket (its verdict uses the p50; a 6 MB copy
+    /// runs at about 400 Hz, so 10,000 would take half a minute).
+    #[arg(long, default_value_t = 2_000)]
+    pub socket_messages: u64,
     /// Seconds per 30 Hz case (a pacing check: 2 s is 60 messages, too few for a p99).
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
@@ -274,8 +278,12 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         .into_iter()
         .flat_map(|t| {
             SIZES.into_iter().flat_map(move |b| {
+                let max_n = match t {
+                    Transport::Iceoryx2 => args.max_rate_messages,
+                    Transport::UnixSocket => args.socket_messages,
+                };
                 [
-                    (t, b, Pacing::Max, args.max_rate_messages),
+                    (t, b, Pacing::Max, max_n),
                     (t, b, Pacing::Hz30, hz30_messages),
                 ]
             })
@@ -352,9 +360,10 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             Row::of(c, samples)
         })
         .collect();
-    let probe: Vec<(&str, Row)> = probe
+    let publish_ns = sender.publish_ns.borrow();
+    let probe: Vec<(&str, Row, Row)> = probe
         .iter()
-        .map(|(what, c)| (*what, Row::of(c, &peer.tracks)))
+        .map(|(what, c)| (*what, Row::of(c, &peer.tracks), Row::of(c, &publish_ns)))
         .collect();
 
     println!(
@@ -368,11 +377,13 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         max_rate.gap.as_secs_f64() * 1e6,
         if args.raw { " (--raw)" } else { "" }
     );
-    println!("what a 6 MB frame costs besides its transport (iceoryx2, p50 / p99 us):");
-    for (what, r) in &probe {
+    println!(
+        "what a 6 MB frame costs besides its transport (iceoryx2, latency p50 / p99 us, the sender's publish call p50 us):"
+    );
+    for (what, r, publish) in &probe {
         println!(
-            "  {what:<66} {:>7.1} / {:>7.1}  ({} messages)",
-            r.p50_us, r.p99_us, r.count
+            "  {what:<66} {:>7.1} / {:>7.1}  publish {:>6.1}  ({} messages)",
+            r.p50_us, r.p99_us, publish.p50_us, r.count
         );
     }
     let verdicts = report::verdicts(&rows, &SIZES);
@@ -390,7 +401,13 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             },
             "probe": probe
                 .iter()
-                .map(|(what, r)| serde_json::json!({"conditions": what, "p50_us": r.p50_us, "p99_us": r.p99_us, "count": r.count}))
+                .map(|(what, r, publish)| serde_json::json!({
+                    "conditions": what,
+                    "p50_us": r.p50_us,
+                    "p99_us": r.p99_us,
+                    "publish_p50_us": publish.p50_us,
+                    "count": r.count,
+                }))
                 .collect::<Vec<_>>(),
         }),
     );

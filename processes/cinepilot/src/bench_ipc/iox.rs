@@ -13,6 +13,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use shared_types::{monotonic_ns, BoxPx, FrameHeader, PixelFormat, Stamp, Track};
+use std::cell::RefCell;
 use std::time::Duration;
 
 /// The bench's own acknowledgement (receiver -> sender) and end-of-phase (sender -> receiver)
@@ -72,6 +73,9 @@ pub struct Sender {
     tracks: Publisher<Track>,
     ack: Listener<Svc>,
     end: Notifier<Svc>,
+    /// [ns] how long each publish call took (`Publisher::send` / `FrameLoan::send`: stamp,
+    /// iceoryx2 send, event notification), by message index: the sender's share of the latency.
+    pub publish_ns: RefCell<Vec<Sample>>,
 }
 
 impl Sender {
@@ -81,6 +85,7 @@ impl Sender {
             tracks: bus.publisher::<Track>().map_err(|e| e.to_string())?,
             ack: listener(bus, ACK_SERVICE)?,
             end: notifier(bus, END_SERVICE)?,
+            publish_ns: RefCell::new(Vec::new()),
         })
     }
 
@@ -106,9 +111,9 @@ impl Sender {
                 _pad: [0; 7],
             };
             ready();
-            self.tracks
-                .send(msg, monotonic_ns())
-                .map_err(|e| e.to_string())?;
+            let t = monotonic_ns();
+            self.tracks.send(msg, t).map_err(|e| e.to_string())?;
+            self.published(index, t);
         } else {
             let mut loan = self.frames.loan(bytes).map_err(|e| e.to_string())?;
             loan.pixels_mut().fill(fill);
@@ -122,13 +127,21 @@ impl Sender {
                 source_index: index,
                 ..FrameHeader::default()
             };
-            header.stamp.t_origin_ns = monotonic_ns();
+            let t = monotonic_ns();
+            header.stamp.t_origin_ns = t;
             loan.send(header).map_err(|e| e.to_string())?;
+            self.published(index, t);
         }
         if self.ack.timed_wait(|_| {}, PEER_TIMEOUT).map_err(err)? == 0 {
             return Err("the receiver stopped acknowledging".into());
         }
         Ok(())
+    }
+
+    fn published(&self, index: u64, t_start_ns: u64) {
+        self.publish_ns
+            .borrow_mut()
+            .push((index, monotonic_ns().saturating_sub(t_start_ns)));
     }
 
     /// Tells the receiver that the iceoryx2 phase is over.

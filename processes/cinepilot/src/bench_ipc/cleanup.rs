@@ -50,4 +50,3 @@ fn remove_prefixed(dir: &Path, prefix: &str) -> bool {
     }
     removed
 }
-

@@ -1,13 +1,12 @@
 //! What the sender does between one acknowledgement and the next send, the same for every
 //! payload size so that the size is the only thing that differs between the `max` cases.
 //!
-//! Two things around a send change the latency without being the transport: how long the
-//! receiver's CPU slept before the wake-up (a rested vCPU of this KVM guest wakes tens of us
-//! later), and how much memory the sender wrote just before the send (6 MB flushes the L2 of
-//! both the sender's and, through the shared L3, the receiver's path: the notifier, the
-//! WaitSet, the context switch then run on cold caches and TLBs). A camera frame brings both;
-//! a 64 B message alone brings neither. So every message writes the same number of bytes (its
-//! payload, then a scratch buffer for the rest) and waits the same gap.
+//! Two things around a send change the latency without being the transport (see the module
+//! above for the figures): how long the receiver's CPU rested before the wake-up, and how much
+//! memory the sender wrote just before the send (6 MB leave its publish call to run on cold
+//! caches and TLB). A camera frame brings both; a 64 B message alone brings neither. So every
+//! message writes the same number of bytes (its payload, then a scratch buffer for the rest)
+//! and waits the same gap.
 
 use std::time::{Duration, Instant};
 

@@ -37,8 +37,9 @@ pub struct Case {
     pub transport: Transport,
     pub bytes: usize,
     pub pacing: Pacing,
-    /// The sender's message indices of the timed messages (warm-up excluded).
-    pub indices: std::ops::Range<u64>,
+    /// The sender's message indices of the timed messages (warm-up excluded), ascending.
+    pub indices: Vec<u64>,
+    /// [Hz] of the whole stream the case's messages took turns in.
     pub rate_hz: f64,
 }
 
@@ -63,7 +64,7 @@ impl Row {
     pub fn of(case: &Case, samples: &[Sample]) -> Self {
         let mut h = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("static bounds");
         for &(index, ns) in samples {
-            if case.indices.contains(&index) {
+            if case.indices.binary_search(&index).is_ok() {
                 let _ = h.record(ns.max(1));
             }
         }

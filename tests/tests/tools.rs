@@ -39,8 +39,9 @@ fn echo_prints_each_message_with_its_sequence_and_content() {
 }
 
 #[test]
-fn bench_ipc_reports_every_case_and_a_machine_readable_last_line() {
-    let out = std::process::Command::new(bin("cinepilot"))
+fn bench_ipc_reports_every_case_a_verdict_per_target_and_a_machine_readable_last_line() {
+    // A short run: the figures are not checked (timing is the machine's), the structure is.
+    let child = std::process::Command::new(bin("cinepilot"))
         .args([
             "bench",
             "ipc",
@@ -48,16 +49,19 @@ fn bench_ipc_reports_every_case_and_a_machine_readable_last_line() {
             "0.5",
             "--max-rate-messages",
             "200",
+            "--socket-messages",
+            "100",
         ])
-        .output()
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .unwrap();
+    let pid = child.id();
+    let domain = format!("cinepilot_bench_{pid}_");
+    let out = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let last = stdout.lines().last().unwrap();
+    let context = format!("{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).expect("last line is JSON");
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 12, "3 sizes x 2 pacings x 2 transports");
@@ -65,6 +69,29 @@ fn bench_ipc_reports_every_case_and_a_machine_readable_last_line() {
         assert!(r["count"].as_u64().unwrap() >= 15, "{r}");
         assert!(r["p99_us"].as_f64().unwrap() > 0.0, "{r}");
     }
+    // One PASS/FAIL line per target, the same verdicts in the JSON, exit 1 exactly on a FAIL.
+    let verdict_lines: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("PASS ") || l.starts_with("FAIL "))
+        .collect();
+    assert_eq!(verdict_lines.len(), 2, "{context}");
+    assert!(verdict_lines[0].contains("iceoryx2 p99"), "{context}");
+    assert!(verdict_lines[1].contains("unix-socket p50"), "{context}");
+    let verdicts = v["verdicts"].as_array().unwrap();
+    assert_eq!(verdicts.len(), 2, "{last}");
+    let all_pass = verdicts.iter().all(|x| x["pass"].as_bool().unwrap());
+    assert_eq!(v["pass"].as_bool(), Some(all_pass), "{last}");
+    assert_eq!(
+        out.status.code(),
+        Some(if all_pass { 0 } else { 1 }),
+        "{context}"
+    );
+    assert!(stdout.contains("real time: sender "), "{context}");
+    assert_eq!(v["probe"].as_array().unwrap().len(), 3, "{last}");
+    // The bench's private domain and socket are gone.
+    assert_eq!(ipc_files(&domain), 0, "files of {domain} left behind");
+    let socket = std::env::temp_dir().join(format!("cinepilot-bench-{pid}.sock"));
+    assert!(!socket.exists(), "{} left behind", socket.display());
 }
 
 #[test]

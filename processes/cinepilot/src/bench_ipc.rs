@@ -62,7 +62,7 @@ use report::{Case, Pacing, Row, Transport};
 use rt_config::{apply_rt, Rt, RtOutcome};
 use serde::{Deserialize, Serialize};
 use std::io::Read;
-use std::os::unix::net::UnixListener;
+use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::PathBuf;
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
@@ -151,54 +151,65 @@ fn parse_cpus(s: &str) -> Result<Vec<usize>, String> {
         .collect()
 }
 
-/// Sends `n` timed messages of each of `sizes` after a warm-up, taking the sizes in turn (64,
-/// 921,600, 6,220,800, 64, ...) so that a change of load on a shared machine touches every size
-/// alike. Each is sent by `send(bytes, index, not_before)`, which writes the payload, does the
-/// conditions' work, waits until `not_before` and sends. Max rate: `not_before` is the gap after
-/// the previous acknowledgement; 30 Hz: the sender sleeps until the message is due. Returns the
-/// indices of each size's timed messages and the rate of the whole stream.
-#[allow(clippy::too_many_arguments)]
-fn paced(
-    bus: &Bus,
-    pacing: Pacing,
-    sizes: &[usize],
-    n: u64,
-    gap: Duration,
-    next: &mut u64,
-    bar: &ProgressBar,
-    mut send: impl FnMut(usize, u64, Instant) -> Result<(), String>,
-) -> Result<(Vec<Vec<u64>>, f64), String> {
-    for k in 0..WARMUP_MESSAGES * sizes.len() as u64 {
-        send(sizes[k as usize % sizes.len()], *next, Instant::now() + gap)?;
-        *next += 1;
-    }
-    let mut indices = vec![Vec::with_capacity(n as usize); sizes.len()];
-    let period = Duration::from_secs_f64(1.0 / 30.0);
-    let total = n * sizes.len() as u64;
-    let t0 = Instant::now();
-    for k in 0..total {
-        // The iceoryx2 node takes SIGINT/SIGTERM as a request: honour it (now and then, it is a
-        // system call), so that `Cleanup` runs.
-        if k % 256 == 0 && bus.node().wait(Duration::ZERO).is_err() {
-            return Err("interrupted".into());
+/// Sends the cases' messages, numbering them and counting them on the progress bar.
+struct Pacer<'a> {
+    bus: &'a Bus,
+    bar: ProgressBar,
+    /// The next message's index (unique over the run, so every sample finds its case).
+    next: u64,
+}
+
+impl Pacer<'_> {
+    /// Sends `n` timed messages of each of `sizes` after a warm-up, taking the sizes in turn (64,
+    /// 921,600, 6,220,800, 64, ...) so that a change of load on a shared machine touches every
+    /// size alike. Each is sent by `send(bytes, index, not_before)`, which writes the payload,
+    /// does the conditions' work, waits until `not_before` and sends. Max rate: `not_before` is
+    /// the gap after the previous acknowledgement; 30 Hz: the sender sleeps until the message is
+    /// due. Returns the indices of each size's timed messages and the rate of the whole stream.
+    fn run(
+        &mut self,
+        pacing: Pacing,
+        sizes: &[usize],
+        n: u64,
+        gap: Duration,
+        mut send: impl FnMut(usize, u64, Instant) -> Result<(), String>,
+    ) -> Result<(Vec<Vec<u64>>, f64), String> {
+        for k in 0..WARMUP_MESSAGES * sizes.len() as u64 {
+            send(
+                sizes[k as usize % sizes.len()],
+                self.next,
+                Instant::now() + gap,
+            )?;
+            self.next += 1;
         }
-        let not_before = match pacing {
-            Pacing::Max => Instant::now() + gap,
-            Pacing::Hz30 => {
-                let due = t0 + period * k as u32;
-                if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                    std::thread::sleep(wait);
-                }
-                due
+        let mut indices = vec![Vec::with_capacity(n as usize); sizes.len()];
+        let period = Duration::from_secs_f64(1.0 / 30.0);
+        let total = n * sizes.len() as u64;
+        let t0 = Instant::now();
+        for k in 0..total {
+            // The iceoryx2 node takes SIGINT/SIGTERM as a request: honour it (now and then, it
+            // is a system call), so that `Cleanup` runs.
+            if k % 256 == 0 && self.bus.node().wait(Duration::ZERO).is_err() {
+                return Err("interrupted".into());
             }
-        };
-        let which = k as usize % sizes.len();
-        send(sizes[which], *next, not_before)?;
-        indices[which].push(*next);
-        *next += 1;
-        bar.inc(1);
+            let not_before = match pacing {
+                Pacing::Max => Instant::now() + gap,
+                Pacing::Hz30 => {
+                    let due = t0 + period * k as u32;
+                    if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                        std::thread::sleep(wait);
+                    }
+                    due
+                }
+            };
+            let which = k as usize % sizes.len();
+            send(sizes[which], self.next, not_before)?;
+            indices[which].push(self.next);
+            self.next += 1;
+            self.bar.inc(1);
+        }
+        Ok((indices, total as f64 / t0.elapsed().as_secs_f64()))
     }
-    Ok((indices, total as f64 / t0.elapsed().as_secs_f64()))
 }
 
 /// 1.25x the 90th percentile of the time to loan and write the largest frame, measured over
@@ -254,39 +265,30 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
     let bus = Bus::open(&cleanup.domain, "bench_sender").map_err(|e| e.to_string())?;
     let sender = iox::Sender::new(&bus, LARGEST)?;
 
-    let mut peer = Command::new(std::env::current_exe().map_err(|e| e.to_string())?);
-    peer.args(["bench", "ipc-peer", "--domain", &cleanup.domain, "--socket"])
-        .arg(&cleanup.socket)
-        .args(["--priority", &args.priority.to_string()]);
-    if let Some(cpu) = cpus.get(1) {
-        peer.args(["--cpu", &cpu.to_string()]);
-    }
-    let child = peer
-        .stdout(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("cannot start the receiving process: {e}"))?;
-    let child = cleanup.peer.insert(child);
-    // The peer connects once its subscribers exist, so nothing is sent before they do.
-    unix.set_nonblocking(true).map_err(|e| e.to_string())?;
-    let deadline = Instant::now() + iox::PEER_TIMEOUT;
-    let stream = loop {
-        match unix.accept() {
-            Ok((s, _)) => break s,
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                if Instant::now() > deadline || matches!(child.try_wait(), Ok(Some(_))) {
-                    return Err("the receiving process did not connect".into());
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            Err(e) => return Err(e.to_string()),
-        }
-    };
-    stream.set_nonblocking(false).map_err(|e| e.to_string())?;
+    let stream = start_peer(&mut cleanup, &unix, args.priority, cpus.get(1).copied())?;
     let mut socket = socket::Sender::new(stream, LARGEST)?;
     let sender_rt = rt(args.priority, cpus.first().copied());
 
-    let mut next = 0u64;
-    let calibrated = calibrate_gap(&sender, &mut next)?;
+    let hz30_messages = (args.seconds * 30.0).ceil() as u64;
+    let plan = [
+        (Transport::Iceoryx2, Pacing::Max, args.max_rate_messages),
+        (Transport::Iceoryx2, Pacing::Hz30, hz30_messages),
+        (Transport::UnixSocket, Pacing::Max, args.socket_messages),
+        (Transport::UnixSocket, Pacing::Hz30, hz30_messages),
+    ];
+    let probe_n = (args.max_rate_messages / 5).max(1);
+    let total = plan.iter().map(|c| c.2).sum::<u64>() * SIZES.len() as u64 + 3 * probe_n;
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("bench ipc {bar:30} {pos}/{len} {elapsed}  {msg}")
+            .map_err(|e| e.to_string())?,
+    );
+    let mut pacer = Pacer {
+        bus: &bus,
+        bar,
+        next: 0,
+    };
+    let calibrated = calibrate_gap(&sender, &mut pacer.next)?;
     let max_rate = match (args.raw, args.gap_us) {
         (true, _) => Conditions {
             written: 0,
@@ -301,34 +303,13 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             gap: calibrated,
         },
     };
-    let probe_n = (args.max_rate_messages / 5).max(1);
-    let hz30_messages = (args.seconds * 30.0).ceil() as u64;
-    let plan = [
-        (Transport::Iceoryx2, Pacing::Max, args.max_rate_messages),
-        (Transport::Iceoryx2, Pacing::Hz30, hz30_messages),
-        (Transport::UnixSocket, Pacing::Max, args.socket_messages),
-        (Transport::UnixSocket, Pacing::Hz30, hz30_messages),
-    ];
-    let total = plan.iter().map(|c| c.2).sum::<u64>() * SIZES.len() as u64 + 3 * probe_n;
-    let bar = ProgressBar::new(total);
-    bar.set_style(
-        ProgressStyle::with_template("bench ipc {bar:30} {pos}/{len} {elapsed}  {msg}")
-            .map_err(|e| e.to_string())?,
-    );
     let mut scratch = Scratch::new(LARGEST);
     let mut probe = Vec::new();
     for (what, c) in probe_conditions(calibrated) {
-        bar.set_message(what);
-        let (mut indices, rate_hz) = paced(
-            &bus,
-            Pacing::Max,
-            &[64],
-            probe_n,
-            c.gap,
-            &mut next,
-            &bar,
-            |b, i, t| sender.send(b, i, || scratch.finish(c, b, i, t)),
-        )?;
+        pacer.bar.set_message(what);
+        let (mut indices, rate_hz) = pacer.run(Pacing::Max, &[64], probe_n, c.gap, |b, i, t| {
+            sender.send(b, i, || scratch.finish(c, b, i, t))
+        })?;
         let case = Case {
             transport: Transport::Iceoryx2,
             bytes: 64,
@@ -339,30 +320,16 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         probe.push((what, case));
     }
     let mut cases = Vec::new();
+    let c = max_rate;
     for (transport, pacing, n) in plan {
-        bar.set_message(format!("{transport:?} {pacing:?}"));
-        let c = max_rate;
+        pacer.bar.set_message(format!("{transport:?} {pacing:?}"));
         let (indices, rate_hz) = match transport {
-            Transport::Iceoryx2 => paced(
-                &bus,
-                pacing,
-                &SIZES,
-                n,
-                c.gap,
-                &mut next,
-                &bar,
-                |b, i, t| sender.send(b, i, || scratch.finish(c, b, i, t)),
-            )?,
-            Transport::UnixSocket => paced(
-                &bus,
-                pacing,
-                &SIZES,
-                n,
-                c.gap,
-                &mut next,
-                &bar,
-                |b, i, t| socket.send(b, i, || scratch.finish(c, b, i, t)),
-            )?,
+            Transport::Iceoryx2 => pacer.run(pacing, &SIZES, n, c.gap, |b, i, t| {
+                sender.send(b, i, || scratch.finish(c, b, i, t))
+            })?,
+            Transport::UnixSocket => pacer.run(pacing, &SIZES, n, c.gap, |b, i, t| {
+                socket.send(b, i, || scratch.finish(c, b, i, t))
+            })?,
         };
         for (bytes, indices) in SIZES.into_iter().zip(indices) {
             cases.push(Case {
@@ -377,9 +344,10 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
             sender.end()?;
         }
     }
-    bar.finish_and_clear();
+    pacer.bar.finish_and_clear();
     drop(socket);
 
+    let child = cleanup.peer.as_mut().ok_or("no receiving process")?;
     let mut out = String::new();
     child
         .stdout
@@ -410,6 +378,62 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         .map(|(what, c)| (*what, Row::of(c, &peer.tracks), Row::of(c, &publish_ns)))
         .collect();
 
+    let verdicts = summarise(&rows, &probe, &sender_rt, &peer, max_rate, args.raw);
+    Ok(if verdicts.iter().all(|v| v.pass) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// Starts `cinepilot bench ipc-peer` (recorded in `cleanup`) and waits until it connects to the
+/// socket, which it does once its subscribers exist, so that nothing is sent before they do.
+fn start_peer(
+    cleanup: &mut Cleanup,
+    unix: &UnixListener,
+    priority: u8,
+    cpu: Option<usize>,
+) -> Result<UnixStream, String> {
+    let mut peer = Command::new(std::env::current_exe().map_err(|e| e.to_string())?);
+    peer.args(["bench", "ipc-peer", "--domain", &cleanup.domain, "--socket"])
+        .arg(&cleanup.socket)
+        .args(["--priority", &priority.to_string()]);
+    if let Some(cpu) = cpu {
+        peer.args(["--cpu", &cpu.to_string()]);
+    }
+    let child = peer
+        .stdout(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot start the receiving process: {e}"))?;
+    let child = cleanup.peer.insert(child);
+    unix.set_nonblocking(true).map_err(|e| e.to_string())?;
+    let deadline = Instant::now() + iox::PEER_TIMEOUT;
+    let stream = loop {
+        match unix.accept() {
+            Ok((s, _)) => break s,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                if Instant::now() > deadline || matches!(child.try_wait(), Ok(Some(_))) {
+                    return Err("the receiving process did not connect".into());
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(e) => return Err(e.to_string()),
+        }
+    };
+    stream.set_nonblocking(false).map_err(|e| e.to_string())?;
+    Ok(stream)
+}
+
+/// Prints what the run got (real time, conditions, the probe), the table and the verdicts;
+/// returns the verdicts.
+fn summarise(
+    rows: &[Row],
+    probe: &[(&str, Row, Row)],
+    sender_rt: &RtOutcome,
+    peer: &PeerReport,
+    max_rate: Conditions,
+    raw: bool,
+) -> Vec<report::Verdict> {
     println!(
         "real time: sender {}; receiver {}",
         describe(&sender_rt.applied, &sender_rt.refused),
@@ -419,20 +443,20 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
         "max rate: every message writes {} B (payload included) and is sent {:.0} us after the previous acknowledgement{}",
         max_rate.written,
         max_rate.gap.as_secs_f64() * 1e6,
-        if args.raw { " (--raw)" } else { "" }
+        if raw { " (--raw)" } else { "" }
     );
     println!(
         "what a 6 MB frame costs besides its transport (iceoryx2, latency p50 / p99 us, the sender's publish call p50 us):"
     );
-    for (what, r, publish) in &probe {
+    for (what, r, publish) in probe {
         println!(
             "  {what:<66} {:>7.1} / {:>7.1}  publish {:>6.1}  ({} messages)",
             r.p50_us, r.p99_us, publish.p50_us, r.count
         );
     }
-    let verdicts = report::verdicts(&rows, &SIZES);
+    let verdicts = report::verdicts(rows, &SIZES);
     report::print(
-        &rows,
+        rows,
         &verdicts,
         serde_json::json!({
             "gap_us": max_rate.gap.as_secs_f64() * 1e6,
@@ -455,11 +479,7 @@ pub fn run(args: Args) -> Result<ExitCode, String> {
                 .collect::<Vec<_>>(),
         }),
     );
-    Ok(if verdicts.iter().all(|v| v.pass) {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    verdicts
 }
 
 fn describe(applied: &[String], refused: &[String]) -> String {
@@ -481,7 +501,7 @@ pub fn peer(args: PeerArgs) -> Result<ExitCode, String> {
     let got_rt = rt(args.priority, args.cpu);
     let bus = Bus::open(&args.domain, "bench_receiver").map_err(|e| e.to_string())?;
     let receiver = iox::Receiver::new(&bus)?;
-    let stream = std::os::unix::net::UnixStream::connect(&args.socket)
+    let stream = UnixStream::connect(&args.socket)
         .map_err(|e| format!("socket {}: {e}", args.socket.display()))?;
     let got = receiver.run()?;
     let (socket, bad) = socket::receive(stream, LARGEST)?;

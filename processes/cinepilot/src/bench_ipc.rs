@@ -26,27 +26,30 @@
 //!   after the payload is written (`FrameLoan::send` stamps just before the send), the check
 //!   after the receiver's stamp.
 //! - *Page faults on fresh loans:* no. `perf stat` counts 0.013 page faults per message in the
-//!   steady state (166 more for 12,400 more messages).
+//!   steady state (166 more for 13,200 more messages).
 //! - *Huge pages:* none are involved (/dev/shm has transparent huge pages `never`), so a 6 MB
 //!   frame is 1,519 4 KB pages.
-//! - *Where both processes ran:* part of it. Unpinned, 64 B messages are handed over on one CPU
-//!   (4.6 us p50 pinned to one CPU, `--cpus 0,0`); on two CPUs every hand-over costs a wake-up
-//!   of the other vCPU through the hypervisor: 26.7 / 27.1 us for 64 B / 921 KB (`--raw`).
+//! - *Where both processes ran:* part of it. Unpinned, the kernel may hand a message over on one
+//!   CPU: 4.6 us p50 for 64 B with both pinned to one (`--cpus 0,0`), like the first version's
+//!   3.4 us; on two CPUs every hand-over wakes the other vCPU through the hypervisor: 26.7 /
+//!   27.1 us for 64 B / 921 KB (`--raw`), like the first version's 39.6 us at 921 KB.
 //! - *The size itself:* what remains, 65.8 us at 6 MB, comes from what the sender did just
-//!   before the send, not from the transport. A 64 B `Track` sent after the same work costs the
-//!   same (the probe printed by every run): back to back 25-27 us; after the 411 us rest the
-//!   receiver's CPU gets while 6 MB are written, 40-50 us (a vCPU that slept longer wakes
-//!   later); after that rest *and* 6 MB written by the sender, 73-80 us. Most of the last step
-//!   is the sender's own publish call (iceoryx2 send, then the notification that wakes the
-//!   other CPU): 15-21 us hot, 48-57 us after the 6 MB write, which is 3x the 2 MB L2 and
-//!   evicts the caches and TLB it runs on (on one CPU: 1.1 us hot, 10.5 us after). The VM
-//!   exposes no cache or TLB counters to separate the two.
+//!   before the send, not from the transport. A 64 B `Track` sent after the same work costs
+//!   the same (the probe printed by every run): back to back 25-27 us; after a rest as long as
+//!   the one the receiver's CPU gets while 6 MB are written (the gap, about 410 us), 40-50 us
+//!   (a vCPU that slept longer wakes later); after that rest *and* 6 MB written, 73-80 us.
+//!   Most of the last step is the sender's own publish call (iceoryx2 send, then the
+//!   notification that wakes the other CPU): 15-21 us hot, 48-57 us after the 6 MB write,
+//!   which is 3x the 2 MB L2 and evicts the caches and TLB the call runs on (on one CPU:
+//!   1.1 us for a 64 B publish, 10.5 us for a 6 MB frame's). The VM exposes no cache or TLB
+//!   counters to separate the two.
 //!
 //! So the harness has no size-dependent cost, and the fix is in the measurement: every `max`
 //! message writes 6 MB (its payload, then scratch memory) and is sent the same gap after the
-//! previous acknowledgement; the sizes then measure 74.8-79.4 us p50 and 183-199 us p99 (1.09x).
-//! `--raw` brings the first version's conditions back. A real camera frame does bring those
-//! tens of microseconds: they are the price of writing 6 MB, small against a 33 ms frame period.
+//! previous acknowledgement; the sizes then measure, in one run, 74.8-79.4 us p50 and
+//! 183-199 us p99 (1.09x). `--raw` brings the first version's conditions back. A real camera
+//! frame does bring those tens of microseconds: they are the price of writing 6 MB, small
+//! against a 33 ms frame period.
 
 mod cleanup;
 mod conditions;
@@ -440,13 +443,15 @@ fn summarise(
         describe(&peer.rt_applied, &peer.rt_refused)
     );
     println!(
-        "max rate: every message writes {} B (payload included) and is sent {:.0} us after the previous acknowledgement{}",
+        "max rate: every message writes {} B (payload included) and is sent {:.0} us after \
+         the previous acknowledgement{}",
         max_rate.written,
         max_rate.gap.as_secs_f64() * 1e6,
         if raw { " (--raw)" } else { "" }
     );
     println!(
-        "what a 6 MB frame costs besides its transport (iceoryx2, latency p50 / p99 us, the sender's publish call p50 us):"
+        "what a 6 MB frame costs besides its transport (iceoryx2, latency p50 / p99 us, \
+         the sender's publish call p50 us):"
     );
     for (what, r, publish) in probe {
         println!(

@@ -57,13 +57,16 @@ pub fn fill_byte(index: u64) -> u8 {
     (index % 251) as u8
 }
 
-/// Width, height and stride [px, px, bytes] of a BGR frame of `bytes`, as the camera describes it.
+/// The 64 B case is a `Track`, the tracker's message to the gimbal.
+const _: () = assert!(std::mem::size_of::<Track>() == 64);
+
+/// Width and height [px] of a BGR frame of `bytes`, as the camera describes it.
 fn geometry(bytes: usize) -> (u32, u32) {
     match bytes {
         921_600 => (640, 480),
         6_220_800 => (1920, 1080),
-        // Any other size: one row of pixels (the bench only uses the two sizes above).
-        b => ((b / 3) as u32, 1),
+        // Any other size: rows of 1,024 pixels (the bench only uses the two sizes above).
+        b => (1024, (b / 3072).max(1) as u32),
     }
 }
 
@@ -89,10 +92,11 @@ impl Sender {
         })
     }
 
-    /// Writes message `index` of `bytes` (every pixel byte, into the loaned shared memory, as a
-    /// camera does), calls `ready` once the payload is written (the pacing wait), then publishes
-    /// it; the harness stamps `t_publish_ns` just before the send. Returns once the receiver
-    /// acknowledged.
+    /// Writes message `index` of `bytes` (a frame: every pixel byte, into the loaned shared
+    /// memory, as a camera does), calls `ready` once the payload is written (the conditions'
+    /// work and the pacing wait), then publishes it; the harness stamps `t_publish_ns` as the
+    /// publish call starts (`Publisher::send`, which then loans and writes the 64 B) or just
+    /// before iceoryx2's send (`FrameLoan::send`). Returns once the receiver acknowledged.
     pub fn send(&self, bytes: usize, index: u64, ready: impl FnOnce()) -> Result<(), String> {
         let fill = fill_byte(index);
         if bytes == 64 {

@@ -183,8 +183,8 @@ pub fn print(rows: &[Row], verdicts: &[Verdict], context: serde_json::Value) {
         );
     }
     println!(
-        "(-: too few samples for the quantile: p99 needs {P99_MIN_SAMPLES}, p99.9 {P999_MIN_SAMPLES}; \
-         the 30 Hz rows are a pacing check)"
+        "(-: too few samples for the quantile: p99 needs {P99_MIN_SAMPLES}, \
+         p99.9 {P999_MIN_SAMPLES}; the 30 Hz rows are a pacing check)"
     );
     for v in verdicts {
         println!(

@@ -117,8 +117,9 @@ enum Eval {
 
 #[derive(Debug, Subcommand)]
 enum Bench {
-    /// Publish-to-receive latency of iceoryx2 against a Unix-socket copy, for 64 B, 640x480x3 and
-    /// 1920x1080x3 payloads, at 30 Hz and at the highest sustainable rate.
+    /// Publish-to-usable latency through the harness's ports against a Unix-socket copy, for 64 B,
+    /// 640x480x3 and 1920x1080x3 payloads, at the max rate and 30 Hz; PASS/FAIL per target, exit
+    /// 1 on a FAIL.
     Ipc(bench_ipc::Args),
     /// The receiving side of `bench ipc` (started by it).
     #[command(hide = true)]

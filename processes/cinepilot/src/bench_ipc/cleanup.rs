@@ -50,3 +50,30 @@ fn remove_prefixed(dir: &Path, prefix: &str) -> bool {
     }
     removed
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_files_with_the_prefix_and_the_directories_they_emptied_are_removed() {
+        let root = tempfile::tempdir().unwrap();
+        let node = root.path().join("nodes").join("123");
+        std::fs::create_dir_all(&node).unwrap();
+        let other = root.path().join("other");
+        std::fs::create_dir_all(&other).unwrap();
+        for f in [
+            root.path().join("cinepilot_bench_42_a.data"),
+            node.join("cinepilot_bench_42_node.details"),
+            root.path().join("cinepilot_bench_420_a.data"),
+            other.join("keep"),
+        ] {
+            std::fs::write(f, b"x").unwrap();
+        }
+        assert!(remove_prefixed(root.path(), "cinepilot_bench_42_"));
+        assert!(!root.path().join("cinepilot_bench_42_a.data").exists());
+        assert!(!node.exists(), "the node directory it emptied is gone");
+        assert!(root.path().join("cinepilot_bench_420_a.data").exists());
+        assert!(other.join("keep").exists());
+    }
+}

@@ -110,7 +110,12 @@ pub fn verdicts(rows: &[Row], sizes: &[usize]) -> Vec<Verdict> {
         .filter_map(|&b| find(rows, Transport::Iceoryx2, b, Pacing::Max))
         .collect();
     let p99s = iox.iter().map(|r| r.p99_us);
-    let flatness = p99s.clone().fold(0.0, f64::max) / p99s.fold(f64::INFINITY, f64::min);
+    // A missing size fails the target (NaN compares false).
+    let flatness = if iox.len() == sizes.len() {
+        p99s.clone().fold(0.0, f64::max) / p99s.fold(f64::INFINITY, f64::min)
+    } else {
+        f64::NAN
+    };
     let big = *sizes.last().expect("sizes");
     let socket = find(rows, Transport::UnixSocket, big, Pacing::Max);
     let iox_big = find(rows, Transport::Iceoryx2, big, Pacing::Max);
@@ -209,4 +214,53 @@ pub fn print(rows: &[Row], verdicts: &[Verdict], context: serde_json::Value) {
         j.extend(c);
     }
     println!("{json}");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(transport: Transport, bytes: usize, p50_us: f64, p99_us: f64) -> Row {
+        Row {
+            transport,
+            bytes,
+            pacing: Pacing::Max,
+            count: 10_000,
+            rate_hz: 1000.0,
+            p50_us,
+            p99_us,
+            p999_us: p99_us,
+            max_us: p99_us,
+            p99_meaningful: true,
+            p999_meaningful: true,
+        }
+    }
+
+    #[test]
+    fn verdicts_check_the_flatness_of_the_p99_and_the_socket_p50_ratio() {
+        let sizes = [64, 921_600, 6_220_800];
+        let mut rows: Vec<Row> = sizes
+            .iter()
+            .map(|&b| row(Transport::Iceoryx2, b, 10.0, 20.0))
+            .collect();
+        rows.push(row(Transport::UnixSocket, 6_220_800, 200.0, 300.0));
+        let v = verdicts(&rows, &sizes);
+        assert!(v[0].pass && (v[0].value - 1.0).abs() < 1e-9, "{v:?}");
+        assert!(v[1].pass && (v[1].value - 20.0).abs() < 1e-9, "{v:?}");
+        assert!(!v[0].indicative);
+
+        rows[2].p99_us = 31.0; // 6 MB p99 1.55x the others
+        rows[3].p50_us = 199.0; // socket 19.9x
+        let v = verdicts(&rows, &sizes);
+        assert!(!v[0].pass && !v[1].pass, "{v:?}");
+
+        rows[0].p99_meaningful = false;
+        assert!(verdicts(&rows, &sizes)[0].indicative);
+    }
+
+    #[test]
+    fn a_missing_row_fails_its_verdict() {
+        let v = verdicts(&[], &[64, 6_220_800]);
+        assert!(!v[0].pass && !v[1].pass, "{v:?}");
+    }
 }

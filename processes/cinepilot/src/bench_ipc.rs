@@ -244,7 +244,7 @@ fn probe_conditions(gap: Duration) -> [(&'static str, Conditions); 3] {
             Conditions { written: 0, gap },
         ),
         (
-            "64 B after the idle gap, 6,220,800 B written (the max-rate rows)",
+            "64 B after the idle gap, 6,220,800 B written (the max-rate default)",
             Conditions {
                 written: LARGEST,
                 gap,

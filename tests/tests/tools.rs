@@ -57,7 +57,7 @@ fn bench_ipc_reports_every_case_a_verdict_per_target_and_a_machine_readable_last
         .spawn()
         .unwrap();
     let pid = child.id();
-    let domain = format!("cinepilot_bench_{pid}_");
+    let domain = format!("cinepilot_bench_{pid}");
     let out = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     let context = format!("{stdout}\n{}", String::from_utf8_lossy(&out.stderr));

@@ -256,9 +256,8 @@ fn probe_conditions(gap: Duration) -> [(&'static str, Conditions); 3] {
 pub fn run(args: Args) -> Result<ExitCode, String> {
     let cpus = parse_cpus(&args.cpus)?;
     let pid = std::process::id();
-    // The trailing separator keeps this domain's prefix from matching another pid's.
     let mut cleanup = Cleanup {
-        domain: format!("cinepilot_bench_{pid}_"),
+        domain: format!("cinepilot_bench_{pid}"),
         socket: std::env::temp_dir().join(format!("cinepilot-bench-{pid}.sock")),
         peer: None,
     };

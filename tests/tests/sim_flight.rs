@@ -136,7 +136,7 @@ fn killing_the_planner_mid_flight_makes_the_drone_hold_then_follow_again() {
         Duration::from_secs(150),
     );
     let fault = &r["faults"][0];
-    let killed = f(fault, "killed_at_s");
+    let killed = f(fault, "injected_at_s");
     assert!((22.0..23.0).contains(&killed), "{fault:#}");
     let expiry = f(fault, "trajectory_expiry_s");
     assert!(

@@ -24,13 +24,8 @@ fn camera_and_probe(test: &str, extra_system: &str) -> TestConfig {
     )
 }
 
-fn signal(pid: i32, sig: nix::sys::signal::Signal) {
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), sig).unwrap();
-}
-
-#[test]
-fn sigstop_for_200_ms_then_sigcont_does_not_end_a_process() {
-    let cfg = camera_and_probe("sigstop", "");
+/// `cinepilot up` on `cfg` once frames flow: the launcher, the camera's and the probe's pids.
+fn up_with_frames(cfg: &TestConfig) -> (Proc, i32, i32) {
     let up = Proc::spawn(
         &bin("cinepilot"),
         &["up", "--config", cfg.path.to_str().unwrap()],
@@ -46,6 +41,18 @@ fn sigstop_for_200_ms_then_sigcont_does_not_end_a_process() {
         (read_records(&record).len() > 10).then_some(())
     })
     .expect("frames flow");
+    (up, camera, probe)
+}
+
+fn signal(pid: i32, sig: nix::sys::signal::Signal) {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), sig).unwrap();
+}
+
+#[test]
+fn sigstop_for_200_ms_then_sigcont_does_not_end_a_process() {
+    let cfg = camera_and_probe("sigstop", "");
+    let (up, camera, probe) = up_with_frames(&cfg);
+    let record = cfg.file("record.jsonl");
     for round in 0..3 {
         for pid in [camera, probe] {
             signal(pid, nix::sys::signal::Signal::SIGSTOP);
@@ -89,18 +96,8 @@ fn a_process_whose_loop_stops_is_killed_as_hung_and_restarted_within_its_watchdo
         "stats_period_ms = 200\nwatchdog_ms = 1000\n",
     );
     std::fs::write(&cfg.path, text).unwrap();
-    let up = Proc::spawn(
-        &bin("cinepilot"),
-        &["up", "--config", cfg.path.to_str().unwrap()],
-    );
-    let camera = up
-        .wait_line(Duration::from_secs(10), |l| started_pid(l, "camera"))
-        .expect("camera started");
+    let (up, camera, _) = up_with_frames(&cfg);
     let record = cfg.file("record.jsonl");
-    eventually(Duration::from_secs(10), || {
-        (read_records(&record).len() > 10).then_some(())
-    })
-    .expect("frames flow");
     // A loop that stops cycling while the process lives: what a deadlock looks like outside.
     let stopped = Instant::now();
     signal(camera, nix::sys::signal::Signal::SIGSTOP);
@@ -231,21 +228,7 @@ fn the_launcher_does_not_restart_a_start_up_failure() {
 #[test]
 fn a_sigkilled_launcher_tree_leaves_files_that_the_next_start_removes() {
     let cfg = camera_and_probe("killtree", "");
-    let up = Proc::spawn(
-        &bin("cinepilot"),
-        &["up", "--config", cfg.path.to_str().unwrap()],
-    );
-    let camera = up
-        .wait_line(Duration::from_secs(10), |l| started_pid(l, "camera"))
-        .expect("camera started");
-    let probe = up
-        .wait_line(Duration::from_secs(10), |l| started_pid(l, "probe"))
-        .expect("probe started");
-    let record = cfg.file("record.jsonl");
-    eventually(Duration::from_secs(10), || {
-        (read_records(&record).len() > 5).then_some(())
-    })
-    .expect("frames flow");
+    let (up, camera, probe) = up_with_frames(&cfg);
     // Power loss, as far as the processes can tell: everyone SIGKILLed at once.
     for pid in [up.pid(), camera, probe] {
         signal(pid, nix::sys::signal::Signal::SIGKILL);

@@ -93,7 +93,12 @@ fn session_requests_offboard_after_streaming_and_holds_when_the_plan_stops() {
             _ => None,
         })
         .expect("offboard requested");
-    assert!(t_req - first_sp > 1500, "{t_req} vs {first_sp}");
+    // Not before `offboard_request_delay_s` of streaming (1.2 s), nor much after.
+    let waited = AutopilotParams::default().offboard_request_delay_s * 1000.0;
+    assert!(
+        (t_req - first_sp) as f64 >= waited && ((t_req - first_sp) as f64) < waited + 100.0,
+        "{t_req} vs {first_sp}"
+    );
     assert_eq!((req.param1, req.param2, req.param3), (1.0, 6.0, 0.0));
     let sps = setpoints(&sent.iter().map(|(_, m)| m.clone()).collect::<Vec<_>>());
     let sp = &sps[0];

@@ -280,65 +280,32 @@ fn judge(flight: &Flight, check: &setpoints::SetpointCheck, max_age_s: f64) -> V
             ),
         },
     );
-    let mut slow_back = Vec::new();
-    let mut slow_control = Vec::new();
-    let mut slow_plans = Vec::new();
-    let mut worst = (0.0f64, 0.0f64, 0.0f64);
+    // Each timing rule: the delays it measured, per fault (None: it never happened).
+    let mut back = Delays::new("processes back within 1 s", BACK_WITHIN_S);
+    let mut control = Delays::new(
+        "OFFBOARD regained within 2 s of the autopilot's return",
+        CONTROL_WITHIN_S,
+    );
+    let mut plans = Delays::new("plans within 1 s of the planner's return", PLANS_WITHIN_S);
     for f in &r.faults {
         let Some(at) = f.injected_at_s else { continue };
+        // A killed process may restart once its hold-down is over.
         let allowed = match f.fault.action {
             FaultAction::Sigkill { down_s } => f.ended_s.unwrap_or(at).max(at + down_s),
             FaultAction::Sigstop { held_s } => f.ended_s.unwrap_or(at + held_s),
         };
-        let back = f.back_s.map(|b| b - allowed);
-        match back {
-            Some(d) if d <= BACK_WITHIN_S => worst.0 = worst.0.max(d),
-            _ => slow_back.push(format!("{} ({})", f.fault, fmt_s(back))),
-        }
+        back.add(f, f.back_s.map(|b| b - allowed));
         let Some(b) = f.back_s else { continue };
-        if f.fault.process == "autopilot" {
-            let d = f.control_regained_s.map(|c| c - b);
-            match d {
-                Some(d) if d <= CONTROL_WITHIN_S => worst.1 = worst.1.max(d),
-                _ => slow_control.push(format!("{} ({})", f.fault, fmt_s(d))),
-            }
-        }
-        if f.fault.process == "planner" {
-            let d = f.resumed_s.map(|p| p - b);
-            match d {
-                Some(d) if d <= PLANS_WITHIN_S => worst.2 = worst.2.max(d),
-                _ => slow_plans.push(format!("{} ({})", f.fault, fmt_s(d))),
-            }
+        match f.fault.process.as_str() {
+            "autopilot" => control.add(f, f.control_regained_s.map(|c| c - b)),
+            "planner" => plans.add(f, f.resumed_s.map(|p| p - b)),
+            _ => {}
         }
     }
-    let listed = |v: &[String]| v.join("; ");
-    rule(
-        "processes back within 1 s",
-        slow_back.is_empty(),
-        if slow_back.is_empty() {
-            format!("slowest {:.2} s after it could restart", worst.0)
-        } else {
-            format!("late or never: {}", listed(&slow_back))
-        },
-    );
-    rule(
-        "OFFBOARD regained within 2 s of the autopilot's return",
-        slow_control.is_empty(),
-        if slow_control.is_empty() {
-            format!("slowest {:.2} s", worst.1)
-        } else {
-            format!("late or never: {}", listed(&slow_control))
-        },
-    );
-    rule(
-        "plans within 1 s of the planner's return",
-        slow_plans.is_empty(),
-        if slow_plans.is_empty() {
-            format!("slowest {:.2} s", worst.2)
-        } else {
-            format!("late or never: {}", listed(&slow_plans))
-        },
-    );
+    for d in [back, control, plans] {
+        let (pass, detail) = d.verdict();
+        rule(d.rule, pass, detail);
+    }
     let before = &flight.shm_before_fault;
     let baseline = before.first().map_or(0, |b| b.0);
     let grew: Vec<usize> = before
@@ -358,6 +325,37 @@ fn judge(flight: &Flight, check: &setpoints::SetpointCheck, max_age_s: f64) -> V
     rules
 }
 
-fn fmt_s(d: Option<f64>) -> String {
-    d.map_or("never".into(), |d| format!("{d:.2} s"))
+/// One timing rule over the faults: the slowest delay within its limit, or the faults over it.
+struct Delays {
+    rule: &'static str,
+    limit_s: f64,
+    slowest_s: f64,
+    late: Vec<String>,
+}
+
+impl Delays {
+    fn new(rule: &'static str, limit_s: f64) -> Self {
+        Self {
+            rule,
+            limit_s,
+            slowest_s: 0.0,
+            late: Vec::new(),
+        }
+    }
+
+    fn add(&mut self, f: &FaultOutcome, delay_s: Option<f64>) {
+        match delay_s {
+            Some(d) if d <= self.limit_s => self.slowest_s = self.slowest_s.max(d),
+            Some(d) => self.late.push(format!("{} ({d:.2} s)", f.fault)),
+            None => self.late.push(format!("{} (never)", f.fault)),
+        }
+    }
+
+    fn verdict(&self) -> (bool, String) {
+        if self.late.is_empty() {
+            (true, format!("slowest {:.2} s", self.slowest_s))
+        } else {
+            (false, format!("late or never: {}", self.late.join("; ")))
+        }
+    }
 }

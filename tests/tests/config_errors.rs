@@ -75,7 +75,7 @@ fn missing_video_file_is_a_clear_start_up_error() {
         "cinepilot-camera",
         &["--config", cfg.path.to_str().unwrap()],
     );
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "a start-up failure a restart cannot fix: {err}");
     assert!(
         err.contains("/nonexistent/clip.avi") && err.contains("no such file"),
         "{err}"

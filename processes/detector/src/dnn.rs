@@ -1,7 +1,8 @@
 //! OpenCV DNN back-end: loads the configured model and reads its boxes.
 
+use crate::graph_cache::ssd_text_graph;
 use crate::params::{DetectorParams, Framework, OutputKind};
-use crate::text_graph::{generate_ssd_text_graph, OUTPUT_LAYER};
+use crate::text_graph::OUTPUT_LAYER;
 use crate::{DetectorError, Found};
 use opencv::core::{Mat, Scalar, Size, Vector, CV_32F};
 use opencv::dnn::{self, Net};
@@ -44,8 +45,7 @@ impl DnnDetector {
             Framework::Tensorflow => match &config {
                 Some(c) => dnn::read_net_from_tensorflow(w, path_str(c)?),
                 None => {
-                    let text =
-                        generate_ssd_text_graph(&weights, &m.ssd, m.input_width, m.input_height)?;
+                    let text = ssd_text_graph(&weights, &m.ssd, m.input_width, m.input_height)?;
                     let model = std::fs::read(&weights).map_err(|e| model_err(e.to_string()))?;
                     dnn::read_net_from_tensorflow_buffer(
                         &Vector::from_slice(&model),

@@ -7,6 +7,7 @@
 //! process (`main.rs`) feeds it frames from shared memory.
 
 pub mod dnn;
+pub mod graph_cache;
 pub mod hog;
 pub mod params;
 pub mod text_graph;

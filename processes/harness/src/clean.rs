@@ -114,22 +114,26 @@ fn counter_prefix(file: &str) -> Option<&str> {
     (hash_at > 0 && hash.bytes().all(|b| b.is_ascii_hexdigit())).then(|| &head[..hash_at])
 }
 
-/// Cleans every domain on the machine; only those where something was removed or went wrong
-/// are returned.
+/// Cleans every domain on the machine (sparing those just being born); only those where
+/// something was removed or went wrong are returned.
 pub fn clean_all() -> Vec<Cleaned> {
     prefixes()
         .iter()
-        .map(|p| clean_prefix(p))
+        .map(|p| clean_prefix(p, true))
         .filter(|c| c.removed_anything() || !c.failures.is_empty())
         .collect()
 }
 
-/// Cleans the domain `domain` (as the processes name it in `system.domain`).
+/// Cleans the domain `domain` (as the processes name it in `system.domain`): the caller owns
+/// it (a process at its exit, the launcher after its children ended), so a domain without any
+/// node left is removed at once.
 pub fn clean_domain(domain: &str) -> Cleaned {
-    clean_prefix(&format!("{domain}."))
+    clean_prefix(&format!("{domain}."), false)
 }
 
-fn clean_prefix(prefix: &str) -> Cleaned {
+/// With `spare_newborn`, a domain without any node whose counter is only seconds old is left
+/// alone: a process of someone else's may be about to create its first node in it.
+fn clean_prefix(prefix: &str, spare_newborn: bool) -> Cleaned {
     let mut out = Cleaned {
         domain: prefix.strip_suffix('.').unwrap_or(prefix).to_string(),
         ..Cleaned::default()
@@ -166,6 +170,16 @@ fn clean_prefix(prefix: &str) -> Cleaned {
     if out.alive_nodes > 0 {
         return out;
     }
+    // A domain with no node at all whose counter is new may be being born: its first process
+    // between creating the counter and creating its node. Leave it to its owner.
+    if spare_newborn
+        && out.dead_nodes.is_empty()
+        && out.failures.is_empty()
+        && undecided == 0
+        && counter_is_new(prefix)
+    {
+        return out;
+    }
     // No node is alive: what is left of the domain belongs to no one.
     let root = PathBuf::from(config.global.root_path().as_string().to_string());
     let ours = prefix.ends_with('.');
@@ -179,6 +193,22 @@ fn clean_prefix(prefix: &str) -> Cleaned {
         ));
     }
     out
+}
+
+/// [s] how young a node counter must be for its node-less domain to count as being born.
+const NEWBORN_S: u64 = 5;
+
+fn counter_is_new(prefix: &str) -> bool {
+    std::fs::read_dir(SHM_DIR)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| counter_prefix(&e.file_name().to_string_lossy()) == Some(prefix))
+        .any(|e| {
+            e.metadata()
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| t.elapsed().is_ok_and(|age| age.as_secs() < NEWBORN_S))
+        })
 }
 
 /// Removes, under `dir` (recursively), the files of `prefix`: with `sweep` every file whose

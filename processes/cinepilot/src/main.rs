@@ -9,6 +9,7 @@ mod flight_video;
 mod graph;
 mod keys;
 mod launcher;
+mod loadtest;
 mod params;
 mod sim;
 mod systemd;
@@ -50,6 +51,9 @@ enum Command {
     /// within 1 s, OFFBOARD within 2 s of the autopilot's return, plans within 1 s of the
     /// planner's, no shared-memory growth. Exit 0 only when every rule holds.
     Chaos(chaos::ChaosArgs),
+    /// Fly the flight loop and the vision loop on real footage twice, quiet and with a CPU and
+    /// memory hog on N cores; both side by side with a PASS/FAIL per stage (exit 1 on a FAIL).
+    Loadtest(loadtest::LoadtestArgs),
     /// Prints the process graph the configuration declares (processes, topics, rates,
     /// deadlines, who publishes what); `--check` only checks it, `--dot F` writes Graphviz.
     Graph(graph::GraphArgs),
@@ -194,6 +198,7 @@ fn main() -> ExitCode {
         }
         Command::Sim(a) => sim::run(a),
         Command::Chaos(a) => chaos::run(a),
+        Command::Loadtest(a) => loadtest::run(a),
         Command::Graph(a) => graph::run(a),
         Command::Top { args, count } => top::run(&config(&args), count),
         Command::Echo {

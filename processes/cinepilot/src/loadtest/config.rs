@@ -31,8 +31,9 @@ impl Profile {
 }
 
 /// The base configuration (TOML text) the scenario is injected into, for `profile` on a machine
-/// with `cores` CPUs.
-pub fn base(profile: Profile, cores: usize) -> Result<String, String> {
+/// with `cores` CPUs; `rt_from` is the configuration the drone profile's real-time settings come
+/// from (None: the embedded drone profile).
+pub fn base(profile: Profile, cores: usize, rt_from: Option<&str>) -> Result<String, String> {
     let parse = |name: &str, text: &str| {
         toml::from_str::<toml::Table>(text).map_err(|e| format!("{name}: {e}"))
     };
@@ -56,7 +57,10 @@ pub fn base(profile: Profile, cores: usize) -> Result<String, String> {
         inputs.remove("sim_truth");
     }
     if profile == Profile::Drone {
-        let drone = parse("drone profile", rt_config::DRONE_PROFILE)?;
+        let drone = parse(
+            "real-time settings",
+            rt_from.unwrap_or(rt_config::DRONE_PROFILE),
+        )?;
         for (process, section) in &drone {
             let Some(rt) = section.get("rt").and_then(toml::Value::as_table) else {
                 continue;
@@ -76,9 +80,19 @@ pub fn base(profile: Profile, cores: usize) -> Result<String, String> {
     toml::to_string(&cfg).map_err(|e| format!("load test configuration: {e}"))
 }
 
-/// Writes [`base`] to `path` with a header saying what it is.
-pub fn write(profile: Profile, cores: usize, path: &Path) -> Result<(), String> {
-    let text = base(profile, cores)?;
+/// Writes [`base`] to `path` with a header saying what it is; `rt_file` as `rt_from`.
+pub fn write(
+    profile: Profile,
+    cores: usize,
+    rt_file: Option<&Path>,
+    path: &Path,
+) -> Result<(), String> {
+    let rt_from = rt_file
+        .map(|f| {
+            std::fs::read_to_string(f).map_err(|e| format!("--rt-from '{}': {e}", f.display()))
+        })
+        .transpose()?;
+    let text = base(profile, cores, rt_from.as_deref())?;
     std::fs::write(
         path,
         format!(
@@ -139,7 +153,7 @@ mod tests {
 
     #[test]
     fn drone_settings_come_from_the_drone_profile_folded_onto_the_machine() {
-        let text = base(Profile::Drone, 1).unwrap();
+        let text = base(Profile::Drone, 1, None).unwrap();
         let cfg = rt_config::load_str(&text, Path::new("loadtest.toml")).unwrap();
         assert_eq!(cfg.tracker.rt.priority, 65);
         assert_eq!(cfg.tracker.rt.cpus, vec![0]);
@@ -151,7 +165,7 @@ mod tests {
 
     #[test]
     fn the_sim_profile_has_no_real_time_settings() {
-        let text = base(Profile::Sim, 2).unwrap();
+        let text = base(Profile::Sim, 2, None).unwrap();
         let cfg = rt_config::load_str(&text, Path::new("loadtest.toml")).unwrap();
         assert_eq!(cfg.tracker.rt.priority, 0);
         assert!(cfg.planner.rt.cpus.is_empty() && !cfg.system.rt_required);

@@ -77,7 +77,9 @@ fn work(
         for chunk in buffer.chunks_mut(CHUNK_WORDS) {
             for w in chunk.iter_mut() {
                 // A read, a multiply-add and a write per word: the core and the memory bus busy.
-                x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(*w | 1);
+                x = x
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(*w | 1);
                 *w = x.rotate_left(17);
             }
             if stop.load(Ordering::Relaxed) {
@@ -97,6 +99,9 @@ mod tests {
     fn workers_run_and_stop_when_asked() {
         let hog = Hog::start(1, 1, 1);
         std::thread::sleep(std::time::Duration::from_millis(50));
-        assert!(hog.stop() > 0, "a 1 MiB buffer is gone through many times in 50 ms");
+        assert!(
+            hog.stop() > 0,
+            "a 1 MiB buffer is gone through many times in 50 ms"
+        );
     }
 }

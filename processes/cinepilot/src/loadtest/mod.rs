@@ -46,6 +46,10 @@ pub struct LoadtestArgs {
     /// Buffer each hog worker streams through, MiB (far beyond the caches).
     #[arg(long, default_value_t = 256)]
     pub hog_mb: usize,
+    /// With `--profile drone`: the system configuration to take the real-time settings from
+    /// instead of the embedded drone profile, to try candidate settings before they fly.
+    #[arg(long)]
+    pub rt_from: Option<PathBuf>,
     /// Scenario file (default: the built-in walker).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
@@ -87,11 +91,23 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
         .map_err(|e| format!("--out '{}': {e}", args.out.display()))?;
     let out = std::fs::canonicalize(&args.out).unwrap_or(args.out.clone());
     let config_path = out.join("base.toml");
-    config::write(args.profile, machine_cores, &config_path)?;
-    let rt = match args.profile {
-        Profile::Sim => "the sim profile has no real-time settings: normal scheduling, no pinned CPUs, no locked memory",
-        Profile::Drone => "the drone profile's real-time settings: SCHED_FIFO priorities, pinned CPUs, mlockall",
+    config::write(
+        args.profile,
+        machine_cores,
+        args.rt_from.as_deref(),
+        &config_path,
+    )?;
+    let rt = match (args.profile, &args.rt_from) {
+        (Profile::Sim, _) => "the sim profile has no real-time settings: normal scheduling, no pinned CPUs, no locked memory".to_string(),
+        (Profile::Drone, None) => "the drone profile's real-time settings: SCHED_FIFO priorities, pinned CPUs, mlockall".to_string(),
+        (Profile::Drone, Some(f)) => format!("the real-time settings of {} (SCHED_FIFO priorities, pinned CPUs, mlockall) instead of the drone profile's", f.display()),
     };
+    if args.rt_from.is_some() && args.profile == Profile::Sim {
+        return Err(
+            "--rt-from: only with --profile drone (the sim profile has no real-time settings)"
+                .into(),
+        );
+    }
     println!(
         "cinepilot loadtest: profile {} ({rt}); 2 runs of {:.0} s, the second with a hog on {} of {machine_cores} cores ({} MiB each); output in {}",
         args.profile.name(),
@@ -128,13 +144,13 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
     let rules = verdict::judge(&quiet, &loaded);
     let pass = rules.iter().all(|r| r.pass);
     println!();
-    print!("{}", verdict::table(&quiet, &loaded, &rules, rt));
+    print!("{}", verdict::table(&quiet, &loaded, &rules, &rt));
     let chart_path = out.join("loadtest.png");
     chart::draw(&quiet, &loaded, &chart_path)?;
     let json_path = out.join("loadtest.json");
     let report = LoadtestReport {
         profile: args.profile,
-        rt,
+        rt: &rt,
         machine_cores,
         hog_cores: args.cores,
         hog_mb_per_core: args.hog_mb,

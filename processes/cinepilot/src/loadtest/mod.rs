@@ -189,6 +189,7 @@ fn phase(name: &'static str, hog_cores: usize, flight: &Flight) -> Phase {
         restarts: r.restarts.clone(),
         latency: r.latency.clone(),
         report_dir: flight.out.clone(),
+        domain: r.domain.clone(),
         shm_after: flight.shm_after,
     }
 }

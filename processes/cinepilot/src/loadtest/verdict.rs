@@ -45,6 +45,8 @@ pub struct Phase {
     pub latency: Vec<StageLatency>,
     /// The run's flight report and logs.
     pub report_dir: PathBuf,
+    /// The run's iceoryx2 domain.
+    pub domain: String,
     /// The run's shared-memory files (count, bytes) once it had ended.
     pub shm_after: (usize, u64),
 }

@@ -387,7 +387,7 @@ fn absolute_paths(map: &toml::Table, base: &Path) -> toml::Table {
 }
 
 /// Merges `from` into the table at `path`, key by key and table by table.
-fn merge(cfg: &mut toml::Table, path: &[&str], from: &toml::Table) {
+pub fn merge(cfg: &mut toml::Table, path: &[&str], from: &toml::Table) {
     for (k, v) in from {
         match v.as_table() {
             Some(t) => {
@@ -405,7 +405,7 @@ fn merge(cfg: &mut toml::Table, path: &[&str], from: &toml::Table) {
 }
 
 /// Sets `value` at the dotted `path`, creating tables on the way.
-fn set(table: &mut toml::Table, path: &[&str], value: toml::Value) {
+pub fn set(table: &mut toml::Table, path: &[&str], value: toml::Value) {
     let (last, parents) = path.split_last().expect("a non-empty path");
     let mut t = table;
     for key in parents {

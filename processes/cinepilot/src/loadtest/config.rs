@@ -8,6 +8,8 @@
 
 use std::path::Path;
 
+use crate::flight_scenario::{merge, set};
+
 /// The vision loop on real footage, as the tracker's latency bench runs it.
 const VISION_LATENCY: &str = include_str!("../../../tracker/bench/vision_latency.toml");
 
@@ -45,15 +47,21 @@ pub fn base(profile: Profile, cores: usize, rt_from: Option<&str>) -> Result<Str
             continue;
         }
         if let Some(v) = value.as_table() {
-            merge(&mut cfg, &[section], v);
+            merge(&mut cfg, &[section.as_str()], v);
         }
     }
     // The camera's source is replaced, not merged: the sim view's keys mean nothing to the
     // file source, and the file camera does not read the simulator's truth.
-    let source = vision["camera"]["params"]["source"].clone();
-    let camera = table_at(&mut cfg, &["camera"]);
-    table_at(camera, &["params"]).insert("source".into(), source);
-    if let Some(inputs) = camera.get_mut("inputs").and_then(toml::Value::as_table_mut) {
+    set(
+        &mut cfg,
+        &["camera", "params", "source"],
+        vision["camera"]["params"]["source"].clone(),
+    );
+    if let Some(inputs) = cfg
+        .get_mut("camera")
+        .and_then(|c| c.get_mut("inputs"))
+        .and_then(toml::Value::as_table_mut)
+    {
         inputs.remove("sim_truth");
     }
     if profile == Profile::Drone {
@@ -70,11 +78,11 @@ pub fn base(profile: Profile, cores: usize, rt_from: Option<&str>) -> Result<Str
                 fold_cpus(cpus, cores);
             }
             if cfg.contains_key(process) {
-                table_at(&mut cfg, &[process]).insert("rt".into(), rt.into());
+                set(&mut cfg, &[process, "rt"], rt.into());
             }
         }
         if let Some(required) = drone.get("system").and_then(|s| s.get("rt_required")) {
-            table_at(&mut cfg, &["system"]).insert("rt_required".into(), required.clone());
+            set(&mut cfg, &["system", "rt_required"], required.clone());
         }
     }
     toml::to_string(&cfg).map_err(|e| format!("load test configuration: {e}"))
@@ -117,34 +125,6 @@ fn fold_cpus(cpus: &mut Vec<toml::Value>, cores: usize) {
         }
     }
     *cpus = folded.into_iter().map(toml::Value::from).collect();
-}
-
-/// The table at `path`, made on the way if missing.
-fn table_at<'a>(t: &'a mut toml::Table, path: &[&str]) -> &'a mut toml::Table {
-    let mut t = t;
-    for key in path {
-        let entry = t
-            .entry(key.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        if !entry.is_table() {
-            *entry = toml::Value::Table(toml::Table::new());
-        }
-        t = entry.as_table_mut().expect("just made a table");
-    }
-    t
-}
-
-/// Merges `from` into the table at `path`, table by table, values replacing values.
-fn merge(cfg: &mut toml::Table, path: &[&str], from: &toml::Table) {
-    let target = table_at(cfg, path);
-    for (k, v) in from {
-        match v.as_table() {
-            Some(sub) => merge(target, &[k], sub),
-            None => {
-                target.insert(k.clone(), v.clone());
-            }
-        }
-    }
 }
 
 #[cfg(test)]

@@ -130,8 +130,9 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
             kill: Vec::new(),
             stop: Vec::new(),
         };
+        let before = (verdict::loadavg(), verdict::cpu_ticks());
         let flight = fly_scenario(&sim, &[])?;
-        Ok(phase(name, hog_cores, &flight))
+        Ok(phase(name, hog_cores, &flight, before))
     };
     let quiet = fly("quiet", 0)?;
     if stop.load(Ordering::Relaxed) {
@@ -177,13 +178,30 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
     })
 }
 
-fn phase(name: &'static str, hog_cores: usize, flight: &Flight) -> Phase {
+/// The run's figures; `before` the load averages and CPU ticks when it started.
+fn phase(
+    name: &'static str,
+    hog_cores: usize,
+    flight: &Flight,
+    before: ([f64; 3], (u64, u64)),
+) -> Phase {
     let r = &flight.report;
+    let (all, steal) = verdict::cpu_ticks();
+    let (all, steal) = (
+        all.saturating_sub(before.1 .0),
+        steal.saturating_sub(before.1 .1),
+    );
     Phase {
         name,
         hog_cores,
         duration_s: r.duration_s,
         loadavg: verdict::loadavg(),
+        loadavg_before: before.0,
+        cpu_steal_pct: if all == 0 {
+            0.0
+        } else {
+            100.0 * steal as f64 / all as f64
+        },
         detections_per_s: r.vision.detections_per_s,
         track_losses: r.vision.track_losses,
         restarts: r.restarts.clone(),

@@ -39,6 +39,11 @@ pub struct Phase {
     pub duration_s: f64,
     /// 1, 5 and 15 minute load averages at the end of the run (`/proc/loadavg`).
     pub loadavg: [f64; 3],
+    /// ... and just before it started: what else the machine was running.
+    pub loadavg_before: [f64; 3],
+    /// [%] of the CPU time during the run that the hypervisor gave to others (steal): on a
+    /// virtual machine no priority protects a stage from it.
+    pub cpu_steal_pct: f64,
     pub detections_per_s: f64,
     pub track_losses: usize,
     pub restarts: Vec<(String, u32)>,
@@ -154,24 +159,26 @@ pub fn table(quiet: &Phase, loaded: &Phase, rules: &[Rule], note: &str) -> Strin
     let mut out = String::new();
     let head = |p: &Phase| {
         format!(
-            "{} (load {:.2})",
+            "{} (load {:.1}->{:.1}, steal {:.1} %)",
             if p.hog_cores == 0 {
                 "quiet".to_string()
             } else {
                 format!("loaded, {} hog cores", p.hog_cores)
             },
-            p.loadavg[0]
+            p.loadavg_before[0],
+            p.loadavg[0],
+            p.cpu_steal_pct
         )
     };
     let _ = writeln!(
         out,
-        "{:<11} {:<20} | {:^33} | {:^33}",
+        "{:<11} {:<20} | {:^36} | {:^36}",
         "",
         "",
         head(quiet),
         head(loaded)
     );
-    let cols = "   count  p99 [ms]  max [ms]  misses";
+    let cols = "   count  p99 [ms]  max [ms]     misses";
     let _ = writeln!(out, "{:<11} {:<20} | {cols} | {cols}", "process", "series");
     let mut keys: Vec<(&str, &str)> = Vec::new();
     for l in quiet.latency.iter().chain(&loaded.latency) {
@@ -182,13 +189,13 @@ pub fn table(quiet: &Phase, loaded: &Phase, rules: &[Rule], note: &str) -> Strin
     keys.sort();
     let cell = |p: &Phase, k: (&str, &str)| match p.series(k.0, k.1) {
         Some(s) => format!(
-            "{:>8} {:>9.2} {:>9.2} {:>7}",
+            "{:>8} {:>9.2} {:>9.2} {:>10}",
             s.count,
             s.p99_us as f64 / 1e3,
             s.max_us as f64 / 1e3,
             s.deadline_misses
         ),
-        None => format!("{:>33}", "-"),
+        None => format!("{:>36}", "-"),
     };
     let mut last = "";
     for k in keys {
@@ -204,7 +211,7 @@ pub fn table(quiet: &Phase, loaded: &Phase, rules: &[Rule], note: &str) -> Strin
     }
     let _ = writeln!(
         out,
-        "{:<32} | {:>33} | {:>33}",
+        "{:<32} | {:>36} | {:>36}",
         "detections/s, track losses",
         format!("{:.1}, {}", quiet.detections_per_s, quiet.track_losses),
         format!("{:.1}, {}", loaded.detections_per_s, loaded.track_losses)
@@ -237,4 +244,21 @@ pub fn loadavg() -> [f64; 3] {
         *o = v.parse().unwrap_or(0.0);
     }
     out
+}
+
+/// The machine's CPU time so far, in clock ticks: (all, stolen by the hypervisor), from the
+/// `cpu` line of `/proc/stat` (zeros where it cannot be read).
+pub fn cpu_ticks() -> (u64, u64) {
+    let text = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    let fields: Vec<u64> = text
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    // user nice system idle iowait irq softirq steal [guest guest_nice, already in user]
+    let all = fields.iter().take(8).sum();
+    (all, fields.get(7).copied().unwrap_or(0))
 }

@@ -130,7 +130,11 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
             kill: Vec::new(),
             stop: Vec::new(),
         };
-        let before = (verdict::loadavg(), verdict::cpu_ticks());
+        let before = Before {
+            loadavg: verdict::loadavg(),
+            cpu_ticks: verdict::cpu_ticks(),
+            memory_stalls: verdict::memory_stalls(),
+        };
         let flight = fly_scenario(&sim, &[])?;
         Ok(phase(name, hog_cores, &flight, before))
     };
@@ -178,25 +182,28 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
     })
 }
 
-/// The run's figures; `before` the load averages and CPU ticks when it started.
-fn phase(
-    name: &'static str,
-    hog_cores: usize,
-    flight: &Flight,
-    before: ([f64; 3], (u64, u64)),
-) -> Phase {
+/// The machine's counters when a run started.
+struct Before {
+    loadavg: [f64; 3],
+    cpu_ticks: (u64, u64),
+    memory_stalls: u64,
+}
+
+/// The run's figures.
+fn phase(name: &'static str, hog_cores: usize, flight: &Flight, before: Before) -> Phase {
     let r = &flight.report;
     let (all, steal) = verdict::cpu_ticks();
     let (all, steal) = (
-        all.saturating_sub(before.1 .0),
-        steal.saturating_sub(before.1 .1),
+        all.saturating_sub(before.cpu_ticks.0),
+        steal.saturating_sub(before.cpu_ticks.1),
     );
     Phase {
         name,
         hog_cores,
         duration_s: r.duration_s,
         loadavg: verdict::loadavg(),
-        loadavg_before: before.0,
+        loadavg_before: before.loadavg,
+        memory_stalls: verdict::memory_stalls().saturating_sub(before.memory_stalls),
         cpu_steal_pct: if all == 0 {
             0.0
         } else {

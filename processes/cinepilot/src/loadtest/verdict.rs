@@ -44,6 +44,10 @@ pub struct Phase {
     /// [%] of the CPU time during the run that the hypervisor gave to others (steal): on a
     /// virtual machine no priority protects a stage from it.
     pub cpu_steal_pct: f64,
+    /// Times during the run a task had to reclaim or compact memory itself before it got a
+    /// page (`allocstall_*` + `compact_stall` of `/proc/vmstat`): each stalls that task,
+    /// whatever its priority, so a machine short of free memory shows here.
+    pub memory_stalls: u64,
     pub detections_per_s: f64,
     pub track_losses: usize,
     pub restarts: Vec<(String, u32)>,
@@ -159,7 +163,7 @@ pub fn table(quiet: &Phase, loaded: &Phase, rules: &[Rule], note: &str) -> Strin
     let mut out = String::new();
     let head = |p: &Phase| {
         format!(
-            "{} (load {:.1}->{:.1}, steal {:.1} %)",
+            "{} (load {:.1}->{:.1}, steal {:.1} %, {} mem stalls)",
             if p.hog_cores == 0 {
                 "quiet".to_string()
             } else {
@@ -167,18 +171,19 @@ pub fn table(quiet: &Phase, loaded: &Phase, rules: &[Rule], note: &str) -> Strin
             },
             p.loadavg_before[0],
             p.loadavg[0],
-            p.cpu_steal_pct
+            p.cpu_steal_pct,
+            p.memory_stalls
         )
     };
     let _ = writeln!(
         out,
-        "{:<11} {:<20} | {:^36} | {:^36}",
+        "{:<11} {:<20} | {:^46} | {:^46}",
         "",
         "",
         head(quiet),
         head(loaded)
     );
-    let cols = "   count  p99 [ms]  max [ms]     misses";
+    let cols = "             count  p99 [ms]  max [ms]     misses";
     let _ = writeln!(out, "{:<11} {:<20} | {cols} | {cols}", "process", "series");
     let mut keys: Vec<(&str, &str)> = Vec::new();
     for l in quiet.latency.iter().chain(&loaded.latency) {
@@ -189,13 +194,13 @@ pub fn table(quiet: &Phase, loaded: &Phase, rules: &[Rule], note: &str) -> Strin
     keys.sort();
     let cell = |p: &Phase, k: (&str, &str)| match p.series(k.0, k.1) {
         Some(s) => format!(
-            "{:>8} {:>9.2} {:>9.2} {:>10}",
+            "{:>18} {:>9.2} {:>9.2} {:>10}",
             s.count,
             s.p99_us as f64 / 1e3,
             s.max_us as f64 / 1e3,
             s.deadline_misses
         ),
-        None => format!("{:>36}", "-"),
+        None => format!("{:>46}", "-"),
     };
     let mut last = "";
     for k in keys {
@@ -211,7 +216,7 @@ pub fn table(quiet: &Phase, loaded: &Phase, rules: &[Rule], note: &str) -> Strin
     }
     let _ = writeln!(
         out,
-        "{:<32} | {:>36} | {:>36}",
+        "{:<32} | {:>46} | {:>46}",
         "detections/s, track losses",
         format!("{:.1}, {}", quiet.detections_per_s, quiet.track_losses),
         format!("{:.1}, {}", loaded.detections_per_s, loaded.track_losses)
@@ -261,4 +266,14 @@ pub fn cpu_ticks() -> (u64, u64) {
     // user nice system idle iowait irq softirq steal [guest guest_nice, already in user]
     let all = fields.iter().take(8).sum();
     (all, fields.get(7).copied().unwrap_or(0))
+}
+
+/// Direct reclaim and compaction stalls so far (see [`Phase::memory_stalls`]).
+pub fn memory_stalls() -> u64 {
+    let text = std::fs::read_to_string("/proc/vmstat").unwrap_or_default();
+    text.lines()
+        .filter_map(|l| l.split_once(' '))
+        .filter(|(k, _)| k.starts_with("allocstall_") || *k == "compact_stall")
+        .filter_map(|(_, v)| v.trim().parse::<u64>().ok())
+        .sum()
 }

@@ -1,6 +1,6 @@
 //! `loadtest.png`: quiet against loaded per stage, as bars: on the left each stage's p99 (its
-//! cycle time, and capture -> gimbal command end to end), on the right each process's deadline
-//! misses. The two runs side by side show which stage the load reached.
+//! cycle time, and capture -> gimbal command end to end, `cap->gimbal`), on the right each
+//! process's deadline misses. The two runs side by side show which stage the load reached.
 
 use std::path::Path;
 
@@ -39,7 +39,7 @@ pub fn draw(quiet: &Phase, loaded: &Phase, path: &Path) -> Result<(), String> {
         })
         .map(|n| {
             (
-                format!("{n} cycle"),
+                n.to_string(),
                 p99_ms(quiet, n, "cycle"),
                 p99_ms(loaded, n, "cycle"),
             )
@@ -47,7 +47,7 @@ pub fn draw(quiet: &Phase, loaded: &Phase, path: &Path) -> Result<(), String> {
         .collect();
     let (gp, gs) = GIMBAL_SERIES;
     p99.push((
-        "capture->gimbal".into(),
+        "cap->gimbal".into(),
         p99_ms(quiet, gp, gs),
         p99_ms(loaded, gp, gs),
     ));
@@ -64,7 +64,7 @@ pub fn draw(quiet: &Phase, loaded: &Phase, path: &Path) -> Result<(), String> {
     let root = BitMapBackend::new(path, (1500, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let (left, right) = root.split_horizontally(800);
-    panel(&left, "p99 per stage, ms", &p99).map_err(|e| err(&e))?;
+    panel(&left, "p99 cycle time per stage, ms", &p99).map_err(|e| err(&e))?;
     panel(&right, "deadline misses per process", &misses).map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))
 }
@@ -87,7 +87,7 @@ fn panel<DB: DrawingBackend>(
             ("sans-serif", 20),
         )
         .margin(12)
-        .x_label_area_size(70)
+        .x_label_area_size(30)
         .y_label_area_size(60)
         .build_cartesian_2d(-0.5..n as f64 - 0.5, 0.0..top)?;
     let labels: Vec<String> = bars.iter().map(|(l, _, _)| l.clone()).collect();
@@ -102,11 +102,7 @@ fn panel<DB: DrawingBackend>(
                 String::new()
             }
         })
-        .x_label_style(
-            ("sans-serif", 13)
-                .into_font()
-                .transform(FontTransform::Rotate90),
-        )
+        .x_label_style(("sans-serif", 12))
         .disable_x_mesh()
         .draw()?;
     for (i, (_, q, l)) in bars.iter().enumerate() {

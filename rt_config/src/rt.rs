@@ -1,4 +1,5 @@
-//! Real-time set-up of a process: SCHED_FIFO priority, CPU affinity, memory lock.
+//! Real-time set-up of a process: SCHED_FIFO priority, CPU affinity, memory lock, the CPUs'
+//! wake-up latency.
 //!
 //! Where the OS refuses (no CAP_SYS_NICE, a CPU that does not exist, RLIMIT_MEMLOCK), the process
 //! warns once and runs with what it got, unless `system.rt_required` makes it a hard error: a bench
@@ -70,6 +71,14 @@ pub fn apply_rt(rt: &Rt, required: bool) -> Result<RtOutcome, String> {
             Err(e) => out.refused.push(format!("mlockall: {e}")),
         }
     }
+    if let Some(us) = rt.cpu_dma_latency_us {
+        match hold_cpu_dma_latency(us) {
+            Ok(()) => out.applied.push(format!("cpu_dma_latency {us} us")),
+            Err(e) => out.refused.push(format!(
+                "cpu_dma_latency {us} us (/dev/cpu_dma_latency): {e}"
+            )),
+        }
+    }
     for r in &out.refused {
         tracing::warn!("real-time setting refused, running without it: {r}");
     }
@@ -80,6 +89,23 @@ pub fn apply_rt(rt: &Rt, required: bool) -> Result<RtOutcome, String> {
         ));
     }
     Ok(out)
+}
+
+/// The PM QoS request stays in force while its file is open: it is kept for the process's life.
+static CPU_DMA_LATENCY: std::sync::OnceLock<std::fs::File> = std::sync::OnceLock::new();
+
+fn hold_cpu_dma_latency(us: u32) -> std::io::Result<()> {
+    use std::io::Write;
+    if CPU_DMA_LATENCY.get().is_some() {
+        return Ok(());
+    }
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")?;
+    // The kernel reads a native 32-bit integer.
+    f.write_all(&(us.min(i32::MAX as u32) as i32).to_ne_bytes())?;
+    let _ = CPU_DMA_LATENCY.set(f);
+    Ok(())
 }
 
 #[cfg(test)]

@@ -319,6 +319,11 @@ pub struct Rt {
     pub cpus: Vec<usize>,
     /// Lock all memory (mlockall) once set-up has allocated everything.
     pub lock_memory: bool,
+    /// [us] hold the CPUs' wake-up latency at most this (Linux PM QoS, `/dev/cpu_dma_latency`)
+    /// while the process runs: 0 keeps idle cores out of deep sleep states, whose exits
+    /// otherwise add to the latency of a loop that idles between frames (on a VM with
+    /// `haltpoll` a quiet machine was slower than a loaded one). Costs idle power.
+    pub cpu_dma_latency_us: Option<u32>,
 }
 
 /// One input of a process.

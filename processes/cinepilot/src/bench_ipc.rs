@@ -135,7 +135,7 @@ fn rt(priority: u8, cpu: Option<usize>) -> RtOutcome {
     let rt = Rt {
         priority,
         cpus: cpu.into_iter().collect(),
-        lock_memory: false,
+        ..Rt::default()
     };
     // Never required: a bench without the privilege still runs and says so.
     apply_rt(&rt, false).unwrap_or_default()

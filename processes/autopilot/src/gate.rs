@@ -6,7 +6,8 @@
 //! where replies go.
 //!
 //! The lock (one per source): the flight controller's address is that of its first valid
-//! HEARTBEAT; frames from it before that are dropped (`before_lock`). A HEARTBEAT from another
+//! HEARTBEAT, or of its first frame signed with the key; unsigned frames before that are
+//! dropped (`before_lock`). A HEARTBEAT from another
 //! address moves the lock only when it is signed with the key, or when the locked address has
 //! been silent for `peer_silence_s` (a flight controller rebooted onto a new port); either is
 //! logged. The actor's module locks onto the address of its first accepted frame; a frame the
@@ -220,7 +221,11 @@ impl Gate {
         match lock.addr {
             Some(a) if a == from => {}
             None => {
-                if source == Source::FlightController && !heartbeat {
+                // A signed frame of any kind proves its sender, so a signed link locks on the
+                // first telemetry (a restarted link streams again within a few ms instead of
+                // waiting up to a second for the 1 Hz HEARTBEAT, before the vehicle's
+                // offboard-loss failsafe); an unsigned one waits for a HEARTBEAT.
+                if source == Source::FlightController && !heartbeat && !signed {
                     self.counters.before_lock += 1;
                     return false;
                 }
@@ -350,6 +355,33 @@ mod tests {
         );
         assert_eq!(g.fc_peer(), addr(2000));
         assert_eq!(g.counters.peer_changes, 1);
+    }
+
+    #[test]
+    fn a_frame_signed_with_the_key_locks_at_once_an_unsigned_one_waits_for_a_heartbeat() {
+        let mut g = gate(Some(5), false);
+        assert_eq!(count(&mut g, 0, addr(1000), &bytes(1, 1, &pos(), None)), 0);
+        assert_eq!(g.counters.before_lock, 1);
+        assert_eq!(g.fc_peer(), None);
+        let mut fc = Signer::new(key(5), 0, 0);
+        assert_eq!(
+            count(&mut g, 1, addr(1000), &bytes(1, 1, &pos(), Some(&mut fc))),
+            1
+        );
+        assert_eq!(g.fc_peer(), addr(1000));
+        // Signed with another key: never a lock, nor a move.
+        let mut g = gate(Some(5), false);
+        let mut forger = Signer::new(key(6), 0, 0);
+        assert_eq!(
+            count(
+                &mut g,
+                1,
+                addr(6666),
+                &bytes(1, 1, &pos(), Some(&mut forger))
+            ),
+            0
+        );
+        assert_eq!(g.fc_peer(), None);
     }
 
     #[test]

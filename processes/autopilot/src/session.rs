@@ -77,6 +77,8 @@ pub struct Session {
     next_heartbeat_ns: u64,
     next_setpoint_ns: u64,
     last_fc_heartbeat_ns: Option<u64>,
+    /// [ns] the last vehicle state from the flight controller's telemetry.
+    last_fc_state_ns: Option<u64>,
     last_setpoint: Option<SetpointEnu>,
     waits: Waits,
     counters: LinkCounters,
@@ -105,6 +107,7 @@ impl Session {
             next_heartbeat_ns: now_ns,
             next_setpoint_ns: now_ns,
             last_fc_heartbeat_ns: None,
+            last_fc_state_ns: None,
             last_setpoint: None,
             waits: Waits::new(),
             counters: LinkCounters::default(),
@@ -172,7 +175,10 @@ impl Session {
         out: &mut LinkOutput,
     ) {
         match self.telemetry.handle(now_ns, header, msg) {
-            Parsed::Vehicle(s) => out.vehicle_states.push(s),
+            Parsed::Vehicle(s) => {
+                self.last_fc_state_ns = Some(now_ns);
+                out.vehicle_states.push(s)
+            }
             Parsed::Actor(f) => out.actor_fixes.push(f),
             Parsed::Heartbeat { custom_mode, .. } => {
                 self.last_fc_heartbeat_ns = Some(now_ns);
@@ -255,8 +261,18 @@ impl Session {
         }
         // Stream only to a flight controller that has been heard: setpoints sent before it is
         // reachable would count toward the offboard delay without ever arriving (PX4 needs more
-        // than 1 s of setpoints it actually received).
-        if self.last_fc_heartbeat_ns.is_none() || now_ns < self.next_setpoint_ns {
+        // than 1 s of setpoints it actually received). Its HEARTBEAT comes once a second, so
+        // a link that has just started also takes its telemetry as proof (the gate admitted
+        // it): a restarted link streams again within milliseconds, before the vehicle's
+        // offboard-loss failsafe (PX4's COM_OF_LOSS_T, 1 s) gives up on it. After a lost
+        // link, only a HEARTBEAT brings the stream back.
+        let timeout_ns = (self.params.heartbeat_timeout_s * 1e9) as u64;
+        let starting = self.counters.vehicle_heartbeat_timeouts == 0
+            && self
+                .last_fc_state_ns
+                .is_some_and(|t| now_ns.saturating_sub(t) <= timeout_ns);
+        let heard = self.last_fc_heartbeat_ns.is_some() || starting;
+        if !heard || now_ns < self.next_setpoint_ns {
             return out;
         }
         let period = self.params.setpoint_period_ns();

@@ -269,3 +269,31 @@ fn waits_name_the_missing_heartbeat_then_the_missing_position() {
     );
     assert!(setpoints(&s.tick(6000 * MS)).is_empty());
 }
+
+#[test]
+fn a_starting_link_streams_on_the_first_telemetry_without_waiting_for_a_heartbeat() {
+    let mut s = Session::new(&AutopilotParams::default(), 0);
+    s.set_trajectory(&eastward(0, 101, 1));
+    let mut out = LinkOutput::default();
+    // Nothing heard: nothing sent but our own HEARTBEAT.
+    assert!(setpoints(&s.tick(10 * MS)).is_empty());
+    for t in (20..200).step_by(20) {
+        let now = t * MS;
+        let att = MavMessage::ATTITUDE(ATTITUDE_DATA::default());
+        s.receive(now, &fc(), &att, &mut out);
+        let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            time_boot_ms: t as u32,
+            z: -10.0,
+            ..Default::default()
+        });
+        s.receive(now, &fc(), &pos, &mut out);
+    }
+    let sent: Vec<_> = (200..400)
+        .step_by(10)
+        .flat_map(|t| s.tick(t * MS))
+        .collect();
+    assert!(
+        setpoints(&sent).len() >= 5,
+        "telemetry from the flight controller is enough to stream (30 Hz over 0.2 s)"
+    );
+}

@@ -24,12 +24,16 @@ fn camera_and_probe(test: &str, extra_system: &str) -> TestConfig {
     )
 }
 
+/// `cinepilot up --config <cfg>` with `more` arguments.
+fn start_up(cfg: &TestConfig, more: &[&str]) -> Proc {
+    let mut args = vec!["up", "--config", cfg.path.to_str().unwrap()];
+    args.extend_from_slice(more);
+    Proc::spawn(&bin("cinepilot"), &args)
+}
+
 /// `cinepilot up` on `cfg` once frames flow: the launcher, the camera's and the probe's pids.
 fn up_with_frames(cfg: &TestConfig) -> (Proc, i32, i32) {
-    let up = Proc::spawn(
-        &bin("cinepilot"),
-        &["up", "--config", cfg.path.to_str().unwrap()],
-    );
+    let up = start_up(cfg, &[]);
     let camera = up
         .wait_line(Duration::from_secs(10), |l| started_pid(l, "camera"))
         .expect("camera started");
@@ -200,16 +204,7 @@ fn the_launcher_does_not_restart_a_start_up_failure() {
         "norestart",
         "[launcher]\nrestart_initial_ms = 50\n\n[camera]\noutputs = [\"frames\"]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"file\"\npath = \"/nonexistent/clip.avi\"\n",
     );
-    let mut up = Proc::spawn(
-        &bin("cinepilot"),
-        &[
-            "up",
-            "--config",
-            cfg.path.to_str().unwrap(),
-            "--duration",
-            "3",
-        ],
-    );
+    let mut up = start_up(&cfg, &["--duration", "3"]);
     let refused = up.wait_line(Duration::from_secs(10), |l| {
         (l.contains("] camera: exited with code 2") && l.contains("not restarting")).then_some(())
     });
@@ -244,16 +239,7 @@ fn a_sigkilled_launcher_tree_leaves_files_that_the_next_start_removes() {
         left > 0,
         "a killed tree leaves files (else this test tests nothing)"
     );
-    let mut next = Proc::spawn(
-        &bin("cinepilot"),
-        &[
-            "up",
-            "--config",
-            cfg.path.to_str().unwrap(),
-            "--duration",
-            "2",
-        ],
-    );
+    let mut next = start_up(&cfg, &["--duration", "2"]);
     let cleaned = next.wait_line(Duration::from_secs(10), |l| {
         (l.contains("cleaned up domain '") && l.contains(&cfg.domain) && l.contains("dead node"))
             .then(|| l.to_string())

@@ -8,6 +8,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::launcher::EventKind;
+use crate::sim::record::flight_s;
 use crate::sim::run::Flight;
 
 const KILL: RGBColor = RGBColor(200, 30, 30);
@@ -75,7 +76,7 @@ pub fn draw(flight: &Flight, path: &Path) -> Result<(), String> {
     });
     chart.draw_series(plans).map_err(|e| err(&e))?;
     for e in &flight.outcome.events {
-        let t = flight.flight_s(e.at);
+        let t = flight_s(flight.started, e.at);
         let y = row(e.process);
         match &e.kind {
             EventKind::Injected { signal: "SIGKILL" } => {

@@ -191,6 +191,14 @@ impl Recorder {
     }
 }
 
+/// [s] flight time of `at`, for a flight whose time 0 is `started` (negative before it).
+pub fn flight_s(started: std::time::Instant, at: std::time::Instant) -> f64 {
+    match at.checked_duration_since(started) {
+        Some(d) => d.as_secs_f64(),
+        None => -started.duration_since(at).as_secs_f64(),
+    }
+}
+
 fn mono_s(ns: u64) -> f64 {
     ns as f64 * 1e-9
 }

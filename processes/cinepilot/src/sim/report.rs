@@ -17,7 +17,7 @@ use shared_types::{track_status, SimTruth};
 use world::WorldMap;
 
 use super::args::{Fault, FaultAction};
-use super::record::{actor_centre, camera_pose, Recording};
+use super::record::{actor_centre, camera_pose, flight_s, Recording};
 use crate::flight_scenario::Loaded;
 use crate::flight_video::VideoRecorder;
 use crate::launcher::{EventKind, Outcome};
@@ -45,15 +45,6 @@ pub struct Flown<'a> {
     pub injected_at_s: &'a [Option<f64>],
     pub outcome: &'a Outcome,
     pub video: Option<&'a VideoRecorder>,
-}
-
-impl Flown<'_> {
-    fn flight_s(&self, at: std::time::Instant) -> f64 {
-        match at.checked_duration_since(self.started) {
-            Some(d) => d.as_secs_f64(),
-            None => -self.started.duration_since(at).as_secs_f64(),
-        }
-    }
 }
 
 /// What the fault did and how the flight loop coped.
@@ -295,7 +286,7 @@ fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
             .events
             .iter()
             .find(|e| e.process == "sim" && matches!(e.kind, EventKind::Ended { .. }))
-            .map(|e| flown.flight_s(e.at)),
+            .map(|e| flight_s(flown.started, e.at)),
         faults: fault_outcomes(
             rec,
             samples,
@@ -440,7 +431,7 @@ fn fault_outcomes(
         .outcome
         .events
         .iter()
-        .map(|e| (flown.flight_s(e.at), e))
+        .map(|e| (flight_s(flown.started, e.at), e))
         .collect();
     faults
         .iter()
@@ -476,22 +467,17 @@ fn fault_outcomes(
             let resumed = of_process().find_map(|(t, e)| {
                 (e.kind == EventKind::Injected { signal: "SIGCONT" }).then_some(*t)
             });
-            match (fault.action, ended, resumed) {
-                // A stop it survived: back when it was resumed.
-                (FaultAction::Sigstop { .. }, None, r)
-                | (FaultAction::Sigstop { .. }, Some(_), r @ Some(_))
-                    if r.is_some_and(|r| ended.is_none_or(|(t, _)| r < t)) =>
-                {
-                    f.back_s = r;
-                }
-                (_, Some((t, hung)), _) => {
-                    f.ended_s = Some(t);
-                    f.hung = hung;
-                    f.back_s = of_process()
-                        .find(|(tr, e)| *tr >= t && e.kind == EventKind::Ready)
-                        .map(|(tr, _)| *tr);
-                }
-                _ => {}
+            // A stop it survived (resumed before any death): back when it was resumed.
+            let survived_stop = matches!(fault.action, FaultAction::Sigstop { .. })
+                && resumed.is_some_and(|r| ended.is_none_or(|(t, _)| r < t));
+            if survived_stop {
+                f.back_s = resumed;
+            } else if let Some((t, hung)) = ended {
+                f.ended_s = Some(t);
+                f.hung = hung;
+                f.back_s = of_process()
+                    .find(|(tr, e)| *tr >= t && e.kind == EventKind::Ready)
+                    .map(|(tr, _)| *tr);
             }
             f.last_trajectory_s = rec
                 .plans

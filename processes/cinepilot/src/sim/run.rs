@@ -45,16 +45,6 @@ pub struct Flight {
     pub shm_after: (usize, u64),
 }
 
-impl Flight {
-    /// [s] flight time of `at`.
-    pub fn flight_s(&self, at: Instant) -> f64 {
-        match at.checked_duration_since(self.started) {
-            Some(d) => d.as_secs_f64(),
-            None => -self.started.duration_since(at).as_secs_f64(),
-        }
-    }
-}
-
 /// Flies the scenario of `args` with `faults` injected, writes the report's files, and returns
 /// the flight (the report is not printed).
 pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> {

@@ -48,12 +48,23 @@ fn up_with_frames(cfg: &TestConfig) -> (Proc, i32, i32) {
     (up, camera, probe)
 }
 
+/// Every `cinepilot up` removes the domains of dead nodes when it starts (it reclaims what a
+/// killed run left). The test that kills a tree and counts what it left must therefore not run
+/// beside another test's launcher start; the tests that start a launcher take turns.
+fn one_launcher_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LAUNCHER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LAUNCHER
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 fn signal(pid: i32, sig: nix::sys::signal::Signal) {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), sig).unwrap();
 }
 
 #[test]
 fn sigstop_for_200_ms_then_sigcont_does_not_end_a_process() {
+    let _turn = one_launcher_at_a_time();
     let cfg = camera_and_probe("sigstop", "");
     let (up, camera, probe) = up_with_frames(&cfg);
     let record = cfg.file("record.jsonl");
@@ -93,6 +104,7 @@ fn sigstop_for_200_ms_then_sigcont_does_not_end_a_process() {
 #[test]
 fn a_process_whose_loop_stops_is_killed_as_hung_and_restarted_within_its_watchdog_plus_one_second()
 {
+    let _turn = one_launcher_at_a_time();
     // Pings every 200 ms (the test config's stats period); 1 s of silence is a hang.
     let cfg = camera_and_probe("hang", "[launcher]\nrestart_initial_ms = 50\n\n");
     let text = std::fs::read_to_string(&cfg.path).unwrap().replace(
@@ -200,6 +212,7 @@ fn each_start_up_failure_exits_2_naming_what_to_fix_and_leaves_no_shared_memory(
 
 #[test]
 fn the_launcher_does_not_restart_a_start_up_failure() {
+    let _turn = one_launcher_at_a_time();
     let cfg = TestConfig::new(
         "norestart",
         "[launcher]\nrestart_initial_ms = 50\n\n[camera]\noutputs = [\"frames\"]\nrate_hz = 30.0\n[camera.params.source]\nkind = \"file\"\npath = \"/nonexistent/clip.avi\"\n",
@@ -222,6 +235,7 @@ fn the_launcher_does_not_restart_a_start_up_failure() {
 
 #[test]
 fn a_sigkilled_launcher_tree_leaves_files_that_the_next_start_removes() {
+    let _turn = one_launcher_at_a_time();
     let cfg = camera_and_probe("killtree", "");
     let (up, camera, probe) = up_with_frames(&cfg);
     // Power loss, as far as the processes can tell: everyone SIGKILLed at once.

@@ -4,6 +4,10 @@ use nalgebra::Vector3;
 
 use world::MapError;
 
+/// The most voxels a grid may have: three f32 buffers of this size are live while a map is built
+/// from occupancy (3 GiB).
+pub const MAX_VOXELS: usize = 1 << 28;
+
 /// A regular grid of voxel centres, x fastest in memory (`index = i + nx (j + ny k)`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GridSpec {
@@ -30,31 +34,31 @@ impl GridSpec {
         if !(min.iter().chain(max.iter()).all(|v| v.is_finite())) {
             return Err(MapError::Grid("bounds must be finite".into()));
         }
-        let mut dims = [0; 3];
+        // Counted in floating point first: bounds of 1e30 m or a 1e-300 m voxel give counts
+        // that no integer holds (they used to wrap to a tiny grid and hang or panic later).
+        let mut counts = [0.0; 3];
         for k in 0..3 {
             let extent = max[k] - min[k];
-            if extent <= 0.0 {
+            if extent.is_nan() || extent <= 0.0 {
                 return Err(MapError::Grid(format!(
                     "bounds max must exceed min on every axis (axis {k}: {} .. {})",
                     min[k], max[k]
                 )));
             }
-            dims[k] = ((extent / voxel_size - 1e-9).ceil() as usize + 1).max(2);
+            counts[k] = ((extent / voxel_size - 1e-9).ceil() + 1.0).max(2.0);
         }
-        let spec = Self {
-            origin: min,
-            voxel_size,
-            dims,
-        };
-        // Three f32 buffers of this size are live while a map is built from occupancy.
-        const MAX_VOXELS: usize = 1 << 28;
-        if spec.len() > MAX_VOXELS {
+        let total: f64 = counts.iter().product();
+        if total.is_nan() || total > MAX_VOXELS as f64 {
             return Err(MapError::Grid(format!(
-                "{} x {} x {} voxels exceeds the limit of {MAX_VOXELS}; use larger voxels or smaller bounds",
-                dims[0], dims[1], dims[2]
+                "{:.3e} x {:.3e} x {:.3e} voxels of {voxel_size} m exceeds the limit of {MAX_VOXELS} voxels; use larger voxels or smaller bounds",
+                counts[0], counts[1], counts[2]
             )));
         }
-        Ok(spec)
+        Ok(Self {
+            origin: min,
+            voxel_size,
+            dims: counts.map(|c| c as usize),
+        })
     }
 
     /// Number of voxels.

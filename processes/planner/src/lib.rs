@@ -22,9 +22,11 @@ pub mod occupancy;
 pub mod optimizer;
 pub mod params;
 pub mod planner;
+pub mod scan;
 pub mod scenario;
 pub mod sdf;
 pub mod shot;
+pub mod sight;
 pub mod trajectory;
 
 pub use actor::ActorSample;

@@ -3,6 +3,7 @@
 
 use nalgebra::Vector3;
 
+use crate::edt::{squared_distance_transform, EdtScratch};
 use crate::grid::GridSpec;
 use world::geometry::Primitive;
 use world::map::heightmap::HeightMap;
@@ -51,6 +52,47 @@ impl OccupancyGrid {
             }
         }
         outside
+    }
+
+    /// Marks every voxel whose centre is within `radius_m` of an occupied one (closing the gaps
+    /// of a surface sampled coarser than the voxels), with the exact distance transform.
+    pub fn dilate(&mut self, radius_m: f64, scratch: &mut EdtScratch) {
+        let r_vox = (radius_m / self.grid.voxel_size) as f32;
+        if r_vox.is_nan() || r_vox <= 0.0 {
+            return;
+        }
+        let within = r_vox * r_vox;
+        let cap = within + 1.0;
+        let mut f: Vec<f32> = self
+            .occupied
+            .iter()
+            .map(|&o| if o { 0.0 } else { cap })
+            .collect();
+        squared_distance_transform(&mut f, self.grid.dims, cap, scratch);
+        for (o, d) in self.occupied.iter_mut().zip(f) {
+            *o |= d <= within;
+        }
+    }
+
+    /// Marks the voxels of `other` (same grid) occupied here too.
+    pub fn union(&mut self, other: &OccupancyGrid) {
+        debug_assert_eq!(self.grid, other.grid);
+        for (o, &p) in self.occupied.iter_mut().zip(&other.occupied) {
+            *o |= p;
+        }
+    }
+
+    /// Sets each voxel's flag from `f(voxel centre, current flag)`.
+    pub fn update(&mut self, mut f: impl FnMut(&Vector3<f64>, bool) -> bool) {
+        let g = self.grid;
+        for k in 0..g.dims[2] {
+            for j in 0..g.dims[1] {
+                for i in 0..g.dims[0] {
+                    let idx = g.index(i, j, k);
+                    self.occupied[idx] = f(&g.center(i, j, k), self.occupied[idx]);
+                }
+            }
+        }
     }
 
     /// Marks every voxel whose centre is inside the primitive.

@@ -74,6 +74,10 @@ impl rt_config::Params for PlannerParams {
                 ),
             ));
         }
+        self.shot.validate("shot").map_err(|e| {
+            let (key, why) = e.split_once(": ").unwrap_or(("shot", &e));
+            ParamError::new(key, why.to_string())
+        })?;
         for (key, v) in [
             ("max_forecast_age_ms", self.max_forecast_age_ms),
             ("max_state_age_ms", self.max_state_age_ms),

@@ -15,6 +15,7 @@ use crate::map::{BuildDistanceMap, MapReport};
 use crate::optimizer::StopReason;
 use crate::planner::{CostBreakdown, DroneState, PlanRequest, Planner, PlannerConfig};
 use crate::shot::Shot;
+use crate::sight;
 use crate::trajectory::LimitCheck;
 
 /// The actor's path: timed samples `[t, x, y, z]`, linearly interpolated.
@@ -74,12 +75,16 @@ pub struct PlanReport {
     pub map_clearance_m: f64,
     pub collision_free: bool,
     pub safety_rounds: usize,
-    /// Fraction of camera-to-actor segments that no primitive blocks (exact geometry; point
-    /// clouds and height maps are not counted).
+    /// Fraction of camera-to-actor segments that nothing blocks: primitives in exact geometry,
+    /// and point clouds and the terrain by marching the segment through the distance map.
     pub actor_visibility: f64,
     /// Smallest exact clearance between the trajectory's segments and the primitives, m.
     pub min_primitive_clearance_m: Option<f64>,
 }
+
+/// How far outside the map's bounds the drone or the actor may be, m: a plan's 10 s horizon
+/// reaches no farther, and a position of 1e30 m would make every distance overflow.
+pub const MAX_OUTSIDE_MAP_M: f64 = 1000.0;
 
 /// Reads a scenario file; errors name the JSON field.
 pub fn load_scenario(path: &Path) -> Result<Scenario, ScenarioError> {
@@ -114,7 +119,52 @@ pub fn plan_scenario(path: &Path) -> Result<PlanReport, ScenarioError> {
         .collect();
     let forecast = actor::from_timed_positions(&timed);
     actor::validate(&forecast).map_err(|e| field("actor.path", e.to_string()))?;
+    scenario.shot.validate("shot").map_err(|e| {
+        let (key, why) = e.split_once(": ").unwrap_or(("shot", &e));
+        field(key, why.to_string())
+    })?;
     let (map, map_report) = scenario.map.build(path)?;
+    let reach = |p: &Vector3<f64>| {
+        let (lo, hi) = (
+            Vector3::from(scenario.map.bounds.min),
+            Vector3::from(scenario.map.bounds.max),
+        );
+        (0..3).all(|k| p[k] >= lo[k] - MAX_OUTSIDE_MAP_M && p[k] <= hi[k] + MAX_OUTSIDE_MAP_M)
+    };
+    if !reach(&scenario.drone.position) {
+        return Err(field(
+            "drone.position",
+            format!(
+                "{:?} is more than {MAX_OUTSIDE_MAP_M} m outside the map's bounds",
+                scenario.drone.position
+            ),
+        ));
+    }
+    if let Some(i) = timed.iter().position(|(_, p)| !reach(p)) {
+        return Err(field(
+            &format!("actor.path[{i}]"),
+            format!(
+                "{:?} is more than {MAX_OUTSIDE_MAP_M} m outside the map's bounds",
+                timed[i].1
+            ),
+        ));
+    }
+    if !scenario
+        .drone
+        .velocity
+        .iter()
+        .all(|v| v.is_finite() && v.abs() <= 1e3)
+    {
+        return Err(field(
+            "drone.velocity",
+            format!(
+                "must be finite and below 1000 m/s, got {:?}",
+                scenario.drone.velocity
+            ),
+        ));
+    }
+    let solid_beyond_primitives =
+        !scenario.map.point_clouds.is_empty() || scenario.map.height_map.is_some();
     let primitives = scenario.map.primitives(path)?;
     let mut planner = Planner::new(std::sync::Arc::new(map), scenario.planner)
         .map_err(|e| field("planner", e.to_string()))?;
@@ -141,11 +191,16 @@ pub fn plan_scenario(path: &Path) -> Result<PlanReport, ScenarioError> {
             })
             .collect()
     };
+    let actor_radius = scenario.planner.actor_radius_m;
     let visible = tr
         .positions
         .iter()
         .zip(&result.actor_path)
-        .filter(|(q, a)| geometry::segment_is_clear(&primitives, q, a))
+        .filter(|(q, a)| {
+            geometry::segment_is_clear(&primitives, q, a)
+                && (!solid_beyond_primitives
+                    || sight::line_of_sight_is_clear(planner.map(), q, a, actor_radius))
+        })
         .count();
     let clearance = (!primitives.is_empty()).then(|| {
         tr.positions

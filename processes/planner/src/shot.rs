@@ -190,6 +190,78 @@ impl Shot {
     }
 }
 
+impl ShotParams {
+    /// Refuses parameters no camera position follows from, naming the field under `at`.
+    pub fn validate(&self, at: &str) -> Result<(), String> {
+        let f = self.scale.fraction();
+        if !(f.is_finite() && f > 0.0 && f <= 1.0) {
+            return Err(format!(
+                "{at}.scale: the actor's share of the frame must be in (0, 1], got {f}"
+            ));
+        }
+        for (name, v) in [
+            ("phi_rel_rad", self.phi_rel_rad),
+            ("theta_rel_rad", self.theta_rel_rad),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("{at}.{name}: must be a finite angle, got {v}"));
+            }
+        }
+        for (name, v) in [("screen_x", self.screen_x), ("screen_y", self.screen_y)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{at}.{name}: must be in 0..1, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Shot {
+    /// Refuses a shot whose parameters, rates or times are not usable numbers, naming the field
+    /// under `at` (`shot.params.scale`, `shot.to.duration_s`).
+    pub fn validate(&self, at: &str) -> Result<(), String> {
+        let finite = |name: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{at}.{name}: must be a finite number, got {v}"))
+            }
+        };
+        match self {
+            Shot::Static { params } => params.validate(&format!("{at}.params")),
+            Shot::Dynamic {
+                params,
+                t_start,
+                orbit_rate_rad_s,
+                dolly_rate_m_s,
+                tilt_rate_rad_s,
+            } => {
+                params.validate(&format!("{at}.params"))?;
+                finite("t_start", *t_start)?;
+                finite("orbit_rate_rad_s", *orbit_rate_rad_s)?;
+                finite("dolly_rate_m_s", *dolly_rate_m_s)?;
+                finite("tilt_rate_rad_s", *tilt_rate_rad_s)
+            }
+            Shot::Transition {
+                from,
+                to,
+                t_start,
+                duration_s,
+            } => {
+                from.validate(&format!("{at}.from"))?;
+                to.validate(&format!("{at}.to"))?;
+                finite("t_start", *t_start)?;
+                if !(duration_s.is_finite() && *duration_s >= 0.0) {
+                    return Err(format!(
+                        "{at}.duration_s: must be a non-negative number of seconds, got {duration_s}"
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 impl ShotGeometry {
     /// The camera position for an actor at `actor` with heading `heading_rad`.
     pub fn camera_position(&self, actor: &Vector3<f64>, heading_rad: f64) -> Vector3<f64> {

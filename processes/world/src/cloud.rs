@@ -28,8 +28,30 @@ impl PointCloudObstacle {
     /// empty cloud.
     pub fn distance(&self, p: &Vector3<f64>) -> f64 {
         let mut best_sq = f64::INFINITY;
-        nearest(&self.tree, 0, p, &mut best_sq);
+        nearest(&self.tree, 0, p, -1.0, &mut best_sq);
         best_sq.sqrt() - self.radius_m
+    }
+
+    /// The cloud's typical point spacing: the median distance from a point to its nearest
+    /// other point (duplicates ignored), over up to `samples` points spread through the cloud.
+    /// `None` with fewer than two distinct points.
+    pub fn median_spacing(&self, samples: usize) -> Option<f64> {
+        let stride = (self.tree.len() / samples.max(1)).max(1);
+        let mut d: Vec<f64> = self
+            .tree
+            .iter()
+            .step_by(stride)
+            .filter_map(|p| {
+                let mut best_sq = f64::INFINITY;
+                nearest(&self.tree, 0, p, 0.0, &mut best_sq);
+                best_sq.is_finite().then(|| best_sq.sqrt())
+            })
+            .collect();
+        if d.is_empty() {
+            return None;
+        }
+        let mid = d.len() / 2;
+        Some(*d.select_nth_unstable_by(mid, f64::total_cmp).1)
     }
 }
 
@@ -45,13 +67,24 @@ fn build(points: &mut [Vector3<f64>], depth: usize) {
     build(&mut right[1..], depth + 1);
 }
 
-fn nearest(tree: &[Vector3<f64>], depth: usize, p: &Vector3<f64>, best_sq: &mut f64) {
+/// The squared distance from `p` to its nearest point farther than `floor_sq` (squared), into
+/// `best_sq`.
+fn nearest(
+    tree: &[Vector3<f64>],
+    depth: usize,
+    p: &Vector3<f64>,
+    floor_sq: f64,
+    best_sq: &mut f64,
+) {
     if tree.is_empty() {
         return;
     }
     let mid = tree.len() / 2;
     let split = &tree[mid];
-    *best_sq = best_sq.min((p - split).norm_squared());
+    let d_sq = (p - split).norm_squared();
+    if d_sq > floor_sq {
+        *best_sq = best_sq.min(d_sq);
+    }
     let axis = depth % 3;
     let offset = p[axis] - split[axis];
     let (near, far) = if offset < 0.0 {
@@ -59,9 +92,9 @@ fn nearest(tree: &[Vector3<f64>], depth: usize, p: &Vector3<f64>, best_sq: &mut 
     } else {
         (&tree[mid + 1..], &tree[..mid])
     };
-    nearest(near, depth + 1, p, best_sq);
+    nearest(near, depth + 1, p, floor_sq, best_sq);
     if offset * offset < *best_sq {
-        nearest(far, depth + 1, p, best_sq);
+        nearest(far, depth + 1, p, floor_sq, best_sq);
     }
 }
 

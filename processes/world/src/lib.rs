@@ -24,5 +24,5 @@ pub mod world_map;
 
 pub use error::MapError;
 pub use geometry::Primitive;
-pub use spec::{HeightMapSpec, MapSpec};
+pub use spec::{CloudKind, HeightMapSpec, MapSpec, PointCloudSpec};
 pub use world_map::WorldMap;

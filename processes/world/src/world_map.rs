@@ -2,9 +2,10 @@
 //! specification the planner reads ([`MapSpec`]): the simulator's ground and collision watch, the
 //! camera's rendered view and the flight's scoring all ask this one world.
 //!
-//! Primitives are exact. The height map is the terrain (bilinear, flat at 0 m outside it and when
-//! there is none). Point clouds have no exact surface: each point is a ball of half the map's
-//! voxel size ([`PointCloudObstacle`]), and the report says the geometry is approximate.
+//! Primitives are exact. The height map, or the surface through the `terrain` point clouds, is the
+//! terrain (bilinear, flat at 0 m outside it and when there is none). Other point clouds have no
+//! exact surface: each point is a ball of half the map's voxel size ([`PointCloudObstacle`]), and
+//! the report says the geometry is approximate.
 
 use std::path::Path;
 
@@ -14,8 +15,7 @@ use crate::cloud::PointCloudObstacle;
 use crate::error::MapError;
 use crate::geometry::{self, Primitive};
 use crate::map::heightmap::HeightMap;
-use crate::map::load_point_cloud;
-use crate::spec::MapSpec;
+use crate::spec::{CloudKind, MapSpec};
 
 /// Step along a segment when testing it against the terrain and point clouds, m.
 const SEGMENT_STEP_M: f64 = 0.1;
@@ -33,25 +33,20 @@ impl WorldMap {
     /// The world of `spec`; relative paths are resolved against `file` (the scenario or
     /// config file), errors name `map.<field>` and the file.
     pub fn from_spec(spec: &MapSpec, file: &Path) -> Result<Self, MapError> {
-        let base = file.parent().unwrap_or(Path::new("."));
         let primitives = spec.primitives(file)?;
-        let terrain = spec
-            .height_map
-            .as_ref()
-            .map(|hm| hm.load(base))
-            .transpose()?;
-        let clouds = if spec.point_clouds.is_empty() {
-            None
-        } else {
-            let mut points = Vec::new();
-            for cloud in &spec.point_clouds {
-                points.extend(load_point_cloud(&base.join(cloud))?);
-            }
-            let radius_m = 0.5 * spec.voxel_size_m;
-            Some(std::sync::Arc::new(PointCloudObstacle::new(
-                points, radius_m,
-            )))
-        };
+        let clouds = spec.load_clouds(file)?;
+        let terrain = spec.terrain(file, &clouds)?;
+        let obstacle_points: Vec<Vector3<f64>> = clouds
+            .into_iter()
+            .filter(|c| c.kind != CloudKind::Terrain)
+            .flat_map(|c| c.points)
+            .collect();
+        let clouds = (!obstacle_points.is_empty()).then(|| {
+            std::sync::Arc::new(PointCloudObstacle::new(
+                obstacle_points,
+                0.5 * spec.voxel_size_m,
+            ))
+        });
         Ok(Self {
             primitives,
             terrain,

@@ -19,7 +19,7 @@ use world::MapError;
 
 const MAGIC: &[u8; 8] = b"CPSDFMAP";
 /// Bumped whenever the layout or the meaning of the values changes.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER_BYTES: usize = 80;
 
 /// How [`load_or_build`] obtained its map.

@@ -4,6 +4,7 @@ mod header;
 pub mod heightmap;
 pub mod pcd;
 pub mod ply;
+pub mod terrain_cloud;
 pub mod xyz;
 
 use std::path::Path;
@@ -23,6 +24,23 @@ pub fn load_point_cloud(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
         Some("pcd") => pcd::load(path),
         Some("xyz" | "txt" | "pts") => xyz::load(path),
         _ => Err(MapError::UnknownFormat { path: path.into() }),
+    }
+}
+
+/// A cloud's points and the position of the sensor that took them, when the file says.
+pub type PointsAndViewpoint = (Vec<Vector3<f64>>, Option<Vector3<f64>>);
+
+/// Reads a point cloud as [`load_point_cloud`] does, with the sensor position a PCD file's
+/// `VIEWPOINT` gives (other formats carry none).
+pub fn load_point_cloud_with_viewpoint(path: &Path) -> Result<PointsAndViewpoint, MapError> {
+    let is_pcd = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
+    if is_pcd {
+        pcd::load_with_viewpoint(path)
+    } else {
+        Ok((load_point_cloud(path)?, None))
     }
 }
 

@@ -36,15 +36,22 @@ fn read_value(kind: char, b: &[u8]) -> Option<f64> {
 
 /// Reads the points of a PCD file.
 pub fn load(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
+    Ok(parse(path, &super::read_bytes(path)?)?.0)
+}
+
+/// Reads the points of a PCD file and the position of its `VIEWPOINT` (the sensor that took
+/// them), when the header has one.
+pub fn load_with_viewpoint(path: &Path) -> Result<super::PointsAndViewpoint, MapError> {
     parse(path, &super::read_bytes(path)?)
 }
 
-fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
+fn parse(path: &Path, bytes: &[u8]) -> Result<super::PointsAndViewpoint, MapError> {
     let text_err = super::text_error(path);
     let mut header = HeaderLines::new(bytes);
     let (mut names, mut sizes, mut kinds, mut counts) = (None, None, None, None);
     let mut points_declared = None;
     let (mut width, mut height) = (None, None);
+    let mut viewpoint = None;
     let binary = loop {
         let Some((line_no, line)) = header.next_line() else {
             return Err(text_err(
@@ -74,7 +81,21 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             }
         };
         match key.as_str() {
-            "VERSION" | "VIEWPOINT" => {}
+            "VERSION" => {}
+            "VIEWPOINT" => {
+                let v: Vec<f64> = rest.iter().take(3).filter_map(|t| t.parse().ok()).collect();
+                match v.as_slice() {
+                    [x, y, z] if v.iter().all(|c| c.is_finite()) => {
+                        viewpoint = Some(Vector3::new(*x, *y, *z))
+                    }
+                    _ => {
+                        return Err(text_err(
+                            line_no,
+                            "VIEWPOINT: expected tx ty tz qw qx qy qz".into(),
+                        ))
+                    }
+                }
+            }
             "FIELDS" | "COLUMNS" => names = Some(rest),
             "SIZE" => sizes = Some(integers(&rest)?),
             "COUNT" => counts = Some(integers(&rest)?),
@@ -247,7 +268,7 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>, MapError> {
             ));
         }
     }
-    Ok(points)
+    Ok((points, viewpoint))
 }
 
 #[cfg(test)]
@@ -257,7 +278,7 @@ mod tests {
     #[test]
     fn ascii_pcd_with_rgb_and_nan_point_is_read() {
         let pcd = b"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 3\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n1 2 3 4278190080\nnan nan nan 0\n-1.5 0 2 0\n";
-        let pts = parse(Path::new("m.pcd"), pcd).unwrap();
+        let pts = parse(Path::new("m.pcd"), pcd).unwrap().0;
         assert_eq!(
             pts,
             vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(-1.5, 0.0, 2.0)]
@@ -272,7 +293,7 @@ mod tests {
             pcd.extend_from_slice(&v.to_le_bytes());
         }
         pcd.extend_from_slice(&3.5f64.to_le_bytes());
-        let pts = parse(Path::new("m.pcd"), &pcd).unwrap();
+        let pts = parse(Path::new("m.pcd"), &pcd).unwrap().0;
         assert_eq!(pts, vec![Vector3::new(1.0, 2.0, 3.5)]);
         pcd.pop();
         let msg = parse(Path::new("m.pcd"), &pcd).unwrap_err().to_string();

@@ -372,7 +372,14 @@ fn absolute_paths(map: &toml::Table, base: &Path) -> toml::Table {
     let mut out = map.clone();
     if let Some(toml::Value::Array(clouds)) = out.get_mut("point_clouds") {
         for c in clouds.iter_mut() {
-            *c = abs(c);
+            match c {
+                toml::Value::Table(t) => {
+                    if let Some(f) = t.get("file").map(abs) {
+                        t.insert("file".into(), f);
+                    }
+                }
+                other => *other = abs(other),
+            }
         }
     }
     if let Some(toml::Value::Table(hm)) = out.get_mut("height_map") {

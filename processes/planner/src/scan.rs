@@ -190,14 +190,14 @@ impl SurfaceScans {
         }
     }
 
-    /// Marks occupied every voxel a scan returned from, and every voxel behind a return that no
-    /// scan saw free (unknown space is solid for collision).
-    pub fn apply(&self, occupancy: &mut OccupancyGrid) {
+    /// Marks occupied every voxel a scan returned from, and with `unknown` every voxel behind a
+    /// return that no scan saw free (unknown space is solid for collision, not for sight).
+    pub fn apply(&self, occupancy: &mut OccupancyGrid, unknown: bool) {
         let mut idx = 0;
         occupancy.update(|_, was| {
             let s = self.state[idx];
             idx += 1;
-            was || s & HIT != 0 || (s & BEHIND != 0 && s & FREE == 0)
+            was || s & HIT != 0 || (unknown && s & BEHIND != 0 && s & FREE == 0)
         });
     }
 
@@ -259,7 +259,7 @@ mod tests {
         let mut scans = SurfaceScans::new(grid);
         scans.integrate(&image);
         let mut occ = OccupancyGrid::new(grid);
-        scans.apply(&mut occ);
+        scans.apply(&mut occ, true);
         assert!(scans.unknown_voxels() > 0);
         let map = SignedDistanceMap::from_occupancy(&occ, 3.0).unwrap();
         // Free in front of the wall and above the ground on the sensor's side (within two voxels

@@ -27,6 +27,10 @@ pub struct SignedDistanceMap {
     inv_voxel_size: f64,
     truncation: f64,
     values: Vec<f32>,
+    /// The field lines of sight are judged in, when it differs from this one: a map with
+    /// unknown space (behind a surface scan's returns) is solid there for collision but does not
+    /// hide the actor (unknown may well be empty).
+    sight: Option<Box<SignedDistanceMap>>,
 }
 
 fn check_truncation(truncation: f64) -> Result<(), MapError> {
@@ -59,6 +63,7 @@ impl SignedDistanceMap {
             inv_voxel_size: 1.0 / grid.voxel_size,
             truncation,
             values,
+            sight: None,
         })
     }
 
@@ -96,6 +101,7 @@ impl SignedDistanceMap {
             inv_voxel_size: 1.0 / grid.voxel_size,
             truncation,
             values: outside,
+            sight: None,
         })
     }
 
@@ -128,6 +134,7 @@ impl SignedDistanceMap {
             inv_voxel_size: 1.0 / grid.voxel_size,
             truncation,
             values,
+            sight: None,
         })
     }
 
@@ -138,6 +145,24 @@ impl SignedDistanceMap {
     /// Distances are clamped to `±truncation`, m.
     pub fn truncation(&self) -> f64 {
         self.truncation
+    }
+
+    /// This map with `sight` (same grid) as the field lines of sight are judged in.
+    pub fn with_sight_field(mut self, sight: SignedDistanceMap) -> Self {
+        debug_assert_eq!(self.grid, sight.grid);
+        self.sight = Some(Box::new(sight));
+        self
+    }
+
+    /// The field the occlusion cost and visibility read: the sight field when the map has one
+    /// (unknown space transparent), else this map.
+    pub fn sight(&self) -> &SignedDistanceMap {
+        self.sight.as_deref().unwrap_or(self)
+    }
+
+    /// Whether lines of sight use a field of their own.
+    pub fn has_sight_field(&self) -> bool {
+        self.sight.is_some()
     }
 
     /// Values at voxel centres, x fastest, m.

@@ -1,7 +1,8 @@
 //! Lines of sight through the distance map, for every kind of map (primitives, point clouds,
 //! terrain): a camera sees the actor when the segment between them never enters an obstacle.
 //! The exact primitives have their own exact test (`world::geometry::segment_is_clear`); clouds
-//! and terrain exist only as the map, so the segment is marched through it.
+//! and terrain exist only as the map, so the segment is marched through it (its sight field:
+//! unknown space does not hide the actor).
 
 use nalgebra::Vector3;
 
@@ -19,6 +20,7 @@ pub fn line_of_sight_is_clear(
     actor: &Vector3<f64>,
     actor_radius_m: f64,
 ) -> bool {
+    let map = map.sight();
     let h = map.grid().voxel_size;
     let along = actor - camera;
     let length = along.norm();

@@ -45,7 +45,11 @@ impl OcclusionCost<'_> {
         for k in 0..self.samples {
             let tau = (k as f64 + 0.5) * inv_k;
             let p = q + l * tau;
-            if let Some((d, grad_d)) = self.map.distance_and_gradient_below(&p, self.epsilon) {
+            if let Some((d, grad_d)) = self
+                .map
+                .sight()
+                .distance_and_gradient_below(&p, self.epsilon)
+            {
                 let (c, dc) = chomp_penalty(d, self.epsilon);
                 sum += c;
                 grad += grad_d * (dc * (1.0 - tau));

@@ -3,7 +3,8 @@
 //!
 //! Layout (little-endian): magic `CPSDFMAP` (8 bytes), format version `u32`, source key `u32`,
 //! grid origin `3 x f64`, voxel size `f64`, truncation `f64`, dims `3 x u64`, values
-//! `nx*ny*nz x f32` (x fastest), then the CRC-32 of every byte before it. The source key is the
+//! `nx*ny*nz x f32` (x fastest), the sight field's values in the same layout when the map has one
+//! (see [`SignedDistanceMap::sight`]), then the CRC-32 of every byte before it. The source key is the
 //! CRC-32 of whatever describes the map's inputs (the map spec and the bytes of its files), so
 //! a cache of another map is never mistaken for this one. Anything that does not check out
 //! (wrong magic, version, key or checksum, short file) is reported as a miss and the map rebuilt.
@@ -59,6 +60,11 @@ fn encode(map: &SignedDistanceMap, key: u32) -> Vec<u8> {
     for v in map.values() {
         out.extend_from_slice(&v.to_le_bytes());
     }
+    if map.has_sight_field() {
+        for v in map.sight().values() {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     out
@@ -113,16 +119,32 @@ fn decode(bytes: &[u8], key: u32) -> Result<SignedDistanceMap, String> {
         dims,
     };
     let voxels = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
-    if voxels.and_then(|v| v.checked_mul(4)) != Some(body.len() - HEADER_BYTES)
-        || dims.iter().any(|&d| d < 2)
-    {
+    let data = body.len() - HEADER_BYTES;
+    let one = voxels.and_then(|v| v.checked_mul(4));
+    let fields = match one {
+        Some(b) if b == data => 1,
+        Some(b) if b.checked_mul(2) == Some(data) => 2,
+        _ => 0,
+    };
+    if fields == 0 || dims.iter().any(|&d| d < 2) {
         return Err(format!("dims {dims:?} do not match the file size"));
     }
-    let values = body[HEADER_BYTES..]
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
-    SignedDistanceMap::from_values(grid, f64_at(48), values).map_err(|e| e.to_string())
+    let floats = |from: usize, count: usize| -> Vec<f32> {
+        body[from..from + 4 * count]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    };
+    let n = grid.len();
+    let truncation = f64_at(48);
+    let map = SignedDistanceMap::from_values(grid, truncation, floats(HEADER_BYTES, n))
+        .map_err(|e| e.to_string())?;
+    if fields == 1 {
+        return Ok(map);
+    }
+    let sight = SignedDistanceMap::from_values(grid, truncation, floats(HEADER_BYTES + 4 * n, n))
+        .map_err(|e| e.to_string())?;
+    Ok(map.with_sight_field(sight))
 }
 
 /// Reads the map cached at `path` if it is valid for `key`; otherwise builds it with `build`

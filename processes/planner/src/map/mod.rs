@@ -40,8 +40,8 @@ pub struct CloudReport {
     pub file: std::path::PathBuf,
     pub kind: CloudKind,
     pub points: usize,
-    /// Median distance between neighbouring points (horizontal for terrain), m; for a surface
-    /// scan the angle between neighbouring returns, rad.
+    /// Median distance between neighbouring points of an obstacle cloud, m; for a surface scan
+    /// the angle between neighbouring returns, rad (none for terrain: it is triangulated).
     pub spacing: Option<f64>,
     /// How far each obstacle point was grown to close the gaps between points spaced wider than
     /// a voxel, m (0: none needed).
@@ -170,18 +170,23 @@ impl BuildDistanceMap for MapSpec {
                 }
                 cloud_reports.push(report);
             }
-            if let Some(scans) = &scans {
-                scans.apply(&mut occ);
-                let unknown = scans.unknown_voxels();
-                for r in cloud_reports
-                    .iter_mut()
-                    .filter(|r| r.kind == CloudKind::Surface)
-                {
-                    r.unknown_voxels = unknown;
-                }
+            let Some(scans) = &scans else {
+                occupied = Some(occ.count_occupied());
+                return SignedDistanceMap::from_occupancy(&occ, self.truncation_m);
+            };
+            let unknown = scans.unknown_voxels();
+            for r in cloud_reports
+                .iter_mut()
+                .filter(|r| r.kind == CloudKind::Surface)
+            {
+                r.unknown_voxels = unknown;
             }
+            let mut seen = occ.clone();
+            scans.apply(&mut seen, false);
+            scans.apply(&mut occ, true);
             occupied = Some(occ.count_occupied());
-            SignedDistanceMap::from_occupancy(&occ, self.truncation_m)
+            let sight = SignedDistanceMap::from_occupancy(&seen, self.truncation_m)?;
+            Ok(SignedDistanceMap::from_occupancy(&occ, self.truncation_m)?.with_sight_field(sight))
         };
         let (map, cache) = match &self.cache {
             None => (build()?, None),

@@ -2,14 +2,14 @@
 //! aerial LiDAR ground class), as a [`HeightMap`] at the map's voxel size.
 //!
 //! Samples are usually coarser than the voxels (a 1–2 m DEM under 0.25 m voxels), and a surface
-//! that fills only the voxels its samples fall in is a sieve the planner flies through. So each
-//! node of the height grid takes the highest sample that falls on it, and a node with none takes
-//! the highest sample within the cloud's own spacing (0.71 of it first, which reaches every node
-//! of a regular grid of samples, then twice that). Taking the highest keeps the surface at or
-//! above the true one between samples on any slope or cliff (it rises by at most the slope times
-//! the spacing), which is the side a collision check must err on. A node no sample reaches is
-//! unknown ground and stands at the cloud's highest sample: the drone may fly over it, never
-//! into it.
+//! that fills only the voxels its samples fall in is a sieve the planner flies through. So the
+//! samples are triangulated (Delaunay, in the horizontal plane) and each node of the height grid
+//! takes the height of the triangle above it: exact at the samples and on every plane between
+//! them. A triangle steeper than 63° (a cliff, a wall) stands at its highest corner instead, so
+//! the ground never sinks below a cliff's top near its edge; a triangle with an edge longer than
+//! three sample spacings spans a gap in the data and fills nothing. A node no triangle covers
+//! (outside the samples' hull, in a gap) is unknown ground and stands at the cloud's highest
+//! sample: the drone may fly over it, never into it.
 
 use std::path::Path;
 
@@ -18,6 +18,12 @@ use nalgebra::{Vector2, Vector3};
 use super::heightmap::HeightMap;
 use crate::cloud::PointCloudObstacle;
 use crate::error::MapError;
+
+/// A triangle rising more than this per metre across is a cliff or a wall (63°), not a slope.
+const CLIFF_SLOPE: f64 = 2.0;
+
+/// A triangle with an edge longer than this many sample spacings spans a gap in the data.
+const MAX_EDGE_SPACINGS: f64 = 3.0;
 
 /// Most nodes a terrain grid may have (8 bytes each).
 const MAX_NODES: f64 = (1u64 << 26) as f64;
@@ -87,21 +93,51 @@ pub fn terrain_from_points(
         .ok_or_else(|| bad("a terrain cloud needs points at distinct positions".into()))?;
 
     let mut heights = vec![f64::NEG_INFINITY; rows * cols];
-    for p in &points {
-        let c = (((p.x - lo.x) / cell_m).round() as usize).min(cols - 1);
-        let r = (((p.y - lo.y) / cell_m).round() as usize).min(rows - 1);
-        let h = &mut heights[r * cols + c];
-        *h = h.max(p.z);
-    }
-    let reach = (0.71 * spacing_m / cell_m).ceil() as usize;
-    for radius in [reach, 2 * reach] {
-        if radius == 0 || heights.iter().all(|h| h.is_finite()) {
+    let xy: Vec<delaunator::Point> = points
+        .iter()
+        .map(|p| delaunator::Point { x: p.x, y: p.y })
+        .collect();
+    let triangulation = delaunator::triangulate(&xy);
+    for t in triangulation.triangles.chunks_exact(3) {
+        let [a, b, c] = [points[t[0]], points[t[1]], points[t[2]]];
+        let longest = [(a, b), (b, c), (c, a)]
+            .iter()
+            .map(|(p, q)| (p.xy() - q.xy()).norm())
+            .fold(0.0, f64::max);
+        if longest > MAX_EDGE_SPACINGS * spacing_m {
             continue;
         }
-        let filled = window_max(&heights, rows, cols, radius);
-        for (h, f) in heights.iter_mut().zip(filled) {
-            if !h.is_finite() {
-                *h = f;
+        let (z_lo, z_hi) = (a.z.min(b.z).min(c.z), a.z.max(b.z).max(c.z));
+        let steep = z_hi - z_lo > CLIFF_SLOPE * longest;
+        let det = (b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y);
+        if det.abs() < 1e-12 {
+            continue;
+        }
+        let node = |v: f64, lo_v: f64| ((v - lo_v) / cell_m).max(0.0);
+        let (c0, c1) = (
+            node(a.x.min(b.x).min(c.x), lo.x).floor() as usize,
+            (node(a.x.max(b.x).max(c.x), lo.x).ceil() as usize).min(cols - 1),
+        );
+        let (r0, r1) = (
+            node(a.y.min(b.y).min(c.y), lo.y).floor() as usize,
+            (node(a.y.max(b.y).max(c.y), lo.y).ceil() as usize).min(rows - 1),
+        );
+        for r in r0..=r1 {
+            for col in c0..=c1 {
+                let (x, y) = (lo.x + col as f64 * cell_m, lo.y + r as f64 * cell_m);
+                let wb = ((x - a.x) * (c.y - a.y) - (c.x - a.x) * (y - a.y)) / det;
+                let wc = ((b.x - a.x) * (y - a.y) - (x - a.x) * (b.y - a.y)) / det;
+                let wa = 1.0 - wb - wc;
+                if wa < -1e-9 || wb < -1e-9 || wc < -1e-9 {
+                    continue;
+                }
+                let z = if steep {
+                    z_hi
+                } else {
+                    wa * a.z + wb * b.z + wc * c.z
+                };
+                let h = &mut heights[r * cols + col];
+                *h = h.max(z);
             }
         }
     }
@@ -125,30 +161,6 @@ pub fn terrain_from_points(
     })
 }
 
-/// The largest value within `radius` nodes along rows and columns (a square window), separable:
-/// along each row, then along each column. Empty nodes are `-inf`.
-fn window_max(values: &[f64], rows: usize, cols: usize, radius: usize) -> Vec<f64> {
-    let pass = |src: &[f64], len: usize, lines: usize, at: &dyn Fn(usize, usize) -> usize| {
-        let mut out = vec![f64::NEG_INFINITY; src.len()];
-        let mut line = vec![0.0; len];
-        for l in 0..lines {
-            for (k, v) in line.iter_mut().enumerate() {
-                *v = src[at(l, k)];
-            }
-            for k in 0..len {
-                let (a, b) = (k.saturating_sub(radius), (k + radius).min(len - 1));
-                out[at(l, k)] = line[a..=b]
-                    .iter()
-                    .copied()
-                    .fold(f64::NEG_INFINITY, f64::max);
-            }
-        }
-        out
-    };
-    let along_rows = pass(values, cols, rows, &|r, c| r * cols + c);
-    pass(&along_rows, rows, cols, &|c, r| r * cols + c)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,7 +179,7 @@ mod tests {
     }
 
     #[test]
-    fn a_coarse_slope_becomes_a_closed_surface_never_below_the_truth() {
+    fn a_coarse_slope_becomes_a_closed_surface_exactly_on_the_plane() {
         let f = |x: f64, y: f64| 0.3 * x + 0.1 * y + 5.0;
         let t = terrain_from_points(&grid_samples(f, 20.0, 1.5), 0.25, Path::new("t.xyz")).unwrap();
         assert!((t.spacing_m - 1.5).abs() < 1e-9, "{}", t.spacing_m);
@@ -179,9 +191,8 @@ mod tests {
             );
             let h = t.height_map.height_at(x, y).unwrap();
             let truth = f(x, y);
-            assert!(h >= truth - 1e-9, "({x}, {y}): {h} below {truth}");
-            // At most the slope times the window's reach above it.
-            assert!(h - truth <= 0.32 * 1.5 * 2.0, "({x}, {y}): {h} vs {truth}");
+            // A plane is interpolated exactly.
+            assert!((h - truth).abs() < 1e-6, "({x}, {y}): {h} vs {truth}");
         }
     }
 

@@ -121,6 +121,10 @@ fn walk(
     }
 }
 
+/// Whether the camera at the first point sees the actor at the second in the true world (`None`:
+/// beyond what the map can resolve).
+type SightTruth<'a> = dyn Fn(&Vector3<f64>, &Vector3<f64>) -> Option<bool> + 'a;
+
 /// What one plan did against the true world.
 struct Flown {
     /// Samples along the plan lower than the world allows.
@@ -140,7 +144,7 @@ fn fly(
     map: SignedDistanceMap,
     walks: &[Walk],
     clear_of: &dyn Fn(&Vector3<f64>) -> bool,
-    truly_visible: &dyn Fn(&Vector3<f64>, &Vector3<f64>) -> Option<bool>,
+    truly_visible: &SightTruth<'_>,
 ) -> Vec<Flown> {
     let map = Arc::new(map);
     let mut out = Vec::new();

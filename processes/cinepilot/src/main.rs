@@ -80,10 +80,17 @@ enum Command {
     },
     /// Plan one trajectory offline from a scenario file (JSON; see processes/planner/README.md)
     /// and write the timed trajectory, ideal shot path, costs, iterations and plan time.
+    ///
+    /// Exit codes: 0 the plan is valid (collision-free, within the vehicle's limits, finite);
+    /// 1 a plan was written but must not be flown (the report says why); 2 the scenario was
+    /// refused (the message names the file and the field to fix).
     Plan {
-        #[arg(long)]
+        /// The scenario: map, actor path, shot, drone state and planner settings (JSON).
+        #[arg(long, value_name = "FILE")]
         scenario: std::path::PathBuf,
-        #[arg(long)]
+        /// Where to write the plan report (JSON): trajectory, ideal path, actor path, costs,
+        /// map build, limits, clearance and visibility.
+        #[arg(long, value_name = "FILE")]
         out: std::path::PathBuf,
     },
     /// Evaluations of the planner.
@@ -144,7 +151,13 @@ enum Bench {
 }
 
 fn plan(scenario: &std::path::Path, out: &std::path::Path) -> Result<ExitCode, String> {
-    let report = cinepilot_planner::plan_scenario(scenario).map_err(|e| e.to_string())?;
+    let report = match cinepilot_planner::plan_scenario(scenario) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("cinepilot plan: {e}");
+            return Ok(ExitCode::from(rt_config::EXIT_CONFIG as u8));
+        }
+    };
     let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     std::fs::write(out, json).map_err(|e| format!("{}: {e}", out.display()))?;
     let c = &report.costs_after;
@@ -160,17 +173,42 @@ fn plan(scenario: &std::path::Path, out: &std::path::Path) -> Result<ExitCode, S
         c.shot
     );
     println!(
-        "actor visible {:.1} %, max speed {:.2} m/s{}; wrote {}",
+        "actor visible {:.1} %, max speed {:.2} m/s; wrote {}",
         report.actor_visibility * 100.0,
         report.limits.max_speed_m_s,
-        if report.limits.within_limits {
-            ""
-        } else {
-            " (exceeds the vehicle limits)"
-        },
         out.display()
     );
-    Ok(ExitCode::SUCCESS)
+    let finite = report.trajectory.iter().all(|s| {
+        s.position
+            .iter()
+            .chain(s.velocity.iter())
+            .chain(s.acceleration.iter())
+            .all(|v| v.is_finite())
+    });
+    let mut faults = Vec::new();
+    if !finite {
+        faults.push("it has values that are not finite".to_string());
+    }
+    if !report.collision_free {
+        faults.push(format!(
+            "it comes within {:.2} m of the map (closer than the drone's radius)",
+            report.map_clearance_m
+        ));
+    }
+    if !report.limits.within_limits {
+        faults.push(format!(
+            "it exceeds the vehicle's limits (speed {:.2} m/s, acceleration {:.2} m/s²)",
+            report.limits.max_speed_m_s, report.limits.max_acceleration_m_s2
+        ));
+    }
+    if faults.is_empty() {
+        return Ok(ExitCode::SUCCESS);
+    }
+    eprintln!(
+        "cinepilot plan: the plan must not be flown: {}",
+        faults.join("; ")
+    );
+    Ok(ExitCode::FAILURE)
 }
 
 fn main() -> ExitCode {

@@ -100,6 +100,10 @@ impl Default for SafetyConfig {
     }
 }
 
+/// Most trajectory points a plan may have (the planner preallocates a few arrays of this length;
+/// `points = 1e9` used to abort on allocation).
+pub const MAX_POINTS: usize = 10_000;
+
 /// Everything a plan depends on besides the map and the request.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -173,6 +177,15 @@ impl PlannerConfig {
         if self.points < 4 {
             return bad("points", "need at least 4");
         }
+        if self.points > MAX_POINTS {
+            return bad(
+                "points",
+                &format!(
+                    "{} is more than the {MAX_POINTS} a plan may have",
+                    self.points
+                ),
+            );
+        }
         let positive = [
             ("dt_s", self.dt_s),
             ("obstacle_epsilon_m", self.obstacle_epsilon_m),
@@ -204,6 +217,41 @@ impl PlannerConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, "must be a non-negative number");
             }
+        }
+        // Beyond these the descent's steps overflow (a weight of 1e30 made every plan infinite).
+        let at_most = [
+            ("weights.obstacle", self.weights.obstacle, 1e6),
+            ("weights.occlusion", self.weights.occlusion, 1e6),
+            ("weights.shot", self.weights.shot, 1e6),
+            ("smooth_velocity_weight", self.smooth_velocity_weight, 1e6),
+            (
+                "smooth_acceleration_weight",
+                self.smooth_acceleration_weight,
+                1e6,
+            ),
+            ("optimizer.eta", self.optimizer.eta, 1e6),
+            ("dt_s", self.dt_s, 10.0),
+            ("drone_radius_m", self.drone_radius_m, 100.0),
+            ("actor_radius_m", self.actor_radius_m, 100.0),
+            ("obstacle_epsilon_m", self.obstacle_epsilon_m, 100.0),
+            ("occlusion_epsilon_m", self.occlusion_epsilon_m, 100.0),
+            ("safety.margin_m", self.safety.margin_m, 100.0),
+            ("speed_floor_m_s", self.speed_floor_m_s, 1e3),
+            ("framing.actor_height_m", self.framing.actor_height_m, 1e3),
+        ];
+        for (field, v, max) in at_most {
+            if v > max {
+                return bad(field, &format!("{v} is more than {max}"));
+            }
+        }
+        if self.dt_s < 1e-3 {
+            return bad("dt_s", "must be at least 1 ms");
+        }
+        if self.framing.vertical_fov_rad >= std::f64::consts::PI {
+            return bad("framing.vertical_fov_rad", "must be below pi");
+        }
+        if self.occlusion_samples > 1000 {
+            return bad("occlusion_samples", "at most 1000");
         }
         if self.smooth_velocity_weight == 0.0 && self.smooth_acceleration_weight == 0.0 {
             return bad(
@@ -595,11 +643,20 @@ fn path_clearance(map: &SignedDistanceMap, xi: &[f64]) -> f64 {
 /// Smallest map distance on the segment `a`-`b` (excluding `a`), sampled at half a voxel.
 fn segment_clearance(map: &SignedDistanceMap, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let step = 0.5 * map.grid().voxel_size;
-    let samples = ((b - a).norm() / step).ceil().max(1.0) as usize;
+    let length = (b - a).norm();
+    if !length.is_finite() {
+        return f64::NEG_INFINITY;
+    }
+    // A segment of a plan is a few metres; one of kilometres is checked more coarsely rather
+    // than for ever.
+    let samples = (length / step).ceil().clamp(1.0, MAX_SEGMENT_SAMPLES) as usize;
     (1..=samples)
         .map(|k| map.distance(&a.lerp(b, k as f64 / samples as f64)))
         .fold(f64::INFINITY, f64::min)
 }
+
+/// Most samples of one segment in [`segment_clearance`].
+const MAX_SEGMENT_SAMPLES: f64 = 100_000.0;
 
 /// Multiplies by `factor` the obstacle weight of both ends of every segment that comes closer
 /// than `needed` to the map (the pinned start has no weight to raise).

@@ -27,6 +27,13 @@ pub struct SignedDistanceMap {
     inv_voxel_size: f64,
     truncation: f64,
     values: Vec<f32>,
+    /// The smallest value each block of [`BLOCK`]^3 cells can interpolate to (the minimum over
+    /// its voxels and the next layer up on each axis, which the cells' upper corners reach): a
+    /// cost that vanishes beyond a margin reads one entry of this small, cache-resident array for
+    /// the free space most samples fall in, instead of eight scattered voxels.
+    block_min: Vec<f32>,
+    /// Blocks along x, y, z.
+    block_dims: [usize; 3],
     /// The field lines of sight are judged in, when it differs from this one: a map with
     /// unknown space (behind a surface scan's returns) is solid there for collision but does not
     /// hide the actor (unknown may well be empty).
@@ -43,7 +50,56 @@ fn check_truncation(truncation: f64) -> Result<(), MapError> {
     }
 }
 
+/// Cells per block edge of [`SignedDistanceMap::block_min`].
+const BLOCK: usize = 4;
+
 impl SignedDistanceMap {
+    /// The map of `values` on `grid`, with its block minima.
+    fn assemble(grid: GridSpec, truncation: f64, values: Vec<f32>) -> Self {
+        let block_dims = grid.dims.map(|d| (d - 1).div_ceil(BLOCK));
+        let [bx, by, bz] = block_dims;
+        let mut block_min = vec![f32::INFINITY; bx * by * bz];
+        let [nx, ny, nz] = grid.dims;
+        // Each voxel lowers the block of every cell it is a corner of: the block of its own
+        // cell and, on a block's lower face, the block below along that axis.
+        let blocks_of = |i: usize, n_blocks: usize| {
+            let own = (i / BLOCK).min(n_blocks - 1);
+            let below = if i % BLOCK == 0 && i > 0 {
+                (i - 1) / BLOCK
+            } else {
+                own
+            };
+            (below, own)
+        };
+        for k in 0..nz {
+            let (kz0, kz1) = blocks_of(k, bz);
+            for j in 0..ny {
+                let (jy0, jy1) = blocks_of(j, by);
+                let row = &values[grid.index(0, j, k)..grid.index(0, j, k) + nx];
+                for (i, &v) in row.iter().enumerate() {
+                    let (ix0, ix1) = blocks_of(i, bx);
+                    for kb in [kz0, kz1] {
+                        for jb in [jy0, jy1] {
+                            for ib in [ix0, ix1] {
+                                let b = &mut block_min[ib + bx * (jb + by * kb)];
+                                *b = b.min(v);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Self {
+            grid,
+            inv_voxel_size: 1.0 / grid.voxel_size,
+            truncation,
+            values,
+            block_min,
+            block_dims,
+            sight: None,
+        }
+    }
+
     /// Wraps precomputed values (e.g. read from a cache). `values.len()` must match the grid.
     pub fn from_values(
         grid: GridSpec,
@@ -58,13 +114,7 @@ impl SignedDistanceMap {
                 grid.len()
             )));
         }
-        Ok(Self {
-            grid,
-            inv_voxel_size: 1.0 / grid.voxel_size,
-            truncation,
-            values,
-            sight: None,
-        })
+        Ok(Self::assemble(grid, truncation, values))
     }
 
     /// Builds the map from occupancy with two exact Euclidean distance transforms: to the nearest
@@ -81,11 +131,12 @@ impl SignedDistanceMap {
         let cap_vox = truncation / h + 0.5;
         let cap = (cap_vox * cap_vox) as f32;
         let occupied = occupancy.occupied();
-        let mut scratch = EdtScratch::default();
-
         let (mut outside, mut inside) = boundary_features(occupied, grid.dims, cap);
-        squared_distance_transform(&mut outside, grid.dims, cap, &mut scratch);
-        squared_distance_transform(&mut inside, grid.dims, cap, &mut scratch);
+        // The two transforms are independent: one per core.
+        rayon::join(
+            || squared_distance_transform(&mut outside, grid.dims, cap, &mut EdtScratch::default()),
+            || squared_distance_transform(&mut inside, grid.dims, cap, &mut EdtScratch::default()),
+        );
 
         let (t, hf) = (truncation as f32, h as f32);
         for ((out, &ins), &occ) in outside.iter_mut().zip(&inside).zip(occupied) {
@@ -96,13 +147,7 @@ impl SignedDistanceMap {
             };
             *out = d.clamp(-t, t);
         }
-        Ok(Self {
-            grid,
-            inv_voxel_size: 1.0 / grid.voxel_size,
-            truncation,
-            values: outside,
-            sight: None,
-        })
+        Ok(Self::assemble(grid, truncation, outside))
     }
 
     /// Builds the map by evaluating the exact signed distance to the union of `primitives` at
@@ -129,13 +174,7 @@ impl SignedDistanceMap {
                 }
             }
         }
-        Ok(Self {
-            grid,
-            inv_voxel_size: 1.0 / grid.voxel_size,
-            truncation,
-            values,
-            sight: None,
-        })
+        Ok(Self::assemble(grid, truncation, values))
     }
 
     pub fn grid(&self) -> &GridSpec {
@@ -227,6 +266,10 @@ impl SignedDistanceMap {
             (i, u[axis] - i as f64)
         };
         let ((i, fx), (j, fy), (k, fz)) = (cell(0), cell(1), cell(2));
+        let [bx, by, _] = self.block_dims;
+        if self.block_min[i / BLOCK + bx * (j / BLOCK + by * (k / BLOCK))] as f64 > limit {
+            return None;
+        }
         let sx = 1;
         let sy = g.dims[0];
         let sz = g.dims[0] * g.dims[1];

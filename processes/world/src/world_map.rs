@@ -175,4 +175,67 @@ mod tests {
         assert!((m.obstacle_distance(&a) - 4.9).abs() < 1e-9);
         assert!(!m.is_empty());
     }
+
+    #[test]
+    fn a_terrain_cloud_is_the_ground_and_a_map_takes_one_ground_only() {
+        let dir = tempfile::tempdir().unwrap();
+        // A ramp z = 0.2 x sampled every 2 m.
+        let mut xyz = String::new();
+        for j in -5..=5 {
+            for i in -5..=5 {
+                xyz += &format!("{} {} {}\n", 2 * i, 2 * j, 0.4 * i as f64);
+            }
+        }
+        std::fs::write(dir.path().join("dem.xyz"), xyz).unwrap();
+        std::fs::write(dir.path().join("hill.csv"), "0,0\n0,0\n").unwrap();
+        let file = dir.path().join("scenario.json");
+        let m = WorldMap::from_spec(
+            &spec(
+                r#"{"bounds":{"min":[-10,-10,-3],"max":[10,10,10]},"voxel_size_m":0.25,
+                "point_clouds":[{"file":"dem.xyz","kind":"terrain"}]}"#,
+            ),
+            &file,
+        )
+        .unwrap();
+        assert!(
+            m.clouds.is_none(),
+            "terrain points are ground, not obstacles"
+        );
+        assert!(
+            (m.ground(3.3, -1.7) - 0.66).abs() < 1e-9,
+            "{}",
+            m.ground(3.3, -1.7)
+        );
+        let both = WorldMap::from_spec(
+            &spec(
+                r#"{"bounds":{"min":[-10,-10,-3],"max":[10,10,10]},"voxel_size_m":0.25,
+                "height_map":{"file":"hill.csv"},
+                "point_clouds":[{"file":"dem.xyz","kind":"terrain"}]}"#,
+            ),
+            &file,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(both.contains("map.point_clouds[0].kind"), "{both}");
+        let no_origin = WorldMap::from_spec(
+            &spec(
+                r#"{"bounds":{"min":[-10,-10,-3],"max":[10,10,10]},"voxel_size_m":0.25,
+                "point_clouds":["dem.xyz",{"file":"dem.xyz","kind":"surface"}]}"#,
+            ),
+            &file,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            no_origin.contains("map.point_clouds[1].origin") && no_origin.contains("VIEWPOINT"),
+            "{no_origin}"
+        );
+        let typo = serde_json::from_str::<MapSpec>(
+            r#"{"bounds":{"min":[0,0,0],"max":[1,1,1]},"voxel_size_m":0.25,
+            "point_clouds":[{"file":"a.xyz","knd":"terrain"}]}"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(typo.contains("knd"), "{typo}");
+    }
 }

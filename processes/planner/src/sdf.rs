@@ -64,7 +64,7 @@ impl SignedDistanceMap {
         // cell and, on a block's lower face, the block below along that axis.
         let blocks_of = |i: usize, n_blocks: usize| {
             let own = (i / BLOCK).min(n_blocks - 1);
-            let below = if i % BLOCK == 0 && i > 0 {
+            let below = if i.is_multiple_of(BLOCK) && i > 0 {
                 (i - 1) / BLOCK
             } else {
                 own

@@ -278,14 +278,13 @@ impl SignedDistanceMap {
         let c = |off: usize| v[base + off] as f64;
         let (c000, c100, c010, c110) = (c(0), c(sx), c(sy), c(sx + sy));
         let (c001, c101, c011, c111) = (c(sz), c(sx + sz), c(sy + sz), c(sx + sy + sz));
-        let lowest = c000
-            .min(c100)
-            .min(c010)
-            .min(c110)
-            .min(c001)
-            .min(c101)
-            .min(c011)
-            .min(c111);
+        // Distances are never NaN, so the plain comparison (one instruction) replaces
+        // `f64::min`'s NaN handling in this, the hottest line of the planner.
+        let min = |a: f64, b: f64| if a < b { a } else { b };
+        let lowest = min(
+            min(min(c000, c100), min(c010, c110)),
+            min(min(c001, c101), min(c011, c111)),
+        );
         if lowest > limit {
             return None;
         }

@@ -15,6 +15,7 @@ pub mod banded;
 pub mod cost;
 pub mod edt;
 pub mod error;
+pub mod feasible;
 pub mod grid;
 pub mod hold;
 pub mod map;
@@ -22,6 +23,7 @@ pub mod occupancy;
 pub mod optimizer;
 pub mod params;
 pub mod planner;
+pub mod safety;
 pub mod scenario;
 pub mod sdf;
 pub mod shot;
@@ -34,7 +36,7 @@ pub use occupancy::OccupancyGrid;
 pub use optimizer::{OptimizerConfig, StopReason};
 pub use planner::{
     CostBreakdown, CostWeights, DroneState, EnabledCosts, PlanRequest, PlanResult, Planner,
-    PlannerConfig,
+    PlannerConfig, Rejected, Rejection,
 };
 pub use scenario::{plan_scenario, PlanReport, Scenario};
 pub use sdf::SignedDistanceMap;

@@ -12,6 +12,10 @@
 //! A fixed step can overshoot where the obstacle and occlusion terms are steep, which the paper
 //! leaves open; here a step that *raises* the cost is undone and `η` doubled for the rest of the
 //! plan (a backtracking step that keeps the descent monotone), and it counts as an iteration.
+//! The descent is anytime: given a deadline it stops at the first iteration that starts past
+//! it, with the best iterate so far (the descent is monotone, so that is the last one).
+
+use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +57,8 @@ pub enum StopReason {
     CostConverged,
     /// `max_iterations` steps were taken.
     IterationCap,
+    /// The planner's time budget was spent.
+    Budget,
 }
 
 /// Working memory of [`covariant_descent`], sized once for a trajectory of `n` points.
@@ -85,11 +91,12 @@ pub struct DescentOutcome {
 
 /// Minimises `objective` (value, and gradient written into its second argument; the first
 /// point's gradient is ignored) from `xi` in place. `metric` is the factor of `M` over the free
-/// points `1..n`, shared by x, y and z.
+/// points `1..n`, shared by x, y and z. Past `deadline` no further step is taken.
 pub fn covariant_descent(
     xi: &mut [f64],
     metric: &BandedCholesky,
     config: &OptimizerConfig,
+    deadline: Option<Instant>,
     buffers: &mut DescentBuffers,
     objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
 ) -> DescentOutcome {
@@ -130,6 +137,13 @@ pub fn covariant_descent(
         }
         if i == config.max_iterations {
             break;
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return DescentOutcome {
+                iterations: i,
+                stop: StopReason::Budget,
+                cost,
+            };
         }
         previous.copy_from_slice(xi);
         previous_cost = cost;
@@ -187,6 +201,7 @@ mod tests {
                 eta: 1.0,
                 ..OptimizerConfig::default()
             },
+            None,
             &mut DescentBuffers::new(n),
             &mut objective,
         );
@@ -218,10 +233,40 @@ mod tests {
             &mut xi,
             &metric,
             &OptimizerConfig::default(),
+            None,
             &mut DescentBuffers::new(n),
             &mut objective,
         );
         assert!(out.cost < 1e-2 * start, "{out:?}");
         assert!((objective(&xi, &mut vec![0.0; 3 * n]) - out.cost).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_spent_budget_stops_the_descent_before_its_next_step() {
+        let n = 5;
+        let mut m = BandedSymmetric::zeros(n - 1, 2);
+        for i in 0..n - 1 {
+            m.add(i, i, 1.0);
+        }
+        let metric = BandedCholesky::factor(&m).unwrap();
+        let mut objective = |x: &[f64], g: &mut [f64]| {
+            let mut v = 0.0;
+            for k in 3..x.len() {
+                v += 0.5 * (x[k] - 1.0).powi(2);
+                g[k] += x[k] - 1.0;
+            }
+            v
+        };
+        let mut xi = vec![3.0; 3 * n];
+        let out = covariant_descent(
+            &mut xi,
+            &metric,
+            &OptimizerConfig::default(),
+            Some(Instant::now()),
+            &mut DescentBuffers::new(n),
+            &mut objective,
+        );
+        assert_eq!((out.stop, out.iterations), (StopReason::Budget, 0));
+        assert!(xi.iter().all(|&x| x == 3.0), "no step past the deadline");
     }
 }

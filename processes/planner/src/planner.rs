@@ -4,33 +4,48 @@
 //! Everything the descent touches is allocated in [`Planner::new`]; a plan allocates only its
 //! result. The metric `M` depends on the horizon and the weights alone, so it is factored once
 //! when the planner is built and reused by every plan.
+//!
+//! Every plan it returns starts at the drone's position and velocity and is either collision-free
+//! and within the vehicle's limits, or a braking trajectory flagged as such
+//! ([`PlanResult::braking`]): the descent's plans are projected within the limits
+//! ([`crate::feasible::project`]) and checked against the map after every round of the safety
+//! pass, and the best valid one is kept. The descent and the safety pass stop when the time
+//! budget ([`PlannerConfig::budget_ms`]) is spent.
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::actor::{self, ActorSample};
 use crate::banded::{BandedCholesky, BandedSymmetric};
+use crate::cost::limits::LimitCost;
 use crate::cost::obstacle::ObstacleCost;
 use crate::cost::occlusion::OcclusionCost;
 use crate::cost::shot::ShotCost;
 use crate::cost::smooth::SmoothCost;
-use crate::cost::{point, SpeedWeight};
+use crate::cost::SpeedWeight;
 use crate::error::PlanError;
+use crate::feasible;
 use crate::optimizer::{covariant_descent, DescentBuffers, OptimizerConfig, StopReason};
+pub use crate::safety::SafetyConfig;
+use crate::safety::{path_clearance, raise_weights_near_the_map};
 use crate::sdf::SignedDistanceMap;
 use crate::shot::{ideal_path, Framing, Shot};
 use crate::trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};
 
-/// `λ1, λ2, λ3` of `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`.
+/// `λ1, λ2, λ3` of `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`, and `λ_lim` of the limit
+/// penalty `J_lim` added to it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CostWeights {
     pub obstacle: f64,
     pub occlusion: f64,
     pub shot: f64,
+    /// `J_lim` is zero within the limits, so its weight only sets how hard an excess is
+    /// pushed back; the projection removes what it leaves.
+    pub limits: f64,
 }
 
 impl Default for CostWeights {
@@ -39,9 +54,14 @@ impl Default for CostWeights {
             obstacle: 10.0,
             occlusion: 10.0,
             shot: 1.0,
+            limits: 100.0,
         }
     }
 }
+
+/// `J_lim` starts at this fraction of the vehicle's limits, so the descent's plans keep a
+/// little inside them and the projection has little to change.
+const LIMIT_COST_AIM: f64 = 0.9;
 
 /// Which optional terms are on (`J_smooth` always is).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -50,6 +70,8 @@ pub struct EnabledCosts {
     pub obstacle: bool,
     pub occlusion: bool,
     pub shot: bool,
+    /// `J_lim` (off: only the projection keeps plans within the limits).
+    pub limits: bool,
 }
 
 impl Default for EnabledCosts {
@@ -58,44 +80,7 @@ impl Default for EnabledCosts {
             obstacle: true,
             occlusion: true,
             shot: true,
-        }
-    }
-}
-
-/// The safety pass after the descent (see [`Planner::plan`]).
-///
-/// CHOMP's penalty is linear inside an (inflated) obstacle, so `J_obs` pulls a point out with a
-/// force bounded by `λ1 s_i / (n-1)` however deep it is; where `J_occ` (shortening a blocked
-/// sight line) and `J_shot` push harder, the descent settles inside the drone's radius. That
-/// penalty is an exact penalty of each point's constraint "clearance >= drone radius": beyond a
-/// finite weight (the force the other terms exert there) its minimum is feasible. So while the
-/// plan comes within `margin_m` of touching the map, the obstacle weight of the points that do
-/// (both ends of each segment too close) is multiplied by `weight_factor` and the descent
-/// resumed from the plan for at most `iterations` steps, up to `rounds` times. Only those
-/// points' weights rise, so the rest of the plan keeps its trade-offs (raising `λ1` for the
-/// whole plan pushed it away from every obstacle within `ε_obs` and lost visibility).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SafetyConfig {
-    /// Clearance beyond the drone radius a plan must keep from the map, or it is re-optimised
-    /// with a larger obstacle weight, m. The default covers the map's own error (half a voxel
-    /// of the default 0.25 m grid, more between voxel centres).
-    pub margin_m: f64,
-    /// Times the weights are raised at most (0: no safety pass, only the report).
-    pub rounds: usize,
-    /// Factor on a too-close point's obstacle weight per round.
-    pub weight_factor: f64,
-    /// Descent iterations per round at most.
-    pub iterations: usize,
-}
-
-impl Default for SafetyConfig {
-    fn default() -> Self {
-        Self {
-            margin_m: 0.25,
-            rounds: 8,
-            weight_factor: 4.0,
-            iterations: 25,
+            limits: true,
         }
     }
 }
@@ -139,6 +124,10 @@ pub struct PlannerConfig {
     pub optimizer: OptimizerConfig,
     pub limits: DynamicLimits,
     pub safety: SafetyConfig,
+    /// [ms] wall-clock time a plan may take: the descent and the safety pass stop when it is
+    /// spent and the best valid plan so far is returned (a braking trajectory if there is
+    /// none). The projection and the checks after the last step still run (a few hundred µs).
+    pub budget_ms: f64,
 }
 
 impl Default for PlannerConfig {
@@ -162,6 +151,7 @@ impl Default for PlannerConfig {
             optimizer: OptimizerConfig::default(),
             limits: DynamicLimits::default(),
             safety: SafetyConfig::default(),
+            budget_ms: 50.0,
         }
     }
 }
@@ -220,6 +210,14 @@ impl PlannerConfig {
         if self.min_altitude_m.is_some_and(|z| !z.is_finite()) {
             return bad("min_altitude_m", "must be a finite number");
         }
+        // Feasibility and the budget (issue 13).
+        self.limits.validate().map_err(PlanError::Config)?;
+        if !(self.budget_ms.is_finite() && self.budget_ms > 0.0) {
+            return bad("budget_ms", "must be a positive number");
+        }
+        if !(self.weights.limits.is_finite() && self.weights.limits >= 0.0) {
+            return bad("weights.limits", "must be a non-negative number");
+        }
         Ok(())
     }
 }
@@ -257,7 +255,31 @@ pub struct CostBreakdown {
     pub obstacle: f64,
     pub occlusion: f64,
     pub shot: f64,
+    #[serde(default)]
+    pub limits: f64,
     pub total: f64,
+}
+
+/// What was wrong with the best plan the descent found, when the planner returns a braking
+/// trajectory instead.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rejected {
+    /// It came closer to the map than the drone's radius.
+    Collides,
+    /// It broke the speed, acceleration or jerk limit even after the projection.
+    ExceedsLimits,
+}
+
+/// The plan the planner would not return, and why (the last one the safety pass tried).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rejection {
+    pub reason: Rejected,
+    /// The descent's plan projected within the limits (as far as the projection could).
+    pub plan: TimedTrajectory,
+    /// Its clearance from the map and its limit check.
+    pub min_clearance_m: f64,
+    pub limits: LimitCheck,
 }
 
 /// A plan and how it was reached.
@@ -272,6 +294,7 @@ pub struct PlanResult {
     pub stop: StopReason,
     pub initial_costs: CostBreakdown,
     pub final_costs: CostBreakdown,
+    /// Of `trajectory`, from the drone's velocity at its start.
     pub limits: LimitCheck,
     /// Smallest distance from the drone's centre to an obstacle of the map anywhere along the
     /// plan (its points and the straight segments between them, sampled at half a voxel), m.
@@ -284,6 +307,10 @@ pub struct PlanResult {
     pub collision_free: bool,
     /// Rounds of the safety pass that ran (0: the descent's plan kept its clearance margin).
     pub safety_rounds: usize,
+    /// `Some`: no plan was both collision-free and within the limits, and `trajectory` is a
+    /// braking trajectory from the drone's state ([`crate::feasible::braking`]); this is the
+    /// last plan tried and what was wrong with it. It must not be kept as the next warm start.
+    pub braking: Option<Box<Rejection>>,
     /// Wall-clock time of the plan, s.
     pub compute_time_s: f64,
 }
@@ -301,6 +328,11 @@ pub struct Planner {
     ideal: Vec<Vector3<f64>>,
     buffers: DescentBuffers,
     scratch_grad: Vec<f64>,
+    /// The descent's plan projected within the limits, the best valid one so far, and the
+    /// candidate differentiated for its limit check.
+    candidate: Vec<f64>,
+    best: Vec<f64>,
+    checked: TimedTrajectory,
     /// The safety pass's multipliers of each point's obstacle term.
     point_weights: Vec<f64>,
     last_heading: f64,
@@ -313,6 +345,7 @@ struct Objective<'a> {
     obstacle: ObstacleCost<'a>,
     occlusion: OcclusionCost<'a>,
     shot: ShotCost<'a>,
+    limits: LimitCost,
 }
 
 impl Objective<'_> {
@@ -332,7 +365,14 @@ impl Objective<'_> {
         if on.shot {
             c.shot = self.shot.add_value_and_gradient(xi, w.shot, grad);
         }
-        c.total = c.smooth + w.obstacle * c.obstacle + w.occlusion * c.occlusion + w.shot * c.shot;
+        if on.limits {
+            c.limits = self.limits.add_value_and_gradient(xi, w.limits, grad);
+        }
+        c.total = c.smooth
+            + w.obstacle * c.obstacle
+            + w.occlusion * c.occlusion
+            + w.shot * c.shot
+            + w.limits * c.limits;
         c
     }
 }
@@ -372,6 +412,12 @@ impl Planner {
                 speed,
             },
             shot: ShotCost { ideal },
+            limits: LimitCost {
+                n: config.points,
+                dt: config.dt_s,
+                start_velocity,
+                limits: config.limits.scaled(LIMIT_COST_AIM),
+            },
         }
     }
 
@@ -399,6 +445,9 @@ impl Planner {
             ideal: vec![Vector3::zeros(); n],
             buffers: DescentBuffers::new(n),
             scratch_grad: vec![0.0; 3 * n],
+            candidate: vec![0.0; 3 * n],
+            best: vec![0.0; 3 * n],
+            checked: TimedTrajectory::from_positions(0.0, config.dt_s, vec![Vector3::zeros(); n]),
             point_weights: vec![1.0; n],
             last_heading: 0.0,
         })
@@ -471,30 +520,68 @@ impl Planner {
         let objective =
             Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None);
         let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
-        let mut outcome = covariant_descent(
+        let deadline = Some(started + Duration::from_secs_f64(self.config.budget_ms * 1e-3));
+        let outcome = covariant_descent(
             &mut self.xi,
             &self.metric,
             &self.config.optimizer,
+            deadline,
             &mut self.buffers,
             &mut |xi, grad| objective.evaluate(xi, grad).total,
         );
-        let mut iterations = outcome.iterations;
+        let (mut iterations, mut stop) = (outcome.iterations, outcome.stop);
 
         // Safety pass: raise the obstacle weight of the points too close to the map until the
         // plan clears it by the drone radius plus the margin (or by as much as its pinned
-        // start does, if that is less).
+        // start does, if that is less). Each round's plan is projected within the limits
+        // first, and every projected plan that is valid is a candidate.
         let safety = self.config.safety;
+        let radius = self.config.drone_radius_m;
         let start_clearance = self.map.distance(&request.drone.position);
-        let needed = (self.config.drone_radius_m + safety.margin_m).min(start_clearance);
-        let mut clearance = path_clearance(&self.map, &self.xi);
-        let mut safety_rounds = 0;
+        let needed = (radius + safety.margin_m).min(start_clearance);
+        let allowed = radius.min(start_clearance - START_TOLERANCE_M);
         let round = OptimizerConfig {
             max_iterations: safety.iterations,
             ..self.config.optimizer
         };
+        let mut best_cost = f64::INFINITY;
+        let mut last = (Rejected::Collides, 0.0, LimitCheck::default());
+        let mut safety_rounds = 0;
         self.point_weights.fill(1.0);
-        while self.config.costs.obstacle && clearance < needed && safety_rounds < safety.rounds {
+        loop {
+            let limits = &self.config.limits;
+            feasible::project(&self.xi, v0, dt, limits, &mut self.candidate);
+            let clearance = path_clearance(&self.map, &self.candidate);
+            self.checked
+                .set_from_start(request.t0, dt, v0, &self.candidate);
+            let check = self.checked.check_limits(limits);
+            let within = check.within_limits;
+            if clearance >= allowed && within {
+                let cost = objective
+                    .evaluate(&self.candidate, &mut self.scratch_grad)
+                    .total;
+                if cost < best_cost {
+                    best_cost = cost;
+                    self.best.copy_from_slice(&self.candidate);
+                }
+            } else {
+                let reason = if clearance < allowed {
+                    Rejected::Collides
+                } else {
+                    Rejected::ExceedsLimits
+                };
+                last = (reason, clearance, check);
+            }
+            if clearance >= needed || !self.config.costs.obstacle || safety_rounds >= safety.rounds
+            {
+                break;
+            }
+            if stop == StopReason::Budget || deadline.is_some_and(|d| Instant::now() >= d) {
+                stop = StopReason::Budget;
+                break;
+            }
             safety_rounds += 1;
+            self.xi.copy_from_slice(&self.candidate);
             raise_weights_near_the_map(
                 &self.map,
                 &self.xi,
@@ -510,43 +597,59 @@ impl Planner {
                 v0,
                 Some(&self.point_weights),
             );
-            outcome = covariant_descent(
+            let outcome = covariant_descent(
                 &mut self.xi,
                 &self.metric,
                 &round,
+                deadline,
                 &mut self.buffers,
                 &mut |xi, grad| objective.evaluate(xi, grad).total,
             );
             iterations += outcome.iterations;
-            clearance = path_clearance(&self.map, &self.xi);
+            stop = outcome.stop;
         }
-        let objective =
-            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None);
-        let final_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
 
-        let positions = self
-            .xi
-            .chunks_exact(3)
-            .map(Vector3::from_column_slice)
-            .collect();
-        let trajectory = TimedTrajectory::from_positions(request.t0, dt, positions);
+        let (trajectory, braking) = if best_cost.is_finite() {
+            let positions = self
+                .best
+                .chunks_exact(3)
+                .map(Vector3::from_column_slice)
+                .collect();
+            (
+                TimedTrajectory::from_start(request.t0, dt, v0, positions),
+                None,
+            )
+        } else {
+            let start = request.drone.position;
+            let stop = feasible::braking(request.t0, dt, n, start, v0, &self.config.limits);
+            for (i, p) in stop.positions.iter().enumerate() {
+                self.best[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
+            }
+            let (reason, min_clearance_m, limits) = last;
+            let rejection = Rejection {
+                reason,
+                plan: self.checked.clone(),
+                min_clearance_m,
+                limits,
+            };
+            (stop, Some(Box::new(rejection)))
+        };
+        let final_costs = objective.evaluate(&self.best, &mut self.scratch_grad);
+        let clearance = path_clearance(&self.map, &self.best);
         let limits = trajectory.check_limits(&self.config.limits);
         Ok(PlanResult {
             trajectory,
             ideal_path: self.ideal.clone(),
             actor_path: self.actor.clone(),
             iterations,
-            stop: outcome.stop,
+            stop,
             initial_costs,
             final_costs,
             limits,
             min_clearance_m: clearance,
-            collision_free: clearance
-                >= self
-                    .config
-                    .drone_radius_m
-                    .min(start_clearance - START_TOLERANCE_M),
+            collision_free: clearance >= allowed,
             safety_rounds,
+            braking,
             compute_time_s: started.elapsed().as_secs_f64(),
         })
     }
@@ -582,78 +685,8 @@ impl Planner {
     }
 }
 
-/// Smallest map distance along the piecewise-linear path through the points of `xi`, each
-/// segment sampled at most half a voxel apart (the interpolated map is smooth within a voxel,
-/// so a closer pass between samples is off by a small fraction of the voxel).
-fn path_clearance(map: &SignedDistanceMap, xi: &[f64]) -> f64 {
-    let start = map.distance(&point(xi, 0));
-    (0..xi.len() / 3 - 1)
-        .map(|i| segment_clearance(map, &point(xi, i), &point(xi, i + 1)))
-        .fold(start, f64::min)
-}
-
-/// Smallest map distance on the segment `a`-`b` (excluding `a`), sampled at half a voxel.
-fn segment_clearance(map: &SignedDistanceMap, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    let step = 0.5 * map.grid().voxel_size;
-    let samples = ((b - a).norm() / step).ceil().max(1.0) as usize;
-    (1..=samples)
-        .map(|k| map.distance(&a.lerp(b, k as f64 / samples as f64)))
-        .fold(f64::INFINITY, f64::min)
-}
-
-/// Multiplies by `factor` the obstacle weight of both ends of every segment that comes closer
-/// than `needed` to the map (the pinned start has no weight to raise).
-fn raise_weights_near_the_map(
-    map: &SignedDistanceMap,
-    xi: &[f64],
-    needed: f64,
-    factor: f64,
-    weights: &mut [f64],
-) {
-    let mut raised_last = false;
-    for i in 0..weights.len() - 1 {
-        if segment_clearance(map, &point(xi, i), &point(xi, i + 1)) < needed {
-            if i > 0 && !raised_last {
-                weights[i] *= factor;
-            }
-            weights[i + 1] *= factor;
-            raised_last = true;
-        } else {
-            raised_last = false;
-        }
-    }
-}
-
 /// Whether `previous` can warm-start a plan at `t0`: it must have begun by then and not yet
 /// ended (a stale plan extrapolated for seconds would start the descent far from anything).
 fn covers(previous: &TimedTrajectory, t0: f64) -> bool {
     previous.positions.len() >= 3 && previous.t0 <= t0 && t0 < previous.end_time()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::grid::GridSpec;
-    use world::geometry::{Primitive, Sphere};
-
-    #[test]
-    fn clearance_counts_a_sphere_cut_between_two_plan_points() {
-        let grid = GridSpec::from_bounds(
-            Vector3::new(-5.0, -5.0, -5.0),
-            Vector3::new(5.0, 5.0, 5.0),
-            0.25,
-        )
-        .unwrap();
-        let sphere = Primitive::Sphere(Sphere {
-            center: Vector3::zeros(),
-            radius: 1.0,
-        });
-        let map = SignedDistanceMap::from_primitives(grid, &[sphere], 5.0).unwrap();
-        // Both points are 2 m from the surface; the segment between them passes 0.2 m from it.
-        let (a, b) = (Vector3::new(-2.7, 1.2, 0.0), Vector3::new(2.7, 1.2, 0.0));
-        assert!(map.distance(&a) > 1.9 && map.distance(&b) > 1.9);
-        let xi: Vec<f64> = [a, b].iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-        let clearance = path_clearance(&map, &xi);
-        assert!((clearance - 0.2).abs() < 0.1, "clearance {clearance}");
-    }
 }

@@ -6,7 +6,7 @@ mod support;
 use std::sync::Arc;
 
 use cinepilot_planner::{
-    actor, DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, Shot, ShotParams,
+    actor, DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, Rejected, Shot, ShotParams,
     ShotScale, SignedDistanceMap,
 };
 use nalgebra::Vector3;
@@ -317,14 +317,16 @@ fn sphere_on_the_ideal_path() -> (Vec<Primitive>, PlannerConfig) {
     (vec![sphere], config)
 }
 
-/// Exact clearance of the plan's piecewise-linear path from `obstacles`, m.
-fn exact_clearance(result: &PlanResult, obstacles: &[Primitive]) -> f64 {
-    result
-        .trajectory
-        .positions
-        .windows(2)
+/// Exact clearance of a piecewise-linear path from `obstacles`, m.
+fn exact_clearance_of(path: &[Vector3<f64>], obstacles: &[Primitive]) -> f64 {
+    path.windows(2)
         .map(|w| geometry::segment_clearance(obstacles, &w[0], &w[1]))
         .fold(f64::INFINITY, f64::min)
+}
+
+/// Exact clearance of the plan's piecewise-linear path from `obstacles`, m.
+fn exact_clearance(result: &PlanResult, obstacles: &[Primitive]) -> f64 {
+    exact_clearance_of(&result.trajectory.positions, obstacles)
 }
 
 #[test]
@@ -347,22 +349,30 @@ fn plan_keeps_the_drone_body_out_of_a_sphere_the_shot_pulls_it_into() {
     );
 }
 
+/// Without the safety pass the descent's plan touches the sphere: the planner says so and
+/// returns a braking trajectory instead, which keeps clear.
 #[test]
 fn plan_that_cuts_into_a_sphere_is_reported_as_not_collision_free() {
     let (obstacles, mut config) = sphere_on_the_ideal_path();
     config.safety.rounds = 0;
     let result = plan(map_of(&obstacles), config);
-    let clearance = exact_clearance(&result, &obstacles);
+    let rejection = result.braking.as_ref().expect("the plan is refused");
+    assert_eq!(rejection.reason, Rejected::Collides);
+    let clearance = exact_clearance_of(&rejection.plan.positions, &obstacles);
     assert!(
         clearance < config.drone_radius_m,
         "without the safety pass the plan should touch the sphere, clearance {clearance:.3} m"
     );
-    assert!(!result.collision_free);
+    assert!(rejection.min_clearance_m < config.drone_radius_m);
     assert!(
-        (result.min_clearance_m - clearance).abs() < 0.1,
+        (rejection.min_clearance_m - clearance).abs() < 0.1,
         "the planner reports {:.3} m, the exact clearance is {clearance:.3} m",
-        result.min_clearance_m
+        rejection.min_clearance_m
     );
+    // What it returns instead is the braking trajectory: clear of the sphere, within limits.
+    assert!(result.collision_free && result.limits.within_limits);
+    assert!(exact_clearance(&result, &obstacles) >= config.drone_radius_m);
+    assert!(result.trajectory.velocities.last().unwrap().norm() < 1e-9);
 }
 
 #[test]

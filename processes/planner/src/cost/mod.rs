@@ -1,4 +1,5 @@
-//! The four cost terms of the paper's objective `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`.
+//! The four cost terms of the paper's objective `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`,
+//! and `λ_lim J_lim`, the penalty on the vehicle's limits.
 //!
 //! A trajectory is a flat `[x0, y0, z0, x1, ...]` slice of `n` points spaced `dt` apart; point 0
 //! is the drone's current position and is not a variable, so every gradient leaves its three
@@ -9,6 +10,7 @@
 //! All terms are time averages over the horizon (`1/t_f ∫ ... dt`, i.e. `1/(n-1) Σ` over the
 //! free points), as the paper writes `J_shot`; this keeps the weights independent of `n`.
 
+pub mod limits;
 pub mod obstacle;
 pub mod occlusion;
 pub mod shot;

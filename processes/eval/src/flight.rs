@@ -107,12 +107,19 @@ pub struct Flight {
     pub iterations: Vec<usize>,
     /// Whether every plan stayed within the planner's dynamic limits.
     pub within_limits: bool,
+    /// Plans (as flown: a refused plan's braking trajectory) within the planner's speed,
+    /// acceleration and jerk limits, from the drone's velocity at their start.
+    pub plans_within_limits: usize,
     /// Plans whose descent came within the safety margin of the map, so that the planner's
     /// safety pass raised the obstacle weight.
     pub safety_passes: usize,
-    /// Plans the planner itself reported as not collision-free against its map. The planner
-    /// process refuses them and holds position; receding mode does the same.
+    /// Plans the planner refused (not collision-free against its map, or beyond the limits)
+    /// and replaced by a braking trajectory. The planner process publishes that braking
+    /// trajectory; both modes fly it.
     pub refused_plans: usize,
+    /// The first refused plan, as the planner last tried it, with the truth at its times (to
+    /// see what the planner would have flown).
+    pub first_refused: Option<Vec<PathSample>>,
 }
 
 /// Everything a flight shares between its cost settings.
@@ -135,6 +142,11 @@ impl Scene<'_> {
             actor_centre_m: self.world.actor.position_at(t),
             ideal_m: ideal_camera(&self.world.actor, self.shot, self.framing, t),
         }
+    }
+
+    /// Every point of `tr` with the truth at its time.
+    fn path(&self, tr: &TimedTrajectory) -> Vec<PathSample> {
+        (0..tr.positions.len()).map(|i| self.truth(tr, i)).collect()
     }
 
     /// The drone starts on `ξ_shot` at t = 0, moving with it.
@@ -184,17 +196,15 @@ pub fn single_plan(
             None,
         )
         .map_err(scene.plan_error(setting, 0.0))?;
-    let tr = &result.trajectory;
-    let samples = (0..tr.positions.len())
-        .map(|i| scene.truth(tr, i))
-        .collect();
     Ok(Flight {
-        samples,
+        samples: scene.path(&result.trajectory),
         plan_times_s: vec![result.compute_time_s],
         iterations: vec![result.iterations],
         within_limits: result.limits.within_limits,
+        plans_within_limits: usize::from(result.limits.within_limits),
         safety_passes: usize::from(result.safety_rounds > 0),
-        refused_plans: usize::from(!result.collision_free),
+        refused_plans: usize::from(result.braking.is_some()),
+        first_refused: result.braking.map(|r| scene.path(&r.plan)),
     })
 }
 
@@ -247,8 +257,10 @@ pub fn receding_horizon(
         plan_times_s: Vec::with_capacity(replans),
         iterations: Vec::with_capacity(replans),
         within_limits: true,
+        plans_within_limits: 0,
         safety_passes: 0,
         refused_plans: 0,
+        first_refused: None,
     };
     let mut next_fix = 0.0;
     let mut drone = scene.start_state();
@@ -287,16 +299,16 @@ pub fn receding_horizon(
         flight.plan_times_s.push(result.compute_time_s);
         flight.iterations.push(result.iterations);
         flight.within_limits &= result.limits.within_limits;
+        flight.plans_within_limits += usize::from(result.limits.within_limits);
         flight.safety_passes += usize::from(result.safety_rounds > 0);
-        // As the planner process: a plan that is not collision-free is refused, and the drone
-        // holds where it is (and the next plan starts cold).
-        let refused = !result.collision_free;
-        let tr = if refused {
-            flight.refused_plans += 1;
-            hold(&result.trajectory, drone.position)
-        } else {
-            result.trajectory
-        };
+        // As the planner process: a refused plan's braking trajectory is flown (and the next
+        // plan starts cold).
+        let refused = result.braking.is_some();
+        if let Some(r) = result.braking.filter(|_| flight.first_refused.is_none()) {
+            flight.first_refused = Some(scene.path(&r.plan));
+        }
+        flight.refused_plans += usize::from(refused);
+        let tr = result.trajectory;
         let t_next = t + replan_dt;
         let flown_until = if k + 1 == replans {
             t_next + 1e-9
@@ -316,11 +328,6 @@ pub fn receding_horizon(
         previous = (!refused).then_some(tr);
     }
     Ok(flight)
-}
-
-/// A trajectory that stays at `position` over the times of `plan`.
-fn hold(plan: &TimedTrajectory, position: Vector3<f64>) -> TimedTrajectory {
-    TimedTrajectory::from_positions(plan.t0, plan.dt, vec![position; plan.positions.len()])
 }
 
 /// Velocity of `tr` at `t` by linear interpolation of its sampled velocities.

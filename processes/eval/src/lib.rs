@@ -271,6 +271,7 @@ fn record(
         iterations_mean: flight.iterations.iter().sum::<usize>() as f64 / plans as f64,
         plans,
         within_limits: flight.within_limits,
+        plans_within_limits: flight.plans_within_limits,
         safety_passes: flight.safety_passes,
         refused_plans: flight.refused_plans,
     }

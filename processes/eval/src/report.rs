@@ -112,11 +112,11 @@ pub fn csv(runs: &[RunRecord]) -> String {
         "spheres,config,setting,visibility_pct,mean_shot_distance_m,forced_shot_distance_m,\
          min_clearance_m,collision,\
          plan_time_ms_mean,plan_time_ms_max,iterations_mean,plans,within_limits,safety_passes,\
-         refused_plans\n",
+         refused_plans,plans_within_limits\n",
     );
     for r in runs {
         s += &format!(
-            "{},{},{},{:.4},{:.6},{:.6},{:.6},{},{:.4},{:.4},{:.2},{},{},{},{}\n",
+            "{},{},{},{:.4},{:.6},{:.6},{:.6},{},{:.4},{:.4},{:.2},{},{},{},{},{}\n",
             r.spheres,
             r.config,
             r.setting.label(),
@@ -131,7 +131,8 @@ pub fn csv(runs: &[RunRecord]) -> String {
             r.plans,
             r.within_limits,
             r.safety_passes,
-            r.refused_plans
+            r.refused_plans,
+            r.plans_within_limits
         );
     }
     s

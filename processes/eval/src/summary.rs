@@ -24,6 +24,8 @@ pub struct RunRecord {
     pub iterations_mean: f64,
     pub plans: usize,
     pub within_limits: bool,
+    /// Plans within the planner's speed, acceleration and jerk limits.
+    pub plans_within_limits: usize,
     /// Plans that needed the planner's safety pass (see [`crate::flight::Flight`]).
     pub safety_passes: usize,
     /// Plans the planner reported as colliding with its map (refused).
@@ -75,6 +77,8 @@ pub struct Cell {
     pub iterations: Stats,
     /// Runs whose plans all stayed within the planner's dynamic limits.
     pub within_limits: usize,
+    /// Plans over the cell's runs within the limits.
+    pub plans_within_limits: usize,
     /// Plans over the cell's runs: all, those that needed the planner's safety pass, and those
     /// the planner flagged as colliding with its map (refused).
     pub plans: usize,
@@ -114,6 +118,7 @@ impl Table {
                     plan_time_ms_max: of().map(|r| r.plan_time_ms_max).fold(0.0, f64::max),
                     iterations: Stats::of(of().map(|r| r.iterations_mean)),
                     within_limits: of().filter(|r| r.within_limits).count(),
+                    plans_within_limits: of().map(|r| r.plans_within_limits).sum(),
                     plans: of().map(|r| r.plans).sum(),
                     safety_passes: of().map(|r| r.safety_passes).sum(),
                     refused_plans: of().map(|r| r.refused_plans).sum(),
@@ -142,7 +147,7 @@ impl Table {
         s += &"---|".repeat(self.levels.len());
         s += "\n";
         type Format = fn(&Cell) -> String;
-        let rows: [(&str, Format); 8] = [
+        let rows: [(&str, Format); 9] = [
             ("Actor visibility along trajectory, %", |c| {
                 format!("{:.1} ± {:.1}", c.visibility_pct.mean, c.visibility_pct.sd)
             }),
@@ -169,6 +174,14 @@ impl Table {
             }),
             ("Plans: safety pass / refused / all", |c| {
                 format!("{} / {} / {}", c.safety_passes, c.refused_plans, c.plans)
+            }),
+            ("Plans within speed, acceleration and jerk limits, %", |c| {
+                format!(
+                    "{:.1} ({} / {})",
+                    100.0 * c.plans_within_limits as f64 / c.plans as f64,
+                    c.plans_within_limits,
+                    c.plans
+                )
             }),
             ("Plan time, ms (worst)", |c| {
                 format!(

@@ -53,15 +53,30 @@ fn occlusion_aware_plan_through_the_densest_world_keeps_the_drone_body_clear() {
     assert!(m.visibility > 0.9, "visibility {}", m.visibility);
 }
 
+/// The colliding plan is refused, and the braking trajectory flown instead keeps clear.
 #[test]
 fn without_the_safety_pass_the_planner_flags_its_colliding_plan() {
     let mut planner = weight_50();
     planner.safety.rounds = 0;
-    let (flight, m) = fly_world_79(&planner);
+    let (flight, flown) = fly_world_79(&planner);
+    let refused = flight.first_refused.as_ref().expect("a refused plan");
+    let w = world::generate(
+        Table1Options::default().seed,
+        40,
+        79,
+        10.0,
+        &world::table1_shot(),
+        &planner.framing,
+    )
+    .unwrap();
+    let radius = Table1Options::default().drone_radius_m;
+    let m = metrics::score(&exact_world(&w), refused, radius);
     assert!(
         m.collision,
         "test premise: the descent alone collides here (clearance {:.3} m)",
         m.min_clearance_m
     );
     assert_eq!(flight.refused_plans, 1, "a colliding plan was not flagged");
+    assert!(!flown.collision, "the braking trajectory collides");
+    assert_eq!(flight.plans_within_limits, 1);
 }

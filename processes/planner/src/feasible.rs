@@ -34,9 +34,11 @@ const CLAMP_ROUNDS: usize = 30;
 /// acceleration there plus a critically damped correction of the position and velocity error,
 /// both poles at `exp(-dt/τ)`, then clamped to `|a| <= a_max`, `|a - a_{i-1}| <= j_max dt` and
 /// `|u_{i-1} + a dt| <= v_max`, three balls in acceleration space (alternating projections).
-/// Where no clamp acts the correction is zero and `out` is `xi`. The speed limit is not
-/// anticipated: a plan that asks for full speed at full acceleration can leave no acceleration
-/// within all three balls, and the projection then breaks the jerk limit (the check says so).
+/// Where no clamp acts the correction is zero and `out` is `xi`. The speed limit is
+/// anticipated: an acceleration that still pushes the speed up must be ramped down at the jerk
+/// limit, which adds `a_r²/(2 j_max)` of speed on the way, so that margin is kept below the
+/// limit (else a plan at full speed and full acceleration leaves no acceleration within all
+/// three balls, and the projection would break the jerk limit).
 pub fn project(
     xi: &[f64],
     start_velocity: Vector3<f64>,
@@ -98,7 +100,32 @@ fn clamp(
             }
         }
     }
-    a
+    // The speed after this step plus what ramping its outward acceleration down adds.
+    let reserve = |a: &Vector3<f64>| {
+        let u = velocity + a * dt;
+        let outward = a.dot(&u.try_normalize(1e-12).unwrap_or_default()).max(0.0);
+        u.norm() + outward * outward / (2.0 * lim.max_jerk_m_s3)
+    };
+    let (Some(previous), Some(along)) = (previous, velocity.try_normalize(1e-12)) else {
+        return a;
+    };
+    if reserve(&a) <= lim.max_speed_m_s {
+        return a;
+    }
+    // Blend toward the previous acceleration turned inward as far as the jerk limit allows
+    // (within the jerk and acceleration balls, as `a` is), keeping as much of `a` as the
+    // reserve allows.
+    let safe = previous - along * balls[2].1;
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..CLAMP_ROUNDS {
+        let mid = 0.5 * (lo + hi);
+        if reserve(&safe.lerp(&a, mid)) <= lim.max_speed_m_s {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    safe.lerp(&a, lo)
 }
 
 /// A stop from the drone's position and velocity: straight along the velocity, the
@@ -194,6 +221,31 @@ mod tests {
         assert_eq!(tr.velocities[0], v0);
         // It rejoins the plan.
         assert!((tr.positions[100] - point(&xi, 100)).norm() < 0.05);
+    }
+
+    #[test]
+    fn a_plan_faster_than_the_speed_limit_is_projected_within_all_limits() {
+        // The plan accelerates at 5 m/s² from 5 m/s to 10 m/s and holds it: the projection
+        // must ease off before the speed limit, not hit it at full acceleration.
+        let (dt, v0) = (0.1, Vector3::new(5.0, 0.0, 0.0));
+        let xi: Vec<f64> = (0..101)
+            .flat_map(|i| {
+                let t = i as f64 * dt;
+                let x = if t < 1.0 {
+                    5.0 * t + 2.5 * t * t
+                } else {
+                    7.5 + 10.0 * (t - 1.0)
+                };
+                [x, 0.0, 2.0]
+            })
+            .collect();
+        let mut out = vec![0.0; xi.len()];
+        let limits = DynamicLimits::default();
+        project(&xi, v0, dt, &limits, &mut out);
+        let positions = out.chunks_exact(3).map(Vector3::from_column_slice).collect();
+        let check = TimedTrajectory::from_start(0.0, dt, v0, positions).check_limits(&limits);
+        assert!(check.within_limits, "{check:?}");
+        assert!(check.max_speed_m_s > 7.0, "{check:?}");
     }
 
     #[test]

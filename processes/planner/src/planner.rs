@@ -346,6 +346,8 @@ struct Objective<'a> {
     occlusion: OcclusionCost<'a>,
     shot: ShotCost<'a>,
     limits: LimitCost,
+    /// The safety pass's multiplier of the limit weight (1 outside it).
+    limit_factor: f64,
 }
 
 impl Objective<'_> {
@@ -366,20 +368,21 @@ impl Objective<'_> {
             c.shot = self.shot.add_value_and_gradient(xi, w.shot, grad);
         }
         if on.limits {
-            c.limits = self.limits.add_value_and_gradient(xi, w.limits, grad);
+            let weight = w.limits * self.limit_factor;
+            c.limits = self.limits.add_value_and_gradient(xi, weight, grad);
         }
         c.total = c.smooth
             + w.obstacle * c.obstacle
             + w.occlusion * c.occlusion
             + w.shot * c.shot
-            + w.limits * c.limits;
+            + w.limits * self.limit_factor * c.limits;
         c
     }
 }
 
 impl Planner {
     /// The cost terms of a plan: `point_weights` are the safety pass's multipliers of the
-    /// obstacle term (`None` outside it).
+    /// obstacle term (`None` outside it), `limit_factor` its multiplier of the limit term.
     fn objective<'a>(
         config: &'a PlannerConfig,
         map: &'a SignedDistanceMap,
@@ -387,6 +390,7 @@ impl Planner {
         ideal: &'a [Vector3<f64>],
         start_velocity: Vector3<f64>,
         point_weights: Option<&'a [f64]>,
+        limit_factor: f64,
     ) -> Objective<'a> {
         let speed = SpeedWeight {
             dt: config.dt_s,
@@ -418,6 +422,7 @@ impl Planner {
                 start_velocity,
                 limits: config.limits.scaled(LIMIT_COST_AIM),
             },
+            limit_factor,
         }
     }
 
@@ -518,7 +523,7 @@ impl Planner {
 
         let v0 = request.drone.velocity;
         let objective =
-            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None);
+            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None, 1.0);
         let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
         let deadline = Some(started + Duration::from_secs_f64(self.config.budget_ms * 1e-3));
         let outcome = covariant_descent(
@@ -534,7 +539,9 @@ impl Planner {
         // Safety pass: raise the obstacle weight of the points too close to the map until the
         // plan clears it by the drone radius plus the margin (or by as much as its pinned
         // start does, if that is less). Each round's plan is projected within the limits
-        // first, and every projected plan that is valid is a candidate.
+        // first, and every projected plan that is valid is a candidate. A projection that
+        // still breaks a limit (it lags a plan far beyond them) raises the limit weight by the
+        // same factor for the next round.
         let safety = self.config.safety;
         let radius = self.config.drone_radius_m;
         let start_clearance = self.map.distance(&request.drone.position);
@@ -546,7 +553,7 @@ impl Planner {
         };
         let mut best_cost = f64::INFINITY;
         let mut last = (Rejected::Collides, 0.0, LimitCheck::default());
-        let mut safety_rounds = 0;
+        let (mut safety_rounds, mut limit_factor) = (0, 1.0);
         self.point_weights.fill(1.0);
         loop {
             let limits = &self.config.limits;
@@ -572,8 +579,8 @@ impl Planner {
                 };
                 last = (reason, clearance, check);
             }
-            if clearance >= needed || !self.config.costs.obstacle || safety_rounds >= safety.rounds
-            {
+            let clear = clearance >= needed || !self.config.costs.obstacle;
+            if (clear && within) || safety_rounds >= safety.rounds {
                 break;
             }
             if stop == StopReason::Budget || deadline.is_some_and(|d| Instant::now() >= d) {
@@ -582,13 +589,18 @@ impl Planner {
             }
             safety_rounds += 1;
             self.xi.copy_from_slice(&self.candidate);
-            raise_weights_near_the_map(
-                &self.map,
-                &self.xi,
-                needed,
-                safety.weight_factor,
-                &mut self.point_weights,
-            );
+            if !clear {
+                raise_weights_near_the_map(
+                    &self.map,
+                    &self.xi,
+                    needed,
+                    safety.weight_factor,
+                    &mut self.point_weights,
+                );
+            }
+            if !within {
+                limit_factor *= safety.weight_factor;
+            }
             let objective = Self::objective(
                 &self.config,
                 &self.map,
@@ -596,6 +608,7 @@ impl Planner {
                 &self.ideal,
                 v0,
                 Some(&self.point_weights),
+                limit_factor,
             );
             let outcome = covariant_descent(
                 &mut self.xi,

@@ -87,6 +87,7 @@ impl AutopilotStage {
                 setpoints = c.tx_setpoints,
                 holds = c.tx_hold_setpoints,
                 without_position = c.setpoints_without_position,
+                feedforward_clamped = c.feedforward_clamped,
                 malformed = c.rx_malformed,
                 offboard_entered = c.offboard_entered,
                 offboard_lost = c.offboard_lost,

@@ -88,6 +88,14 @@ pub struct AutopilotParams {
     /// Refused actor fixes consistent with each other, in a row, after which the gate follows
     /// them (the first fix was the wrong one).
     pub actor_reanchor_fixes: u32,
+    // issue 13: feed-forward limits
+    /// [m/s] the vehicle's speed limit, as the planner's `limits.max_speed_m_s`: a setpoint's
+    /// velocity feed-forward beyond it is clamped (and counted as a planner defect).
+    pub max_speed_m_s: f64,
+    /// [m/s²] the vehicle's acceleration limit, as the planner's
+    /// `limits.max_acceleration_m_s2`: a setpoint's acceleration feed-forward beyond it is
+    /// clamped (and counted).
+    pub max_acceleration_m_s2: f64,
 }
 
 impl Default for AutopilotParams {
@@ -118,6 +126,9 @@ impl Default for AutopilotParams {
             telemetry_time_tolerance_s: 0.5,
             max_actor_speed_m_s: 40.0,
             actor_reanchor_fixes: 5,
+            // issue 13: feed-forward limits (the planner's defaults)
+            max_speed_m_s: 7.5,
+            max_acceleration_m_s2: 5.0,
         }
     }
 }
@@ -219,6 +230,8 @@ impl AutopilotParams {
             ("heartbeat_timeout_s", self.heartbeat_timeout_s),
             ("peer_silence_s", self.peer_silence_s),
             ("takeoff_altitude_m", self.takeoff_altitude_m),
+            ("max_speed_m_s", self.max_speed_m_s),
+            ("max_acceleration_m_s2", self.max_acceleration_m_s2),
         ];
         for (key, v) in positive {
             check(
@@ -307,5 +320,13 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(same.validate().unwrap_err().key, "actor_gps_system_id");
+        let unlimited = AutopilotParams {
+            max_acceleration_m_s2: f64::INFINITY,
+            ..Default::default()
+        };
+        assert_eq!(
+            unlimited.validate().unwrap_err().key,
+            "max_acceleration_m_s2"
+        );
     }
 }

@@ -25,7 +25,7 @@ use crate::offboard::{
     offboard_mode_params, ModeEvent, ModePhase, OffboardControl, TakeoffSequence, TakeoffStep,
 };
 use crate::params::{AutopilotKind, AutopilotParams};
-use crate::setpoint::{SetpointEnu, SetpointSource};
+use crate::setpoint::{FeedForwardLimits, SetpointEnu, SetpointSource};
 use crate::telemetry::{Parsed, RxCounters, Telemetry};
 use crate::waits::{Wait, Waits};
 
@@ -56,6 +56,9 @@ pub struct LinkCounters {
     pub offboard_entered: u64,
     pub offboard_lost: u64,
     pub vehicle_heartbeat_timeouts: u64,
+    /// Setpoints whose velocity or acceleration feed-forward from the trajectory was beyond the
+    /// configured limits and was clamped: a defect of the planner (warned about once).
+    pub feedforward_clamped: u64,
 }
 
 /// Bus messages produced by one tick.
@@ -91,7 +94,13 @@ impl Session {
             params: params.clone(),
             boot_ns: now_ns,
             telemetry: Telemetry::new(params),
-            setpoints: SetpointSource::new(params.max_trajectory_age_s),
+            setpoints: SetpointSource::new(
+                params.max_trajectory_age_s,
+                FeedForwardLimits {
+                    max_speed_m_s: params.max_speed_m_s,
+                    max_acceleration_m_s2: params.max_acceleration_m_s2,
+                },
+            ),
             offboard: OffboardControl::new(
                 params.autopilot,
                 params.offboard_request_delay_s,
@@ -122,6 +131,7 @@ impl Session {
     pub fn counters(&self) -> LinkCounters {
         LinkCounters {
             rx: self.telemetry.counters,
+            feedforward_clamped: self.setpoints.clamped(),
             ..self.counters
         }
     }
@@ -281,8 +291,17 @@ impl Session {
             // Fell behind (a stalled loop): resume the cadence from now instead of bursting.
             self.next_setpoint_ns = now_ns + period;
         }
+        let clamped_before = self.setpoints.clamped();
         match self.setpoints.sample(now_ns, self.telemetry.pose()) {
             Some(sp) => {
+                if clamped_before == 0 && self.setpoints.clamped() > 0 {
+                    warn!(
+                        vel_enu_m_s = ?sp.vel_enu_m_s,
+                        acc_enu_m_s2 = ?sp.acc_enu_m_s2,
+                        "trajectory feed-forward beyond the vehicle limits: clamped (planner \
+                         defect, counted in feedforward_clamped)"
+                    );
+                }
                 out.push(self.setpoint_message(now_ns, &sp));
                 self.counters.tx_setpoints += 1;
                 self.counters.tx_hold_setpoints += sp.is_hold() as u64;

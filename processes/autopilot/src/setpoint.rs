@@ -8,7 +8,9 @@
 //! (constant deceleration along its velocity, position and velocity streamed), then the point
 //! where it came to rest — so it stops within about a second instead of overshooting a point
 //! it has already passed and flying back.
-//! A setpoint from an expired trajectory is never produced.
+//! A setpoint from an expired trajectory is never produced, and none carries a velocity or
+//! acceleration feed-forward beyond the vehicle's limits ([`FeedForwardLimits`]): a trajectory
+//! that asks for more is clamped and counted as a defect of the planner.
 
 use shared_types::{Invalid, Message, Trajectory};
 
@@ -77,6 +79,35 @@ pub fn sample_trajectory(traj: &Trajectory, t_ns: u64) -> SetpointEnu {
     }
 }
 
+/// The speed and acceleration the vehicle can fly: the planner's `DynamicLimits` as the link's
+/// params repeat them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeedForwardLimits {
+    pub max_speed_m_s: f64,
+    pub max_acceleration_m_s2: f64,
+}
+
+impl FeedForwardLimits {
+    /// Scales the setpoint's velocity and acceleration down to the limits' norms; whether either
+    /// was beyond them (a hold's absent acceleration is not).
+    pub fn clamp(&self, sp: &mut SetpointEnu) -> bool {
+        let limit = |v: &mut [f64; 3], max: f64| {
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let over = norm > max;
+            if over {
+                v.iter_mut().for_each(|x| *x *= max / norm);
+            }
+            over
+        };
+        let fast = limit(&mut sp.vel_enu_m_s, self.max_speed_m_s);
+        let hard = sp
+            .acc_enu_m_s2
+            .as_mut()
+            .is_some_and(|a| limit(a, self.max_acceleration_m_s2));
+        fast || hard
+    }
+}
+
 /// The vehicle's position, velocity and heading, for holds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
@@ -128,15 +159,26 @@ pub struct SetpointSource {
     trajectory: Option<Box<Trajectory>>,
     /// Where and when the current hold began; cleared when a trajectory is flown again.
     hold_at: Option<(Pose, u64)>,
+    limits: FeedForwardLimits,
+    /// Setpoints whose feed-forward was clamped to `limits`.
+    clamped: u64,
 }
 
 impl SetpointSource {
-    pub fn new(max_trajectory_age_s: f64) -> Self {
+    pub fn new(max_trajectory_age_s: f64, limits: FeedForwardLimits) -> Self {
         Self {
             max_age_ns: (max_trajectory_age_s * 1e9) as u64,
             trajectory: None,
             hold_at: None,
+            limits,
+            clamped: 0,
         }
+    }
+
+    /// Setpoints so far whose velocity or acceleration feed-forward was beyond the limits
+    /// (clamped before sending).
+    pub fn clamped(&self) -> u64 {
+        self.clamped
     }
 
     /// Offers the latest trajectory from the bus. Returns `Ok(true)` when it replaced the one
@@ -171,7 +213,8 @@ impl SetpointSource {
     pub fn sample(&mut self, now_ns: u64, vehicle: Option<Pose>) -> Option<SetpointEnu> {
         match self.check(now_ns) {
             Ok(t) => {
-                let sp = sample_trajectory(t, now_ns);
+                let mut sp = sample_trajectory(t, now_ns);
+                self.clamped += u64::from(self.limits.clamp(&mut sp));
                 self.hold_at = None;
                 Some(sp)
             }
@@ -219,6 +262,12 @@ pub(crate) mod tests {
     use shared_types::MAX_HORIZON_POINTS;
 
     const S: u64 = 1_000_000_000;
+
+    /// The planner's default limits.
+    const LIMITS: FeedForwardLimits = FeedForwardLimits {
+        max_speed_m_s: 7.5,
+        max_acceleration_m_s2: 5.0,
+    };
 
     /// A straight trajectory east at 2 m/s from (10, 20, 5), `n` points 0.1 s apart, yaw north.
     pub(crate) fn eastward(t_start_ns: u64, n: u32, seq: u64) -> Trajectory {
@@ -284,7 +333,7 @@ pub(crate) mod tests {
 
     #[test]
     fn setpoints_hold_the_vehicle_position_before_any_trajectory() {
-        let mut src = SetpointSource::new(1.0);
+        let mut src = SetpointSource::new(1.0, LIMITS);
         assert_eq!(src.sample(0, None), None, "no position: nothing to send");
         let sp = src.sample(0, Some(pose())).unwrap();
         assert_eq!(sp.kind, SetpointKind::Hold(HoldReason::NoTrajectory));
@@ -296,7 +345,7 @@ pub(crate) mod tests {
 
     #[test]
     fn setpoints_follow_a_fresh_trajectory() {
-        let mut src = SetpointSource::new(1.0);
+        let mut src = SetpointSource::new(1.0, LIMITS);
         assert_eq!(src.offer(&eastward(10 * S, 101, 1)), Ok(true));
         let sp = src.sample(10 * S + S / 2, Some(pose())).unwrap();
         assert_eq!(sp.kind, SetpointKind::Trajectory);
@@ -306,7 +355,7 @@ pub(crate) mod tests {
     #[test]
     fn setpoints_become_hold_when_trajectory_expires() {
         // A 1 s trajectory with a generous max age: past its last point it is not flown.
-        let mut src = SetpointSource::new(5.0);
+        let mut src = SetpointSource::new(5.0, LIMITS);
         src.offer(&eastward(10 * S, 11, 1)).unwrap();
         assert_eq!(
             src.sample(11 * S, Some(pose())).unwrap().kind,
@@ -321,7 +370,7 @@ pub(crate) mod tests {
 
     #[test]
     fn setpoints_become_hold_when_trajectory_is_not_refreshed() {
-        let mut src = SetpointSource::new(1.0);
+        let mut src = SetpointSource::new(1.0, LIMITS);
         src.offer(&eastward(10 * S, 101, 1)).unwrap();
         assert!(!src.sample(11 * S, Some(pose())).unwrap().is_hold());
         let sp = src.sample(11 * S + 1_000, Some(pose())).unwrap();
@@ -330,7 +379,7 @@ pub(crate) mod tests {
 
     #[test]
     fn a_hold_begun_at_speed_stops_where_braking_ends_not_behind_the_vehicle() {
-        let mut src = SetpointSource::new(1.0);
+        let mut src = SetpointSource::new(1.0, LIMITS);
         let moving = Pose {
             pos_enu_m: [0.0, 0.0, 5.0],
             vel_enu_m_s: [4.0, 0.0, 0.0],
@@ -383,7 +432,7 @@ pub(crate) mod tests {
 
     #[test]
     fn hold_keeps_the_position_where_it_began() {
-        let mut src = SetpointSource::new(1.0);
+        let mut src = SetpointSource::new(1.0, LIMITS);
         src.sample(0, Some(pose()));
         let drifted = Pose {
             pos_enu_m: [5.0, 5.0, 5.0],
@@ -403,7 +452,7 @@ pub(crate) mod tests {
 
     #[test]
     fn invalid_or_older_trajectories_do_not_replace_the_current_one() {
-        let mut src = SetpointSource::new(1.0);
+        let mut src = SetpointSource::new(1.0, LIMITS);
         src.offer(&eastward(10 * S, 101, 2)).unwrap();
         let mut bad = eastward(11 * S, 101, 3);
         bad.pos_enu_m[7][1] = f64::NAN;
@@ -412,5 +461,34 @@ pub(crate) mod tests {
         assert_eq!(src.offer(&eastward(10 * S, 101, 2)), Ok(false), "same");
         let sp = src.sample(10 * S, Some(pose())).unwrap();
         assert_eq!(sp.pos_enu_m, [10.0, 20.0, 5.0]);
+    }
+
+    #[test]
+    fn an_over_limit_feed_forward_is_clamped_to_the_limits_and_counted() {
+        let mut src = SetpointSource::new(1.0, LIMITS);
+        let mut fast = eastward(10 * S, 101, 1);
+        for i in 0..101 {
+            fast.vel_enu_m_s[i] = [9.0, 12.0, 0.0]; // 15 m/s
+            fast.acc_enu_m_s2[i] = [0.0, 0.0, -19.3];
+        }
+        src.offer(&fast).unwrap();
+        let sp = src.sample(10 * S, Some(pose())).unwrap();
+        assert_eq!(sp.kind, SetpointKind::Trajectory);
+        let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!((norm(sp.vel_enu_m_s) - 7.5).abs() < 1e-9, "{sp:?}");
+        assert!(
+            (sp.vel_enu_m_s[0] / sp.vel_enu_m_s[1] - 0.75).abs() < 1e-9,
+            "direction kept"
+        );
+        assert!(
+            (norm(sp.acc_enu_m_s2.unwrap()) - 5.0).abs() < 1e-9,
+            "{sp:?}"
+        );
+        assert_eq!(src.clamped(), 1);
+        // A trajectory within the limits is sent as it is and not counted.
+        src.offer(&eastward(11 * S, 101, 2)).unwrap();
+        let sp = src.sample(11 * S, Some(pose())).unwrap();
+        assert_eq!(sp.vel_enu_m_s, [2.0, 0.0, 0.0]);
+        assert_eq!(src.clamped(), 1);
     }
 }

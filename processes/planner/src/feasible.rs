@@ -242,7 +242,10 @@ mod tests {
         let mut out = vec![0.0; xi.len()];
         let limits = DynamicLimits::default();
         project(&xi, v0, dt, &limits, &mut out);
-        let positions = out.chunks_exact(3).map(Vector3::from_column_slice).collect();
+        let positions = out
+            .chunks_exact(3)
+            .map(Vector3::from_column_slice)
+            .collect();
         let check = TimedTrajectory::from_start(0.0, dt, v0, positions).check_limits(&limits);
         assert!(check.within_limits, "{check:?}");
         assert!(check.max_speed_m_s > 7.0, "{check:?}");

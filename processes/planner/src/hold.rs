@@ -3,6 +3,10 @@
 //! `main.rs` only feeds it and publishes what it decides.
 
 /// Why the planner is holding instead of planning (logged once per change).
+///
+/// For the plan's own outcomes ([`Hold::PlanCollides`], [`Hold::PlanExceedsLimits`]) the
+/// planner publishes its braking trajectory ([`crate::PlanResult::braking`]), which stops the
+/// drone within the limits; for the others a hold at the vehicle's position.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Hold {
     NoState,
@@ -11,8 +15,11 @@ pub enum Hold {
     StaleForecast,
     PlanFailed,
     /// The plan comes closer to the map than the drone's radius (after the planner's safety
-    /// pass); flying it would collide, holding does not.
+    /// pass); flying it would collide. The planner's braking trajectory is published instead.
     PlanCollides,
+    /// The plan breaks the vehicle's speed, acceleration or jerk limit even after the
+    /// planner's projection; the planner's braking trajectory is published instead.
+    PlanExceedsLimits,
 }
 
 /// How a plan came out, as far as the hold decision cares.
@@ -20,6 +27,7 @@ pub enum Hold {
 pub enum PlanOutcome {
     Flyable,
     Collides,
+    ExceedsLimits,
     Failed,
 }
 
@@ -59,6 +67,7 @@ pub fn decide(
         _ => match plan() {
             PlanOutcome::Flyable => None,
             PlanOutcome::Collides => Some(Hold::PlanCollides),
+            PlanOutcome::ExceedsLimits => Some(Hold::PlanExceedsLimits),
             PlanOutcome::Failed => Some(Hold::PlanFailed),
         },
     }
@@ -137,6 +146,10 @@ mod tests {
         let now = 10_000 * MS;
         let fresh = |outcome| decide(now, Some(now), Some(now - 10 * MS), AGES, || outcome);
         assert_eq!(fresh(PlanOutcome::Collides), Some(Hold::PlanCollides));
+        assert_eq!(
+            fresh(PlanOutcome::ExceedsLimits),
+            Some(Hold::PlanExceedsLimits)
+        );
         assert_eq!(fresh(PlanOutcome::Failed), Some(Hold::PlanFailed));
     }
 

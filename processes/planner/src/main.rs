@@ -1,13 +1,16 @@
 //! cinepilot-planner: re-plans the drone's trajectory every 200 ms (5 Hz) over the horizon from
 //! the latest actor forecast, vehicle state and shot; publishes `trajectory`. With no fresh
-//! forecast or state, or when the plan would collide with the map, it publishes a hold-position
-//! trajectory and says why, once (the decision is `cinepilot_planner::hold`).
+//! forecast or state it publishes a hold-position trajectory; when no plan is collision-free
+//! and within the vehicle's limits, the planner's braking trajectory (flagged `hold`); either
+//! way it says why, once (the decision is `cinepilot_planner::hold`).
 
 use cinepilot_planner::hold::{decide, HoldChange, HoldLog, MaxAges, PlanOutcome};
 use cinepilot_planner::params::{
     fill_hold, fill_message, forecast_samples, shot_from_message, transition, PlannerParams,
 };
-use cinepilot_planner::{ActorSample, DroneState, PlanRequest, Planner, PlannerConfig, Shot};
+use cinepilot_planner::{
+    ActorSample, DroneState, PlanRequest, Planner, PlannerConfig, Rejected, Shot,
+};
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{monotonic_ns, ActorForecast, Trajectory, VehicleState};
 use std::sync::Arc;
@@ -95,6 +98,7 @@ impl PlannerStage {
     /// One planning cycle: plan from fresh inputs and publish, or publish a hold.
     fn tick(&mut self, cycle: &mut Cycle<'_>) {
         let now = cycle.now_ns;
+        let mut braking_sent = false;
         let Self {
             planner,
             samples,
@@ -131,25 +135,38 @@ impl PlannerStage {
                             .recorder
                             .series("plan")
                             .record_ns((plan.compute_time_s * 1e9) as u64);
-                        if !plan.collision_free {
-                            tracing::debug!(
-                                clearance_m = plan.min_clearance_m,
-                                "plan refused: it collides with the map"
-                            );
-                            return PlanOutcome::Collides;
+                        // A refused plan's trajectory is the planner's braking trajectory:
+                        // published as a hold, never kept as the next warm start.
+                        let outcome = match plan.braking.as_deref() {
+                            None => PlanOutcome::Flyable,
+                            Some(r) => {
+                                tracing::debug!(
+                                    reason = ?r.reason,
+                                    clearance_m = r.min_clearance_m,
+                                    limits = ?r.limits,
+                                    "plan refused: braking"
+                                );
+                                match r.reason {
+                                    Rejected::Collides => PlanOutcome::Collides,
+                                    Rejected::ExceedsLimits => PlanOutcome::ExceedsLimits,
+                                }
+                            }
+                        };
+                        let sent = trajectories.send_with(
+                            f.stamp.t_origin_ns.min(s.stamp.t_origin_ns),
+                            |m| {
+                                fill_message(&plan.trajectory, &plan.actor_path, m);
+                                m.hold = u8::from(outcome != PlanOutcome::Flyable);
+                            },
+                        );
+                        match sent {
+                            Ok(_) => braking_sent = outcome != PlanOutcome::Flyable,
+                            Err(e) => tracing::warn!("cannot publish the trajectory: {e}"),
                         }
-                        let sent = trajectories
-                            .send_with(f.stamp.t_origin_ns.min(s.stamp.t_origin_ns), |m| {
-                                fill_message(&plan.trajectory, &plan.actor_path, m)
-                            });
-                        if let Err(e) = sent {
-                            tracing::warn!("cannot publish the trajectory: {e}");
+                        if outcome == PlanOutcome::Flyable {
+                            *previous = Some(plan.trajectory);
                         }
-                        if !plan.limits.within_limits {
-                            tracing::debug!(?plan.limits, "plan exceeds the vehicle limits");
-                        }
-                        *previous = Some(plan.trajectory);
-                        PlanOutcome::Flyable
+                        outcome
                     }
                     Err(e) => {
                         tracing::warn!("plan failed: {e}");
@@ -165,6 +182,8 @@ impl PlannerStage {
         }
         if why.is_some() {
             self.previous = None;
+        }
+        if why.is_some() && !braking_sent {
             if let Some(s) = &self.state {
                 let (points, dt_s) = (self.cfg.points, self.cfg.dt_s);
                 let sent = self.trajectories.send_with(s.stamp.t_origin_ns, |m| {

@@ -522,8 +522,15 @@ impl Planner {
         self.initialise(request, warm_start);
 
         let v0 = request.drone.velocity;
-        let objective =
-            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None, 1.0);
+        let objective = Self::objective(
+            &self.config,
+            &self.map,
+            &self.actor,
+            &self.ideal,
+            v0,
+            None,
+            1.0,
+        );
         let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
         let deadline = Some(started + Duration::from_secs_f64(self.config.budget_ms * 1e-3));
         let outcome = covariant_descent(

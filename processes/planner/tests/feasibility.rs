@@ -1,0 +1,122 @@
+//! Dynamically feasible plans (issue 13): every plan the planner returns starts at the drone's
+//! position and velocity and keeps within the speed, acceleration and jerk limits over its whole
+//! horizon, or is a braking trajectory that does; and a plan returns within its time budget.
+
+mod support;
+
+use std::sync::Arc;
+
+use cinepilot_planner::{
+    DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, SignedDistanceMap, StopReason,
+};
+use nalgebra::Vector3;
+use support::{drone_on_shot, side_shot, walking_actor, world_grid};
+use world::geometry::{Primitive, Sphere};
+
+/// Spheres scattered around the walking actor's shot, a few on the camera's side.
+fn spheres() -> Arc<SignedDistanceMap> {
+    let prims: Vec<Primitive> = (0..12)
+        .map(|k| {
+            let f = k as f64;
+            Primitive::Sphere(Sphere {
+                center: Vector3::new(2.0 + 2.1 * f, -6.0 + 3.0 * (f * 1.3).sin(), 1.0 + f % 3.0),
+                radius: 0.6 + 0.1 * (k % 4) as f64,
+            })
+        })
+        .collect();
+    Arc::new(SignedDistanceMap::from_primitives(world_grid(0.25), &prims, 5.0).unwrap())
+}
+
+fn plan_from(config: PlannerConfig, velocity: Vector3<f64>) -> PlanResult {
+    let (forecast, shot) = (walking_actor(), side_shot());
+    let on_shot = drone_on_shot(&shot, &forecast, &config.framing);
+    let drone = DroneState {
+        velocity,
+        ..on_shot
+    };
+    let mut planner = Planner::new(spheres(), config).unwrap();
+    let request = PlanRequest {
+        t0: 0.0,
+        drone,
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    planner.plan(&request, None).unwrap()
+}
+
+#[test]
+fn a_plan_starting_fast_away_from_the_shot_keeps_within_the_limits_from_its_first_segment() {
+    let config = PlannerConfig::default();
+    let limits = config.limits;
+    // The shot follows the actor east at 2 m/s; the drone flies west and up at 6.5 m/s.
+    let v0 = Vector3::new(-6.0, 0.0, 2.5);
+    let result = plan_from(config, v0);
+    let tr = &result.trajectory;
+    assert_eq!(
+        tr.velocities[0], v0,
+        "the plan starts at the drone's velocity"
+    );
+    assert!(result.limits.within_limits, "{:?}", result.limits);
+    assert!(result.collision_free);
+    // The first segment itself: its velocity differs from the drone's by at most a_max dt.
+    let first = (tr.positions[1] - tr.positions[0]) / tr.dt;
+    assert!(
+        (first - v0).norm() <= limits.max_acceleration_m_s2 * tr.dt + 1e-9,
+        "the first segment turns at {:.1} m/s²",
+        (first - v0).norm() / tr.dt
+    );
+    // Recomputed here, not taken from the planner: speed, acceleration and jerk everywhere.
+    let mut before = v0;
+    let mut accel_before: Option<Vector3<f64>> = None;
+    for w in tr.positions.windows(2) {
+        let after = (w[1] - w[0]) / tr.dt;
+        let accel = (after - before) / tr.dt;
+        assert!(after.norm() <= limits.max_speed_m_s);
+        assert!(accel.norm() <= limits.max_acceleration_m_s2);
+        if let Some(a) = accel_before {
+            assert!((accel - a).norm() / tr.dt <= limits.max_jerk_m_s3);
+        }
+        (before, accel_before) = (after, Some(accel));
+    }
+    assert!(result.braking.is_none(), "a flyable plan exists here");
+    // It still turns back to film: the end is near the shot.
+    let end = tr.positions.len() - 1;
+    assert!((tr.positions[end] - result.ideal_path[end]).norm() < 3.0);
+}
+
+#[test]
+fn a_plan_under_a_1_ms_budget_stops_on_the_budget_and_is_valid_or_braking() {
+    let mut config = PlannerConfig::default();
+    config.budget_ms = 1.0;
+    // A descent that would run for long: no convergence test stops it first.
+    config.optimizer.min_cost_decrease = 0.0;
+    config.optimizer.min_metric_gradient = 0.0;
+    config.optimizer.max_iterations = 100_000;
+    let result = plan_from(config, Vector3::new(2.0, 0.0, 0.0));
+    assert_eq!(result.stop, StopReason::Budget);
+    assert!(
+        result.compute_time_s < 0.02,
+        "took {:.1} ms",
+        result.compute_time_s * 1e3
+    );
+    assert!(result.limits.within_limits, "{:?}", result.limits);
+    assert!(result.collision_free || result.braking.is_some());
+    assert!(result
+        .trajectory
+        .positions
+        .iter()
+        .all(|p| p.iter().all(|x| x.is_finite())));
+}
+
+#[test]
+fn limit_and_budget_settings_that_cannot_work_are_refused_naming_the_field() {
+    let refused = |edit: fn(&mut PlannerConfig)| {
+        let mut c = PlannerConfig::default();
+        edit(&mut c);
+        c.validate().unwrap_err().to_string()
+    };
+    assert!(refused(|c| c.limits.max_jerk_m_s3 = 0.0).contains("limits.max_jerk_m_s3"));
+    assert!(refused(|c| c.limits.max_speed_m_s = f64::NAN).contains("limits.max_speed_m_s"));
+    assert!(refused(|c| c.budget_ms = -1.0).contains("budget_ms"));
+    assert!(refused(|c| c.budget_ms = f64::INFINITY).contains("budget_ms"));
+}

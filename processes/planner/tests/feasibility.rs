@@ -86,8 +86,10 @@ fn a_plan_starting_fast_away_from_the_shot_keeps_within_the_limits_from_its_firs
 
 #[test]
 fn a_plan_under_a_1_ms_budget_stops_on_the_budget_and_is_valid_or_braking() {
-    let mut config = PlannerConfig::default();
-    config.budget_ms = 1.0;
+    let mut config = PlannerConfig {
+        budget_ms: 1.0,
+        ..PlannerConfig::default()
+    };
     // A descent that would run for long: no convergence test stops it first.
     config.optimizer.min_cost_decrease = 0.0;
     config.optimizer.min_metric_gradient = 0.0;

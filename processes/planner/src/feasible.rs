@@ -184,6 +184,17 @@ pub fn braking(
 mod tests {
     use super::*;
 
+    /// `xi` projected, as a trajectory from `v0`.
+    fn projected(xi: &[f64], v0: Vector3<f64>, dt: f64, limits: &DynamicLimits) -> TimedTrajectory {
+        let mut out = vec![0.0; xi.len()];
+        project(xi, v0, dt, limits, &mut out);
+        let positions = out
+            .chunks_exact(3)
+            .map(Vector3::from_column_slice)
+            .collect();
+        TimedTrajectory::from_start(0.0, dt, v0, positions)
+    }
+
     #[test]
     fn a_plan_within_the_limits_is_projected_onto_itself() {
         let (dt, v0) = (0.1, Vector3::new(2.0, 0.0, 0.0));
@@ -207,14 +218,8 @@ mod tests {
         let xi: Vec<f64> = (0..101)
             .flat_map(|i| [0.0, 3.0 * i as f64 * dt, 2.0])
             .collect();
-        let mut out = vec![0.0; xi.len()];
         let limits = DynamicLimits::default();
-        project(&xi, v0, dt, &limits, &mut out);
-        let positions = out
-            .chunks_exact(3)
-            .map(Vector3::from_column_slice)
-            .collect();
-        let tr = TimedTrajectory::from_start(0.0, dt, v0, positions);
+        let tr = projected(&xi, v0, dt, &limits);
         let check = tr.check_limits(&limits);
         assert!(check.within_limits, "{check:?}");
         assert_eq!(tr.positions[0], Vector3::new(0.0, 0.0, 2.0));
@@ -239,14 +244,8 @@ mod tests {
                 [x, 0.0, 2.0]
             })
             .collect();
-        let mut out = vec![0.0; xi.len()];
         let limits = DynamicLimits::default();
-        project(&xi, v0, dt, &limits, &mut out);
-        let positions = out
-            .chunks_exact(3)
-            .map(Vector3::from_column_slice)
-            .collect();
-        let check = TimedTrajectory::from_start(0.0, dt, v0, positions).check_limits(&limits);
+        let check = projected(&xi, v0, dt, &limits).check_limits(&limits);
         assert!(check.within_limits, "{check:?}");
         assert!(check.max_speed_m_s > 7.0, "{check:?}");
     }

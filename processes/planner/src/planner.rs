@@ -43,8 +43,7 @@ pub struct CostWeights {
     pub obstacle: f64,
     pub occlusion: f64,
     pub shot: f64,
-    /// `J_lim` is zero within the limits, so its weight only sets how hard an excess is
-    /// pushed back; the projection removes what it leaves.
+    /// `J_lim` (zero within the limits): how hard an excess is pushed back.
     pub limits: f64,
 }
 
@@ -125,8 +124,8 @@ pub struct PlannerConfig {
     pub limits: DynamicLimits,
     pub safety: SafetyConfig,
     /// [ms] wall-clock time a plan may take: the descent and the safety pass stop when it is
-    /// spent and the best valid plan so far is returned (a braking trajectory if there is
-    /// none). The projection and the checks after the last step still run (a few hundred µs).
+    /// spent and the best valid plan so far is returned (else a braking trajectory); the
+    /// projection and checks of the last step still run.
     pub budget_ms: f64,
 }
 
@@ -271,13 +270,12 @@ pub enum Rejected {
     ExceedsLimits,
 }
 
-/// The plan the planner would not return, and why (the last one the safety pass tried).
+/// The plan the planner would not return (the last the safety pass tried), why, and its checks.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Rejection {
     pub reason: Rejected,
     /// The descent's plan projected within the limits (as far as the projection could).
     pub plan: TimedTrajectory,
-    /// Its clearance from the map and its limit check.
     pub min_clearance_m: f64,
     pub limits: LimitCheck,
 }
@@ -338,6 +336,14 @@ pub struct Planner {
     last_heading: f64,
 }
 
+/// What a plan's cost terms borrow from the planner: configuration, map, actor and ideal paths.
+type ObjectiveParts<'a> = (
+    &'a PlannerConfig,
+    &'a SignedDistanceMap,
+    &'a [Vector3<f64>],
+    &'a [Vector3<f64>],
+);
+
 /// The cost terms of one plan, borrowing the planner's buffers.
 struct Objective<'a> {
     config: &'a PlannerConfig,
@@ -384,10 +390,7 @@ impl Planner {
     /// The cost terms of a plan: `point_weights` are the safety pass's multipliers of the
     /// obstacle term (`None` outside it), `limit_factor` its multiplier of the limit term.
     fn objective<'a>(
-        config: &'a PlannerConfig,
-        map: &'a SignedDistanceMap,
-        actor: &'a [Vector3<f64>],
-        ideal: &'a [Vector3<f64>],
+        (config, map, actor, ideal): ObjectiveParts<'a>,
         start_velocity: Vector3<f64>,
         point_weights: Option<&'a [f64]>,
         limit_factor: f64,
@@ -522,15 +525,8 @@ impl Planner {
         self.initialise(request, warm_start);
 
         let v0 = request.drone.velocity;
-        let objective = Self::objective(
-            &self.config,
-            &self.map,
-            &self.actor,
-            &self.ideal,
-            v0,
-            None,
-            1.0,
-        );
+        let parts = (&self.config, &*self.map, &self.actor[..], &self.ideal[..]);
+        let objective = Self::objective(parts, v0, None, 1.0);
         let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
         let deadline = Some(started + Duration::from_secs_f64(self.config.budget_ms * 1e-3));
         let outcome = covariant_descent(
@@ -545,10 +541,9 @@ impl Planner {
 
         // Safety pass: raise the obstacle weight of the points too close to the map until the
         // plan clears it by the drone radius plus the margin (or by as much as its pinned
-        // start does, if that is less). Each round's plan is projected within the limits
-        // first, and every projected plan that is valid is a candidate. A projection that
-        // still breaks a limit (it lags a plan far beyond them) raises the limit weight by the
-        // same factor for the next round.
+        // start does, if that is less). Each round's plan is projected within the limits first;
+        // every valid projection is a candidate; one still beyond a limit (it lags a plan far
+        // beyond them) raises the limit weight by the same factor for the next round.
         let safety = self.config.safety;
         let radius = self.config.drone_radius_m;
         let start_clearance = self.map.distance(&request.drone.position);
@@ -608,15 +603,7 @@ impl Planner {
             if !within {
                 limit_factor *= safety.weight_factor;
             }
-            let objective = Self::objective(
-                &self.config,
-                &self.map,
-                &self.actor,
-                &self.ideal,
-                v0,
-                Some(&self.point_weights),
-                limit_factor,
-            );
+            let objective = Self::objective(parts, v0, Some(&self.point_weights), limit_factor);
             let outcome = covariant_descent(
                 &mut self.xi,
                 &self.metric,

@@ -553,7 +553,7 @@ impl Planner {
             max_iterations: safety.iterations,
             ..self.config.optimizer
         };
-        let mut best_cost = f64::INFINITY;
+        let mut best: Option<CostBreakdown> = None;
         let mut last = (Rejected::Collides, 0.0, LimitCheck::default());
         let (mut safety_rounds, mut limit_factor) = (0, 1.0);
         self.point_weights.fill(1.0);
@@ -566,11 +566,9 @@ impl Planner {
             let check = self.checked.check_limits(limits);
             let within = check.within_limits;
             if clearance >= allowed && within {
-                let cost = objective
-                    .evaluate(&self.candidate, &mut self.scratch_grad)
-                    .total;
-                if cost < best_cost {
-                    best_cost = cost;
+                let costs = objective.evaluate(&self.candidate, &mut self.scratch_grad);
+                if best.is_none_or(|b| costs.total < b.total) {
+                    best = Some(costs);
                     self.best.copy_from_slice(&self.candidate);
                 }
             } else {
@@ -616,7 +614,7 @@ impl Planner {
             stop = outcome.stop;
         }
 
-        let (trajectory, braking) = if best_cost.is_finite() {
+        let (trajectory, braking) = if best.is_some() {
             let positions = self
                 .best
                 .chunks_exact(3)
@@ -641,7 +639,8 @@ impl Planner {
             };
             (stop, Some(Box::new(rejection)))
         };
-        let final_costs = objective.evaluate(&self.best, &mut self.scratch_grad);
+        let final_costs =
+            best.unwrap_or_else(|| objective.evaluate(&self.best, &mut self.scratch_grad));
         let clearance = path_clearance(&self.map, &self.best);
         let limits = trajectory.check_limits(&self.config.limits);
         Ok(PlanResult {

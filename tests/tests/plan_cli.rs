@@ -98,7 +98,7 @@ fn each_absurd_scenario_exits_2_naming_its_field_and_writes_no_plan() {
         (
             "an actor 1e30 m away",
             |v| v["actor"]["path"][1] = serde_json::json!([12.0, 1e30, 0.0, 1.0]),
-            "actor.path[1]",
+            "actor.path",
         ),
     ];
     for (what, edit, field) in cases {

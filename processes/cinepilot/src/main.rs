@@ -82,8 +82,9 @@ enum Command {
     /// and write the timed trajectory, ideal shot path, costs, iterations and plan time.
     ///
     /// Exit codes: 0 the plan is valid (collision-free, within the vehicle's limits, finite);
-    /// 1 a plan was written but must not be flown (the report says why); 2 the scenario was
-    /// refused (the message names the file and the field to fix).
+    /// 1 what was written must not be flown as a plan (a braking stop because no valid plan was
+    /// found, or a plan that collides or breaks the limits; the report and stderr say why); 2 the
+    /// scenario was refused (the message names the file and the field to fix).
     Plan {
         /// The scenario: map, actor path, shot, drone state and planner settings (JSON).
         #[arg(long, value_name = "FILE")]
@@ -186,6 +187,12 @@ fn plan(scenario: &std::path::Path, out: &std::path::Path) -> Result<ExitCode, S
             .all(|v| v.is_finite())
     });
     let mut faults = Vec::new();
+    if let Some(b) = &report.braking {
+        faults.push(format!(
+            "no plan was both collision-free and within the limits ({:?}: clearance {:.2} m, speed {:.2} m/s, acceleration {:.2} m/s²); the trajectory written is a braking stop",
+            b.reason, b.min_clearance_m, b.limits.max_speed_m_s, b.limits.max_acceleration_m_s2
+        ));
+    }
     if !finite {
         faults.push("it has values that are not finite".to_string());
     }

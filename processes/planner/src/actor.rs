@@ -18,6 +18,10 @@ pub struct ActorSample {
 }
 
 /// Checks that a forecast is usable: non-empty, finite, times strictly increasing.
+/// Faster than anything filmed or flown, m/s.
+pub const MAX_SPEED_M_S: f64 = 1000.0;
+
+/// Refuses an empty forecast, one with a non-finite, unordered or out-of-range sample.
 pub fn validate(forecast: &[ActorSample]) -> Result<(), PlanError> {
     if forecast.is_empty() {
         return Err(PlanError::EmptyForecast);
@@ -29,6 +33,19 @@ pub fn validate(forecast: &[ActorSample]) -> Result<(), PlanError> {
         {
             return Err(PlanError::NotFinite {
                 what: "actor forecast",
+            });
+        }
+        let (at, speed) = (s.position.norm(), s.velocity.norm());
+        if at > crate::map::MAX_COORDINATE_M {
+            return Err(PlanError::OutOfRange {
+                what: "actor forecast position",
+                value: at,
+            });
+        }
+        if speed > MAX_SPEED_M_S {
+            return Err(PlanError::OutOfRange {
+                what: "actor forecast speed",
+                value: speed,
             });
         }
         if index > 0 && s.t <= forecast[index - 1].t {

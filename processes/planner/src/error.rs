@@ -18,6 +18,10 @@ pub enum PlanError {
     UnorderedForecast { index: usize, t: f64 },
     #[error("invalid planner configuration: {0}")]
     Config(String),
+    /// A position or speed no flight has (1e30 m from the origin), refused before it can make
+    /// every distance along the plan overflow.
+    #[error("{what} is out of range ({value:e})")]
+    OutOfRange { what: &'static str, value: f64 },
 }
 
 /// Failure to load or run a scenario file.

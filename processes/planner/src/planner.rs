@@ -4,273 +4,41 @@
 //! Everything the descent touches is allocated in [`Planner::new`]; a plan allocates only its
 //! result. The metric `M` depends on the horizon and the weights alone, so it is factored once
 //! when the planner is built and reused by every plan.
+//!
+//! Every plan it returns starts at the drone's position and velocity and is either collision-free
+//! and within the vehicle's limits, or a braking trajectory flagged as such
+//! ([`PlanResult::braking`]): the descent's plans are projected within the limits
+//! ([`crate::feasible::project`]) and checked against the map after every round of the safety
+//! pass, and the best valid one is kept. The descent and the safety pass stop when the time
+//! budget ([`PlannerConfig::budget_ms`]) is spent.
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::actor::{self, ActorSample};
 use crate::banded::{BandedCholesky, BandedSymmetric};
+pub use crate::config::{CostWeights, EnabledCosts, PlannerConfig, MAX_POINTS};
+use crate::cost::limits::LimitCost;
 use crate::cost::obstacle::ObstacleCost;
 use crate::cost::occlusion::OcclusionCost;
 use crate::cost::shot::ShotCost;
 use crate::cost::smooth::SmoothCost;
-use crate::cost::{point, SpeedWeight};
+use crate::cost::SpeedWeight;
 use crate::error::PlanError;
+use crate::feasible;
 use crate::optimizer::{covariant_descent, DescentBuffers, OptimizerConfig, StopReason};
+pub use crate::safety::SafetyConfig;
+use crate::safety::{path_clearance, raise_weights_near_the_map};
 use crate::sdf::SignedDistanceMap;
-use crate::shot::{ideal_path, Framing, Shot};
-use crate::trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};
+use crate::shot::{ideal_path, Shot};
+use crate::trajectory::{LimitCheck, TimedTrajectory};
 
-/// `λ1, λ2, λ3` of `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CostWeights {
-    pub obstacle: f64,
-    pub occlusion: f64,
-    pub shot: f64,
-}
-
-impl Default for CostWeights {
-    fn default() -> Self {
-        Self {
-            obstacle: 10.0,
-            occlusion: 10.0,
-            shot: 1.0,
-        }
-    }
-}
-
-/// Which optional terms are on (`J_smooth` always is).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EnabledCosts {
-    pub obstacle: bool,
-    pub occlusion: bool,
-    pub shot: bool,
-}
-
-impl Default for EnabledCosts {
-    fn default() -> Self {
-        Self {
-            obstacle: true,
-            occlusion: true,
-            shot: true,
-        }
-    }
-}
-
-/// The safety pass after the descent (see [`Planner::plan`]).
-///
-/// CHOMP's penalty is linear inside an (inflated) obstacle, so `J_obs` pulls a point out with a
-/// force bounded by `λ1 s_i / (n-1)` however deep it is; where `J_occ` (shortening a blocked
-/// sight line) and `J_shot` push harder, the descent settles inside the drone's radius. That
-/// penalty is an exact penalty of each point's constraint "clearance >= drone radius": beyond a
-/// finite weight (the force the other terms exert there) its minimum is feasible. So while the
-/// plan comes within `margin_m` of touching the map, the obstacle weight of the points that do
-/// (both ends of each segment too close) is multiplied by `weight_factor` and the descent
-/// resumed from the plan for at most `iterations` steps, up to `rounds` times. Only those
-/// points' weights rise, so the rest of the plan keeps its trade-offs (raising `λ1` for the
-/// whole plan pushed it away from every obstacle within `ε_obs` and lost visibility).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SafetyConfig {
-    /// Clearance beyond the drone radius a plan must keep from the map, or it is re-optimised
-    /// with a larger obstacle weight, m. The default covers the map's own error (half a voxel
-    /// of the default 0.25 m grid, more between voxel centres).
-    pub margin_m: f64,
-    /// Times the weights are raised at most (0: no safety pass, only the report).
-    pub rounds: usize,
-    /// Factor on a too-close point's obstacle weight per round.
-    pub weight_factor: f64,
-    /// Descent iterations per round at most.
-    pub iterations: usize,
-}
-
-impl Default for SafetyConfig {
-    fn default() -> Self {
-        Self {
-            margin_m: 0.25,
-            rounds: 8,
-            weight_factor: 4.0,
-            iterations: 25,
-        }
-    }
-}
-
-/// Most trajectory points a plan may have (the planner preallocates a few arrays of this length;
-/// `points = 1e9` used to abort on allocation).
-pub const MAX_POINTS: usize = 10_000;
-
-/// Everything a plan depends on besides the map and the request.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PlannerConfig {
-    /// Trajectory points `n`, the first pinned to the drone.
-    pub points: usize,
-    /// Spacing of the points, s.
-    pub dt_s: f64,
-    pub weights: CostWeights,
-    pub costs: EnabledCosts,
-    /// Weight of squared velocity in `J_smooth`. Off by default: it pulls every point toward
-    /// the start, so a camera following a moving actor would lag behind its shot.
-    pub smooth_velocity_weight: f64,
-    /// Weight of squared acceleration in `J_smooth`.
-    pub smooth_acceleration_weight: f64,
-    /// Margin over which the obstacle penalty ramps to zero, m.
-    pub obstacle_epsilon_m: f64,
-    /// Margin for the line of sight, m.
-    pub occlusion_epsilon_m: f64,
-    /// Quadrature samples along each camera-to-actor segment.
-    pub occlusion_samples: usize,
-    pub drone_radius_m: f64,
-    /// Radius of the sphere the drone keeps away from the actor, m.
-    pub actor_radius_m: f64,
-    /// Floor of the speed weighting of `J_obs` and `J_occ`, m/s.
-    #[serde(alias = "speed_floor_mps")]
-    pub speed_floor_m_s: f64,
-    /// Below this horizontal speed the actor's heading is held, m/s.
-    #[serde(alias = "heading_hold_speed_mps")]
-    pub heading_hold_speed_m_s: f64,
-    /// Lowest altitude (ENU z, m) the ideal shot path may ask for. A ground actor's GPS altitude
-    /// is noisy by metres; without a floor the shot's tilt above that noise can put the ideal
-    /// camera position near or below the ground. None: no floor.
-    #[serde(default)]
-    pub min_altitude_m: Option<f64>,
-    pub framing: Framing,
-    pub optimizer: OptimizerConfig,
-    pub limits: DynamicLimits,
-    pub safety: SafetyConfig,
-}
-
-impl Default for PlannerConfig {
-    fn default() -> Self {
-        Self {
-            points: 101,
-            dt_s: 0.1,
-            weights: CostWeights::default(),
-            costs: EnabledCosts::default(),
-            smooth_velocity_weight: 0.0,
-            smooth_acceleration_weight: 1.0,
-            obstacle_epsilon_m: 2.0,
-            occlusion_epsilon_m: 1.5,
-            occlusion_samples: 10,
-            drone_radius_m: 0.5,
-            actor_radius_m: 1.0,
-            speed_floor_m_s: 1.0,
-            heading_hold_speed_m_s: 0.3,
-            min_altitude_m: None,
-            framing: Framing::default(),
-            optimizer: OptimizerConfig::default(),
-            limits: DynamicLimits::default(),
-            safety: SafetyConfig::default(),
-        }
-    }
-}
-
-impl PlannerConfig {
-    /// Rejects configurations no plan could use, naming the field.
-    pub fn validate(&self) -> Result<(), PlanError> {
-        let bad = |field: &str, why: &str| Err(PlanError::Config(format!("{field}: {why}")));
-        if self.points < 4 {
-            return bad("points", "need at least 4");
-        }
-        if self.points > MAX_POINTS {
-            return bad(
-                "points",
-                &format!(
-                    "{} is more than the {MAX_POINTS} a plan may have",
-                    self.points
-                ),
-            );
-        }
-        let positive = [
-            ("dt_s", self.dt_s),
-            ("obstacle_epsilon_m", self.obstacle_epsilon_m),
-            ("occlusion_epsilon_m", self.occlusion_epsilon_m),
-            ("optimizer.eta", self.optimizer.eta),
-            ("framing.actor_height_m", self.framing.actor_height_m),
-            ("framing.vertical_fov_rad", self.framing.vertical_fov_rad),
-        ];
-        for (field, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, "must be a positive number");
-            }
-        }
-        let non_negative = [
-            ("weights.obstacle", self.weights.obstacle),
-            ("weights.occlusion", self.weights.occlusion),
-            ("weights.shot", self.weights.shot),
-            ("smooth_velocity_weight", self.smooth_velocity_weight),
-            (
-                "smooth_acceleration_weight",
-                self.smooth_acceleration_weight,
-            ),
-            ("drone_radius_m", self.drone_radius_m),
-            ("actor_radius_m", self.actor_radius_m),
-            ("speed_floor_m_s", self.speed_floor_m_s),
-            ("safety.margin_m", self.safety.margin_m),
-        ];
-        for (field, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(field, "must be a non-negative number");
-            }
-        }
-        // Beyond these the descent's steps overflow (a weight of 1e30 made every plan infinite).
-        let at_most = [
-            ("weights.obstacle", self.weights.obstacle, 1e6),
-            ("weights.occlusion", self.weights.occlusion, 1e6),
-            ("weights.shot", self.weights.shot, 1e6),
-            ("smooth_velocity_weight", self.smooth_velocity_weight, 1e6),
-            (
-                "smooth_acceleration_weight",
-                self.smooth_acceleration_weight,
-                1e6,
-            ),
-            ("optimizer.eta", self.optimizer.eta, 1e6),
-            ("dt_s", self.dt_s, 10.0),
-            ("drone_radius_m", self.drone_radius_m, 100.0),
-            ("actor_radius_m", self.actor_radius_m, 100.0),
-            ("obstacle_epsilon_m", self.obstacle_epsilon_m, 100.0),
-            ("occlusion_epsilon_m", self.occlusion_epsilon_m, 100.0),
-            ("safety.margin_m", self.safety.margin_m, 100.0),
-            ("speed_floor_m_s", self.speed_floor_m_s, 1e3),
-            ("framing.actor_height_m", self.framing.actor_height_m, 1e3),
-        ];
-        for (field, v, max) in at_most {
-            if v > max {
-                return bad(field, &format!("{v} is more than {max}"));
-            }
-        }
-        if self.dt_s < 1e-3 {
-            return bad("dt_s", "must be at least 1 ms");
-        }
-        if self.framing.vertical_fov_rad >= std::f64::consts::PI {
-            return bad("framing.vertical_fov_rad", "must be below pi");
-        }
-        if self.occlusion_samples > 1000 {
-            return bad("occlusion_samples", "at most 1000");
-        }
-        if self.smooth_velocity_weight == 0.0 && self.smooth_acceleration_weight == 0.0 {
-            return bad(
-                "smooth_velocity_weight",
-                "smoothness needs a velocity or acceleration weight",
-            );
-        }
-        if !(self.safety.weight_factor.is_finite() && self.safety.weight_factor > 1.0) {
-            return bad("safety.weight_factor", "must be a number above 1");
-        }
-        if self.occlusion_samples == 0 {
-            return bad("occlusion_samples", "need at least 1");
-        }
-        if self.min_altitude_m.is_some_and(|z| !z.is_finite()) {
-            return bad("min_altitude_m", "must be a finite number");
-        }
-        Ok(())
-    }
-}
+/// `J_lim` starts at this fraction of the vehicle's limits, so the descent's plans keep a
+/// little inside them and the projection has little to change.
+const LIMIT_COST_AIM: f64 = 0.9;
 
 /// [m] how much deeper than its start a plan of a drone that starts inside its radius of the map
 /// may go and still count as collision-free (the start point is pinned; the map's interpolation
@@ -305,7 +73,30 @@ pub struct CostBreakdown {
     pub obstacle: f64,
     pub occlusion: f64,
     pub shot: f64,
+    #[serde(default)]
+    pub limits: f64,
     pub total: f64,
+}
+
+/// What was wrong with the best plan the descent found, when the planner returns a braking
+/// trajectory instead.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rejected {
+    /// It came closer to the map than the drone's radius.
+    Collides,
+    /// It broke the speed, acceleration or jerk limit even after the projection.
+    ExceedsLimits,
+}
+
+/// The plan the planner would not return (the last the safety pass tried), why, and its checks.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rejection {
+    pub reason: Rejected,
+    /// The descent's plan projected within the limits (as far as the projection could).
+    pub plan: TimedTrajectory,
+    pub min_clearance_m: f64,
+    pub limits: LimitCheck,
 }
 
 /// A plan and how it was reached.
@@ -320,6 +111,7 @@ pub struct PlanResult {
     pub stop: StopReason,
     pub initial_costs: CostBreakdown,
     pub final_costs: CostBreakdown,
+    /// Of `trajectory`, from the drone's velocity at its start.
     pub limits: LimitCheck,
     /// Smallest distance from the drone's centre to an obstacle of the map anywhere along the
     /// plan (its points and the straight segments between them, sampled at half a voxel), m.
@@ -332,6 +124,10 @@ pub struct PlanResult {
     pub collision_free: bool,
     /// Rounds of the safety pass that ran (0: the descent's plan kept its clearance margin).
     pub safety_rounds: usize,
+    /// `Some`: no plan was both collision-free and within the limits, and `trajectory` is a
+    /// braking trajectory from the drone's state ([`crate::feasible::braking`]); this is the
+    /// last plan tried and what was wrong with it. It must not be kept as the next warm start.
+    pub braking: Option<Box<Rejection>>,
     /// Wall-clock time of the plan, s.
     pub compute_time_s: f64,
 }
@@ -349,10 +145,23 @@ pub struct Planner {
     ideal: Vec<Vector3<f64>>,
     buffers: DescentBuffers,
     scratch_grad: Vec<f64>,
+    /// The descent's plan projected within the limits, the best valid one so far, and the
+    /// candidate differentiated for its limit check.
+    candidate: Vec<f64>,
+    best: Vec<f64>,
+    checked: TimedTrajectory,
     /// The safety pass's multipliers of each point's obstacle term.
     point_weights: Vec<f64>,
     last_heading: f64,
 }
+
+/// What a plan's cost terms borrow from the planner: configuration, map, actor and ideal paths.
+type ObjectiveParts<'a> = (
+    &'a PlannerConfig,
+    &'a SignedDistanceMap,
+    &'a [Vector3<f64>],
+    &'a [Vector3<f64>],
+);
 
 /// The cost terms of one plan, borrowing the planner's buffers.
 struct Objective<'a> {
@@ -361,6 +170,9 @@ struct Objective<'a> {
     obstacle: ObstacleCost<'a>,
     occlusion: OcclusionCost<'a>,
     shot: ShotCost<'a>,
+    limits: LimitCost,
+    /// The safety pass's multiplier of the limit weight (1 outside it).
+    limit_factor: f64,
 }
 
 impl Objective<'_> {
@@ -380,21 +192,27 @@ impl Objective<'_> {
         if on.shot {
             c.shot = self.shot.add_value_and_gradient(xi, w.shot, grad);
         }
-        c.total = c.smooth + w.obstacle * c.obstacle + w.occlusion * c.occlusion + w.shot * c.shot;
+        if on.limits {
+            let weight = w.limits * self.limit_factor;
+            c.limits = self.limits.add_value_and_gradient(xi, weight, grad);
+        }
+        c.total = c.smooth
+            + w.obstacle * c.obstacle
+            + w.occlusion * c.occlusion
+            + w.shot * c.shot
+            + w.limits * self.limit_factor * c.limits;
         c
     }
 }
 
 impl Planner {
     /// The cost terms of a plan: `point_weights` are the safety pass's multipliers of the
-    /// obstacle term (`None` outside it).
+    /// obstacle term (`None` outside it), `limit_factor` its multiplier of the limit term.
     fn objective<'a>(
-        config: &'a PlannerConfig,
-        map: &'a SignedDistanceMap,
-        actor: &'a [Vector3<f64>],
-        ideal: &'a [Vector3<f64>],
+        (config, map, actor, ideal): ObjectiveParts<'a>,
         start_velocity: Vector3<f64>,
         point_weights: Option<&'a [f64]>,
+        limit_factor: f64,
     ) -> Objective<'a> {
         let speed = SpeedWeight {
             dt: config.dt_s,
@@ -420,6 +238,13 @@ impl Planner {
                 speed,
             },
             shot: ShotCost { ideal },
+            limits: LimitCost {
+                n: config.points,
+                dt: config.dt_s,
+                start_velocity,
+                limits: config.limits.scaled(LIMIT_COST_AIM),
+            },
+            limit_factor,
         }
     }
 
@@ -447,6 +272,9 @@ impl Planner {
             ideal: vec![Vector3::zeros(); n],
             buffers: DescentBuffers::new(n),
             scratch_grad: vec![0.0; 3 * n],
+            candidate: vec![0.0; 3 * n],
+            best: vec![0.0; 3 * n],
+            checked: TimedTrajectory::from_positions(0.0, config.dt_s, vec![Vector3::zeros(); n]),
             point_weights: vec![1.0; n],
             last_heading: 0.0,
         })
@@ -488,6 +316,23 @@ impl Planner {
                 what: "drone state",
             });
         }
+        for (what, value, max) in [
+            (
+                "drone position",
+                request.drone.position.norm(),
+                crate::map::MAX_COORDINATE_M,
+            ),
+            (
+                "drone speed",
+                request.drone.velocity.norm(),
+                actor::MAX_SPEED_M_S,
+            ),
+            ("plan start time", request.t0.abs(), 1e12),
+        ] {
+            if value > max {
+                return Err(PlanError::OutOfRange { what, value });
+            }
+        }
         let (n, dt) = (self.config.points, self.config.dt_s);
         let times = (0..n).map(|i| request.t0 + i as f64 * dt);
         for (i, t) in times.clone().enumerate() {
@@ -516,85 +361,144 @@ impl Planner {
         self.initialise(request, warm_start);
 
         let v0 = request.drone.velocity;
-        let objective =
-            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None);
+        let parts = (&self.config, &*self.map, &self.actor[..], &self.ideal[..]);
+        let objective = Self::objective(parts, v0, None, 1.0);
         let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
-        let mut outcome = covariant_descent(
+        let deadline = Some(started + Duration::from_secs_f64(self.config.budget_ms * 1e-3));
+        let outcome = covariant_descent(
             &mut self.xi,
             &self.metric,
             &self.config.optimizer,
+            deadline,
             &mut self.buffers,
             &mut |xi, grad| objective.evaluate(xi, grad).total,
         );
-        let mut iterations = outcome.iterations;
+        let (mut iterations, mut stop) = (outcome.iterations, outcome.stop);
 
         // Safety pass: raise the obstacle weight of the points too close to the map until the
         // plan clears it by the drone radius plus the margin (or by as much as its pinned
-        // start does, if that is less).
+        // start does, if that is less). Each round's plan is projected within the limits first;
+        // every valid projection is a candidate; one still beyond a limit (it lags a plan far
+        // beyond them) raises the limit weight by the same factor for the next round.
         let safety = self.config.safety;
+        let radius = self.config.drone_radius_m;
         let start_clearance = self.map.distance(&request.drone.position);
-        let needed = (self.config.drone_radius_m + safety.margin_m).min(start_clearance);
-        let mut clearance = path_clearance(&self.map, &self.xi);
-        let mut safety_rounds = 0;
+        let needed = (radius + safety.margin_m).min(start_clearance);
+        let allowed = radius.min(start_clearance - START_TOLERANCE_M);
         let round = OptimizerConfig {
             max_iterations: safety.iterations,
             ..self.config.optimizer
         };
+        let mut best: Option<CostBreakdown> = None;
+        let mut last = (Rejected::Collides, 0.0, LimitCheck::default());
+        let (mut safety_rounds, mut limit_factor) = (0, 1.0);
         self.point_weights.fill(1.0);
-        while self.config.costs.obstacle && clearance < needed && safety_rounds < safety.rounds {
+        loop {
+            let limits = &self.config.limits;
+            feasible::project(&self.xi, v0, dt, limits, &mut self.candidate);
+            let clearance = path_clearance(&self.map, &self.candidate);
+            self.checked
+                .set_from_start(request.t0, dt, v0, &self.candidate);
+            let check = self.checked.check_limits(limits);
+            let within = check.within_limits;
+            if clearance >= allowed && within {
+                let costs = objective.evaluate(&self.candidate, &mut self.scratch_grad);
+                if best.is_none_or(|b| costs.total < b.total) {
+                    best = Some(costs);
+                    self.best.copy_from_slice(&self.candidate);
+                }
+            } else {
+                let reason = if clearance < allowed {
+                    Rejected::Collides
+                } else {
+                    Rejected::ExceedsLimits
+                };
+                last = (reason, clearance, check);
+            }
+            let clear = clearance >= needed || !self.config.costs.obstacle;
+            if (clear && within) || safety_rounds >= safety.rounds {
+                break;
+            }
+            if stop == StopReason::Budget || deadline.is_some_and(|d| Instant::now() >= d) {
+                stop = StopReason::Budget;
+                break;
+            }
             safety_rounds += 1;
-            raise_weights_near_the_map(
-                &self.map,
-                &self.xi,
-                needed,
-                safety.weight_factor,
-                &mut self.point_weights,
-            );
-            let objective = Self::objective(
-                &self.config,
-                &self.map,
-                &self.actor,
-                &self.ideal,
-                v0,
-                Some(&self.point_weights),
-            );
-            outcome = covariant_descent(
+            self.xi.copy_from_slice(&self.candidate);
+            if !clear {
+                raise_weights_near_the_map(
+                    &self.map,
+                    &self.xi,
+                    needed,
+                    safety.weight_factor,
+                    &mut self.point_weights,
+                );
+            }
+            if !within {
+                limit_factor *= safety.weight_factor;
+            }
+            let objective = Self::objective(parts, v0, Some(&self.point_weights), limit_factor);
+            let outcome = covariant_descent(
                 &mut self.xi,
                 &self.metric,
                 &round,
+                deadline,
                 &mut self.buffers,
                 &mut |xi, grad| objective.evaluate(xi, grad).total,
             );
             iterations += outcome.iterations;
-            clearance = path_clearance(&self.map, &self.xi);
+            stop = outcome.stop;
         }
-        let objective =
-            Self::objective(&self.config, &self.map, &self.actor, &self.ideal, v0, None);
-        let final_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
 
-        let positions = self
-            .xi
-            .chunks_exact(3)
-            .map(Vector3::from_column_slice)
-            .collect();
-        let trajectory = TimedTrajectory::from_positions(request.t0, dt, positions);
+        let (trajectory, braking) = if best.is_some() {
+            let positions = self
+                .best
+                .chunks_exact(3)
+                .map(Vector3::from_column_slice)
+                .collect();
+            (
+                TimedTrajectory::from_start(request.t0, dt, v0, positions),
+                None,
+            )
+        } else {
+            let start = request.drone.position;
+            let stop = feasible::braking(request.t0, dt, n, start, v0, &self.config.limits);
+            for (i, p) in stop.positions.iter().enumerate() {
+                self.best[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
+            }
+            let (reason, min_clearance_m, limits) = last;
+            let rejection = Rejection {
+                reason,
+                plan: self.checked.clone(),
+                min_clearance_m,
+                limits,
+            };
+            (stop, Some(Box::new(rejection)))
+        };
+        let finite = |v: &[Vector3<f64>]| v.iter().all(|p| p.iter().all(|x| x.is_finite()));
+        if !(finite(&trajectory.positions)
+            && finite(&trajectory.velocities)
+            && finite(&trajectory.accelerations))
+        {
+            return Err(PlanError::NotFinite { what: "plan" });
+        }
+        let final_costs =
+            best.unwrap_or_else(|| objective.evaluate(&self.best, &mut self.scratch_grad));
+        let clearance = path_clearance(&self.map, &self.best);
         let limits = trajectory.check_limits(&self.config.limits);
         Ok(PlanResult {
             trajectory,
             ideal_path: self.ideal.clone(),
             actor_path: self.actor.clone(),
             iterations,
-            stop: outcome.stop,
+            stop,
             initial_costs,
             final_costs,
             limits,
             min_clearance_m: clearance,
-            collision_free: clearance
-                >= self
-                    .config
-                    .drone_radius_m
-                    .min(start_clearance - START_TOLERANCE_M),
+            collision_free: clearance >= allowed,
             safety_rounds,
+            braking,
             compute_time_s: started.elapsed().as_secs_f64(),
         })
     }
@@ -630,87 +534,8 @@ impl Planner {
     }
 }
 
-/// Smallest map distance along the piecewise-linear path through the points of `xi`, each
-/// segment sampled at most half a voxel apart (the interpolated map is smooth within a voxel,
-/// so a closer pass between samples is off by a small fraction of the voxel).
-fn path_clearance(map: &SignedDistanceMap, xi: &[f64]) -> f64 {
-    let start = map.distance(&point(xi, 0));
-    (0..xi.len() / 3 - 1)
-        .map(|i| segment_clearance(map, &point(xi, i), &point(xi, i + 1)))
-        .fold(start, f64::min)
-}
-
-/// Smallest map distance on the segment `a`-`b` (excluding `a`), sampled at half a voxel.
-fn segment_clearance(map: &SignedDistanceMap, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    let step = 0.5 * map.grid().voxel_size;
-    let length = (b - a).norm();
-    if !length.is_finite() {
-        return f64::NEG_INFINITY;
-    }
-    // A segment of a plan is a few metres; one of kilometres is checked more coarsely rather
-    // than for ever.
-    let samples = (length / step).ceil().clamp(1.0, MAX_SEGMENT_SAMPLES) as usize;
-    (1..=samples)
-        .map(|k| map.distance(&a.lerp(b, k as f64 / samples as f64)))
-        .fold(f64::INFINITY, f64::min)
-}
-
-/// Most samples of one segment in [`segment_clearance`].
-const MAX_SEGMENT_SAMPLES: f64 = 100_000.0;
-
-/// Multiplies by `factor` the obstacle weight of both ends of every segment that comes closer
-/// than `needed` to the map (the pinned start has no weight to raise).
-fn raise_weights_near_the_map(
-    map: &SignedDistanceMap,
-    xi: &[f64],
-    needed: f64,
-    factor: f64,
-    weights: &mut [f64],
-) {
-    let mut raised_last = false;
-    for i in 0..weights.len() - 1 {
-        if segment_clearance(map, &point(xi, i), &point(xi, i + 1)) < needed {
-            if i > 0 && !raised_last {
-                weights[i] *= factor;
-            }
-            weights[i + 1] *= factor;
-            raised_last = true;
-        } else {
-            raised_last = false;
-        }
-    }
-}
-
 /// Whether `previous` can warm-start a plan at `t0`: it must have begun by then and not yet
 /// ended (a stale plan extrapolated for seconds would start the descent far from anything).
 fn covers(previous: &TimedTrajectory, t0: f64) -> bool {
     previous.positions.len() >= 3 && previous.t0 <= t0 && t0 < previous.end_time()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::grid::GridSpec;
-    use world::geometry::{Primitive, Sphere};
-
-    #[test]
-    fn clearance_counts_a_sphere_cut_between_two_plan_points() {
-        let grid = GridSpec::from_bounds(
-            Vector3::new(-5.0, -5.0, -5.0),
-            Vector3::new(5.0, 5.0, 5.0),
-            0.25,
-        )
-        .unwrap();
-        let sphere = Primitive::Sphere(Sphere {
-            center: Vector3::zeros(),
-            radius: 1.0,
-        });
-        let map = SignedDistanceMap::from_primitives(grid, &[sphere], 5.0).unwrap();
-        // Both points are 2 m from the surface; the segment between them passes 0.2 m from it.
-        let (a, b) = (Vector3::new(-2.7, 1.2, 0.0), Vector3::new(2.7, 1.2, 0.0));
-        assert!(map.distance(&a) > 1.9 && map.distance(&b) > 1.9);
-        let xi: Vec<f64> = [a, b].iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-        let clearance = path_clearance(&map, &xi);
-        assert!((clearance - 0.2).abs() < 0.1, "clearance {clearance}");
-    }
 }

@@ -75,6 +75,9 @@ pub struct PlanReport {
     pub map_clearance_m: f64,
     pub collision_free: bool,
     pub safety_rounds: usize,
+    /// `Some` when no plan was both collision-free and within the limits: `trajectory` is then
+    /// a braking stop, and this says what was wrong with the last plan tried (and holds it).
+    pub braking: Option<Box<crate::planner::Rejection>>,
     /// Fraction of camera-to-actor segments that nothing blocks: primitives in exact geometry,
     /// and point clouds and the terrain by marching the segment through the distance map.
     pub actor_visibility: f64,
@@ -230,6 +233,7 @@ pub fn plan_scenario(path: &Path) -> Result<PlanReport, ScenarioError> {
         map_clearance_m: result.min_clearance_m,
         collision_free: result.collision_free,
         safety_rounds: result.safety_rounds,
+        braking: result.braking.clone(),
         actor_visibility: visible as f64 / tr.positions.len() as f64,
         min_primitive_clearance_m: clearance,
     })

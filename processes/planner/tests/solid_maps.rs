@@ -135,6 +135,8 @@ struct Flown {
     unresolved: usize,
     points: usize,
     collision_free: bool,
+    /// No plan was valid: the drone brakes (it started in unknown space or too fast).
+    braking: bool,
 }
 
 /// Plans `walks` with J_occ on and off. For each plan: samples (every 0.1 m along it) lower than
@@ -191,6 +193,7 @@ fn fly(
                 unresolved,
                 points: tr.len(),
                 collision_free: plan.collision_free,
+                braking: plan.braking.is_some(),
             });
         }
     }
@@ -241,11 +244,12 @@ fn check(results: &[Flown], what: &str) {
     let below: usize = results.iter().map(|r| r.below).sum();
     let worst = results.iter().map(|r| r.disagree).max().unwrap_or(0);
     let flagged = results.iter().filter(|r| !r.collision_free).count();
+    let braking = results.iter().filter(|r| r.braking).count();
     let unresolved: usize = results.iter().map(|r| r.unresolved).sum();
     let points: usize = results.iter().map(|r| r.points).sum();
     let share = unresolved as f64 / points as f64;
     eprintln!(
-        "{what}: {} plans, {below} samples too low, worst visibility disagreement {worst} points, {:.1} % of sight lines too close to the surface to tell, {flagged} flagged not collision-free",
+        "{what}: {} plans, {below} samples too low, worst visibility disagreement {worst} points, {:.1} % of sight lines too close to the surface to tell, {flagged} flagged not collision-free, {braking} braking",
         results.len(),
         100.0 * share
     );

@@ -1,0 +1,241 @@
+//! What a plan depends on besides the map and the request: the horizon, the cost weights and
+//! switches, the margins, the optimiser, the limits and the safety pass, and the checks that
+//! refuse a configuration no plan could use (naming the field).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::PlanError;
+use crate::optimizer::OptimizerConfig;
+use crate::safety::SafetyConfig;
+use crate::shot::Framing;
+use crate::trajectory::DynamicLimits;
+
+/// `λ1, λ2, λ3` of `J = J_smooth + λ1 J_obs + λ2 J_occ + λ3 J_shot`, and `λ_lim` of the limit
+/// penalty `J_lim` added to it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostWeights {
+    pub obstacle: f64,
+    pub occlusion: f64,
+    pub shot: f64,
+    /// `J_lim` (zero within the limits): how hard an excess is pushed back.
+    pub limits: f64,
+}
+
+impl Default for CostWeights {
+    fn default() -> Self {
+        Self {
+            obstacle: 10.0,
+            occlusion: 10.0,
+            shot: 1.0,
+            limits: 100.0,
+        }
+    }
+}
+
+/// Which optional terms are on (`J_smooth` always is).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnabledCosts {
+    pub obstacle: bool,
+    pub occlusion: bool,
+    pub shot: bool,
+    /// `J_lim` (off: only the projection keeps plans within the limits).
+    pub limits: bool,
+}
+
+impl Default for EnabledCosts {
+    fn default() -> Self {
+        Self {
+            obstacle: true,
+            occlusion: true,
+            shot: true,
+            limits: true,
+        }
+    }
+}
+
+/// Most trajectory points a plan may have (the planner preallocates a few arrays of this length;
+/// `points = 1e9` used to abort on allocation).
+pub const MAX_POINTS: usize = 10_000;
+
+/// Everything a plan depends on besides the map and the request.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Trajectory points `n`, the first pinned to the drone.
+    pub points: usize,
+    /// Spacing of the points, s.
+    pub dt_s: f64,
+    pub weights: CostWeights,
+    pub costs: EnabledCosts,
+    /// Weight of squared velocity in `J_smooth`. Off by default: it pulls every point toward
+    /// the start, so a camera following a moving actor would lag behind its shot.
+    pub smooth_velocity_weight: f64,
+    /// Weight of squared acceleration in `J_smooth`.
+    pub smooth_acceleration_weight: f64,
+    /// Margin over which the obstacle penalty ramps to zero, m.
+    pub obstacle_epsilon_m: f64,
+    /// Margin for the line of sight, m.
+    pub occlusion_epsilon_m: f64,
+    /// Quadrature samples along each camera-to-actor segment.
+    pub occlusion_samples: usize,
+    pub drone_radius_m: f64,
+    /// Radius of the sphere the drone keeps away from the actor, m.
+    pub actor_radius_m: f64,
+    /// Floor of the speed weighting of `J_obs` and `J_occ`, m/s.
+    #[serde(alias = "speed_floor_mps")]
+    pub speed_floor_m_s: f64,
+    /// Below this horizontal speed the actor's heading is held, m/s.
+    #[serde(alias = "heading_hold_speed_mps")]
+    pub heading_hold_speed_m_s: f64,
+    /// Lowest altitude (ENU z, m) the ideal shot path may ask for. A ground actor's GPS altitude
+    /// is noisy by metres; without a floor the shot's tilt above that noise can put the ideal
+    /// camera position near or below the ground. None: no floor.
+    #[serde(default)]
+    pub min_altitude_m: Option<f64>,
+    pub framing: Framing,
+    pub optimizer: OptimizerConfig,
+    pub limits: DynamicLimits,
+    pub safety: SafetyConfig,
+    /// [ms] wall-clock time a plan may take: the descent and the safety pass stop when it is
+    /// spent and the best valid plan so far is returned (else a braking trajectory); the
+    /// projection and checks of the last step still run.
+    pub budget_ms: f64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            points: 101,
+            dt_s: 0.1,
+            weights: CostWeights::default(),
+            costs: EnabledCosts::default(),
+            smooth_velocity_weight: 0.0,
+            smooth_acceleration_weight: 1.0,
+            obstacle_epsilon_m: 2.0,
+            occlusion_epsilon_m: 1.5,
+            occlusion_samples: 10,
+            drone_radius_m: 0.5,
+            actor_radius_m: 1.0,
+            speed_floor_m_s: 1.0,
+            heading_hold_speed_m_s: 0.3,
+            min_altitude_m: None,
+            framing: Framing::default(),
+            optimizer: OptimizerConfig::default(),
+            limits: DynamicLimits::default(),
+            safety: SafetyConfig::default(),
+            budget_ms: 50.0,
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// Rejects configurations no plan could use, naming the field.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let bad = |field: &str, why: &str| Err(PlanError::Config(format!("{field}: {why}")));
+        if self.points < 4 {
+            return bad("points", "need at least 4");
+        }
+        if self.points > MAX_POINTS {
+            return bad(
+                "points",
+                &format!(
+                    "{} is more than the {MAX_POINTS} a plan may have",
+                    self.points
+                ),
+            );
+        }
+        let positive = [
+            ("dt_s", self.dt_s),
+            ("obstacle_epsilon_m", self.obstacle_epsilon_m),
+            ("occlusion_epsilon_m", self.occlusion_epsilon_m),
+            ("optimizer.eta", self.optimizer.eta),
+            ("framing.actor_height_m", self.framing.actor_height_m),
+            ("framing.vertical_fov_rad", self.framing.vertical_fov_rad),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, "must be a positive number");
+            }
+        }
+        let non_negative = [
+            ("weights.obstacle", self.weights.obstacle),
+            ("weights.occlusion", self.weights.occlusion),
+            ("weights.shot", self.weights.shot),
+            ("smooth_velocity_weight", self.smooth_velocity_weight),
+            (
+                "smooth_acceleration_weight",
+                self.smooth_acceleration_weight,
+            ),
+            ("drone_radius_m", self.drone_radius_m),
+            ("actor_radius_m", self.actor_radius_m),
+            ("speed_floor_m_s", self.speed_floor_m_s),
+            ("safety.margin_m", self.safety.margin_m),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, "must be a non-negative number");
+            }
+        }
+        // Beyond these the descent's steps overflow (a weight of 1e30 made every plan infinite).
+        let at_most = [
+            ("weights.obstacle", self.weights.obstacle, 1e6),
+            ("weights.occlusion", self.weights.occlusion, 1e6),
+            ("weights.shot", self.weights.shot, 1e6),
+            ("smooth_velocity_weight", self.smooth_velocity_weight, 1e6),
+            (
+                "smooth_acceleration_weight",
+                self.smooth_acceleration_weight,
+                1e6,
+            ),
+            ("optimizer.eta", self.optimizer.eta, 1e6),
+            ("dt_s", self.dt_s, 10.0),
+            ("drone_radius_m", self.drone_radius_m, 100.0),
+            ("actor_radius_m", self.actor_radius_m, 100.0),
+            ("obstacle_epsilon_m", self.obstacle_epsilon_m, 100.0),
+            ("occlusion_epsilon_m", self.occlusion_epsilon_m, 100.0),
+            ("safety.margin_m", self.safety.margin_m, 100.0),
+            ("speed_floor_m_s", self.speed_floor_m_s, 1e3),
+            ("framing.actor_height_m", self.framing.actor_height_m, 1e3),
+        ];
+        for (field, v, max) in at_most {
+            if v > max {
+                return bad(field, &format!("{v} is more than {max}"));
+            }
+        }
+        if self.dt_s < 1e-3 {
+            return bad("dt_s", "must be at least 1 ms");
+        }
+        if self.framing.vertical_fov_rad >= std::f64::consts::PI {
+            return bad("framing.vertical_fov_rad", "must be below pi");
+        }
+        if self.occlusion_samples > 1000 {
+            return bad("occlusion_samples", "at most 1000");
+        }
+        if self.smooth_velocity_weight == 0.0 && self.smooth_acceleration_weight == 0.0 {
+            return bad(
+                "smooth_velocity_weight",
+                "smoothness needs a velocity or acceleration weight",
+            );
+        }
+        if !(self.safety.weight_factor.is_finite() && self.safety.weight_factor > 1.0) {
+            return bad("safety.weight_factor", "must be a number above 1");
+        }
+        if self.occlusion_samples == 0 {
+            return bad("occlusion_samples", "need at least 1");
+        }
+        if self.min_altitude_m.is_some_and(|z| !z.is_finite()) {
+            return bad("min_altitude_m", "must be a finite number");
+        }
+        // Feasibility and the budget (issue 13).
+        self.limits.validate().map_err(PlanError::Config)?;
+        if !(self.budget_ms.is_finite() && self.budget_ms > 0.0) {
+            return bad("budget_ms", "must be a positive number");
+        }
+        if !(self.weights.limits.is_finite() && self.weights.limits >= 0.0) {
+            return bad("weights.limits", "must be a non-negative number");
+        }
+        Ok(())
+    }
+}

@@ -9,7 +9,7 @@
 use std::f64::consts::PI;
 
 use cinepilot_planner::{
-    ActorSample, Framing, GridSpec, Shot, ShotParams, ShotScale, SignedDistanceMap,
+    ActorSample, DynamicLimits, Framing, GridSpec, Shot, ShotParams, ShotScale, SignedDistanceMap,
 };
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -241,6 +241,14 @@ pub fn generate(
         .map(|&t| ideal_camera(&actor, shot, framing, t))
         .collect();
     let drone_start = shot_path[0];
+    // Where the drone, starting on the shot at the shot's speed, would come to rest braking at
+    // the vehicle's acceleration limit: no sphere may stand in that path either.
+    let start_velocity = (shot_path[1] - shot_path[0]) / rules::CHECK_DT_S;
+    let stopping_m =
+        start_velocity.norm_squared() / (2.0 * DynamicLimits::default().max_acceleration_m_s2);
+    let drone_stop = start_velocity
+        .try_normalize(1e-9)
+        .map_or(drone_start, |d| drone_start + d * stopping_m);
 
     let (mut lo, mut hi) = (actor_path[0], actor_path[0]);
     for p in actor_path.iter().chain(&shot_path) {
@@ -261,7 +269,7 @@ pub fn generate(
                 rng.random_range(region_min.z..=region_max.z),
             );
             let radius = rng.random_range(rules::SPHERE_RADIUS_M.0..=rules::SPHERE_RADIUS_M.1);
-            if sphere_allowed(&center, radius, &actor_path, &drone_start) {
+            if sphere_allowed(&center, radius, &actor_path, &drone_start, &drone_stop) {
                 placed = Some(SphereSpec { center, radius });
                 break;
             }
@@ -285,16 +293,19 @@ pub fn generate(
 }
 
 /// The feasibility rule: a sphere keeps [`rules::ACTOR_GAP_M`] from the actor's body along the
-/// whole path and [`rules::DRONE_START_GAP_M`] from the drone's body at its start.
+/// whole path and [`rules::DRONE_START_GAP_M`] from the drone's body along its braking path at
+/// the start (`drone_start` to `drone_stop`): a drone that starts too fast to stop before a
+/// sphere at the vehicle's limits tests no planner.
 fn sphere_allowed(
     center: &Vector3<f64>,
     radius: f64,
     actor_path: &[Vector3<f64>],
     drone_start: &Vector3<f64>,
+    drone_stop: &Vector3<f64>,
 ) -> bool {
     let actor_keep = radius + rules::ACTOR_RADIUS_M + rules::ACTOR_GAP_M;
     let drone_keep = radius + rules::DRONE_RADIUS_M + rules::DRONE_START_GAP_M;
-    (center - drone_start).norm() >= drone_keep
+    point_segment_distance(center, drone_start, drone_stop) >= drone_keep
         && actor_path
             .windows(2)
             .all(|w| point_segment_distance(center, &w[0], &w[1]) >= actor_keep)
@@ -333,6 +344,24 @@ mod tests {
         let c = draw(8, 20, 3);
         assert_eq!(a, b);
         assert_ne!(a, c);
+    }
+
+    #[test]
+    fn a_sphere_in_the_drones_braking_path_at_the_start_is_not_allowed() {
+        let far_actor = [Vector3::new(0.0, 50.0, 1.0), Vector3::new(1.0, 50.0, 1.0)];
+        let (start, stop) = (Vector3::zeros(), Vector3::new(3.1, 0.0, 0.0));
+        // 2.5 m ahead of the start, 0.6 m off the path: clear of the start's 2 m bubble, in the
+        // way of the stop.
+        let ahead = Vector3::new(2.5, 0.6, 0.0);
+        assert!((ahead - start).norm() - 0.5 >= 0.5 + rules::DRONE_START_GAP_M);
+        assert!(!sphere_allowed(&ahead, 0.5, &far_actor, &start, &stop));
+        assert!(sphere_allowed(
+            &Vector3::new(-3.0, 0.0, 0.0),
+            0.5,
+            &far_actor,
+            &start,
+            &stop
+        ));
     }
 
     #[test]

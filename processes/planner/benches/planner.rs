@@ -23,20 +23,23 @@ use rand::{rngs::StdRng, Rng, SeedableRng};
 use support::{drone_on_shot, side_shot, walking_actor, world_grid};
 use world::geometry::{Primitive, Sphere};
 
+/// `count` random spheres around the scene, none within 2 m of the drone's start (a world the
+/// drone starts inside, or too close to stop before, times the braking fallback, not a plan).
 fn sphere_world(count: usize) -> Arc<SignedDistanceMap> {
     let mut rng = StdRng::seed_from_u64(count as u64);
-    let spheres: Vec<Primitive> = (0..count)
-        .map(|_| {
-            Primitive::Sphere(Sphere {
-                center: Vector3::new(
-                    rng.random_range(0.0..26.0),
-                    rng.random_range(-3.0..14.0),
-                    rng.random_range(0.0..6.0),
-                ),
-                radius: rng.random_range(0.5..2.0),
-            })
-        })
-        .collect();
+    let start = scene().2.position;
+    let mut spheres = Vec::with_capacity(count);
+    while spheres.len() < count {
+        let center = Vector3::new(
+            rng.random_range(0.0..26.0),
+            rng.random_range(-3.0..14.0),
+            rng.random_range(0.0..6.0),
+        );
+        let radius = rng.random_range(0.5..2.0);
+        if (center - start).norm() > radius + 2.0 {
+            spheres.push(Primitive::Sphere(Sphere { center, radius }));
+        }
+    }
     Arc::new(SignedDistanceMap::from_primitives(world_grid(0.25), &spheres, 5.0).unwrap())
 }
 

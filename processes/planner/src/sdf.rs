@@ -13,6 +13,8 @@
 
 use nalgebra::Vector3;
 
+use rayon::prelude::*;
+
 use crate::edt::{squared_distance_transform, EdtScratch};
 use crate::grid::GridSpec;
 use crate::occupancy::OccupancyGrid;
@@ -58,34 +60,37 @@ impl SignedDistanceMap {
     fn assemble(grid: GridSpec, truncation: f64, values: Vec<f32>) -> Self {
         let block_dims = grid.dims.map(|d| (d - 1).div_ceil(BLOCK));
         let [bx, by, bz] = block_dims;
-        let mut block_min = vec![f32::INFINITY; bx * by * bz];
         let [nx, ny, nz] = grid.dims;
-        // Each voxel lowers the block of every cell it is a corner of: the block of its own
-        // cell and, on a block's lower face, the block below along that axis.
-        let blocks_of = |i: usize, n_blocks: usize| {
-            let own = (i / BLOCK).min(n_blocks - 1);
-            let below = if i.is_multiple_of(BLOCK) && i > 0 {
-                (i - 1) / BLOCK
-            } else {
-                own
-            };
-            (below, own)
-        };
+        // Block `b` along an axis covers the cells b*BLOCK .. b*BLOCK+BLOCK-1, whose corners are
+        // the voxels b*BLOCK ..= b*BLOCK+BLOCK (clamped to the grid). The minimum over that box
+        // is separable: along x for every row, then along y, then along z.
+        let span = |b: usize, n: usize| (b * BLOCK)..=((b + 1) * BLOCK).min(n - 1);
+        let min = |a: f32, b: f32| if a < b { a } else { b };
+        let mut along_x = vec![f32::INFINITY; bx * ny * nz];
+        for (row, out) in values.chunks_exact(nx).zip(along_x.chunks_exact_mut(bx)) {
+            for (b, o) in out.iter_mut().enumerate() {
+                *o = row[span(b, nx)].iter().copied().fold(f32::INFINITY, min);
+            }
+        }
+        let mut along_y = vec![f32::INFINITY; bx * by * nz];
         for k in 0..nz {
-            let (kz0, kz1) = blocks_of(k, bz);
-            for j in 0..ny {
-                let (jy0, jy1) = blocks_of(j, by);
-                let row = &values[grid.index(0, j, k)..grid.index(0, j, k) + nx];
-                for (i, &v) in row.iter().enumerate() {
-                    let (ix0, ix1) = blocks_of(i, bx);
-                    for kb in [kz0, kz1] {
-                        for jb in [jy0, jy1] {
-                            for ib in [ix0, ix1] {
-                                let b = &mut block_min[ib + bx * (jb + by * kb)];
-                                *b = b.min(v);
-                            }
-                        }
+            for b in 0..by {
+                let out = &mut along_y[bx * (b + by * k)..bx * (b + by * k + 1)];
+                for j in span(b, ny) {
+                    let row = &along_x[bx * (j + ny * k)..bx * (j + ny * k + 1)];
+                    for (o, &v) in out.iter_mut().zip(row) {
+                        *o = min(*o, v);
                     }
+                }
+            }
+        }
+        let mut block_min = vec![f32::INFINITY; bx * by * bz];
+        let plane = bx * by;
+        for b in 0..bz {
+            let out = &mut block_min[plane * b..plane * (b + 1)];
+            for k in span(b, nz) {
+                for (o, &v) in out.iter_mut().zip(&along_y[plane * k..plane * (k + 1)]) {
+                    *o = min(*o, v);
                 }
             }
         }
@@ -139,14 +144,21 @@ impl SignedDistanceMap {
         );
 
         let (t, hf) = (truncation as f32, h as f32);
-        for ((out, &ins), &occ) in outside.iter_mut().zip(&inside).zip(occupied) {
-            let d = if occ {
-                -(ins.sqrt() - 0.5) * hf
-            } else {
-                (out.sqrt() - 0.5) * hf
-            };
-            *out = d.clamp(-t, t);
-        }
+        let slab = grid.dims[0] * grid.dims[1];
+        outside
+            .par_chunks_mut(slab)
+            .zip(inside.par_chunks(slab))
+            .zip(occupied.par_chunks(slab))
+            .for_each(|((outside, inside), occupied)| {
+                for ((out, &ins), &occ) in outside.iter_mut().zip(inside).zip(occupied) {
+                    let d = if occ {
+                        -(ins.sqrt() - 0.5) * hf
+                    } else {
+                        (out.sqrt() - 0.5) * hf
+                    };
+                    *out = d.clamp(-t, t);
+                }
+            });
         Ok(Self::assemble(grid, truncation, outside))
     }
 
@@ -347,6 +359,25 @@ fn boundary_features(occupied: &[bool], dims: [usize; 3], cap: f32) -> (Vec<f32>
 mod tests {
     use super::*;
     use world::geometry::{AxisAlignedBox, Sphere};
+
+    #[test]
+    fn a_lookup_skipped_by_the_block_minima_is_truly_beyond_its_limit() {
+        let (grid, prims) = world();
+        let map = SignedDistanceMap::from_primitives(grid, &prims, 3.0).unwrap();
+        let (mut skipped, mut total) = (0, 0);
+        for n in 0..20_000 {
+            let f = |k: f64| ((n as f64 * k).fract() - 0.5) * 14.0;
+            let p = Vector3::new(f(0.754_877_7), f(0.569_840_3), 0.6 * f(0.429_961_6) + 2.0);
+            for limit in [0.3, 1.0, 2.0] {
+                total += 1;
+                if map.distance_and_gradient_below(&p, limit).is_none() {
+                    skipped += 1;
+                    assert!(map.distance(&p) > limit, "{p:?} skipped below {limit}");
+                }
+            }
+        }
+        assert!(skipped > total / 10, "{skipped} of {total} skipped");
+    }
 
     fn world() -> (GridSpec, Vec<Primitive>) {
         let grid = GridSpec::from_bounds(

@@ -43,5 +43,5 @@ pub use planner::{
 };
 pub use scenario::{plan_scenario, PlanReport, Scenario};
 pub use sdf::SignedDistanceMap;
-pub use shot::{Framing, Shot, ShotParams, ShotScale};
+pub use shot::{Framing, Shot, ShotError, ShotParams, ShotScale};
 pub use trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};

@@ -90,13 +90,15 @@ impl PlannerStage {
             return;
         };
         let next = shot_from_message(&m, &self.cfg.framing);
-        let transition_ok = m.transition_s.is_finite() && (0.0..=600.0).contains(&m.transition_s);
-        if let Err(why) = next.validate("shot").and_then(|()| {
-            transition_ok.then_some(()).ok_or(format!(
+        let refused = match next.validate("shot") {
+            Err(e) => Some(e.to_string()),
+            Ok(()) if !(0.0..=600.0).contains(&m.transition_s) => Some(format!(
                 "shot.transition_s: {} is not in 0..600 s",
                 m.transition_s
-            ))
-        }) {
+            )),
+            Ok(()) => None,
+        };
+        if let Some(why) = refused {
             self.shots_refused += 1;
             tracing::warn!(
                 refused = self.shots_refused,

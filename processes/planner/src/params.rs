@@ -74,10 +74,9 @@ impl rt_config::Params for PlannerParams {
                 ),
             ));
         }
-        self.shot.validate("shot").map_err(|e| {
-            let (key, why) = e.split_once(": ").unwrap_or(("shot", &e));
-            ParamError::new(key, why.to_string())
-        })?;
+        self.shot
+            .validate("shot")
+            .map_err(|e| ParamError::new(e.field, e.message))?;
         for (key, v) in [
             ("max_forecast_age_ms", self.max_forecast_age_ms),
             ("max_state_age_ms", self.max_state_age_ms),

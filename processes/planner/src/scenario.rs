@@ -122,10 +122,10 @@ pub fn plan_scenario(path: &Path) -> Result<PlanReport, ScenarioError> {
         .collect();
     let forecast = actor::from_timed_positions(&timed);
     actor::validate(&forecast).map_err(|e| field("actor.path", e.to_string()))?;
-    scenario.shot.validate("shot").map_err(|e| {
-        let (key, why) = e.split_once(": ").unwrap_or(("shot", &e));
-        field(key, why.to_string())
-    })?;
+    scenario
+        .shot
+        .validate("shot")
+        .map_err(|e| field(&e.field, e.message))?;
     let (map, map_report) = scenario.map.build(path)?;
     let reach = |p: &Vector3<f64>| {
         let (lo, hi) = (

@@ -190,13 +190,30 @@ impl Shot {
     }
 }
 
+/// A shot field that is not a usable number: its path (`shot.params.scale`) and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct ShotError {
+    pub field: String,
+    pub message: String,
+}
+
+fn shot_error(at: &str, name: &str, message: String) -> ShotError {
+    ShotError {
+        field: format!("{at}.{name}"),
+        message,
+    }
+}
+
 impl ShotParams {
     /// Refuses parameters no camera position follows from, naming the field under `at`.
-    pub fn validate(&self, at: &str) -> Result<(), String> {
+    pub fn validate(&self, at: &str) -> Result<(), ShotError> {
         let f = self.scale.fraction();
         if !(f.is_finite() && f > 0.0 && f <= 1.0) {
-            return Err(format!(
-                "{at}.scale: the actor's share of the frame must be in (0, 1], got {f}"
+            return Err(shot_error(
+                at,
+                "scale",
+                format!("the actor's share of the frame must be in (0, 1], got {f}"),
             ));
         }
         for (name, v) in [
@@ -204,12 +221,16 @@ impl ShotParams {
             ("theta_rel_rad", self.theta_rel_rad),
         ] {
             if !v.is_finite() {
-                return Err(format!("{at}.{name}: must be a finite angle, got {v}"));
+                return Err(shot_error(
+                    at,
+                    name,
+                    format!("must be a finite angle, got {v}"),
+                ));
             }
         }
         for (name, v) in [("screen_x", self.screen_x), ("screen_y", self.screen_y)] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("{at}.{name}: must be in 0..1, got {v}"));
+                return Err(shot_error(at, name, format!("must be in 0..1, got {v}")));
             }
         }
         Ok(())
@@ -219,12 +240,16 @@ impl ShotParams {
 impl Shot {
     /// Refuses a shot whose parameters, rates or times are not usable numbers, naming the field
     /// under `at` (`shot.params.scale`, `shot.to.duration_s`).
-    pub fn validate(&self, at: &str) -> Result<(), String> {
+    pub fn validate(&self, at: &str) -> Result<(), ShotError> {
         let finite = |name: &str, v: f64| {
             if v.is_finite() {
                 Ok(())
             } else {
-                Err(format!("{at}.{name}: must be a finite number, got {v}"))
+                Err(shot_error(
+                    at,
+                    name,
+                    format!("must be a finite number, got {v}"),
+                ))
             }
         };
         match self {
@@ -252,8 +277,10 @@ impl Shot {
                 to.validate(&format!("{at}.to"))?;
                 finite("t_start", *t_start)?;
                 if !(duration_s.is_finite() && *duration_s >= 0.0) {
-                    return Err(format!(
-                        "{at}.duration_s: must be a non-negative number of seconds, got {duration_s}"
+                    return Err(shot_error(
+                        at,
+                        "duration_s",
+                        format!("must be a non-negative number of seconds, got {duration_s}"),
                     ));
                 }
                 Ok(())

@@ -112,11 +112,13 @@ impl BuildDistanceMap for MapSpec {
         let grid = GridSpec::from_bounds(lo, hi, self.voxel_size_m)
             .map_err(|e| field("map.voxel_size_m", e.to_string()))?;
         let primitives = self.primitives(file)?;
-        let clouds = self.load_clouds(file)?;
-        let terrain = self.terrain(file, &clouds)?;
         let mut occupied = None;
         let mut cloud_reports = Vec::new();
+        // The files are read (and a terrain triangulated) only when the map is built, not when
+        // the cache has it.
         let mut build = || -> Result<SignedDistanceMap, MapError> {
+            let clouds = self.load_clouds(file)?;
+            let terrain = self.terrain(file, &clouds)?;
             let primitives_only = clouds.is_empty() && terrain.is_none();
             if primitives_only && self.primitive_distance == PrimitiveDistance::Analytic {
                 return SignedDistanceMap::from_primitives(grid, &primitives, self.truncation_m);

@@ -82,14 +82,20 @@ impl OccupancyGrid {
         }
     }
 
-    /// Sets each voxel's flag from `f(voxel centre, current flag)`.
-    pub fn update(&mut self, mut f: impl FnMut(&Vector3<f64>, bool) -> bool) {
+    /// One flag per voxel, x fastest, to set.
+    pub fn occupied_mut(&mut self) -> &mut [bool] {
+        &mut self.occupied
+    }
+
+    /// Marks every voxel whose centre `inside` says is inside an obstacle.
+    pub fn mark_where(&mut self, inside: impl Fn(&Vector3<f64>) -> bool) {
         let g = self.grid;
         for k in 0..g.dims[2] {
             for j in 0..g.dims[1] {
                 for i in 0..g.dims[0] {
-                    let idx = g.index(i, j, k);
-                    self.occupied[idx] = f(&g.center(i, j, k), self.occupied[idx]);
+                    if inside(&g.center(i, j, k)) {
+                        self.occupied[g.index(i, j, k)] = true;
+                    }
                 }
             }
         }

@@ -193,12 +193,9 @@ impl SurfaceScans {
     /// Marks occupied every voxel a scan returned from, and with `unknown` every voxel behind a
     /// return that no scan saw free (unknown space is solid for collision, not for sight).
     pub fn apply(&self, occupancy: &mut OccupancyGrid, unknown: bool) {
-        let mut idx = 0;
-        occupancy.update(|_, was| {
-            let s = self.state[idx];
-            idx += 1;
-            was || s & HIT != 0 || (unknown && s & BEHIND != 0 && s & FREE == 0)
-        });
+        for (o, &s) in occupancy.occupied_mut().iter_mut().zip(&self.state) {
+            *o |= s & HIT != 0 || (unknown && s & BEHIND != 0 && s & FREE == 0);
+        }
     }
 
     /// Voxels behind a return that no scan saw: unknown.

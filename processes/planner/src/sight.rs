@@ -56,7 +56,7 @@ mod tests {
         .unwrap();
         let mut occ = OccupancyGrid::new(grid);
         // The ground (z <= 0) and a wall one voxel thick at x = 3.
-        occ.update(|c, _| c.z <= 0.0 || ((c.x - 3.0).abs() < 0.1 && c.z < 4.0));
+        occ.mark_where(|c| c.z <= 0.0 || ((c.x - 3.0).abs() < 0.1 && c.z < 4.0));
         let map = SignedDistanceMap::from_occupancy(&occ, 3.0).unwrap();
         let actor = Vector3::new(6.0, 0.0, 0.0);
         assert!(!line_of_sight_is_clear(

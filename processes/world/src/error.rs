@@ -24,6 +24,9 @@ pub enum MapError {
         offset: u64,
         message: String,
     },
+    /// The file reads, but what it holds cannot make a map (too few points, too wide a span).
+    #[error("map file '{}': {message}", path.display())]
+    Content { path: PathBuf, message: String },
     #[error("map file '{}': unsupported file type (expected .ply, .pcd, .xyz, .txt, .csv or .pgm)", path.display())]
     UnknownFormat { path: PathBuf },
     #[error("invalid map grid: {0}")]

@@ -45,9 +45,8 @@ pub fn terrain_from_points(
     cell_m: f64,
     path: &Path,
 ) -> Result<CloudTerrain, MapError> {
-    let bad = |message: String| MapError::Binary {
+    let bad = |message: String| MapError::Content {
         path: path.into(),
-        offset: 0,
         message,
     };
     if !(cell_m.is_finite() && cell_m > 0.0) {

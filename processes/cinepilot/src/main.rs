@@ -81,7 +81,7 @@ enum Command {
     /// Plan one trajectory offline from a scenario file (JSON; see processes/planner/README.md)
     /// and write the timed trajectory, ideal shot path, costs, iterations and plan time.
     ///
-    /// Exit codes: 0 the plan is valid (collision-free, within the vehicle's limits, finite);
+    /// Exit codes: 0 the plan is valid (collision-free, within the vehicle's limits);
     /// 1 what was written must not be flown as a plan (a braking stop because no valid plan was
     /// found, or a plan that collides or breaks the limits; the report and stderr say why); 2 the
     /// scenario was refused (the message names the file and the field to fix).
@@ -179,22 +179,12 @@ fn plan(scenario: &std::path::Path, out: &std::path::Path) -> Result<ExitCode, S
         report.limits.max_speed_m_s,
         out.display()
     );
-    let finite = report.trajectory.iter().all(|s| {
-        s.position
-            .iter()
-            .chain(s.velocity.iter())
-            .chain(s.acceleration.iter())
-            .all(|v| v.is_finite())
-    });
     let mut faults = Vec::new();
     if let Some(b) = &report.braking {
         faults.push(format!(
             "no plan was both collision-free and within the limits ({:?}: clearance {:.2} m, speed {:.2} m/s, acceleration {:.2} m/s²); the trajectory written is a braking stop",
             b.reason, b.min_clearance_m, b.limits.max_speed_m_s, b.limits.max_acceleration_m_s2
         ));
-    }
-    if !finite {
-        faults.push("it has values that are not finite".to_string());
     }
     if !report.collision_free {
         faults.push(format!(

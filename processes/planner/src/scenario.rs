@@ -152,16 +152,13 @@ pub fn plan_scenario(path: &Path) -> Result<PlanReport, ScenarioError> {
             ),
         ));
     }
-    if !scenario
-        .drone
-        .velocity
-        .iter()
-        .all(|v| v.is_finite() && v.abs() <= 1e3)
-    {
+    let speed = scenario.drone.velocity.norm();
+    if speed.is_nan() || speed > actor::MAX_SPEED_M_S {
         return Err(field(
             "drone.velocity",
             format!(
-                "must be finite and below 1000 m/s, got {:?}",
+                "must be finite and below {} m/s, got {:?}",
+                actor::MAX_SPEED_M_S,
                 scenario.drone.velocity
             ),
         ));

@@ -146,60 +146,68 @@ impl PlannerConfig {
                 ),
             );
         }
-        let positive = [
-            ("dt_s", self.dt_s),
-            ("obstacle_epsilon_m", self.obstacle_epsilon_m),
-            ("occlusion_epsilon_m", self.occlusion_epsilon_m),
-            ("optimizer.eta", self.optimizer.eta),
-            ("framing.actor_height_m", self.framing.actor_height_m),
-            ("framing.vertical_fov_rad", self.framing.vertical_fov_rad),
-        ];
-        for (field, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, "must be a positive number");
-            }
-        }
-        let non_negative = [
-            ("weights.obstacle", self.weights.obstacle),
-            ("weights.occlusion", self.weights.occlusion),
-            ("weights.shot", self.weights.shot),
-            ("smooth_velocity_weight", self.smooth_velocity_weight),
+        // Each number's floor (positive, or non-negative) and ceiling: beyond the ceilings the
+        // descent's steps overflow (a weight of 1e30 made every plan infinite).
+        let (positive, non_negative) = (true, false);
+        let ranges = [
+            ("dt_s", self.dt_s, positive, 10.0),
+            (
+                "obstacle_epsilon_m",
+                self.obstacle_epsilon_m,
+                positive,
+                100.0,
+            ),
+            (
+                "occlusion_epsilon_m",
+                self.occlusion_epsilon_m,
+                positive,
+                100.0,
+            ),
+            ("optimizer.eta", self.optimizer.eta, positive, 1e6),
+            (
+                "framing.actor_height_m",
+                self.framing.actor_height_m,
+                positive,
+                1e3,
+            ),
+            (
+                "framing.vertical_fov_rad",
+                self.framing.vertical_fov_rad,
+                positive,
+                f64::INFINITY,
+            ),
+            ("weights.obstacle", self.weights.obstacle, non_negative, 1e6),
+            (
+                "weights.occlusion",
+                self.weights.occlusion,
+                non_negative,
+                1e6,
+            ),
+            ("weights.shot", self.weights.shot, non_negative, 1e6),
+            (
+                "smooth_velocity_weight",
+                self.smooth_velocity_weight,
+                non_negative,
+                1e6,
+            ),
             (
                 "smooth_acceleration_weight",
                 self.smooth_acceleration_weight,
+                non_negative,
+                1e6,
             ),
-            ("drone_radius_m", self.drone_radius_m),
-            ("actor_radius_m", self.actor_radius_m),
-            ("speed_floor_m_s", self.speed_floor_m_s),
-            ("safety.margin_m", self.safety.margin_m),
+            ("drone_radius_m", self.drone_radius_m, non_negative, 100.0),
+            ("actor_radius_m", self.actor_radius_m, non_negative, 100.0),
+            ("speed_floor_m_s", self.speed_floor_m_s, non_negative, 1e3),
+            ("safety.margin_m", self.safety.margin_m, non_negative, 100.0),
         ];
-        for (field, v) in non_negative {
+        for (field, v, strictly_positive, max) in ranges {
+            if strictly_positive && !(v.is_finite() && v > 0.0) {
+                return bad(field, "must be a positive number");
+            }
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, "must be a non-negative number");
             }
-        }
-        // Beyond these the descent's steps overflow (a weight of 1e30 made every plan infinite).
-        let at_most = [
-            ("weights.obstacle", self.weights.obstacle, 1e6),
-            ("weights.occlusion", self.weights.occlusion, 1e6),
-            ("weights.shot", self.weights.shot, 1e6),
-            ("smooth_velocity_weight", self.smooth_velocity_weight, 1e6),
-            (
-                "smooth_acceleration_weight",
-                self.smooth_acceleration_weight,
-                1e6,
-            ),
-            ("optimizer.eta", self.optimizer.eta, 1e6),
-            ("dt_s", self.dt_s, 10.0),
-            ("drone_radius_m", self.drone_radius_m, 100.0),
-            ("actor_radius_m", self.actor_radius_m, 100.0),
-            ("obstacle_epsilon_m", self.obstacle_epsilon_m, 100.0),
-            ("occlusion_epsilon_m", self.occlusion_epsilon_m, 100.0),
-            ("safety.margin_m", self.safety.margin_m, 100.0),
-            ("speed_floor_m_s", self.speed_floor_m_s, 1e3),
-            ("framing.actor_height_m", self.framing.actor_height_m, 1e3),
-        ];
-        for (field, v, max) in at_most {
             if v > max {
                 return bad(field, &format!("{v} is more than {max}"));
             }

@@ -269,6 +269,59 @@ impl Message for Shot {
     }
 }
 
+/// Who asked for a shot on `shot_request`. Travels as a `u8`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum ShotSource {
+    /// `cinepilot shot` on the command line.
+    Command = 0,
+    /// The Foxglove bridge (an operator's publish panel).
+    Bridge = 1,
+    /// `cinepilot replay` re-sending a recorded request.
+    Replay = 2,
+}
+
+impl ShotSource {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            0 => Self::Command,
+            1 => Self::Bridge,
+            2 => Self::Replay,
+            _ => return None,
+        })
+    }
+}
+
+/// An operator's request to film another shot. The director checks it against its own limits
+/// and, when it takes it, publishes it on `shot` (which keeps it for restarted subscribers); a
+/// request is never flown without the director.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.ShotRequest.v1")]
+pub struct ShotRequest {
+    pub stamp: Stamp,
+    /// The shot asked for; its own stamp is not read.
+    pub shot: Shot,
+    /// Chosen by the requester so that it can recognise the director's answer in its logs.
+    pub request_id: u64,
+    /// A [`ShotSource`] as u8.
+    pub source: u8,
+    pub _pad: [u8; 7],
+}
+
+impl Message for ShotRequest {
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        if ShotSource::from_u8(self.source).is_none() {
+            return Err(Invalid {
+                field: "source",
+                reason: "unknown shot source",
+            });
+        }
+        self.shot.validate()
+    }
+}
+
 /// The planner's trajectory: `n` drone states `dt_s` apart, starting at `t_start_ns`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]

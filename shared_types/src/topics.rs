@@ -52,6 +52,8 @@ macro_rules! for_each_topic {
                 "The drone's state from the flight controller, ENU.";
             SHOT: shot, Shot, 2, 1, 2, 8, false;
                 "The shot to film (changes rarely; history so that a restarted planner gets it at once).";
+            SHOT_REQUEST: shot_request, ShotRequest, 4, 0, 4, 8, false;
+                "An operator's shot request (`cinepilot shot`, the Foxglove bridge), for the director to check and put on `shot`.";
             TRAJECTORY: trajectory, Trajectory, 2, 1, 2, 8, false;
                 "The planner's trajectory for the drone.";
             SIM_TRUTH: sim_truth, SimTruth, 4, 1, 2, 8, false;

@@ -289,3 +289,43 @@ pub fn report_number(v: &serde_json::Value, path: &str) -> f64 {
         .as_f64()
         .unwrap_or_else(|| panic!("report field {path} is not a number: {v:#}"))
 }
+
+/// Runs `cinepilot sim` with `args` into `out` (the whole flight, up to `timeout`) and returns
+/// the parsed `report.json` and every stdout line.
+pub fn fly_sim(out: &Path, args: &[&str], timeout: Duration) -> (serde_json::Value, Vec<String>) {
+    let out_s = out.display().to_string();
+    let mut all = vec!["sim", "--out", out_s.as_str()];
+    all.extend_from_slice(args);
+    let mut sim = Proc::spawn(&bin("cinepilot"), &all);
+    let lines = sim.finish(timeout);
+    (read_report(out, &lines), lines)
+}
+
+/// `out/report.json`, parsed (`lines`: the flight's output, for the message when it is missing).
+pub fn read_report(out: &Path, lines: &[String]) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("report.json"))
+        .unwrap_or_else(|e| panic!("report.json not written ({e}): {lines:#?}"));
+    serde_json::from_str(&text).expect("report.json is JSON")
+}
+
+impl Proc {
+    /// Waits up to `timeout` for the process to end successfully; returns every stdout line.
+    pub fn finish(&mut self, timeout: Duration) -> Vec<String> {
+        let start = Instant::now();
+        let status = loop {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                break status;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "the process did not finish within {timeout:?}"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        // Let the reader thread drain the last lines.
+        std::thread::sleep(Duration::from_millis(200));
+        let lines = self.seen.lock().unwrap().clone();
+        assert!(status.success(), "it failed ({status}): {lines:#?}");
+        lines
+    }
+}

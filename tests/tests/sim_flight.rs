@@ -3,37 +3,8 @@
 //! geometry) is what a user reads, so these tests read it too.
 
 use serde_json::Value;
-use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use system_tests::*;
-
-/// Runs `cinepilot sim` with `args` into `out` and returns the parsed report.
-fn fly(out: &Path, args: &[&str], timeout: Duration) -> (Value, Vec<String>) {
-    let out_s = out.display().to_string();
-    let mut all = vec!["sim", "--out", out_s.as_str()];
-    all.extend_from_slice(args);
-    let mut sim = Proc::spawn(&bin("cinepilot"), &all);
-    let start = Instant::now();
-    let status = loop {
-        if let Ok(Some(status)) = sim.child.try_wait() {
-            break status;
-        }
-        assert!(
-            start.elapsed() < timeout,
-            "cinepilot sim did not finish within {timeout:?}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    // Let the reader thread drain the last lines.
-    std::thread::sleep(Duration::from_millis(200));
-    let lines = sim.seen.lock().unwrap().clone();
-    assert!(status.success(), "cinepilot sim failed: {lines:#?}");
-    let report: Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("report.json")).expect("report.json written"),
-    )
-    .expect("report.json is JSON");
-    (report, lines)
-}
 
 fn f(v: &Value, path: &str) -> f64 {
     report_number(v, path)
@@ -42,7 +13,7 @@ fn f(v: &Value, path: &str) -> f64 {
 #[test]
 fn default_scenario_flies_a_minute_without_collision_near_the_shot_with_the_actor_in_view() {
     let dir = tempfile::tempdir().unwrap();
-    let (r, lines) = fly(dir.path(), &["--duration", "60"], Duration::from_secs(180));
+    let (r, lines) = fly_sim(dir.path(), &["--duration", "60"], Duration::from_secs(180));
     let score = &r["score"];
     assert!(score.is_object(), "the flight was scored: {r:#}");
     assert_eq!(f(score, "collisions"), 0.0, "{score:#}");
@@ -130,7 +101,7 @@ fn default_scenario_flies_a_minute_without_collision_near_the_shot_with_the_acto
 #[test]
 fn killing_the_planner_mid_flight_makes_the_drone_hold_then_follow_again() {
     let dir = tempfile::tempdir().unwrap();
-    let (r, lines) = fly(
+    let (r, lines) = fly_sim(
         dir.path(),
         &["--duration", "42", "--kill", "planner@22+4", "--no-video"],
         Duration::from_secs(150),

@@ -15,6 +15,10 @@
 //! start_yaw_deg = 90.0
 //! [actor]                             # the simulator's actor script (kind, start, pattern, ...)
 //! [shot]                              # the planner's shot (static, dynamic or transition)
+//! [[shots]]                           # optional, repeatable: later shots, in time order
+//! at_s = 20.0                         #   flight time the director asks for it
+//! transition_s = 3.0                  #   blend from the shot before (default 3; 0 cuts)
+//! [shots.shot]                        #   the shot, as `[shot]`
 //! [map]                               # the planner's map: bounds, voxel size, primitives, height map
 //! [gps]                               # optional: the actor's GPS noise model
 //! [planner]                           # optional: overrides of `[planner.params.planner]`
@@ -61,6 +65,9 @@ pub struct FlightScenario {
     pub drone: DroneStart,
     pub actor: ActorScript,
     pub shot: Shot,
+    /// Later shots: the director's timeline.
+    #[serde(default)]
+    pub shots: Vec<cinepilot_director::TimedShot>,
     #[serde(default)]
     pub map: Option<MapSpec>,
     #[serde(default)]
@@ -137,6 +144,34 @@ pub fn load(path: Option<&Path>) -> Result<Loaded, String> {
             "settle_s",
             format!("must be >= 0, got {}", scenario.settle_s),
         );
+    }
+    if !scenario.shots.is_empty() {
+        // The director's own check, with its keys renamed to the scenario's.
+        let director = cinepilot_director::DirectorParams {
+            shot: scenario.shot.clone(),
+            actor: cinepilot_director::ActorName::Person,
+            framing: Default::default(),
+            transition_s: 0.0,
+            timeline: scenario.shots.clone(),
+            min_request_interval_s: 1.0,
+        };
+        if let Err(e) = director.timeline() {
+            return bad(&e.key.replacen("timeline", "shots", 1), e.why);
+        }
+        if let Some((i, late)) = scenario
+            .shots
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.at_s >= scenario.duration_s)
+        {
+            return bad(
+                &format!("shots[{i}].at_s"),
+                format!(
+                    "{} s is not before the flight's end (duration_s = {})",
+                    late.at_s, scenario.duration_s
+                ),
+            );
+        }
     }
     if let Some(f) = &scenario.forecaster {
         if let Err(e) = f.validate() {
@@ -301,6 +336,9 @@ pub fn system_config(
         &["director", "params", "shot"],
         raw["shot"].clone(),
     );
+    if let Some(shots) = raw.get("shots") {
+        set(&mut cfg, &["director", "params", "timeline"], shots.clone());
+    }
     if let Some(p) = raw.get("planner").and_then(toml::Value::as_table) {
         for (k, v) in p {
             set(&mut cfg, &["planner", "params", "planner", k], v.clone());
@@ -469,6 +507,48 @@ mod tests {
         std::fs::write(&path, text).unwrap();
         let e = load(Some(&path)).err().unwrap();
         assert!(e.contains("shot"), "{e}");
+    }
+
+    #[test]
+    fn a_shot_timeline_out_of_order_or_past_the_end_is_refused_naming_the_entry() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("shots.toml");
+        let timeline = include_str!("../../sim/examples/three_shot_timeline.toml");
+        for (from, to, key) in [
+            ("at_s = 40.0", "at_s = 10.0", "shots[1].at_s"),
+            ("at_s = 40.0", "at_s = 75.0", "shots[1].at_s"),
+            (
+                "orbit_rate_rad_s = 0.15",
+                "orbit_rate_rad_s = 0.15\ndolly_rate_m_s = 1.0",
+                "shots[0].shot",
+            ),
+            (
+                "transition_s = 4.0",
+                "transition_s = -1.0",
+                "shots[0].transition_s",
+            ),
+        ] {
+            std::fs::write(&path, timeline.replacen(from, to, 1)).unwrap();
+            let e = load(Some(&path)).err().unwrap();
+            assert!(e.contains(&format!("key '{key}'")), "{key}: {e}");
+        }
+        // The timeline reaches the director's configuration.
+        std::fs::write(&path, timeline).unwrap();
+        let loaded = load(Some(&path)).unwrap();
+        let cfg = system_config(
+            &base_config(None).unwrap(),
+            &loaded,
+            &Placement {
+                domain: "t_shots",
+                out_dir: dir.path(),
+                sim_port: 15000,
+                link_port: 15001,
+                keys: None,
+            },
+        )
+        .unwrap();
+        let timeline = cfg["director"]["params"]["timeline"].as_array().unwrap();
+        assert_eq!(timeline.len(), 2);
     }
 
     #[test]

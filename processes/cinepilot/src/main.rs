@@ -11,6 +11,7 @@ mod keys;
 mod launcher;
 mod loadtest;
 mod params;
+mod shot;
 mod sim;
 mod systemd;
 mod top;
@@ -78,6 +79,11 @@ enum Command {
         #[arg(long, default_value_t = 10.0)]
         timeout: f64,
     },
+    /// Direct a running flight: ask the director for another shot (published on
+    /// `shot_request`, checked by the director, blended into by the planner, framed by the
+    /// tracker). Exit 0 once the director has put it on `shot`; 1 when none did within
+    /// --timeout; 2 when the request is refused here (the message names the option).
+    Shot(shot::ShotArgs),
     /// Plan one trajectory offline from a scenario file (JSON; see processes/planner/README.md)
     /// and write the timed trajectory, ideal shot path, costs, iterations and plan time.
     ///
@@ -242,6 +248,16 @@ fn main() -> ExitCode {
             count,
             timeout,
         } => echo::run(&config(&args), &topic, count, timeout),
+        Command::Shot(a) => {
+            let cfg = config(&a.args);
+            match shot::request(&a, &cfg) {
+                Err(e) => {
+                    eprintln!("cinepilot shot: {e}");
+                    return ExitCode::from(2);
+                }
+                Ok(_) => shot::run(&a, &cfg),
+            }
+        }
         Command::Plan { scenario, out } => plan(&scenario, &out),
         Command::Keys { which } => keys::run(which),
         Command::Clean { domain } => {

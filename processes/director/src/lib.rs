@@ -2,8 +2,12 @@
 //! (the planner's own shot format: a scale, a line-of-action angle, a tilt, a screen position,
 //! optionally a motion) into the `shot` message that the planner flies and the tracker frames.
 //!
-//! Pure: no IPC, no clock. The operator's commands in flight (issue "Operator and ecosystem")
-//! arrive here as further shots.
+//! It also directs the flight over time: a configured timeline of shots (a scenario's
+//! `[[shots]]`), and the operator's requests in flight (`shot_request`, from `cinepilot shot` or
+//! the Foxglove bridge), which it checks against the same limits as the configuration before any
+//! reaches the planner. [`Direction`] decides what to publish and when.
+//!
+//! Pure: no IPC, no clock (times are given).
 
 use cinepilot_planner::{Framing, Shot};
 use rt_config::ParamError;
@@ -25,6 +29,35 @@ pub struct DirectorParams {
     /// [s] blend time from the shot being filmed to this one.
     #[serde(default)]
     pub transition_s: f64,
+    /// Later shots, each at a time after the run started (the launcher's start, so a
+    /// restarted director keeps to the same clock), in increasing order.
+    #[serde(default)]
+    pub timeline: Vec<TimedShot>,
+    /// [s] an operator's request that comes sooner than this after the last change waits until
+    /// then (the latest one wins), so a flood of requests cannot keep the planner from settling.
+    #[serde(default = "default_min_request_interval_s")]
+    pub min_request_interval_s: f64,
+}
+
+fn default_min_request_interval_s() -> f64 {
+    1.0
+}
+
+/// One entry of the timeline.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimedShot {
+    /// [s] after the run started.
+    pub at_s: f64,
+    /// [s] blend time from the shot being filmed to this one.
+    #[serde(default = "default_timeline_transition_s")]
+    pub transition_s: f64,
+    pub shot: Shot,
+}
+
+/// The paper blends between shots; a cut is asked for with 0.
+fn default_timeline_transition_s() -> f64 {
+    3.0
 }
 
 fn person() -> ActorName {
@@ -98,22 +131,160 @@ impl DirectorParams {
                 format!("{} is outside (1, 170) degrees", f.vertical_fov_deg),
             ));
         }
-        if !(self.transition_s.is_finite() && (0.0..=600.0).contains(&self.transition_s)) {
+        check_transition("transition_s", self.transition_s)?;
+        if !(self.min_request_interval_s.is_finite()
+            && (0.0..=60.0).contains(&self.min_request_interval_s))
+        {
             return Err(ParamError::new(
-                "transition_s",
-                format!("{} is outside 0..=600 s", self.transition_s),
+                "min_request_interval_s",
+                format!("{} is outside 0..=60 s", self.min_request_interval_s),
             ));
         }
+        self.timeline()?;
+        self.checked_message("shot", &self.shot, self.transition_s)
+    }
+
+    /// The timeline as `(at_s, message)`, checked: times finite, non-negative and increasing,
+    /// every shot a valid message.
+    pub fn timeline(&self) -> Result<Vec<(f64, shared_types::Shot)>, ParamError> {
+        let mut last = 0.0;
+        self.timeline
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let key = |k: &str| format!("timeline[{i}].{k}");
+                if !(t.at_s.is_finite() && t.at_s >= last && t.at_s <= 86_400.0) {
+                    return Err(ParamError::new(
+                        key("at_s"),
+                        format!(
+                            "{} is not a time in {last}..=86400 s (the timeline goes forward)",
+                            t.at_s
+                        ),
+                    ));
+                }
+                last = t.at_s;
+                check_transition(&key("transition_s"), t.transition_s)?;
+                Ok((
+                    t.at_s,
+                    self.checked_message(&key("shot"), &t.shot, t.transition_s)?,
+                ))
+            })
+            .collect()
+    }
+
+    fn checked_message(
+        &self,
+        key: &str,
+        shot: &Shot,
+        transition_s: f64,
+    ) -> Result<shared_types::Shot, ParamError> {
         let m = shot_message(
-            &self.shot,
-            &f.framing(),
+            shot,
+            &self.framing.framing(),
             self.actor.into(),
-            self.transition_s,
+            transition_s,
         )
-        .map_err(|why| ParamError::new("shot", why))?;
+        .map_err(|why| ParamError::new(key, why))?;
         shared_types::Message::validate(&m)
-            .map_err(|e| ParamError::new(format!("shot ({})", e.field), e.reason))?;
+            .map_err(|e| ParamError::new(format!("{key} ({})", e.field), e.reason))?;
         Ok(m)
+    }
+}
+
+fn check_transition(key: &str, transition_s: f64) -> Result<(), ParamError> {
+    if transition_s.is_finite() && (0.0..=600.0).contains(&transition_s) {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            key,
+            format!("{transition_s} is outside 0..=600 s"),
+        ))
+    }
+}
+
+/// What the director does over a run: the configured shot, the timeline's entries as their
+/// times come, the operator's requests (checked, and spaced by `min_request_interval_s`).
+#[derive(Debug)]
+pub struct Direction {
+    /// The timeline's shots not yet published, earliest first.
+    timeline: std::collections::VecDeque<(f64, shared_types::Shot)>,
+    actor_kind: u8,
+    min_interval_s: f64,
+    /// The latest request not yet taken.
+    pending: Option<shared_types::Shot>,
+    /// [s] run time of the last shot published.
+    last_change_s: Option<f64>,
+    /// The shot on the topic now.
+    current: shared_types::Shot,
+}
+
+/// Why a request was refused.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refused(pub String);
+
+impl Direction {
+    /// The director of `params` (which must be valid: see [`DirectorParams::message`]).
+    pub fn new(params: &DirectorParams) -> Result<Self, ParamError> {
+        let first = params.message()?;
+        Ok(Self {
+            timeline: params.timeline()?.into(),
+            actor_kind: first.actor_kind,
+            min_interval_s: params.min_request_interval_s,
+            pending: None,
+            last_change_s: None,
+            current: first,
+        })
+    }
+
+    /// The shot to publish when the director (re)starts at `run_s` into the run: the latest
+    /// timeline entry already due, else the configured shot; cut to at once (a restarted
+    /// director's planner is already flying it or about to be).
+    pub fn start(&mut self, run_s: f64) -> shared_types::Shot {
+        while self.timeline.front().is_some_and(|(at, _)| *at <= run_s) {
+            let (_, m) = self.timeline.pop_front().expect("checked");
+            self.current = m;
+        }
+        self.last_change_s = Some(run_s);
+        self.current
+    }
+
+    /// An operator's request, checked: `Err` says why it is refused. A valid one is taken at
+    /// the next [`Direction::due`] once the interval since the last change has passed.
+    pub fn request(&mut self, r: &shared_types::ShotRequest) -> Result<(), Refused> {
+        shared_types::Message::validate(r)
+            .map_err(|e| Refused(format!("{}: {}", e.field, e.reason)))?;
+        let mut m = r.shot;
+        // The tracker picks the actor among detections by its kind: that is the
+        // configuration's, not the operator's to change in flight.
+        m.actor_kind = self.actor_kind;
+        m.stamp = shared_types::Stamp::default();
+        self.pending = Some(m);
+        Ok(())
+    }
+
+    /// The shot to publish now at `run_s`, if any: a due timeline entry, else a pending request
+    /// whose interval has passed (a timeline entry due at the same time wins: the scenario's
+    /// script, and the request waits its turn).
+    pub fn due(&mut self, run_s: f64) -> Option<shared_types::Shot> {
+        let mut next = None;
+        while self.timeline.front().is_some_and(|(at, _)| *at <= run_s) {
+            next = self.timeline.pop_front().map(|(_, m)| m);
+        }
+        let spaced = self
+            .last_change_s
+            .is_none_or(|t| run_s - t >= self.min_interval_s);
+        if next.is_none() && spaced {
+            next = self.pending.take();
+        }
+        let m = next?;
+        self.current = m;
+        self.last_change_s = Some(run_s);
+        Some(m)
+    }
+
+    /// The shot on the topic now.
+    pub fn current(&self) -> &shared_types::Shot {
+        &self.current
     }
 }
 
@@ -263,5 +434,93 @@ dolly_rate_m_s = -0.5
         assert!(key.starts_with("shot (distance_m)"), "{key}");
         let p = params(&format!("{SIDE}\n[framing]\nvertical_fov_deg = 0.0\n"));
         assert_eq!(p.message().unwrap_err().key, "framing.vertical_fov_deg");
+    }
+
+    const TIMELINE: &str = r#"
+[[timeline]]
+at_s = 20.0
+[timeline.shot]
+type = "dynamic"
+params = { scale = "long", phi_rel_rad = 1.0, theta_rel_rad = 0.3 }
+orbit_rate_rad_s = 0.1
+
+[[timeline]]
+at_s = 40.0
+transition_s = 0.0
+[timeline.shot]
+type = "static"
+params = { scale = "medium", phi_rel_rad = -1.0, theta_rel_rad = 0.3 }
+"#;
+
+    fn request(phi: f64) -> shared_types::ShotRequest {
+        let mut r = <shared_types::ShotRequest as shared_types::Message>::zeroed();
+        r.shot = params(SIDE).message().unwrap();
+        r.shot.phi_rel_rad = phi;
+        r.shot.actor_kind = ActorKind::Car as u8;
+        r
+    }
+
+    #[test]
+    fn the_timeline_s_shots_come_at_their_times_with_their_blends() {
+        let p = params(&format!("{SIDE}{TIMELINE}"));
+        let mut d = Direction::new(&p).unwrap();
+        let side = params(SIDE).message().unwrap().phi_rel_rad;
+        assert_eq!(d.start(0.0).phi_rel_rad, side);
+        assert!(d.due(19.9).is_none());
+        let orbit = d.due(20.0).unwrap();
+        assert_eq!(
+            (orbit.motion, orbit.transition_s),
+            (ShotMotion::Orbit as u8, 3.0)
+        );
+        assert!(d.due(39.0).is_none());
+        assert_eq!(d.due(45.0).unwrap().transition_s, 0.0);
+        assert!(d.due(100.0).is_none(), "each entry once");
+    }
+
+    #[test]
+    fn a_restarted_director_starts_on_the_shot_the_timeline_is_at() {
+        let p = params(&format!("{SIDE}{TIMELINE}"));
+        let mut d = Direction::new(&p).unwrap();
+        assert_eq!(d.start(25.0).motion, ShotMotion::Orbit as u8);
+        assert!(d.due(26.0).is_none(), "the orbit is not sent twice");
+        assert_eq!(d.due(40.0).unwrap().phi_rel_rad, -1.0);
+    }
+
+    #[test]
+    fn requests_closer_than_the_interval_wait_and_the_latest_wins() {
+        let mut d = Direction::new(&params(SIDE)).unwrap();
+        d.start(0.0);
+        d.request(&request(0.5)).unwrap();
+        d.request(&request(0.7)).unwrap();
+        assert!(d.due(0.5).is_none(), "within a second of the start");
+        let m = d.due(1.0).unwrap();
+        assert_eq!(m.phi_rel_rad, 0.7);
+        // The tracker's actor is the configuration's, whatever the request says.
+        assert_eq!(m.actor_kind, ActorKind::Person as u8);
+        assert!(d.due(5.0).is_none(), "taken once");
+    }
+
+    #[test]
+    fn an_invalid_request_is_refused_and_the_shot_stays() {
+        let mut d = Direction::new(&params(SIDE)).unwrap();
+        d.start(0.0);
+        let mut r = request(0.5);
+        r.shot.sp_x = f64::NAN;
+        assert!(d.request(&r).unwrap_err().0.starts_with("sp_x"));
+        assert!(d.due(10.0).is_none());
+        assert_eq!(
+            d.current().phi_rel_rad,
+            params(SIDE).message().unwrap().phi_rel_rad
+        );
+    }
+
+    #[test]
+    fn a_timeline_that_goes_back_in_time_is_refused_naming_the_entry() {
+        let p = params(&format!(
+            "{SIDE}{}",
+            TIMELINE.replace("at_s = 40.0", "at_s = 10.0")
+        ));
+        let e = p.message().unwrap_err();
+        assert_eq!(e.key, "timeline[1].at_s", "{e:?}");
     }
 }

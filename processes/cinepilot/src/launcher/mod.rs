@@ -103,6 +103,8 @@ pub type Printer = Box<dyn Fn(&str)>;
 /// Stamps status lines with the time since the launcher started.
 pub struct Clock {
     t0: Instant,
+    /// [ns, CLOCK_MONOTONIC] the same instant, for the children (`CINEPILOT_RUN_START_NS`).
+    t0_ns: u64,
     print: Printer,
 }
 
@@ -110,6 +112,7 @@ impl Clock {
     pub fn new(print: Printer) -> Self {
         Self {
             t0: Instant::now(),
+            t0_ns: shared_types::monotonic_ns(),
             print,
         }
     }
@@ -132,6 +135,8 @@ fn spawn(
     let exe = bin_dir().join(format!("cinepilot-{}", m.name));
     let mut cmd = Command::new(&exe);
     cmd.args(args).stdin(Stdio::null());
+    // The run's clock, so that a restarted process (the director's shot timeline) keeps to it.
+    cmd.env("CINEPILOT_RUN_START_NS", clock.t0_ns.to_string());
     if let Some(n) = &m.notify {
         // What the last run said is not this run's news.
         n.drain();

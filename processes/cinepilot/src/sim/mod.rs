@@ -5,7 +5,8 @@
 //! and PNG views.
 //!
 //! [`args`]: the command line; [`run`]: start the process set, fly, inject the faults;
-//! [`record`]: what is taken off the bus; [`report`]: scores -> `FlightReport`, printed and
+//! [`record`]: what is taken off the bus; [`segments`]: the flight scored shot by shot;
+//! [`report`]: scores -> `FlightReport`, printed and
 //! written with the figures. Scores and figures come from `cinepilot_eval`, the same layer the
 //! Table-1 evaluation uses.
 
@@ -13,6 +14,7 @@ pub mod args;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod segments;
 
 pub use args::SimArgs;
 pub use run::run;

@@ -6,7 +6,7 @@ use cinepilot_eval::metrics::PathSample;
 use cinepilot_planner::params::PlannerParams;
 use harness::{Bus, FrameSubscriber, Subscriber};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use shared_types::{ActorForecast, Detections, SimTruth, Track, Trajectory};
+use shared_types::{ActorForecast, Detections, Shot, SimTruth, Track, Trajectory};
 
 use crate::flight_video::VideoRecorder;
 
@@ -39,6 +39,22 @@ pub struct Recording {
     pub tracks: Vec<(u64, u8)>,
     /// Every trajectory in full, as it arrived (what the vehicle's setpoints may come from).
     pub trajectories: Vec<Box<Trajectory>>,
+    /// [s] flight time of each `shot` message the director published, with the message.
+    pub shots: Vec<(f64, Shot)>,
+}
+
+/// The shot the planner flew from a moment on: the configured one, then each change that the
+/// director published, blended in as the planner blends it.
+#[derive(Debug, Clone)]
+pub struct ShotChange {
+    /// [s] flight time it arrived (0 for the configured shot).
+    pub from_s: f64,
+    /// [s] blend from the shot before.
+    pub transition_s: f64,
+    /// The message (None: the configured shot, before the director's first message).
+    pub message: Option<Shot>,
+    /// The planner's shot from then on (a transition while it blends).
+    pub shot: cinepilot_planner::Shot,
 }
 
 impl Recording {
@@ -47,12 +63,12 @@ impl Recording {
     /// altitude floor).
     pub fn samples(&self, planner: &PlannerParams) -> Vec<PathSample> {
         let framing = &planner.planner.framing;
+        let changes = self.shot_changes(planner);
         self.truth
             .iter()
             .map(|(t, m)| {
                 let actor = actor_centre(m);
-                let mut ideal = planner
-                    .shot
+                let mut ideal = shot_at(&changes, *t)
                     .geometry_at(self.t0_mono_s + t, framing)
                     .camera_position(&actor, m.actor_yaw_enu_rad);
                 if let Some(floor) = planner.planner.min_altitude_m {
@@ -69,6 +85,68 @@ impl Recording {
             })
             .collect()
     }
+}
+
+impl Recording {
+    /// The shot changes of the flight, first the configured shot. A message that repeats the
+    /// shot being flown (a restarted director's) is not a change.
+    pub fn shot_changes(&self, planner: &PlannerParams) -> Vec<ShotChange> {
+        let framing = &planner.planner.framing;
+        let mut changes = vec![ShotChange {
+            from_s: 0.0,
+            transition_s: 0.0,
+            message: None,
+            shot: planner.shot.clone(),
+        }];
+        for (t, m) in &self.shots {
+            let last = changes.last().expect("the configured shot");
+            let mut key = *m;
+            key.stamp = Default::default();
+            let repeats = last.message.is_some_and(|mut l| {
+                l.stamp = Default::default();
+                l == key
+            });
+            let first_is_configured = last.message.is_none() && m.transition_s == 0.0 && {
+                let next = cinepilot_planner::params::shot_from_message(m, framing);
+                let (a, b) = (
+                    last.shot.geometry_at(self.t0_mono_s + t, framing),
+                    next.geometry_at(self.t0_mono_s + t, framing),
+                );
+                (a.distance_m - b.distance_m).abs() < 1e-6
+                    && (a.phi_rel_rad - b.phi_rel_rad).abs() < 1e-9
+                    && (a.theta_rel_rad - b.theta_rel_rad).abs() < 1e-9
+            };
+            let next = cinepilot_planner::params::transition(
+                last.shot.clone(),
+                cinepilot_planner::params::shot_from_message(m, framing),
+                self.t0_mono_s + t,
+                m.transition_s,
+            );
+            if repeats {
+                continue;
+            }
+            if first_is_configured {
+                // The director's first message is the configured shot: the same segment.
+                let c = changes.last_mut().expect("the configured shot");
+                c.message = Some(*m);
+                c.shot = next;
+                continue;
+            }
+            changes.push(ShotChange {
+                from_s: *t,
+                transition_s: m.transition_s,
+                message: Some(*m),
+                shot: next,
+            });
+        }
+        changes
+    }
+}
+
+/// The planner's shot at flight time `t_s`.
+pub fn shot_at(changes: &[ShotChange], t_s: f64) -> &cinepilot_planner::Shot {
+    let i = changes.partition_point(|c| c.from_s <= t_s).max(1) - 1;
+    &changes[i].shot
 }
 
 /// The actor's centre: its ground point raised by half its height.
@@ -92,6 +170,7 @@ pub struct Recorder {
     forecasts: Subscriber<ActorForecast>,
     detections: Subscriber<Detections>,
     tracks: Subscriber<Track>,
+    shots: Subscriber<Shot>,
     /// Only while a video is written.
     frames: Option<FrameSubscriber>,
     rec: Recording,
@@ -120,6 +199,9 @@ impl Recorder {
                 .map_err(e)?,
             tracks: bus
                 .subscriber(shared_types::topics::TRACK.max_queue)
+                .map_err(e)?,
+            shots: bus
+                .subscriber(shared_types::topics::SHOT.max_queue)
                 .map_err(e)?,
             frames: match with_frames {
                 true => Some(bus.frame_subscriber(1).map_err(e)?),
@@ -150,6 +232,7 @@ impl Recorder {
         let t0 = rec.t0_mono_s;
         self.truth
             .take_each(|t| rec.truth.push((mono_s(t.stamp.t_origin_ns) - t0, *t)));
+        self.shots.take_each(|m| rec.shots.push((now_s, *m)));
         self.detections.take_each(|d| {
             rec.detections.push(*d);
             if let Some(v) = video.as_deref_mut() {

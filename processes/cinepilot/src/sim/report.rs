@@ -17,7 +17,8 @@ use shared_types::{track_status, SimTruth};
 use world::WorldMap;
 
 use super::args::{Fault, FaultAction};
-use super::record::{actor_centre, camera_pose, flight_s, Recording};
+use super::record::{actor_centre, camera_pose, flight_s, shot_at, Recording};
+use super::segments::{self, ShotSegment};
 use crate::flight_scenario::Loaded;
 use crate::flight_video::VideoRecorder;
 use crate::launcher::{EventKind, Outcome};
@@ -137,6 +138,10 @@ pub struct FlightReport {
     pub vision: VisionScore,
     /// Frames written to the annotated video.
     pub video_frames: u64,
+    /// The flight shot by shot (one segment for a flight that keeps its shot).
+    pub shots: Vec<ShotSegment>,
+    /// [m/s³] the planner's jerk limit, which the jerk across each transition is held to.
+    pub jerk_limit_m_s3: f64,
 }
 
 /// The vision loop's record: detector rate, whether it found the actor where it could be seen,
@@ -165,6 +170,19 @@ pub fn write(out: &Path, setup: &Setup, flown: &Flown) -> Result<FlightReport, S
     let rec = flown.recording;
     let samples = rec.samples(setup.planner);
     let mut report = score(setup, flown, &samples);
+    let changes = rec.shot_changes(setup.planner);
+    report.shots = segments::score(
+        setup,
+        rec,
+        &changes,
+        &samples,
+        report.scored_from_s,
+        &report.score_config,
+    );
+    let shot_changes: Vec<(f64, f64)> = changes[1..]
+        .iter()
+        .map(|c| (c.from_s, c.transition_s))
+        .collect();
     let plans: Vec<PlanLine> = rec
         .plans
         .iter()
@@ -188,6 +206,7 @@ pub fn write(out: &Path, setup: &Setup, flown: &Flown) -> Result<FlightReport, S
         plans: &plans,
         forecasts: &rec.forecasts,
         drone_radius_m: setup.planner.planner.drone_radius_m,
+        shot_changes: &shot_changes,
     };
     report.files =
         cinepilot_eval::figures::flight::write(out, &figures).map_err(|e| e.to_string())?;
@@ -232,9 +251,7 @@ fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
                 (eye, q, actor_centre(m))
             })
             .collect();
-        let g = setup
-            .planner
-            .shot
+        let g = shot_at(&rec.shot_changes(setup.planner), from)
             .geometry_at(rec.t0_mono_s + from, &planner.framing);
         metrics::framing(&setup.camera, &views, (g.screen_x, g.screen_y))
     });
@@ -300,6 +317,8 @@ fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
         logs: PathBuf::new(),
         vision: vision_score(rec, setup.world, &setup.camera, setup.duration_s),
         video_frames: 0,
+        shots: Vec::new(),
+        jerk_limit_m_s3: planner.limits.max_jerk_m_s3,
     }
 }
 
@@ -605,6 +624,7 @@ pub fn print(r: &FlightReport) {
         _ => println!("  filming: no plan arrived, nothing to score"),
     }
     line("whole flight", &r.whole_flight);
+    segments::print(&r.shots, r.jerk_limit_m_s3);
     if let Some(f) = &r.framing {
         println!(
             "  framing (truth): actor in the image {:.1} % of {} samples; error from the shot's screen position median {:.1} % / p90 {:.1} % of the image width",

@@ -1,7 +1,7 @@
 //! The figures of a simulated flight (`cinepilot sim`): `top.png` and `side.png` (obstacles and
 //! terrain, the actor's path, its forecasts, the ideal shot path, the planned and the flown
 //! path) and `timeline.png` (the distance to the ideal shot, the clearance and the actor's
-//! visibility over time, from the same metrics as the report).
+//! visibility over time, from the same metrics as the report, with the shot changes marked).
 
 use std::path::{Path, PathBuf};
 
@@ -18,6 +18,8 @@ use crate::metrics::{actor_visible, clearance_m, PathSample};
 
 /// [s] of flight between the forecasts and between the plans drawn in the views.
 const DRAWN_EVERY_S: f64 = 5.0;
+/// The shot changes on the timeline.
+const SHOT_CHANGE: RGBColor = RGBColor(120, 40, 160);
 /// [m] the timeline's clearance is capped here (it is infinite in an empty world).
 const CLEARANCE_CAP_M: f64 = 30.0;
 
@@ -44,6 +46,9 @@ pub struct FlightFigures<'a> {
     /// One forecast every [`DRAWN_EVERY_S`], its positions every second.
     pub forecasts: &'a [Vec<[f64; 3]>],
     pub drone_radius_m: f64,
+    /// [s] flight time of each shot change after the first shot, with its blend time: marked
+    /// on the timeline.
+    pub shot_changes: &'a [(f64, f64)],
 }
 
 /// Writes `top.png`, `side.png` and `timeline.png` into `out` (nothing without samples).
@@ -179,6 +184,24 @@ fn draw_timeline(f: &FlightFigures, path: &Path) -> Result<(), String> {
                 .map_err(to_message)?
                 .label("clearance to the nearest obstacle (capped at 30 m)")
                 .legend(legend_line(BLACK, 1));
+            // Each shot change: a line where it came, its blend shaded.
+            let blends = f.shot_changes.iter().map(|&(t, blend)| {
+                Rectangle::new(
+                    [(t, 0.0), (t + blend.max(0.05), y_max)],
+                    SHOT_CHANGE.mix(0.15).filled(),
+                )
+            });
+            let lines = f.shot_changes.iter().map(|&(t, _)| {
+                PathElement::new(vec![(t, 0.0), (t, y_max)], SHOT_CHANGE.stroke_width(2))
+            });
+            if !f.shot_changes.is_empty() {
+                chart.draw_series(blends).map_err(to_message)?;
+                chart
+                    .draw_series(lines)
+                    .map_err(to_message)?
+                    .label("shot change (shaded: its blend)")
+                    .legend(legend_line(SHOT_CHANGE, 2));
+            }
             let r = f.drone_radius_m;
             chart
                 .draw_series(DashedLineSeries::new(

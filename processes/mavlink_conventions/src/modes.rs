@@ -16,6 +16,8 @@ pub const PX4_MAIN_OFFBOARD: u8 = 6;
 pub const PX4_SUB_AUTO_TAKEOFF: u8 = 2;
 /// PX4 AUTO sub mode LOITER (PX4's Hold).
 pub const PX4_SUB_AUTO_LOITER: u8 = 3;
+/// PX4 AUTO sub mode RTL (return to launch).
+pub const PX4_SUB_AUTO_RTL: u8 = 5;
 /// PX4 AUTO sub mode LAND.
 pub const PX4_SUB_AUTO_LAND: u8 = 6;
 
@@ -40,6 +42,7 @@ impl Px4Mode {
     pub const AUTO_TAKEOFF: Self = Self::auto(PX4_SUB_AUTO_TAKEOFF);
     pub const AUTO_LOITER: Self = Self::auto(PX4_SUB_AUTO_LOITER);
     pub const AUTO_LAND: Self = Self::auto(PX4_SUB_AUTO_LAND);
+    pub const AUTO_RTL: Self = Self::auto(PX4_SUB_AUTO_RTL);
 
     const fn main(main: u8) -> Self {
         Self { main, sub: 0 }

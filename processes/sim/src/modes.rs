@@ -9,15 +9,20 @@
 //!   `auto_disarm_landed_s` on the ground following a flight (COM_DISARM_LAND), or after
 //!   `auto_disarm_preflight_s` if it was armed and never took off (COM_DISARM_PRFLT).
 //! - Offboard is entered only while the setpoint stream is live: setpoints at least every
-//!   `1 / offboard_min_rate_hz` for the last `offboard_warmup_s`. Once in Offboard, no setpoint
+//!   `1 / offboard_min_rate_hz` (PX4's 2 Hz proof of life), for the last `offboard_warmup_s` (0
+//!   by default, as PX4: a stream that is arriving is enough, so MAVSDK's `offboard.start()`
+//!   after half a second of setpoints is accepted). Once in Offboard, no setpoint
 //!   for `offboard_loss_timeout_s` (COM_OF_LOSS_T) triggers the configured failsafe action.
 //! - Takeoff needs the vehicle armed and landed; it climbs to the altitude and then holds.
+//! - Home is where the vehicle armed. Return to launch climbs to `rtl_return_alt_m` above home
+//!   if it is lower (RTL_RETURN_ALT), flies home at that height and lands there.
+//! - A reposition (DO_REPOSITION) in the air holds at the position it gives (AUTO.LOITER).
 //! - The simulator has no sticks: Manual and Position hold the position they were entered at,
 //!   like PX4's Position mode with centred sticks.
 
 use mav_conventions::modes::{
     Px4Mode, PX4_MAIN_AUTO, PX4_MAIN_MANUAL, PX4_MAIN_OFFBOARD, PX4_MAIN_POSCTL, PX4_SUB_AUTO_LAND,
-    PX4_SUB_AUTO_LOITER, PX4_SUB_AUTO_TAKEOFF,
+    PX4_SUB_AUTO_LOITER, PX4_SUB_AUTO_RTL, PX4_SUB_AUTO_TAKEOFF,
 };
 use nalgebra::Vector3;
 use serde::Deserialize;
@@ -36,6 +41,8 @@ pub enum FlightMode {
     Takeoff,
     /// AUTO.LAND: descend at the landing speed, holding the horizontal position.
     Land,
+    /// AUTO.RTL: climb to the return altitude, fly home, land.
+    ReturnToLaunch,
 }
 
 impl FlightMode {
@@ -48,6 +55,7 @@ impl FlightMode {
             Self::Offboard => Px4Mode::OFFBOARD,
             Self::Takeoff => Px4Mode::AUTO_TAKEOFF,
             Self::Land => Px4Mode::AUTO_LAND,
+            Self::ReturnToLaunch => Px4Mode::AUTO_RTL,
         }
     }
 
@@ -66,6 +74,7 @@ impl FlightMode {
             (PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER) => Some(Self::Hold),
             (PX4_MAIN_AUTO, PX4_SUB_AUTO_TAKEOFF) => Some(Self::Takeoff),
             (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND) => Some(Self::Land),
+            (PX4_MAIN_AUTO, PX4_SUB_AUTO_RTL) => Some(Self::ReturnToLaunch),
             _ => None,
         }
     }
@@ -86,6 +95,12 @@ pub enum Command {
         altitude_m: f64,
     },
     Land,
+    /// Hold at this position (a NaN component keeps the current one) and heading (NaN: the
+    /// current); in the air only.
+    Reposition {
+        pos_enu_m: Vector3<f64>,
+        yaw_rad: f64,
+    },
 }
 
 /// The answer to a command; [`Self::mav_result`] gives the MAV_RESULT value.
@@ -143,7 +158,7 @@ pub struct ModesConfig {
     pub land_speed_m_s: f64,
     /// Offboard setpoints must arrive at least this often to count as a stream [Hz].
     pub offboard_min_rate_hz: f64,
-    /// ... for at least this long before Offboard may be entered [s].
+    /// ... for at least this long before Offboard may be entered [s] (PX4 asks for none).
     pub offboard_warmup_s: f64,
     /// In Offboard, this long without a setpoint triggers the failsafe [s] (COM_OF_LOSS_T).
     pub offboard_loss_timeout_s: f64,
@@ -153,6 +168,8 @@ pub struct ModesConfig {
     /// Auto-disarm this long after arming without taking off [s]; <= 0 disables
     /// (COM_DISARM_PRFLT).
     pub auto_disarm_preflight_s: f64,
+    /// Return to launch flies home at least this high above home [m] (RTL_RETURN_ALT).
+    pub rtl_return_alt_m: f64,
 }
 
 impl Default for ModesConfig {
@@ -163,11 +180,12 @@ impl Default for ModesConfig {
             hold_braking_m_s2: 2.0,
             land_speed_m_s: 0.7,
             offboard_min_rate_hz: 2.0,
-            offboard_warmup_s: 1.0,
+            offboard_warmup_s: 0.0,
             offboard_loss_timeout_s: 1.0,
             offboard_loss_action: OffboardLossAction::Hold,
             auto_disarm_landed_s: 2.0,
             auto_disarm_preflight_s: 10.0,
+            rtl_return_alt_m: 30.0,
         }
     }
 }
@@ -198,6 +216,8 @@ pub struct FlightModes {
     landed_since: Option<f64>,
     armed_at: f64,
     airborne_since_arming: bool,
+    /// Where the vehicle armed: the return-to-launch target.
+    home_enu_m: Vector3<f64>,
 }
 
 impl FlightModes {
@@ -216,7 +236,22 @@ impl FlightModes {
             landed_since: None,
             armed_at: 0.0,
             airborne_since_arming: false,
+            home_enu_m: vehicle.pos_enu_m,
         }
+    }
+
+    pub fn config(&self) -> &ModesConfig {
+        &self.config
+    }
+
+    /// For parameters set in flight (PARAM_SET); the caller checks the values.
+    pub fn config_mut(&mut self) -> &mut ModesConfig {
+        &mut self.config
+    }
+
+    /// Where the vehicle armed.
+    pub fn home_enu_m(&self) -> Vector3<f64> {
+        self.home_enu_m
     }
 
     pub fn mode(&self) -> FlightMode {
@@ -276,6 +311,46 @@ impl FlightModes {
                 self.failsafe = false;
                 CommandResult::Accepted
             }
+            Command::SetMode(FlightMode::ReturnToLaunch) => {
+                if !self.armed || vehicle.landed {
+                    return CommandResult::Denied;
+                }
+                self.enter(FlightMode::ReturnToLaunch, vehicle);
+                self.failsafe = false;
+                // First leg: straight up (or hold the height) to the return altitude.
+                let z = self.rtl_z(vehicle);
+                self.hold.0.z = z;
+                CommandResult::Accepted
+            }
+            Command::Reposition { pos_enu_m, yaw_rad } => {
+                if !self.armed || vehicle.landed {
+                    return CommandResult::Denied;
+                }
+                let here = vehicle.pos_enu_m;
+                let target = Vector3::from_fn(|i, _| {
+                    if pos_enu_m[i].is_nan() {
+                        here[i]
+                    } else {
+                        pos_enu_m[i]
+                    }
+                });
+                if !target.iter().all(|v| v.is_finite())
+                    || !(yaw_rad.is_nan() || yaw_rad.is_finite())
+                {
+                    return CommandResult::Denied;
+                }
+                self.enter(FlightMode::Hold, vehicle);
+                self.failsafe = false;
+                self.hold = (
+                    target,
+                    if yaw_rad.is_nan() {
+                        vehicle.yaw_rad
+                    } else {
+                        yaw_rad
+                    },
+                );
+                CommandResult::Accepted
+            }
             Command::SetMode(FlightMode::Offboard) => {
                 if !self.offboard_stream_live(now) {
                     return CommandResult::TemporarilyRejected;
@@ -328,6 +403,18 @@ impl FlightModes {
             self.failsafe = true;
             return Some(ModeEvent::OffboardLost { action });
         }
+        if self.mode == FlightMode::ReturnToLaunch {
+            let (home, p) = (self.home_enu_m, vehicle.pos_enu_m);
+            let z = self.rtl_z(vehicle).max(self.hold.0.z);
+            if (p.xy() - home.xy()).norm() <= 1.0 {
+                self.enter(FlightMode::Land, vehicle);
+                self.hold.0.x = home.x;
+                self.hold.0.y = home.y;
+            } else if p.z >= z - self.config.takeoff_tolerance_m {
+                // High enough: the leg home.
+                self.hold.0 = Vector3::new(home.x, home.y, z);
+            }
+        }
         if self.mode == FlightMode::Takeoff
             && (vehicle.pos_enu_m.z - self.takeoff_z).abs() <= self.config.takeoff_tolerance_m
         {
@@ -354,9 +441,10 @@ impl FlightModes {
     pub fn setpoint(&self) -> Setpoint {
         let (pos, yaw) = self.hold;
         match self.mode {
-            FlightMode::Manual | FlightMode::Position | FlightMode::Hold => {
-                Setpoint::position(pos, yaw)
-            }
+            FlightMode::Manual
+            | FlightMode::Position
+            | FlightMode::Hold
+            | FlightMode::ReturnToLaunch => Setpoint::position(pos, yaw),
             FlightMode::Offboard => self.offboard_sp.unwrap_or(Setpoint::position(pos, yaw)),
             FlightMode::Takeoff => {
                 Setpoint::position(Vector3::new(pos.x, pos.y, self.takeoff_z), yaw)
@@ -381,6 +469,7 @@ impl FlightModes {
         }
         self.armed = true;
         self.armed_at = now;
+        self.home_enu_m = vehicle.pos_enu_m;
         self.airborne_since_arming = false;
         self.landed_since = Some(now);
         self.hold = (vehicle.pos_enu_m, vehicle.yaw_rad);
@@ -403,6 +492,15 @@ impl FlightModes {
         self.takeoff_z = vehicle.pos_enu_m.z + altitude_m;
         self.failsafe = false;
         CommandResult::Accepted
+    }
+
+    /// The height return to launch flies home at: the current one, or the return altitude
+    /// above home when that is higher.
+    fn rtl_z(&self, vehicle: &VehicleState) -> f64 {
+        vehicle
+            .pos_enu_m
+            .z
+            .max(self.home_enu_m.z + self.config.rtl_return_alt_m)
     }
 
     fn enter(&mut self, mode: FlightMode, vehicle: &VehicleState) {
@@ -508,22 +606,40 @@ mod tests {
         let g = on_ground();
         let off = Command::SetMode(FlightMode::Offboard);
         assert_eq!(m.command(0.0, off, &g), CommandResult::TemporarilyRejected);
-        // Too young a stream: 0.5 s of setpoints.
+        // A stream that stopped: its last setpoint older than the 2 Hz proof of life.
         stream(&mut m, 0.0, 0.5);
-        assert_eq!(m.command(0.5, off, &g), CommandResult::TemporarilyRejected);
-        // Too slow a stream: 1 Hz for 3 s.
+        assert_eq!(m.command(1.1, off, &g), CommandResult::TemporarilyRejected);
+        // Too slow a stream: 1 Hz, asked between two setpoints.
         let mut slow = modes();
         for t in [0.0, 1.0, 2.0, 3.0] {
             slow.offboard_setpoint(t, Setpoint::velocity(Vector3::zeros()));
         }
         assert_eq!(
-            slow.command(3.0, off, &g),
+            slow.command(3.6, off, &g),
             CommandResult::TemporarilyRejected
         );
-        // 10 Hz for over a second: accepted.
+        // Half a second of 10 Hz setpoints, as MAVSDK's examples send before offboard.start():
+        // accepted, as PX4 accepts it.
+        let mut m = modes();
+        stream(&mut m, 0.0, 0.5);
+        assert_eq!(m.command(0.5, off, &g), CommandResult::Accepted);
+        assert_eq!(m.mode(), FlightMode::Offboard);
+    }
+
+    #[test]
+    fn a_configured_warm_up_holds_offboard_back_until_the_stream_is_that_old() {
+        let mut m = FlightModes::new(
+            ModesConfig {
+                offboard_warmup_s: 1.0,
+                ..ModesConfig::default()
+            },
+            &on_ground(),
+        );
+        let (g, off) = (on_ground(), Command::SetMode(FlightMode::Offboard));
+        stream(&mut m, 0.0, 0.5);
+        assert_eq!(m.command(0.5, off, &g), CommandResult::TemporarilyRejected);
         stream(&mut m, 0.5, 1.2);
         assert_eq!(m.command(1.2, off, &g), CommandResult::Accepted);
-        assert_eq!(m.mode(), FlightMode::Offboard);
     }
 
     #[test]
@@ -586,6 +702,63 @@ mod tests {
             CommandResult::Accepted
         );
         assert_eq!(m2.command(5.3, Command::Arm, &g), CommandResult::Accepted);
+    }
+
+    #[test]
+    fn return_to_launch_climbs_to_the_return_altitude_flies_home_and_lands() {
+        let mut m = modes();
+        let g = on_ground();
+        assert_eq!(m.command(0.0, Command::Arm, &g), CommandResult::Accepted);
+        let rtl = Command::SetMode(FlightMode::ReturnToLaunch);
+        assert_eq!(
+            m.command(0.1, rtl, &g),
+            CommandResult::Denied,
+            "not on the ground"
+        );
+        let mut v = VehicleState {
+            pos_enu_m: Vector3::new(21.0, 2.0, 5.0),
+            ..in_air()
+        };
+        assert_eq!(m.command(1.0, rtl, &v), CommandResult::Accepted);
+        // First straight up, to 30 m above home.
+        let sp = m.setpoint().pos_enu_m;
+        assert_eq!((sp.x.round(), sp.z), (21.0, 30.0));
+        v.pos_enu_m.z = 30.0;
+        m.update(2.0, &v);
+        let sp = m.setpoint().pos_enu_m;
+        assert_eq!(
+            (sp.x, sp.y, sp.z),
+            (1.0, 2.0, 30.0),
+            "then home at that height"
+        );
+        v.pos_enu_m = Vector3::new(1.2, 2.1, 30.0);
+        m.update(3.0, &v);
+        assert_eq!(m.mode(), FlightMode::Land);
+        assert_eq!(
+            m.setpoint().pos_enu_m.xy(),
+            Vector3::new(1.0, 2.0, 0.0).xy()
+        );
+    }
+
+    #[test]
+    fn a_reposition_holds_at_its_target_in_the_air_only() {
+        let mut m = modes();
+        let g = on_ground();
+        m.command(0.0, Command::Arm, &g);
+        let to = Command::Reposition {
+            pos_enu_m: Vector3::new(5.0, f64::NAN, 8.0),
+            yaw_rad: f64::NAN,
+        };
+        assert_eq!(m.command(0.1, to, &g), CommandResult::Denied);
+        assert_eq!(m.command(1.0, to, &in_air()), CommandResult::Accepted);
+        assert_eq!(m.mode(), FlightMode::Hold);
+        // NaN keeps the current coordinate (y = 2 in the air).
+        assert_eq!(m.setpoint().pos_enu_m, Vector3::new(5.0, 2.0, 8.0));
+        let bad = Command::Reposition {
+            pos_enu_m: Vector3::new(f64::INFINITY, 0.0, 8.0),
+            yaw_rad: 0.0,
+        };
+        assert_eq!(m.command(2.0, bad, &in_air()), CommandResult::Denied);
     }
 
     #[test]

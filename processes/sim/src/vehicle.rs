@@ -203,6 +203,11 @@ impl Vehicle {
         &self.config
     }
 
+    /// For parameters set in flight (PARAM_SET); the caller checks the values.
+    pub fn config_mut(&mut self) -> &mut VehicleConfig {
+        &mut self.config
+    }
+
     /// Advances `dt` seconds tracking `sp`; with `armed` false the motors are off. `ground_z_m`
     /// is the terrain height under the vehicle.
     pub fn step(&mut self, dt: f64, sp: &Setpoint, armed: bool, ground_z_m: f64) {

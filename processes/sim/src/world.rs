@@ -155,6 +155,16 @@ impl SimState {
         &self.modes
     }
 
+    /// For parameters set in flight (PARAM_SET).
+    pub fn modes_mut(&mut self) -> &mut FlightModes {
+        &mut self.modes
+    }
+
+    /// For parameters set in flight (PARAM_SET).
+    pub fn vehicle_mut(&mut self) -> &mut Vehicle {
+        &mut self.vehicle
+    }
+
     pub fn gimbal(&self) -> &Gimbal {
         &self.gimbal
     }

@@ -21,7 +21,7 @@ fn require_mavsdk() {
 }
 
 #[test]
-fn mavsdk_arms_takes_off_and_flies_offboard_to_a_point() {
+fn mavsdk_sets_params_starts_offboard_after_half_a_second_repositions_and_returns_home() {
     require_mavsdk();
     // MAVSDK listens on its port; the server sends there from the start (udpout).
     let mavsdk_port = free_udp_port();
@@ -29,13 +29,13 @@ fn mavsdk_arms_takes_off_and_flies_offboard_to_a_point() {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mavsdk_flight.py");
     let out = Command::new("timeout")
         .args([
-            "55",
+            "85",
             "python3",
             script,
             "--port",
             &mavsdk_port.to_string(),
             "--timeout",
-            "45",
+            "75",
         ])
         .output()
         .expect("python3 starts");
@@ -67,11 +67,33 @@ fn mavsdk_arms_takes_off_and_flies_offboard_to_a_point() {
     ] {
         assert_eq!(health[check], true, "MAVSDK health {check}: {health}");
     }
-    // The sim agrees: ENU (3, 5, 4) is NED (5, 3, -4).
-    let p = server.sim().vehicle().state().pos_enu_m;
+    // The offboard target, NED (5, 3, -4).
+    let f = &report["final_ned"];
+    let near = |v: &serde_json::Value, i: usize, x: f64| (v[i].as_f64().unwrap() - x).abs() < 0.5;
     assert!(
-        (p.x - 3.0).abs() < 0.5 && (p.y - 5.0).abs() < 0.5 && (p.z - 4.0).abs() < 0.5,
-        "{p:?}"
+        near(f, 0, 5.0) && near(f, 1, 3.0) && near(f, 2, -4.0),
+        "{f}"
     );
     assert!(server.counters().setpoints_accepted > 20);
+    // PARAM_SET honoured, and refused (value kept) out of range.
+    assert_eq!(report["rtl_return_alt"], 6.0, "{report}");
+    assert_eq!(report["rtl_return_alt_after_bad_set"], 6.0, "{report}");
+    assert!(
+        report["bad_param_set"]
+            .as_str()
+            .unwrap()
+            .starts_with("refused"),
+        "{report}"
+    );
+    assert_eq!(report["mission_items"], 0);
+    // DO_REPOSITION flown: 4 m further north.
+    assert!(near(&report["reposition_ned"], 0, 9.0), "{report}");
+    // RTL: climbed to RTL_RETURN_ALT, landed at home, disarmed; the sim agrees.
+    assert!(
+        report["rtl_max_height_m"].as_f64().unwrap() > 5.5,
+        "{report}"
+    );
+    let p = server.sim().vehicle().state().pos_enu_m;
+    assert!(p.xy().norm() < 1.0 && p.z < 0.3, "{p:?}");
+    assert!(!server.sim().modes().armed());
 }

@@ -1,6 +1,7 @@
 //! Commands to the simulated PX4 (COMMAND_LONG and COMMAND_INT alike) and their COMMAND_ACK:
-//! arming, takeoff, landing, DO_SET_MODE with PX4 custom modes, gimbal-manager primary control,
-//! REQUEST_MESSAGE and SET_MESSAGE_INTERVAL. The flight rules themselves are
+//! arming, takeoff, landing, return to launch, DO_REPOSITION, DO_SET_MODE with PX4 custom modes,
+//! gimbal-manager primary control, REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL and
+//! REQUEST_PROTOCOL_VERSION. The flight rules themselves are
 //! [`crate::modes::FlightModes`]'; this maps MAVLink onto them.
 
 use mav_conventions::ids::{COMP_AUTOPILOT, COMP_GIMBAL, FORCE_DISARM_MAGIC};
@@ -45,6 +46,20 @@ impl MavlinkServer {
                     .mav_result()
             }
             MavCmd::MAV_CMD_NAV_LAND => self.sim.command(Command::Land).mav_result(),
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self
+                .sim
+                .command(Command::SetMode(FlightMode::ReturnToLaunch))
+                .mav_result(),
+            // COMMAND_LONG's form (degrees as floats); COMMAND_INT's goes through `reposition`.
+            MavCmd::MAV_CMD_DO_REPOSITION => {
+                self.reposition(p[0], p[3], p[4] as f64, p[5] as f64, p[6] as f64)
+            }
+            // Superseded by REQUEST_MESSAGE(MESSAGE_INTERVAL) and by the HEARTBEAT's version,
+            // still sent by ground stations and MAVSDK.
+            #[allow(deprecated)]
+            MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => self.message_interval(p[0] as u32),
+            #[allow(deprecated)]
+            MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION => self.protocol_version(),
             MavCmd::MAV_CMD_DO_SET_MODE => self.set_mode([p[0], p[1], p[2]]),
             MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE => {
                 self.configure_gimbal(header, p[0], p[1])
@@ -65,6 +80,11 @@ impl MavlinkServer {
             }
             _ => CommandResult::Unsupported.mav_result(),
         };
+        self.ack(header, command, result);
+    }
+
+    /// COMMAND_ACK of `command` to its sender.
+    pub(super) fn ack(&mut self, header: &MavHeader, command: MavCmd, result: u8) {
         let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
             command,
             result: mav_result(result),
@@ -73,6 +93,74 @@ impl MavlinkServer {
             ..Default::default()
         });
         self.peers.send(self.config.system_id, COMP_AUTOPILOT, &ack);
+    }
+
+    /// MESSAGE_INTERVAL for stream `id`: its period, -1 when stopped, 0 when it is no stream.
+    fn message_interval(&mut self, id: u32) -> u8 {
+        let interval_us = self.streams.interval_us(id).unwrap_or(0);
+        let msg = MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+            interval_us,
+            message_id: id as u16,
+        });
+        self.peers.send(self.config.system_id, COMP_AUTOPILOT, &msg);
+        CommandResult::Accepted.mav_result()
+    }
+
+    /// PROTOCOL_VERSION: MAVLink 2 only.
+    #[allow(deprecated)]
+    fn protocol_version(&mut self) -> u8 {
+        let msg = MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
+            version: 200,
+            min_version: 200,
+            max_version: 200,
+            spec_version_hash: [0; 8],
+            library_version_hash: [0; 8],
+        });
+        self.peers.send(self.config.system_id, COMP_AUTOPILOT, &msg);
+        CommandResult::Accepted.mav_result()
+    }
+
+    /// DO_REPOSITION to `lat_deg`, `lon_deg` at `alt_amsl_m` (NaN keeps that coordinate, as PX4
+    /// reads it), `yaw_rad` (NaN keeps the heading): PX4 holds there (AUTO.LOITER). A ground
+    /// speed in param 1 is not simulated (the vehicle's own speed limit applies).
+    pub(super) fn reposition(
+        &mut self,
+        _ground_speed_m_s: f32,
+        yaw_rad: f32,
+        lat_deg: f64,
+        lon_deg: f64,
+        alt_amsl_m: f64,
+    ) -> u8 {
+        let frame = self.sim.frame();
+        let here = frame.to_geodetic(&self.sim.vehicle().state().pos_enu_m);
+        let pick = |v: f64, current: f64| if v.is_nan() { current } else { v };
+        let (lat, lon, alt) = (
+            pick(lat_deg, here.lat_deg),
+            pick(lon_deg, here.lon_deg),
+            pick(alt_amsl_m, here.alt_m),
+        );
+        if !((-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) && alt.is_finite()) {
+            return CommandResult::Denied.mav_result();
+        }
+        let target = world::geodetic::Geodetic {
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: alt,
+        };
+        let pos_enu_m = frame.to_enu(&target);
+        // Further than this is no reposition but a flight across the map: PX4 refuses it too
+        // (its geofence and the mission's first-waypoint distance).
+        if (pos_enu_m - self.sim.vehicle().state().pos_enu_m).norm() > 10_000.0 {
+            return CommandResult::Denied.mav_result();
+        }
+        let yaw_rad = if yaw_rad.is_nan() {
+            f64::NAN
+        } else {
+            mav_conventions::frames::yaw_ned_to_enu(yaw_rad as f64)
+        };
+        self.sim
+            .command(Command::Reposition { pos_enu_m, yaw_rad })
+            .mav_result()
     }
 
     /// DO_SET_MODE with a PX4 custom mode; Takeoff and Land act as their own commands.
@@ -154,6 +242,8 @@ fn autopilot_version(system_id: u8) -> MavMessage {
         capabilities: C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
             | C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
             | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            // The mission protocol answers with an empty mission (see param_protocol.rs).
+            | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
             | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
             | C::MAV_PROTOCOL_CAPABILITY_COMPONENT_IMPLEMENTS_GIMBAL_MANAGER,
         uid: 0xC1AE_0000_0000_0000 | system_id as u64,

@@ -105,7 +105,6 @@ pub struct MavlinkServer {
     config: ServerConfig,
     peers: UdpPeers,
     sim: SimState,
-    takeoff_altitude_m: f64,
     home_enu_m: Vector3<f64>,
     gimbal_limits_rad: [f32; 4],
     /// Caller's clock at the first step: sim time 0.
@@ -155,7 +154,6 @@ impl MavlinkServer {
         info!(addr = ?peers.local_addr().ok(), "sim MAVLink server listening");
         Ok(Self {
             home_enu_m: sim.vehicle().state().pos_enu_m,
-            takeoff_altitude_m: sim_config.modes.takeoff_altitude_m,
             gimbal_limits_rad: [
                 g.pitch_min_deg.to_radians() as f32,
                 g.pitch_max_deg.to_radians() as f32,
@@ -284,6 +282,29 @@ impl MavlinkServer {
                 ];
                 self.command(header, c.command, p);
             }
+            MavMessage::COMMAND_INT(c)
+                if self.for_us(c.target_system) && c.command == MavCmd::MAV_CMD_DO_REPOSITION =>
+            {
+                // Latitude and longitude as integers (1e-7 degrees): exact, unlike a float.
+                self.counters.commands += 1;
+                let deg = |v: i32| {
+                    if v == i32::MAX {
+                        f64::NAN
+                    } else {
+                        v as f64 * 1e-7
+                    }
+                };
+                #[allow(deprecated)] // the _INT frame is still sent by older clients
+                let relative = matches!(
+                    c.frame,
+                    MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+                        | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+                );
+                let home_amsl = self.sim.frame().origin().alt_m + self.home_enu_m.z;
+                let alt = c.z as f64 + if relative { home_amsl } else { 0.0 };
+                let result = self.reposition(c.param1, c.param4, deg(c.x), deg(c.y), alt);
+                self.ack(header, c.command, result);
+            }
             MavMessage::COMMAND_INT(c) if self.for_us(c.target_system) => {
                 let p = [
                     c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
@@ -315,7 +336,7 @@ impl MavlinkServer {
                     self.sim.gimbal_command(&gimbal_setpoint(g));
                 }
             }
-            other => self.param_protocol(other),
+            other => self.param_protocol(header, other),
         }
     }
 

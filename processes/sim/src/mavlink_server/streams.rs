@@ -127,6 +127,17 @@ impl StreamSchedule {
         }
     }
 
+    /// GET_MESSAGE_INTERVAL: the stream's period in µs, -1 when it is stopped; None if `id` is
+    /// no stream (MESSAGE_INTERVAL says 0 then: not available).
+    pub fn interval_us(&mut self, id: u32) -> Option<i32> {
+        let (_, s) = self.slot(id)?;
+        Some(if s.period_s.is_finite() {
+            (s.period_s * 1e6).round() as i32
+        } else {
+            -1
+        })
+    }
+
     /// SET_MESSAGE_INTERVAL: `interval_us` < 0 stops the stream, 0 restores its default rate,
     /// anything else is the period, no shorter than `min_period_s` (the physics step). The
     /// stream restarts from `now_s`. False if `id` is no stream.

@@ -26,7 +26,8 @@ fn plan(now: u64) -> Trajectory {
 }
 
 #[test]
-fn autopilot_process_streams_px4_setpoints_requests_offboard_and_holds_when_plans_stop() {
+fn autopilot_process_streams_px4_setpoints_requests_offboard_holds_when_plans_stop_and_forwards_the_vehicle_to_a_gcs(
+) {
     let pymavlink = Command::new("python3")
         .args(["-c", "import pymavlink"])
         .status();
@@ -35,10 +36,29 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_and_holds_when_plan
         "python3 with pymavlink is required (bash .ci/setup installs it)"
     );
     let port = free_udp_port();
+    let gcs_port = free_udp_port();
     let cfg = TestConfig::new(
         "autopilot",
-        &format!("[external]\noutputs = [\"trajectory\"]\n\n[autopilot]\noutputs = [\"vehicle_state\", \"actor_fix\"]\ninputs.trajectory = {{}}\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{port}\"\n"),
+        &format!("[external]\noutputs = [\"trajectory\"]\n\n[autopilot]\noutputs = [\"vehicle_state\", \"actor_fix\"]\ninputs.trajectory = {{}}\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{port}\"\ngcs = \"udpout:127.0.0.1:{gcs_port}\"\n"),
     );
+    // QGroundControl's place: a pymavlink GCS on the forwarding endpoint.
+    let gcs = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/gcs_listener.py"
+        ))
+        .args([
+            "--port",
+            &gcs_port.to_string(),
+            "--seconds",
+            "4",
+            "--timeout",
+            "30",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("python3 starts");
     let bus = Bus::open(&cfg.domain, "autopilot_test").unwrap();
     let trajectories = bus.publisher::<Trajectory>().unwrap();
     let states = bus.subscriber::<VehicleState>(8).unwrap();
@@ -90,6 +110,21 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_and_holds_when_plan
     assert!(
         status.success(),
         "fake vehicle failed (its stderr is above)"
+    );
+    let gcs = gcs.wait_with_output().expect("the GCS listener ends");
+    let gcs: Value = serde_json::from_slice(&gcs.stdout).expect("the GCS listener's report");
+    eprintln!("GCS saw: {gcs}");
+    let rate = |key: &str| gcs["rates_hz"][key].as_f64().unwrap_or(0.0);
+    // The fake PX4 sends HEARTBEAT at 1 Hz and LOCAL_POSITION_NED at 20 Hz, as system 1.1.
+    assert!(rate("HEARTBEAT@1.1") >= 0.7, "GCS saw: {gcs}");
+    assert!(rate("LOCAL_POSITION_NED@1.1") >= 15.0, "GCS saw: {gcs}");
+    assert!(
+        gcs["counts"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .all(|k| k.ends_with("@1.1")),
+        "only the flight controller's messages are forwarded: {gcs}"
     );
     let text = report.join().unwrap().unwrap();
     let r: Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));

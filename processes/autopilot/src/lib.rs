@@ -10,6 +10,7 @@
 
 pub mod actor_gate;
 pub mod gate;
+pub mod gcs;
 pub mod gimbal;
 pub mod link;
 pub mod offboard;

@@ -64,6 +64,8 @@ struct Shared {
     gate: GateCounters,
     queue_full: u64,
     io_errors: u64,
+    gcs_forwarded: u64,
+    gcs_send_errors: u64,
 }
 
 /// A [`Session`] over a real connection.
@@ -95,6 +97,10 @@ pub struct TransportCounters {
     pub rx_io_errors: u64,
     /// Messages not sent because a `udpin` link has not locked onto a peer yet.
     pub tx_no_peer: u64,
+    /// The flight controller's messages forwarded to the ground station (`gcs`), and the
+    /// forwards that failed.
+    pub gcs_forwarded: u64,
+    pub gcs_send_errors: u64,
 }
 
 /// The key of one link, if it has one.
@@ -154,6 +160,13 @@ impl AutopilotLink {
             fc,
             actor,
         );
+        let gcs = match &params.gcs {
+            Some(g) => Some(
+                crate::gcs::GcsForward::open(g)
+                    .map_err(|reason| ParamsError { key: "gcs", reason })?,
+            ),
+            None => None,
+        };
         let peer = Arc::new(Mutex::new(None));
         let (rx_half, tx) = transport::open(&params.connection, &endpoint, peer.clone())?;
         let (queue, rx) = mpsc::sync_channel(QUEUE_LEN);
@@ -166,6 +179,8 @@ impl AutopilotLink {
             shared: shared.clone(),
             stop: stop.clone(),
             persist,
+            gcs,
+            fc_system: params.target_system,
         };
         let rx_thread = std::thread::Builder::new()
             .name("mavlink-rx".into())
@@ -264,6 +279,8 @@ impl AutopilotLink {
             rx_queue_full: shared.queue_full,
             rx_io_errors: shared.io_errors,
             tx_no_peer: self.unsent,
+            gcs_forwarded: shared.gcs_forwarded,
+            gcs_send_errors: shared.gcs_send_errors,
         }
     }
 
@@ -317,6 +334,9 @@ struct RxThread {
     shared: Arc<Mutex<Shared>>,
     stop: Arc<AtomicBool>,
     persist: Option<TimestampKeeper>,
+    /// Where the flight controller's accepted messages are forwarded, if anywhere.
+    gcs: Option<crate::gcs::GcsForward>,
+    fc_system: u8,
 }
 
 impl RxThread {
@@ -389,6 +409,13 @@ impl RxThread {
     /// Queues what passed, then publishes the counters and the locked peer.
     fn publish(&mut self, t_ns: u64, accepted: Vec<(MavHeader, MavMessage)>) {
         let mut full = 0;
+        if let Some(g) = &mut self.gcs {
+            for (header, msg) in &accepted {
+                if header.system_id == u32::from(self.fc_system) {
+                    g.forward(header, msg);
+                }
+            }
+        }
         for (header, msg) in accepted {
             let item = Received {
                 t_ns,
@@ -405,6 +432,10 @@ impl RxThread {
         let mut shared = self.shared_mut();
         shared.gate = gate;
         shared.queue_full += full;
+        if let Some(g) = &self.gcs {
+            shared.gcs_forwarded = g.sent;
+            shared.gcs_send_errors = g.send_errors;
+        }
         drop(shared);
         if let Some(p) = self.gate.fc_peer() {
             *self.peer.lock().unwrap_or_else(|p| p.into_inner()) = Some(p);

@@ -25,6 +25,12 @@ pub struct AutopilotParams {
     /// (send to that address, accept only from it), `tcpout:ADDR:PORT` (ArduPilot SITL's
     /// 5760), `serial:DEVICE:BAUD` (a companion computer's UART, `serial:/dev/ttyTHS1:921600`).
     pub connection: String,
+    /// A ground station beside CinePilot (QGroundControl on its 14550): `udpout:HOST:PORT`.
+    /// Every message of the flight controller's that passes the link's checks is forwarded
+    /// there (MAVLink 2, unsigned), as mavlink-router does, so the GCS sees the vehicle.
+    /// Nothing from the GCS is forwarded to the flight controller: commands from an
+    /// unauthenticated endpoint would bypass the link's signing.
+    pub gcs: Option<String>,
     /// Our MAVLink system id (an onboard computer shares its vehicle's system id).
     pub system_id: u8,
     /// Our component id: 191 = MAV_COMP_ID_ONBOARD_COMPUTER.
@@ -102,6 +108,7 @@ impl Default for AutopilotParams {
     fn default() -> Self {
         Self {
             connection: "udpin:127.0.0.1:14540".into(),
+            gcs: None,
             system_id: 1,
             component_id: COMP_ONBOARD_COMPUTER,
             target_system: 1,
@@ -189,6 +196,9 @@ impl AutopilotParams {
             key: "connection",
             reason,
         })?;
+        if let Some(gcs) = &self.gcs {
+            crate::gcs::gcs_address(gcs).map_err(|reason| ParamsError { key: "gcs", reason })?;
+        }
         for (key, s) in [
             ("signing.require", &self.signing),
             ("actor_signing.require", &self.actor_signing),

@@ -110,8 +110,9 @@ enum Command {
         /// The system configuration the services will read (required: units name its path).
         #[arg(long)]
         config: std::path::PathBuf,
-        /// Where to write the units.
-        #[arg(long, default_value = "/etc/systemd/system")]
+        /// Where to write the units: a folder to review them in first (install with
+        /// `--out /etc/systemd/system`, as root).
+        #[arg(long, default_value = "cinepilot-units")]
         out: std::path::PathBuf,
         /// Where the CinePilot binaries are installed (default: beside this executable).
         #[arg(long)]
@@ -299,9 +300,16 @@ fn main() -> ExitCode {
                 for p in paths {
                     println!("wrote {}", p.display());
                 }
-                println!(
-                    "then: systemctl daemon-reload && systemctl enable --now cinepilot.target"
-                );
+                if out.starts_with("/etc/systemd") {
+                    println!(
+                        "then: systemctl daemon-reload && systemctl enable --now cinepilot.target"
+                    );
+                } else {
+                    println!(
+                        "then, to install them: cp {}/* /etc/systemd/system/ && systemctl daemon-reload && systemctl enable --now cinepilot.target",
+                        out.display()
+                    );
+                }
                 ExitCode::SUCCESS
             })
         }

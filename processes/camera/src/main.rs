@@ -46,8 +46,9 @@ impl Stage for Camera {
             true => Some(ctx.subscribe_polled()?),
             false => None,
         };
-        let writer =
-            FrameWriter::open(ctx.bus_for_output("frames")?, geometry).map_err(StartError::from)?;
+        let writer = FrameWriter::open(ctx.bus_for_output("frames")?, geometry)
+            .map_err(StartError::from)?
+            .with_fit(params.fit);
         Ok(Self {
             source,
             truth,

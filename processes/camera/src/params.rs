@@ -15,6 +15,10 @@ pub use rt_config::VTEST_AVI;
 #[serde(deny_unknown_fields, default)]
 pub struct CameraParams {
     pub source: CameraSource,
+    /// How an image of another aspect ratio than `[frames]` fills the frame: `letterbox`
+    /// (default: all of it, black bars), `crop` (the centre, filling the frame) or `stretch`.
+    #[serde(default)]
+    pub fit: frame_codec::Fit,
 }
 
 /// Where the camera's frames come from: `[camera.params.source] kind = ...`.

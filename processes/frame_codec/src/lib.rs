@@ -15,7 +15,7 @@ pub mod writer;
 
 pub use reader::FrameReader;
 pub use view::FrameView;
-pub use writer::{write_into, FrameGeometry, FrameWriter};
+pub use writer::{write_fitted, write_into, Fit, FrameGeometry, FrameWriter};
 
 use opencv::core::{Mat, CV_8UC1, CV_8UC3};
 use shared_types::{FrameHeader, Invalid, PixelFormat};

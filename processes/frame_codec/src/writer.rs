@@ -4,7 +4,7 @@
 
 use crate::{mat_over, FrameError};
 use harness::{Bus, BusError, FramePublisher};
-use opencv::core::{Mat, Size};
+use opencv::core::{Mat, Rect, Scalar, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
 use shared_types::{FrameHeader, PixelFormat, Stamp};
@@ -43,10 +43,60 @@ impl FrameGeometry {
     }
 }
 
+/// How an image of another aspect ratio fills the frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fit {
+    /// All of the image, scaled to fit, centred, black bars where it does not reach (16:9
+    /// footage in a 4:3 frame keeps its people's proportions, which the detector relies on).
+    #[default]
+    Letterbox,
+    /// The centre of the image, scaled to fill the frame; the rest is cut off.
+    Crop,
+    /// Scaled to the frame in each direction: distorts unless the aspect ratios agree.
+    Stretch,
+}
+
+impl Fit {
+    /// Where the image goes: the part of `src` (w, h) used and the rectangle of the frame
+    /// (width, height) it is scaled into.
+    pub fn rects(self, src: Size, frame: Size) -> (Rect, Rect) {
+        let full = |s: Size| Rect::new(0, 0, s.width, s.height);
+        let (sw, sh) = (src.width as f64, src.height as f64);
+        let (fw, fh) = (frame.width as f64, frame.height as f64);
+        if src.width <= 0 || src.height <= 0 || (sw * fh - sh * fw).abs() < 0.5 * sh.max(fh) {
+            // Same aspect ratio (to within half a pixel): nothing to fit.
+            return (full(src), full(frame));
+        }
+        match self {
+            Fit::Stretch => (full(src), full(frame)),
+            Fit::Letterbox => {
+                let s = (fw / sw).min(fh / sh);
+                let (w, h) = (
+                    ((sw * s).round() as i32).clamp(1, frame.width),
+                    ((sh * s).round() as i32).clamp(1, frame.height),
+                );
+                let r = Rect::new((frame.width - w) / 2, (frame.height - h) / 2, w, h);
+                (full(src), r)
+            }
+            Fit::Crop => {
+                let s = (fw / sw).max(fh / sh);
+                let (w, h) = (
+                    ((fw / s).round() as i32).clamp(1, src.width),
+                    ((fh / s).round() as i32).clamp(1, src.height),
+                );
+                let r = Rect::new((src.width - w) / 2, (src.height - h) / 2, w, h);
+                (r, full(frame))
+            }
+        }
+    }
+}
+
 /// Publishes images as frames of one geometry.
 pub struct FrameWriter {
     publisher: FramePublisher,
     geometry: FrameGeometry,
+    fit: Fit,
 }
 
 impl FrameWriter {
@@ -55,7 +105,14 @@ impl FrameWriter {
         Ok(Self {
             publisher: bus.frame_publisher(geometry.bytes())?,
             geometry,
+            fit: Fit::default(),
         })
+    }
+
+    /// How images of another aspect ratio fill the frame (default: letterbox).
+    pub fn with_fit(mut self, fit: Fit) -> Self {
+        self.fit = fit;
+        self
     }
 
     /// Writes `image` (8-bit BGR or grey, any size) into a loan at the writer's geometry and
@@ -69,17 +126,28 @@ impl FrameWriter {
     ) -> Result<u64, FrameError> {
         let g = self.geometry;
         let mut loan = self.publisher.loan(g.bytes())?;
-        write_into(image, g, loan.pixels_mut())?;
+        write_fitted(image, g, self.fit, loan.pixels_mut())?;
         Ok(loan.send(g.header(t_capture_ns, source_index))?)
     }
 }
 
 /// Resizes (and converts) the 8-bit BGR or grey image `src` into `dst`, the pixel bytes of one
-/// frame of `geometry`.
+/// frame of `geometry`, stretched to it.
+pub fn write_into(src: &Mat, geometry: FrameGeometry, dst: &mut [u8]) -> Result<(), FrameError> {
+    write_fitted(src, geometry, Fit::Stretch, dst)
+}
+
+/// As [`write_into`], fitted as `fit` says when the aspect ratios differ (letterbox bars are
+/// black).
 ///
 /// Fails rather than leave pixels outside `dst`: if OpenCV ever allocated a new buffer for the
 /// output (a source of another depth makes it), the check on the data pointer catches it.
-pub fn write_into(src: &Mat, geometry: FrameGeometry, dst: &mut [u8]) -> Result<(), FrameError> {
+pub fn write_fitted(
+    src: &Mat,
+    geometry: FrameGeometry,
+    fit: Fit,
+    dst: &mut [u8],
+) -> Result<(), FrameError> {
     let needed = geometry.bytes();
     if dst.len() < needed {
         return Err(FrameError::LoanTooSmall {
@@ -101,6 +169,14 @@ pub fn write_into(src: &Mat, geometry: FrameGeometry, dst: &mut [u8]) -> Result<
             geometry.format,
         )?
     };
+    let (from, to) = fit.rects(src.size()?, size);
+    let src = &Mat::roi(src, from)?;
+    if to != Rect::new(0, 0, size.width, size.height) {
+        out.set_to_def(&Scalar::all(0.0))?;
+    }
+    let mut out_roi = Mat::roi_mut(&mut out, to)?;
+    let roi_ptr = out_roi.data();
+    let (out, size) = (&mut out_roi, to.size());
     let interpolation = if src.cols() > size.width {
         imgproc::INTER_AREA
     } else {
@@ -112,16 +188,16 @@ pub fn write_into(src: &Mat, geometry: FrameGeometry, dst: &mut [u8]) -> Result<
         _ => None,
     };
     match conversion {
-        None if src.size()? == size => src.copy_to(&mut out)?,
-        None => imgproc::resize(src, &mut out, size, 0.0, 0.0, interpolation)?,
-        Some(code) if src.size()? == size => imgproc::cvt_color_def(src, &mut out, code)?,
+        None if src.size()? == size => src.copy_to(out)?,
+        None => imgproc::resize(src, out, size, 0.0, 0.0, interpolation)?,
+        Some(code) if src.size()? == size => imgproc::cvt_color_def(src, out, code)?,
         Some(code) => {
             let mut resized = Mat::default();
             imgproc::resize(src, &mut resized, size, 0.0, 0.0, interpolation)?;
-            imgproc::cvt_color_def(&resized, &mut out, code)?;
+            imgproc::cvt_color_def(&resized, out, code)?;
         }
     }
-    if out.data() != ptr.cast_const() {
+    if out.data() != roi_ptr {
         return Err(FrameError::NotInPlace);
     }
     Ok(())
@@ -238,5 +314,62 @@ mod tests {
             written(&src, 10, 10, PixelFormat::Bgr8),
             Err(FrameError::NotInPlace)
         ));
+    }
+
+    /// A 16:9 grey image with a white 30x30 square in its middle, written into a frame of
+    /// `w`x`h` as `fit` says; returns the frame's mono pixels.
+    fn square_in(w: u32, h: u32, fit: Fit) -> Vec<u8> {
+        let mut src =
+            Mat::new_rows_cols_with_default(90, 160, CV_8UC1, Scalar::all(100.0)).unwrap();
+        Mat::roi_mut(&mut src, Rect::new(65, 30, 30, 30))
+            .unwrap()
+            .set_to_def(&Scalar::all(255.0))
+            .unwrap();
+        let g = FrameGeometry {
+            width: w,
+            height: h,
+            format: PixelFormat::Mono8,
+        };
+        let mut buf = vec![7u8; g.bytes()];
+        write_fitted(&src, g, fit, &mut buf).unwrap();
+        buf
+    }
+
+    /// (width, height) of the white square in a frame `w` wide.
+    fn square_size(px: &[u8], w: usize) -> (usize, usize) {
+        let white: Vec<(usize, usize)> = px
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v > 200)
+            .map(|(i, _)| (i % w, i / w))
+            .collect();
+        let span = |f: fn(&(usize, usize)) -> usize| {
+            white.iter().map(f).max().unwrap() - white.iter().map(f).min().unwrap() + 1
+        };
+        (span(|p| p.0), span(|p| p.1))
+    }
+
+    #[test]
+    fn wide_footage_is_letterboxed_into_a_4_3_frame_keeping_its_proportions() {
+        let px = square_in(160, 120, Fit::Letterbox);
+        // 160x90 at scale 1, centred: 15 black rows above and below.
+        assert!(px[..160 * 15].iter().all(|&v| v == 0), "top bar");
+        assert!(px[160 * 105..].iter().all(|&v| v == 0), "bottom bar");
+        assert_eq!(px[160 * 15], 100, "the image starts under the bar");
+        assert_eq!(square_size(&px, 160), (30, 30), "a square stays square");
+        // Stretched, the same square becomes 30 wide and 40 tall.
+        let (w, h) = square_size(&square_in(160, 120, Fit::Stretch), 160);
+        assert!(h > w + 5, "{w}x{h}");
+    }
+
+    #[test]
+    fn cropped_footage_fills_the_frame_keeping_its_proportions() {
+        let px = square_in(80, 60, Fit::Crop);
+        assert!(
+            px.iter().all(|&v| v >= 90),
+            "no bars, nothing left unwritten"
+        );
+        let (w, h) = square_size(&px, 80);
+        assert!(w.abs_diff(h) <= 1 && (19..=21).contains(&w), "{w}x{h}");
     }
 }

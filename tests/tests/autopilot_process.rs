@@ -4,7 +4,7 @@
 
 use harness::Bus;
 use serde_json::Value;
-use shared_types::{monotonic_ns, Message, Trajectory, VehicleState};
+use shared_types::{monotonic_ns, ActorFix, Message, Trajectory, VehicleState};
 use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -39,7 +39,7 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_holds_when_plans_st
     let gcs_port = free_udp_port();
     let cfg = TestConfig::new(
         "autopilot",
-        &format!("[external]\noutputs = [\"trajectory\"]\n\n[autopilot]\noutputs = [\"vehicle_state\", \"actor_fix\"]\ninputs.trajectory = {{}}\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{port}\"\ngcs = \"udpout:127.0.0.1:{gcs_port}\"\n"),
+        &format!("[external]\noutputs = [\"trajectory\"]\n\n[autopilot]\noutputs = [\"vehicle_state\", \"actor_fix\"]\ninputs.trajectory = {{}}\nrate_hz = 100.0\n[autopilot.params]\nconnection = \"udpin:127.0.0.1:{port}\"\ngcs = \"udpout:127.0.0.1:{gcs_port}\"\ngcs_follow_me = true\nactor_gps_system_id = 255\n"),
     );
     // QGroundControl's place: a pymavlink GCS on the forwarding endpoint.
     let gcs = Command::new("python3")
@@ -55,6 +55,8 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_holds_when_plans_st
             "--timeout",
             "30",
         ])
+        // And QGroundControl's Follow Me, answering on the same socket.
+        .args(["--follow-me", "47.3977,8.5456"])
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -62,6 +64,7 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_holds_when_plans_st
     let bus = Bus::open(&cfg.domain, "autopilot_test").unwrap();
     let trajectories = bus.publisher::<Trajectory>().unwrap();
     let states = bus.subscriber::<VehicleState>(8).unwrap();
+    let fixes = bus.subscriber::<ActorFix>(8).unwrap();
     let _link = Proc::spawn(
         &bin("cinepilot-autopilot"),
         &["--config", cfg.path.to_str().unwrap()],
@@ -90,7 +93,9 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_holds_when_plans_st
     let mut first_state: Option<Instant> = None;
     let mut last_state = None;
     let mut last_plan = Instant::now() - Duration::from_secs(1);
+    let mut follow_me = Vec::new();
     let status = loop {
+        fixes.take_each(|f| follow_me.push(*f));
         if let Some(s) = states.take_latest() {
             first_state.get_or_insert_with(Instant::now);
             last_state = Some(s);
@@ -125,6 +130,17 @@ fn autopilot_process_streams_px4_setpoints_requests_offboard_holds_when_plans_st
             .keys()
             .all(|k| k.ends_with("@1.1")),
         "only the flight controller's messages are forwarded: {gcs}"
+    );
+    // QGroundControl's Follow Me, sent back on the GCS socket, is the actor.
+    assert!(
+        follow_me.len() >= 5,
+        "{} Follow Me fixes on the bus",
+        follow_me.len()
+    );
+    let f = follow_me.last().unwrap();
+    assert!(
+        (f.lat_deg - 47.3977).abs() < 1e-6 && (f.lon_deg - 8.5456).abs() < 1e-6,
+        "{f:?}"
     );
     let text = report.join().unwrap().unwrap();
     let r: Value = serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("{e}: {text}"));

@@ -161,10 +161,34 @@ impl AutopilotLink {
             actor,
         );
         let gcs = match &params.gcs {
-            Some(g) => Some(
-                crate::gcs::GcsForward::open(g)
-                    .map_err(|reason| ParamsError { key: "gcs", reason })?,
-            ),
+            Some(g) => {
+                // Follow Me's own gate: no flight controller can be matched (system 0 sends
+                // nothing), the actor's system and signing policy as on the link.
+                let follow_me = match params.gcs_follow_me {
+                    true => Some(Gate::new(
+                        GateConfig {
+                            fc_system: 0,
+                            fc_component: 0,
+                            actor_system: params.actor_gps_system_id,
+                            lock_addresses: true,
+                            peer_silence_ns: (params.peer_silence_s * 1e9) as u64,
+                        },
+                        SourcePolicy {
+                            verifier: None,
+                            require_signed: true,
+                        },
+                        SourcePolicy {
+                            verifier: key(&params.actor_signing)?.map(Verifier::new),
+                            require_signed: params.actor_signing.require,
+                        },
+                    )),
+                    false => None,
+                };
+                Some(
+                    crate::gcs::GcsForward::open(g, follow_me)
+                        .map_err(|reason| ParamsError { key: "gcs", reason })?,
+                )
+            }
             None => None,
         };
         let peer = Arc::new(Mutex::new(None));
@@ -350,10 +374,18 @@ impl RxThread {
         }
     }
 
-    /// Between reads (at least every transport::READ_TIMEOUT).
+    /// Between reads (at least every transport::READ_TIMEOUT): the signing timestamp, and the
+    /// ground station's Follow Me fixes.
     fn housekeeping(&mut self) {
         if let Some(p) = &mut self.persist {
             p.keep(monotonic_ns());
+        }
+        let fixes = match &mut self.gcs {
+            Some(g) => g.follow_me(monotonic_ns(), timestamp_now()),
+            None => return,
+        };
+        if !fixes.is_empty() {
+            self.publish(monotonic_ns(), fixes);
         }
     }
 

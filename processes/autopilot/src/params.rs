@@ -31,6 +31,12 @@ pub struct AutopilotParams {
     /// Nothing from the GCS is forwarded to the flight controller: commands from an
     /// unauthenticated endpoint would bypass the link's signing.
     pub gcs: Option<String>,
+    /// Take the actor's position from the ground station's Follow Me (QGroundControl sends
+    /// FOLLOW_TARGET back to where the forwarded stream comes from): FOLLOW_TARGET from system
+    /// `actor_gps_system_id` (QGroundControl's is 255) arriving on the `gcs` socket is an actor
+    /// fix, under `actor_signing` and the actor gate's checks like the module's. Nothing else
+    /// from the GCS is read.
+    pub gcs_follow_me: bool,
     /// Our MAVLink system id (an onboard computer shares its vehicle's system id).
     pub system_id: u8,
     /// Our component id: 191 = MAV_COMP_ID_ONBOARD_COMPUTER.
@@ -109,6 +115,7 @@ impl Default for AutopilotParams {
         Self {
             connection: "udpin:127.0.0.1:14540".into(),
             gcs: None,
+            gcs_follow_me: false,
             system_id: 1,
             component_id: COMP_ONBOARD_COMPUTER,
             target_system: 1,
@@ -199,6 +206,16 @@ impl AutopilotParams {
         if let Some(gcs) = &self.gcs {
             crate::gcs::gcs_address(gcs).map_err(|reason| ParamsError { key: "gcs", reason })?;
         }
+        check(
+            !self.gcs_follow_me || self.gcs.is_some(),
+            "gcs_follow_me",
+            "Follow Me comes from the ground station: give `gcs` too",
+        )?;
+        check(
+            !self.gcs_follow_me || self.actor_gps_system_id != self.target_system,
+            "gcs_follow_me",
+            "the actor's system id (`actor_gps_system_id`) must not be the flight controller's",
+        )?;
         for (key, s) in [
             ("signing.require", &self.signing),
             ("actor_signing.require", &self.actor_signing),

@@ -59,6 +59,13 @@ pub struct FilterConfig {
     /// After this many consecutive rejected fixes the filter re-initialises at the newest one,
     /// so a real jump (a GPS re-acquisition, a wrong first fix) cannot lock it out forever.
     pub reinit_after_rejections: u32,
+    /// Innovation gate for vision sightings (their covariance comes with them, from the
+    /// localisation), chi-square with 3 degrees of freedom like `gate_chi2`.
+    pub vision_gate_chi2: f64,
+    /// [s] a measurement older than the track (which the other source moved on) by up to this
+    /// much is still used, carried forward to the track's time with the estimated velocity
+    /// and the uncertainty of that; older ones are dropped as too late.
+    pub max_lag_s: f64,
 }
 
 impl Default for FilterConfig {
@@ -78,6 +85,8 @@ impl Default for FilterConfig {
             max_gap_s: 5.0,
             gate_chi2: 16.27,
             reinit_after_rejections: 5,
+            vision_gate_chi2: 16.27,
+            max_lag_s: 0.5,
         }
     }
 }
@@ -132,6 +141,8 @@ impl ForecasterConfig {
             ("filter.init_accel_std_m_s2", f.init_accel_std_m_s2),
             ("filter.max_gap_s", f.max_gap_s),
             ("filter.gate_chi2", f.gate_chi2),
+            ("filter.vision_gate_chi2", f.vision_gate_chi2),
+            ("filter.max_lag_s", f.max_lag_s),
             ("forecast.dt_s", self.forecast.dt_s),
         ];
         for (key, value) in positive {

@@ -1,4 +1,15 @@
-//! The actor forecaster: filters GPS fixes of the actor and predicts its next seconds.
+//! The actor forecaster: filters the actor's GPS fixes and vision sightings, alone or
+//! together, and predicts its next seconds.
+//!
+//! Both are position measurements of the same filter, each with its own gate and counters: a
+//! GPS fix with the covariance its reported accuracy gives, a vision sighting with the one its
+//! localisation computed. They arrive with different delays, so a measurement older than the
+//! track (which the other source moved on) by up to `max_lag_s` is carried forward to the
+//! track's time with the estimated velocity, its covariance grown by the velocity's and the
+//! process noise's over the lag; an older one is dropped as too late. A source's run of
+//! rejections re-initialises the filter only while the other source is not being accepted:
+//! when GPS agrees with the track and vision does not, vision is what is wrong (another person
+//! tracked), not the track.
 //!
 //! Fix handling, in order: malformed fixes (NaN, infinite, negative accuracy) are refused with
 //! an error; the first fix initialises the filter at rest; a fix not newer than the last one is
@@ -37,6 +48,55 @@ pub enum InvalidFix {
     NonFinitePosition([f64; 3]),
     #[error("fix accuracy must be finite and >= 0: h {h_std_m} m, v {v_std_m} m")]
     BadAccuracy { h_std_m: f64, v_std_m: f64 },
+    #[error("sighting covariance is not a finite, symmetric, positive definite 3x3 matrix")]
+    BadCovariance,
+}
+
+/// Where a measurement comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// The actor's GPS module.
+    Gps = 0,
+    /// The camera: the tracker's box localised (see [`crate::localise`]).
+    Vision = 1,
+}
+
+/// One vision sighting of the actor, in the local ENU frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VisionFix {
+    /// The frame's capture time [s], monotonic.
+    pub t_s: f64,
+    /// Position [m], local ENU, in the same convention as the GPS fixes.
+    pub pos_enu_m: Vector3<f64>,
+    /// [m²] its covariance.
+    pub cov_m2: Matrix3<f64>,
+}
+
+impl VisionFix {
+    fn validate(&self) -> Result<(), InvalidFix> {
+        if !self.t_s.is_finite() {
+            return Err(InvalidFix::NonFiniteTime(self.t_s));
+        }
+        if !self.pos_enu_m.iter().all(|c| c.is_finite()) {
+            return Err(InvalidFix::NonFinitePosition(self.pos_enu_m.into()));
+        }
+        let c = &self.cov_m2;
+        let symmetric = (c - c.transpose()).abs().max() <= 1e-9 * c.abs().max().max(1.0);
+        if !(c.iter().all(|v| v.is_finite()) && symmetric && nalgebra::Cholesky::new(*c).is_some())
+        {
+            return Err(InvalidFix::BadCovariance);
+        }
+        Ok(())
+    }
+}
+
+/// A position measurement of either source.
+#[derive(Debug, Clone, Copy)]
+struct Measurement {
+    t_s: f64,
+    z: Vector3<f64>,
+    r: Matrix3<f64>,
+    source: Source,
 }
 
 /// What the filter did with a valid fix.
@@ -56,12 +116,19 @@ pub enum FixOutcome {
     DroppedDuplicate,
     /// Older than the previous fix: ignored.
     DroppedOutOfOrder,
+    /// Older than the track by up to `max_lag_s`: carried forward and used.
+    UpdatedLate,
+    /// Older than the track by more than `max_lag_s`: ignored.
+    DroppedTooLate,
 }
 
 impl FixOutcome {
     /// Whether the estimate now refers to this fix's time, so a new forecast is due.
     pub fn advanced(self) -> bool {
-        !matches!(self, Self::DroppedDuplicate | Self::DroppedOutOfOrder)
+        !matches!(
+            self,
+            Self::DroppedDuplicate | Self::DroppedOutOfOrder | Self::DroppedTooLate
+        )
     }
 }
 
@@ -76,6 +143,9 @@ pub struct FixCounters {
     pub dropped_duplicates: u64,
     pub dropped_out_of_order: u64,
     pub invalid: u64,
+    /// Older than the track (the other source moved it on), used carried forward.
+    pub updated_late: u64,
+    pub dropped_too_late: u64,
 }
 
 /// The filtered actor state at the time of the last fix.
@@ -134,9 +204,13 @@ macro_rules! with_kf {
 struct Track {
     t_s: f64,
     chain: Chain,
-    consecutive_rejections: u32,
-    /// Time and position of the first fix of the current run of rejections.
-    first_rejected: Option<(f64, Vector3<f64>)>,
+    /// Per source: its consecutive rejections, and the time and position of the first of the
+    /// current run.
+    consecutive_rejections: [u32; 2],
+    first_rejected: [Option<(f64, Vector3<f64>)>; 2],
+    /// Per source: the time of its last measurement, and of its last accepted one.
+    last_t: [Option<f64>; 2],
+    last_accepted_t: [Option<f64>; 2],
 }
 
 /// Filters actor fixes and produces forecasts. Holds no heap memory.
@@ -145,7 +219,8 @@ pub struct Forecaster {
     filter: FilterConfig,
     forecast: ForecastConfig,
     track: Option<Track>,
-    counters: FixCounters,
+    /// Per source (GPS, vision).
+    counters: [FixCounters; 2],
 }
 
 impl Fix {
@@ -174,47 +249,106 @@ impl Forecaster {
             filter: config.filter.clone(),
             forecast: config.forecast.clone(),
             track: None,
-            counters: FixCounters::default(),
+            counters: [FixCounters::default(); 2],
         }
     }
 
+    /// The GPS fixes' counters.
     pub fn counters(&self) -> FixCounters {
-        self.counters
+        self.counters[Source::Gps as usize]
     }
 
-    /// Feeds one fix. Invalid fixes are counted and refused; everything else is counted under
-    /// its [`FixOutcome`].
+    /// The vision sightings' counters.
+    pub fn vision_counters(&self) -> FixCounters {
+        self.counters[Source::Vision as usize]
+    }
+
+    /// [s] time of `source`'s last accepted measurement, if any since the track started.
+    pub fn last_accepted(&self, source: Source) -> Option<f64> {
+        self.track.as_ref()?.last_accepted_t[source as usize]
+    }
+
+    /// Feeds one GPS fix. Invalid fixes are counted and refused; everything else is counted
+    /// under its [`FixOutcome`].
     pub fn on_fix(&mut self, fix: &Fix) -> Result<FixOutcome, InvalidFix> {
         if let Err(e) = fix.validate() {
-            self.counters.invalid += 1;
+            self.counters[Source::Gps as usize].invalid += 1;
             return Err(e);
         }
-        let r = self.measurement_variance(fix);
+        let r = Matrix3::from_diagonal(&self.measurement_variance(fix));
+        Ok(self.measure(&Measurement {
+            t_s: fix.t_s,
+            z: fix.pos_enu_m,
+            r,
+            source: Source::Gps,
+        }))
+    }
+
+    /// Feeds one vision sighting, as [`Self::on_fix`] a fix.
+    pub fn on_vision(&mut self, v: &VisionFix) -> Result<FixOutcome, InvalidFix> {
+        if let Err(e) = v.validate() {
+            self.counters[Source::Vision as usize].invalid += 1;
+            return Err(e);
+        }
+        Ok(self.measure(&Measurement {
+            t_s: v.t_s,
+            z: v.pos_enu_m,
+            r: v.cov_m2,
+            source: Source::Vision,
+        }))
+    }
+
+    fn measure(&mut self, m: &Measurement) -> FixOutcome {
+        let outcome = self.measure_counted(m);
+        let c = &mut self.counters[m.source as usize];
+        *match outcome {
+            FixOutcome::Initialised => &mut c.initialised,
+            FixOutcome::Updated => &mut c.updated,
+            FixOutcome::RejectedOutlier => &mut c.rejected_outliers,
+            FixOutcome::ReinitialisedAfterOutliers => &mut c.reinitialised_after_outliers,
+            FixOutcome::ResetAfterGap => &mut c.reset_after_gap,
+            FixOutcome::DroppedDuplicate => &mut c.dropped_duplicates,
+            FixOutcome::DroppedOutOfOrder => &mut c.dropped_out_of_order,
+            FixOutcome::UpdatedLate => &mut c.updated_late,
+            FixOutcome::DroppedTooLate => &mut c.dropped_too_late,
+        } += 1;
+        outcome
+    }
+
+    fn measure_counted(&mut self, m: &Measurement) -> FixOutcome {
+        let src = m.source as usize;
         let Some(track) = self.track.as_mut() else {
-            self.start(fix, &r);
-            self.counters.initialised += 1;
-            return Ok(FixOutcome::Initialised);
+            self.start(m);
+            return FixOutcome::Initialised;
         };
-        if fix.t_s == track.t_s {
-            self.counters.dropped_duplicates += 1;
-            return Ok(FixOutcome::DroppedDuplicate);
+        match track.last_t[src] {
+            Some(t) if m.t_s == t => return FixOutcome::DroppedDuplicate,
+            Some(t) if m.t_s < t => return FixOutcome::DroppedOutOfOrder,
+            _ => {}
         }
-        if fix.t_s < track.t_s {
-            self.counters.dropped_out_of_order += 1;
-            return Ok(FixOutcome::DroppedOutOfOrder);
+        let lag = track.t_s - m.t_s;
+        if lag > self.filter.max_lag_s {
+            return FixOutcome::DroppedTooLate;
         }
-        let dt = fix.t_s - track.t_s;
-        if dt > self.filter.max_gap_s {
-            self.start(fix, &r);
-            self.counters.reset_after_gap += 1;
-            return Ok(FixOutcome::ResetAfterGap);
+        if -lag > self.filter.max_gap_s {
+            self.start(m);
+            return FixOutcome::ResetAfterGap;
         }
+        track.last_t[src] = Some(m.t_s);
         let psd = process_psd(&self.filter);
-        track.t_s = fix.t_s;
-        let gate = self.filter.gate_chi2;
+        let gate = match m.source {
+            Source::Gps => self.filter.gate_chi2,
+            Source::Vision => self.filter.vision_gate_chi2,
+        };
+        let late = lag > 0.0;
         let accepted = with_kf!(&mut track.chain, kf => {
-            kf.predict(dt, &psd);
-            match kf.innovation(&fix.pos_enu_m, &r) {
+            let (z, r) = if late {
+                carried_forward(kf, m, lag, &psd)
+            } else {
+                kf.predict(-lag, &psd);
+                (m.z, m.r)
+            };
+            match kf.innovation_full(&z, &r) {
                 Some(inn) if inn.mahalanobis2 <= gate => {
                     kf.update(&inn);
                     true
@@ -222,27 +356,35 @@ impl Forecaster {
                 _ => false,
             }
         });
-        if accepted {
-            track.consecutive_rejections = 0;
-            track.first_rejected = None;
-            self.counters.updated += 1;
-            return Ok(FixOutcome::Updated);
+        if !late {
+            track.t_s = m.t_s;
         }
-        track.consecutive_rejections += 1;
-        let (t_first, p_first) = *track.first_rejected.get_or_insert((fix.t_s, fix.pos_enu_m));
-        if track.consecutive_rejections >= self.filter.reinit_after_rejections {
-            self.start(fix, &r);
+        if accepted {
+            track.consecutive_rejections[src] = 0;
+            track.first_rejected[src] = None;
+            track.last_accepted_t[src] = Some(m.t_s);
+            return match late {
+                true => FixOutcome::UpdatedLate,
+                false => FixOutcome::Updated,
+            };
+        }
+        track.consecutive_rejections[src] += 1;
+        let (t_first, p_first) = *track.first_rejected[src].get_or_insert((m.t_s, m.z));
+        // The other source agreeing with the track recently: this one is what is wrong.
+        let other_agrees =
+            track.last_accepted_t[1 - src].is_some_and(|t| m.t_s - t <= self.filter.max_gap_s);
+        if track.consecutive_rejections[src] >= self.filter.reinit_after_rejections && !other_agrees
+        {
+            self.start(m);
             // The rejected fixes agree with each other, so their mean velocity is the best
             // start (a manoeuvre the filter could not follow must not restart at rest).
-            let span = fix.t_s - t_first;
+            let span = m.t_s - t_first;
             if span > 0.0 {
-                self.restart_velocity(&((fix.pos_enu_m - p_first) / span));
+                self.restart_velocity(&((m.z - p_first) / span));
             }
-            self.counters.reinitialised_after_outliers += 1;
-            return Ok(FixOutcome::ReinitialisedAfterOutliers);
+            return FixOutcome::ReinitialisedAfterOutliers;
         }
-        self.counters.rejected_outliers += 1;
-        Ok(FixOutcome::RejectedOutlier)
+        FixOutcome::RejectedOutlier
     }
 
     /// The filtered state at the last fix, if there is a track.
@@ -291,24 +433,31 @@ impl Forecaster {
         Vector3::new(h * h, h * h, v * v)
     }
 
-    fn start(&mut self, fix: &Fix, r: &Vector3<f64>) {
-        let (p, f) = (&fix.pos_enu_m, &self.filter);
+    fn start(&mut self, m: &Measurement) {
+        let (p, f) = (&m.z, &self.filter);
+        let r = m.r.diagonal();
         let chain = match f.model {
             MotionModel::ConstantVelocity => {
-                Chain::Cv(KinematicKf::new(p, r, f.init_vel_std_m_s, 0.0))
+                Chain::Cv(KinematicKf::new(p, &r, f.init_vel_std_m_s, 0.0))
             }
             MotionModel::ConstantAcceleration => Chain::Ca(KinematicKf::new(
                 p,
-                r,
+                &r,
                 f.init_vel_std_m_s,
                 f.init_accel_std_m_s2,
             )),
         };
+        let mut last_t = [None; 2];
+        last_t[m.source as usize] = Some(m.t_s);
+        let mut last_accepted_t = [None; 2];
+        last_accepted_t[m.source as usize] = Some(m.t_s);
         self.track = Some(Track {
-            t_s: fix.t_s,
+            t_s: m.t_s,
             chain,
-            consecutive_rejections: 0,
-            first_rejected: None,
+            consecutive_rejections: [0; 2],
+            first_rejected: [None; 2],
+            last_t,
+            last_accepted_t,
         });
     }
 
@@ -319,6 +468,23 @@ impl Forecaster {
             with_kf!(&mut track.chain, kf => kf.set_velocity(vel));
         }
     }
+}
+
+/// A measurement `lag` seconds older than the filter's state, carried forward to it: moved by
+/// the estimated velocity over the lag, its covariance grown by the velocity's uncertainty and
+/// the process noise over the lag (the approximate out-of-sequence update).
+fn carried_forward<const N: usize>(
+    kf: &KinematicKf<N>,
+    m: &Measurement,
+    lag: f64,
+    psd: &Vector3<f64>,
+) -> (Vector3<f64>, Matrix3<f64>) {
+    let q = KinematicKf::<N>::process_noise(lag, psd);
+    let q_pos = q.fixed_view::<3, 3>(0, 0).into_owned();
+    (
+        m.z + kf.velocity() * lag,
+        m.r + kf.velocity_cov() * (lag * lag) + q_pos,
+    )
 }
 
 /// Per-axis spectral density of the driving noise for the configured model.

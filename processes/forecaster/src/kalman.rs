@@ -95,11 +95,11 @@ impl<const N: usize> KinematicKf<N> {
         self.predict_with(&Self::transition(dt), &Self::process_noise(dt, psd));
     }
 
-    /// Innovation of a position measurement `z` with diagonal variances `r_diag`; `None` if
-    /// the innovation covariance is not positive definite (a broken state, never expected).
-    pub(crate) fn innovation(&self, z: &Vector3<f64>, r_diag: &Vector3<f64>) -> Option<Innovation> {
+    /// Innovation of a position measurement `z` with covariance `r`; `None` if the innovation
+    /// covariance is not positive definite (a broken state, never expected).
+    pub(crate) fn innovation_full(&self, z: &Vector3<f64>, r: &Matrix3<f64>) -> Option<Innovation> {
         let y = z - self.position();
-        let r = Matrix3::from_diagonal(r_diag);
+        let r = *r;
         let s = Cholesky::new(self.position_cov() + r)?;
         let mahalanobis2 = y.dot(&s.solve(&y));
         Some(Innovation {
@@ -198,7 +198,10 @@ mod tests {
     fn update_pulls_state_toward_measurement_and_shrinks_covariance() {
         let mut kf = KinematicKf::<6>::new(&Vector3::zeros(), &Vector3::repeat(4.0), 1.0, 0.0);
         let inn = kf
-            .innovation(&Vector3::new(2.0, 0.0, 0.0), &Vector3::repeat(4.0))
+            .innovation_full(
+                &Vector3::new(2.0, 0.0, 0.0),
+                &Matrix3::from_diagonal_element(4.0),
+            )
             .unwrap();
         assert!((inn.mahalanobis2 - 0.5).abs() < 1e-12);
         kf.update(&inn);

@@ -18,5 +18,6 @@ pub mod localise;
 
 pub use config::{ConfigError, FilterConfig, ForecastConfig, ForecasterConfig, MotionModel};
 pub use forecaster::{
-    ActorEstimate, Fix, FixCounters, FixOutcome, ForecastSample, Forecaster, InvalidFix,
+    ActorEstimate, Fix, FixCounters, FixOutcome, ForecastSample, Forecaster, InvalidFix, Source,
+    VisionFix,
 };

@@ -80,10 +80,15 @@ impl ActorKind {
     }
 }
 
+/// [`ActorForecast::sources`]: the actor's GPS fixes.
+pub const FORECAST_FROM_GPS: u8 = 1;
+/// [`ActorForecast::sources`]: vision sightings.
+pub const FORECAST_FROM_VISION: u8 = 2;
+
 /// The forecaster's prediction: `n` samples `dt_s` apart starting at `t0_ns`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("cinepilot.ActorForecast.v1")]
+#[type_name("cinepilot.ActorForecast.v2")]
 pub struct ActorForecast {
     pub stamp: Stamp,
     /// [ns, CLOCK_MONOTONIC] time of sample 0.
@@ -92,7 +97,10 @@ pub struct ActorForecast {
     pub dt_s: f64,
     /// Number of valid samples (<= MAX_HORIZON_POINTS).
     pub n: u32,
-    pub _pad: u32,
+    /// What the forecast rests on now: [`FORECAST_FROM_GPS`] | [`FORECAST_FROM_VISION`] (a
+    /// source counts while it was accepted within the last second).
+    pub sources: u8,
+    pub _pad: [u8; 3],
     /// [m] predicted actor position, ENU.
     pub pos_enu_m: [[f64; 3]; MAX_HORIZON_POINTS],
     /// [m/s] predicted actor velocity, ENU.
@@ -453,6 +461,108 @@ impl Message for SimTruth {
             });
         }
         finite("actor_yaw_enu_rad", self.actor_yaw_enu_rad)
+    }
+}
+
+/// The camera's attitude as the gimbal reports it (GIMBAL_DEVICE_ATTITUDE_STATUS), turned into
+/// the earth frame: what vision localisation needs besides the drone's position.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.GimbalState.v1")]
+pub struct GimbalState {
+    /// `t_origin_ns`: the gimbal's sample time on our clock.
+    pub stamp: Stamp,
+    /// Camera attitude, camera FLU (x along the optical axis, y left, z up) -> ENU, [w, x, y, z].
+    pub q_enu_flu: [f64; 4],
+}
+
+impl Message for GimbalState {
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        unit_quaternion("q_enu_flu", &self.q_enu_flu)
+    }
+}
+
+/// `Err` unless `q` is finite and of unit norm (to 1e-3).
+fn unit_quaternion(field: &'static str, q: &[f64; 4]) -> Result<(), Invalid> {
+    for c in q {
+        finite(field, *c)?;
+    }
+    let n2: f64 = q.iter().map(|c| c * c).sum();
+    if (n2 - 1.0).abs() > 2e-3 {
+        return Err(Invalid {
+            field,
+            reason: "not a unit quaternion",
+        });
+    }
+    Ok(())
+}
+
+/// How a sighting was localised. Travels as a `u8`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum SightingMethod {
+    /// The foot ray met the ground and the box's size gave a depth: both combined.
+    FootAndSize = 0,
+    /// The box's size only (the foot ray missed the ground).
+    SizeOnly = 1,
+}
+
+impl SightingMethod {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            0 => Self::FootAndSize,
+            1 => Self::SizeOnly,
+            _ => return None,
+        })
+    }
+}
+
+/// The actor located from the camera alone: where its feet are, with a covariance.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.ActorSighting.v1")]
+pub struct ActorSighting {
+    /// `t_origin_ns`: the frame's capture time (so the forecaster can place it against GPS).
+    pub stamp: Stamp,
+    /// The frame the box is from.
+    pub frame_seq: u64,
+    /// [m] the actor's ground point, ENU.
+    pub pos_enu_m: [f64; 3],
+    /// [m²] its covariance, row-major.
+    pub cov_m2: [[f64; 3]; 3],
+    /// [m] camera to actor.
+    pub range_m: f64,
+    /// A [`SightingMethod`] as u8.
+    pub method: u8,
+    pub _pad: [u8; 7],
+}
+
+impl Message for ActorSighting {
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        vec3("pos_enu_m", &self.pos_enu_m, MAX_LOCAL_M)?;
+        for i in 0..3 {
+            in_range("cov_m2", self.cov_m2[i][i], 0.0, 1e8)?;
+            for j in 0..3 {
+                finite("cov_m2", self.cov_m2[i][j])?;
+                let (a, b) = (self.cov_m2[i][j], self.cov_m2[j][i]);
+                if (a - b).abs() > 1e-6 * a.abs().max(b.abs()).max(1e-9) {
+                    return Err(Invalid {
+                        field: "cov_m2",
+                        reason: "not symmetric",
+                    });
+                }
+            }
+        }
+        in_range("range_m", self.range_m, 0.0, 100_000.0)?;
+        if SightingMethod::from_u8(self.method).is_none() {
+            return Err(Invalid {
+                field: "method",
+                reason: "unknown sighting method",
+            });
+        }
+        Ok(())
     }
 }
 

@@ -56,6 +56,10 @@ macro_rules! for_each_topic {
                 "An operator's shot request (`cinepilot shot`, the Foxglove bridge), for the director to check and put on `shot`.";
             TRAJECTORY: trajectory, Trajectory, 2, 1, 2, 8, false;
                 "The planner's trajectory for the drone.";
+            GIMBAL_STATE: gimbal_state, GimbalState, 16, 1, 2, 8, false;
+                "The camera's attitude from the gimbal, earth frame (for vision localisation).";
+            ACTOR_SIGHTING: actor_sighting, ActorSighting, 8, 0, 2, 8, false;
+                "The actor located from the camera alone (tracker box, gimbal, drone pose), with a covariance.";
             SIM_TRUTH: sim_truth, SimTruth, 4, 1, 2, 8, false;
                 "The simulator's ground truth (drone pose, gimbal, actor) for the simulated camera and scoring.";
             STATS: stats, StageStats, 64, 0, 32, 8, true;

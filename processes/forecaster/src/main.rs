@@ -1,9 +1,13 @@
-//! cinepilot-forecaster: `actor_fix` in, `actor_forecast` out on every accepted fix.
+//! cinepilot-forecaster: `actor_fix` (the actor's GPS) and `actor_sighting` (the camera's
+//! localisation, when declared) in, `actor_forecast` out on every accepted measurement of
+//! either. Without GPS, the sightings alone carry the forecast.
 
 use cinepilot_forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
-use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig};
+use cinepilot_forecaster::{
+    Fix, FixOutcome, ForecastSample, Forecaster, ForecasterConfig, InvalidFix, Source, VisionFix,
+};
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
-use shared_types::{ActorFix, ActorForecast};
+use shared_types::{ActorFix, ActorForecast, ActorSighting};
 use world::geodetic::{Geodetic, LocalFrame};
 use world::map::heightmap::HeightMap;
 
@@ -14,7 +18,8 @@ fn main() {
 struct ForecasterStage {
     params: ForecasterConfig,
     frame: LocalFrame,
-    fixes: Input<ActorFix>,
+    fixes: Option<Input<ActorFix>>,
+    sightings: Option<Input<ActorSighting>>,
     forecasts: Publisher<ActorForecast>,
     /// A ground actor's height comes from the terrain (and this far above it), not from the
     /// GPS altitude.
@@ -52,9 +57,16 @@ impl Stage for ForecasterStage {
                 Some((map, *above_ground_m))
             }
         };
+        let (fixes, sightings) = (ctx.subscribe_optional()?, ctx.subscribe_optional()?);
+        if fixes.is_none() && sightings.is_none() {
+            return Err(StartError::Config(
+                "config: the forecaster needs `inputs.actor_fix` (GPS) or `inputs.actor_sighting` (vision), or both".into(),
+            ));
+        }
         Ok(Self {
             frame,
-            fixes: ctx.subscribe()?,
+            fixes,
+            sightings,
             forecasts: ctx.publish()?,
             ground,
             filter: Forecaster::new(&params),
@@ -65,13 +77,23 @@ impl Stage for ForecasterStage {
     }
 
     fn process(&mut self, event: Event, _: &mut Cycle<'_>) -> Control {
-        if self.fixes.has_data(event) {
+        if let Some(fixes) = self.fixes.clone().filter(|f| f.has_data(event)) {
             self.silent = false;
-            let fixes = self.fixes.clone();
             fixes.take_each(|f| self.on_fix(f));
-        } else if self.fixes.missed(event) && !self.silent {
+        } else if let Some(sightings) = self.sightings.clone().filter(|s| s.has_data(event)) {
+            self.silent = false;
+            sightings.take_each(|s| self.on_sighting(s));
+        } else if [
+            self.fixes.as_ref().map(|f| f.missed(event)),
+            self.sightings.as_ref().map(|s| s.missed(event)),
+        ]
+        .into_iter()
+        .flatten()
+        .any(|missed| missed)
+            && !self.silent
+        {
             self.silent = true;
-            tracing::warn!("no actor fix within the deadline; the planner will hold once the forecast is stale");
+            tracing::warn!("no actor fix or sighting within the deadline; the planner will hold once the forecast is stale");
         }
         Control::Continue
     }
@@ -89,7 +111,28 @@ impl ForecasterStage {
             h_std_m: if f.h_acc_m.is_nan() { 0.0 } else { f.h_acc_m },
             v_std_m: if f.v_acc_m.is_nan() { 0.0 } else { f.v_acc_m },
         };
-        match self.filter.on_fix(&fix) {
+        let outcome = self.filter.on_fix(&fix);
+        self.publish_after(outcome, f.stamp.t_origin_ns, "fix");
+    }
+
+    fn on_sighting(&mut self, s: &ActorSighting) {
+        let v = VisionFix {
+            t_s: s.stamp.t_origin_ns as f64 * 1e-9,
+            pos_enu_m: s.pos_enu_m.into(),
+            cov_m2: nalgebra::Matrix3::from_fn(|i, j| s.cov_m2[i][j]),
+        };
+        let outcome = self.filter.on_vision(&v);
+        self.publish_after(outcome, s.stamp.t_origin_ns, "sighting");
+    }
+
+    /// Publishes the forecast after a measurement that moved the estimate on.
+    fn publish_after(
+        &mut self,
+        outcome: Result<FixOutcome, InvalidFix>,
+        t_origin_ns: u64,
+        what: &str,
+    ) {
+        match outcome {
             Ok(outcome) if outcome.advanced() && self.filter.forecast_into(&mut self.samples) => {
                 if let Some((map, above)) = &self.ground {
                     follow_ground(
@@ -98,17 +141,36 @@ impl ForecasterStage {
                         *above,
                     );
                 }
+                let sources = self.sources();
                 let (dt_s, samples) = (self.params.forecast.dt_s, &self.samples);
-                let sent = self.forecasts.send_with(f.stamp.t_origin_ns, |m| {
-                    fill(m, f.stamp.t_origin_ns, dt_s, samples)
+                let t0_ns = (samples[0].t_s * 1e9).round() as u64;
+                let sent = self.forecasts.send_with(t_origin_ns, |m| {
+                    fill(m, t0_ns, dt_s, samples);
+                    m.sources = sources;
                 });
                 if let Err(e) = sent {
                     tracing::warn!("cannot publish the forecast: {e}");
                 }
             }
-            Ok(outcome) => tracing::debug!(?outcome, "fix not used"),
-            Err(e) => tracing::warn!("fix dropped: {e}"),
+            Ok(outcome) => tracing::debug!(?outcome, "{what} not used"),
+            Err(e) => tracing::warn!("{what} dropped: {e}"),
         }
+    }
+
+    /// The sources accepted within the last second of the estimate.
+    fn sources(&self) -> u8 {
+        let Some(t) = self.filter.estimate().map(|e| e.t_s) else {
+            return 0;
+        };
+        let recent = |s: Source| self.filter.last_accepted(s).is_some_and(|a| t - a <= 1.0);
+        let mut bits = 0;
+        if recent(Source::Gps) {
+            bits |= shared_types::FORECAST_FROM_GPS;
+        }
+        if recent(Source::Vision) {
+            bits |= shared_types::FORECAST_FROM_VISION;
+        }
+        bits
     }
 }
 

@@ -71,6 +71,9 @@ pub struct SourcePolicy {
 pub struct GateConfig {
     pub fc_system: u8,
     pub fc_component: u8,
+    /// The vehicle's gimbal device (MAV_COMP_ID_GIMBAL): its attitude reports are the
+    /// flight controller's too, under the same lock and signing policy.
+    pub gimbal_component: u8,
     pub actor_system: u8,
     /// Lock onto the senders' addresses (`udpin`); off for fixed peers and byte streams.
     pub lock_addresses: bool,
@@ -150,7 +153,8 @@ impl Gate {
     ) -> Option<(MavHeader, MavMessage)> {
         let c = &self.config;
         let (sys, comp) = (raw.system_id(), raw.component_id());
-        let source = if sys == u32::from(c.fc_system) && comp == c.fc_component {
+        let vehicle = comp == c.fc_component || comp == c.gimbal_component;
+        let source = if sys == u32::from(c.fc_system) && vehicle {
             Source::FlightController
         } else if sys == u32::from(c.actor_system) {
             Source::Actor
@@ -281,6 +285,7 @@ mod tests {
         let config = GateConfig {
             fc_system: 1,
             fc_component: 1,
+            gimbal_component: 154,
             actor_system: 42,
             lock_addresses: true,
             peer_silence_ns: 5 * S,
@@ -334,8 +339,11 @@ mod tests {
         assert_eq!(g.fc_peer(), addr(1000));
         // Other systems and components, and garbage.
         assert_eq!(count(&mut g, 5, addr(1000), &bytes(7, 1, &hb(), None)), 0);
-        assert_eq!(count(&mut g, 5, addr(1000), &bytes(1, 154, &hb(), None)), 0);
+        assert_eq!(count(&mut g, 5, addr(1000), &bytes(1, 99, &hb(), None)), 0);
         assert_eq!(g.counters.foreign_system, 2);
+        // The vehicle's gimbal device is the flight controller's, from its address.
+        assert_eq!(count(&mut g, 5, addr(1000), &bytes(1, 154, &hb(), None)), 1);
+        assert_eq!(count(&mut g, 5, addr(6666), &bytes(1, 154, &hb(), None)), 0);
         assert_eq!(count(&mut g, 6, addr(6666), &[0xFD; 40]), 0);
         assert_eq!(g.counters.garbage, 1);
     }

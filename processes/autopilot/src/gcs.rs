@@ -147,6 +147,7 @@ mod tests {
             GateConfig {
                 fc_system: 0,
                 fc_component: 0,
+                gimbal_component: 0,
                 actor_system: 255,
                 lock_addresses: true,
                 peer_silence_ns: 1_000_000_000,

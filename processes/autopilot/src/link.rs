@@ -153,6 +153,7 @@ impl AutopilotLink {
             GateConfig {
                 fc_system: params.target_system,
                 fc_component: params.target_component,
+                gimbal_component: mav_conventions::ids::COMP_GIMBAL,
                 actor_system: params.actor_gps_system_id,
                 lock_addresses: endpoint.learns_peer(),
                 peer_silence_ns: (params.peer_silence_s * 1e9) as u64,
@@ -169,6 +170,7 @@ impl AutopilotLink {
                         GateConfig {
                             fc_system: 0,
                             fc_component: 0,
+                            gimbal_component: 0,
                             actor_system: params.actor_gps_system_id,
                             lock_addresses: true,
                             peer_silence_ns: (params.peer_silence_s * 1e9) as u64,

@@ -20,6 +20,9 @@ struct AutopilotStage {
     gimbal: Option<Input<GimbalCmd>>,
     states: Publisher<VehicleState>,
     fixes: Publisher<ActorFix>,
+    /// The camera's attitude, when the configuration lists `gimbal_state` (vision
+    /// localisation reads it).
+    gimbal_states: Option<Publisher<shared_types::GimbalState>>,
     pending_trajectory: Option<Trajectory>,
     pending_gimbal: Option<GimbalCmd>,
     last_report: Instant,
@@ -43,6 +46,7 @@ impl Stage for AutopilotStage {
             gimbal,
             states,
             fixes,
+            gimbal_states: ctx.publish_optional()?,
             pending_trajectory: None,
             pending_gimbal: None,
             last_report: Instant::now(),
@@ -77,6 +81,13 @@ impl AutopilotStage {
         for f in out.actor_fixes {
             if let Err(e) = self.fixes.send(f, f.stamp.t_origin_ns) {
                 tracing::warn!("cannot publish the actor fix: {e}");
+            }
+        }
+        if let Some(p) = &self.gimbal_states {
+            for g in out.gimbal_states {
+                if let Err(e) = p.send(g, g.stamp.t_origin_ns) {
+                    tracing::warn!("cannot publish the gimbal state: {e}");
+                }
             }
         }
         if self.last_report.elapsed() > Duration::from_secs(10) {

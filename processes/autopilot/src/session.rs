@@ -66,6 +66,7 @@ pub struct LinkCounters {
 pub struct LinkOutput {
     pub vehicle_states: Vec<VehicleState>,
     pub actor_fixes: Vec<ActorFix>,
+    pub gimbal_states: Vec<shared_types::GimbalState>,
 }
 
 /// The protocol, free of I/O: feed it received messages and ticks, send what it returns.
@@ -190,6 +191,7 @@ impl Session {
                 out.vehicle_states.push(s)
             }
             Parsed::Actor(f) => out.actor_fixes.push(f),
+            Parsed::Gimbal(g) => out.gimbal_states.push(g),
             Parsed::Heartbeat { custom_mode, .. } => {
                 self.last_fc_heartbeat_ns = Some(now_ns);
                 match self.offboard.heartbeat(now_ns, custom_mode) {

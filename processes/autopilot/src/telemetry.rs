@@ -15,7 +15,7 @@ use mav_conventions::frames::{
 };
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, FOLLOW_TARGET_DATA,
-    GLOBAL_POSITION_INT_DATA,
+    GIMBAL_DEVICE_ATTITUDE_STATUS_DATA, GLOBAL_POSITION_INT_DATA,
 };
 use mavlink::MavHeader;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -74,6 +74,8 @@ pub struct RxCounters {
 pub enum Parsed {
     Vehicle(VehicleState),
     Actor(ActorFix),
+    /// The camera's attitude from the vehicle's gimbal device.
+    Gimbal(shared_types::GimbalState),
     /// HEARTBEAT from the flight controller.
     Heartbeat {
         custom_mode: u32,
@@ -183,6 +185,16 @@ impl Telemetry {
         if from_actor {
             // The module's HEARTBEAT, GPS_RAW_INT...: known, not needed.
             self.counters.messages += 1;
+            self.counters.unused += 1;
+            return Parsed::Nothing;
+        }
+        let from_gimbal = header.system_id == self.target_system as u32
+            && header.component_id == mav_conventions::ids::COMP_GIMBAL;
+        if from_gimbal {
+            self.counters.messages += 1;
+            if let MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) = msg {
+                return self.gimbal(now_ns, g);
+            }
             self.counters.unused += 1;
             return Parsed::Nothing;
         }
@@ -326,6 +338,49 @@ impl Telemetry {
         l.vel_enu_m_s = vel;
         l.yaw_enu_rad = state.yaw_enu_rad;
         Parsed::Vehicle(state)
+    }
+
+    /// The camera's attitude in the earth frame from GIMBAL_DEVICE_ATTITUDE_STATUS: its `q`
+    /// is earth-referenced in yaw when the device says so (YAW_IN_EARTH_FRAME, or the older
+    /// YAW_LOCK without YAW_IN_VEHICLE_FRAME), else relative to the vehicle's heading, which
+    /// is then added.
+    fn gimbal(&mut self, now_ns: u64, g: &GIMBAL_DEVICE_ATTITUDE_STATUS_DATA) -> Parsed {
+        use mavlink::dialects::ardupilotmega::GimbalDeviceFlags as F;
+        let q = q_from_wire(g.q);
+        let n = q.norm();
+        if !(n.is_finite() && (n - 1.0).abs() < 0.05) {
+            self.counters.invalid += 1;
+            return Parsed::Nothing;
+        }
+        let mut q_ned_frd = UnitQuaternion::from_quaternion(q);
+        let earth = g.flags.contains(F::GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
+            || (g.flags.contains(F::GIMBAL_DEVICE_FLAGS_YAW_LOCK)
+                && !g
+                    .flags
+                    .contains(F::GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME));
+        if !earth {
+            let Some(vehicle) = self.latest.q_enu_flu else {
+                // Relative to a heading not known yet.
+                self.counters.unused += 1;
+                return Parsed::Nothing;
+            };
+            let yaw_ned = mav_conventions::frames::yaw_enu_to_ned(vehicle.euler_angles().2);
+            q_ned_frd = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_ned) * q_ned_frd;
+        }
+        let c = q_ned_frd_to_enu_flu(q_ned_frd);
+        let state = shared_types::GimbalState {
+            stamp: Stamp {
+                seq: 0,
+                t_origin_ns: now_ns,
+                t_publish_ns: 0,
+            },
+            q_enu_flu: [c.w, c.i, c.j, c.k],
+        };
+        if state.validate().is_err() {
+            self.counters.invalid += 1;
+            return Parsed::Nothing;
+        }
+        Parsed::Gimbal(state)
     }
 
     /// A decoded fix from the actor's system: validated, gated, stamped.

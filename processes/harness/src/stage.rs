@@ -171,6 +171,15 @@ impl<'a> Setup<'a> {
         Ok(self.ctx.bus.publisher::<T>()?)
     }
 
+    /// The output `T` when the configuration lists it, else `None` (for outputs a stage can
+    /// do without, such as the gimbal's attitude).
+    pub fn publish_optional<T: Message>(&self) -> Result<Option<Publisher<T>>, StartError> {
+        match self.ctx.common().outputs.iter().any(|o| o == T::TOPIC.name) {
+            true => self.publish().map(Some),
+            false => Ok(None),
+        }
+    }
+
     /// The `frames` output, each frame up to `max_bytes`.
     pub fn publish_frames(&self, max_bytes: usize) -> Result<FramePublisher, StartError> {
         self.declared_output("frames")?;

@@ -382,3 +382,50 @@ fn foreign_systems_and_components_are_counted_and_dropped() {
     );
     assert!(t.armed());
 }
+
+fn gimbal_status(q_enu_flu: UnitQuaternion<f64>, flags: GimbalDeviceFlags) -> MavMessage {
+    let q = mav_conventions::frames::q_enu_flu_to_ned_frd(q_enu_flu);
+    MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+        q: mav_conventions::frames::q_to_wire(&q),
+        flags,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn the_gimbal_s_attitude_is_the_camera_s_in_the_earth_frame() {
+    let mut t = telemetry();
+    let gimbal = hdr(1, mav_conventions::ids::COMP_GIMBAL);
+    // Pitched 30 degrees down, looking north-east.
+    let cam = UnitQuaternion::from_euler_angles(0.0, 30f64.to_radians(), 45f64.to_radians());
+    let earth = GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME;
+    let Parsed::Gimbal(g) = t.handle(5, &gimbal, &gimbal_status(cam, earth)) else {
+        panic!("a gimbal state");
+    };
+    let [w, x, y, z] = g.q_enu_flu;
+    let got = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+    assert!(got.angle_to(&cam) < 1e-6, "{got:?}");
+    assert_eq!(g.stamp.t_origin_ns, 5);
+    // Relative to the vehicle's heading (yaw 0: straight ahead), pitched 30 degrees down, as
+    // an FRD -> NED quaternion: unknown until the vehicle's attitude arrives, then looking
+    // where the vehicle heads (north, NED yaw 0).
+    let relative = GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME;
+    let rel_ned = UnitQuaternion::from_euler_angles(0.0, -30f64.to_radians(), 0.0);
+    let status = MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
+        q: mav_conventions::frames::q_to_wire(&rel_ned),
+        flags: relative,
+        ..Default::default()
+    });
+    assert_eq!(t.handle(6, &gimbal, &status), Parsed::Nothing);
+    t.handle(7, &hdr(1, 1), &attitude(0.0));
+    let Parsed::Gimbal(g) = t.handle(8, &gimbal, &status) else {
+        panic!("a gimbal state");
+    };
+    let [w, x, y, z] = g.q_enu_flu;
+    let axis = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)) * Vector3::x();
+    let (s30, c30) = 30f64.to_radians().sin_cos();
+    assert!(
+        (axis - Vector3::new(0.0, c30, -s30)).norm() < 1e-6,
+        "optical axis {axis:?}"
+    );
+}

@@ -1,0 +1,310 @@
+//! The JSON form of every topic: exact round trips, only valid slots, errors that name the field.
+
+use super::*;
+
+fn stamp(seq: u64) -> Stamp {
+    Stamp {
+        seq,
+        t_origin_ns: 1_234_567_890_123,
+        t_publish_ns: 1_234_567_990_456,
+    }
+}
+
+fn trajectory() -> Trajectory {
+    let mut t = Trajectory::zeroed();
+    t.stamp = stamp(7);
+    t.t_start_ns = 1_234_600_000_000;
+    t.dt_s = 0.1;
+    t.n = 3;
+    for i in 0..3 {
+        let x = i as f64;
+        t.pos_enu_m[i] = [0.1 + 0.2 * x, -1e-300, 12345.678901234567];
+        t.vel_enu_m_s[i] = [1.0 / 3.0, -0.0, x];
+        t.acc_enu_m_s2[i] = [std::f64::consts::PI, 0.0, -x];
+        t.yaw_enu_rad[i] = std::f64::consts::E - x;
+    }
+    t
+}
+
+fn detections() -> Detections {
+    let mut d = Detections::zeroed();
+    d.stamp = stamp(3);
+    d.frame_seq = 99;
+    d.n = 2;
+    for (i, item) in d.items[..2].iter_mut().enumerate() {
+        item.bbox = BoxPx {
+            x: 10.1 + i as f32,
+            y: 20.7,
+            w: 33.3,
+            h: 0.1,
+        };
+        item.score = 0.87;
+        item.class = ActorKind::Person as u8;
+    }
+    d
+}
+
+fn shot() -> Shot {
+    let mut s = Shot::zeroed();
+    s.distance_m = 8.0;
+    s.phi_rel_rad = 1.2;
+    s.theta_rel_rad = 0.3;
+    s.sp_x = 0.5;
+    s.sp_y = 0.45;
+    s.rate = 0.1;
+    s.transition_s = 2.0;
+    s.motion = ShotMotion::Orbit as u8;
+    s
+}
+
+/// A valid message of every topic, with awkward numbers where the type allows.
+fn samples() -> Vec<AnyMessage> {
+    let mut fix = ActorFix::zeroed();
+    fix.stamp = stamp(1);
+    fix.lat_deg = 47.397_742_123_456_78;
+    fix.lon_deg = 8.545_594_987_654_32;
+    fix.alt_m = 488.1;
+    fix.vel_enu_m_s = [f64::NAN; 3];
+    fix.h_acc_m = 2.5;
+    fix.v_acc_m = f64::NAN;
+    fix.t_module_ms = 4_000_000_000;
+    fix.source_system = 42;
+
+    let mut forecast = ActorForecast::zeroed();
+    forecast.stamp = stamp(2);
+    forecast.t0_ns = 1_234_000_000_000;
+    forecast.dt_s = 0.1;
+    forecast.n = 2;
+    forecast.pos_enu_m[1] = [1.5, 2.25, 0.0];
+    forecast.pos_var_m2[1] = [0.01, 0.02, 0.03];
+
+    let mut state = VehicleState::zeroed();
+    state.stamp = stamp(4);
+    state.pos_enu_m = [1.0, 2.0, 10.000_000_000_000_002];
+    state.q_enu_flu = [0.5f64.sqrt(), 0.0, 0.0, 0.5f64.sqrt()];
+    state.yaw_enu_rad = 1.5707963267948966;
+    state.armed = 1;
+    state.offboard = 1;
+    state.attitude_known = 1;
+
+    let mut shot_msg = shot();
+    shot_msg.stamp = stamp(5);
+    let mut request = ShotRequest::zeroed();
+    request.stamp = stamp(6);
+    request.shot = shot();
+    request.request_id = u64::MAX;
+    request.source = ShotSource::Bridge as u8;
+
+    let mut track = Track::zeroed();
+    track.stamp = stamp(8);
+    track.bbox = BoxPx {
+        x: 1.0,
+        y: 2.0,
+        w: 3.0,
+        h: 4.0,
+    };
+    track.err_x = -0.125;
+    track.status = track_status::TRACKING;
+
+    let mut gimbal = GimbalCmd::zeroed();
+    gimbal.stamp = stamp(9);
+    gimbal.yaw_rate_rad_s = f32::NAN;
+    gimbal.pitch_rate_rad_s = 0.3;
+
+    let mut truth = SimTruth::zeroed();
+    truth.stamp = stamp(10);
+    truth.t_sim_s = 12.34;
+    truth.drone_q_enu_flu = [1.0, 0.0, 0.0, 0.0];
+    truth.camera_q_enu_flu = [1.0, 0.0, 0.0, 0.0];
+    truth.actor_height_m = 1.8;
+    truth.setpoint.count = 5;
+    truth.setpoint.rx_ns = 1_234_567_000_000;
+    truth.setpoint.pos_enu_m = [1.0, f64::NAN, 3.0];
+
+    let mut stats = StageStats::zeroed();
+    stats.stamp = stamp(11);
+    stats.process = name("planner");
+    stats.pid = 4242;
+    stats.uptime_s = 12.5;
+    stats.n_series = 2;
+    stats.series[0].name = name("cycle");
+    stats.series[0].p99_us = 5_000;
+    stats.series[1].name = name("e2e.actor_forecast");
+    stats.series[1].invalid = 3;
+    stats.status = status("waiting for a forecast");
+
+    let mut traj = trajectory();
+    traj.hold = 1;
+    vec![
+        AnyMessage::Detections(Box::new(detections())),
+        AnyMessage::Track(Box::new(track)),
+        AnyMessage::GimbalCmd(Box::new(gimbal)),
+        AnyMessage::ActorFix(Box::new(fix)),
+        AnyMessage::ActorForecast(Box::new(forecast)),
+        AnyMessage::VehicleState(Box::new(state)),
+        AnyMessage::Shot(Box::new(shot_msg)),
+        AnyMessage::ShotRequest(Box::new(request)),
+        AnyMessage::Trajectory(Box::new(traj)),
+        AnyMessage::SimTruth(Box::new(truth)),
+        AnyMessage::StageStats(Box::new(stats)),
+    ]
+}
+
+#[test]
+fn every_message_topic_round_trips_through_json_text_exactly() {
+    let samples = samples();
+    let topics: Vec<&str> = samples.iter().map(|m| m.topic()).collect();
+    assert_eq!(topics, MESSAGE_TOPICS, "a sample of every topic but frames");
+    assert_eq!(MESSAGE_TOPICS.len(), ALL_TOPICS.len() - 1);
+    for m in samples {
+        let text = m.to_json().to_string();
+        let back = AnyMessage::from_json(m.topic(), &serde_json::from_str(&text).unwrap())
+            .unwrap_or_else(|e| panic!("{}: {e}\n{text}", m.topic()));
+        // NaN is not equal to itself: compare the text again, and the values where no NaN is.
+        assert_eq!(back.to_json().to_string(), text);
+        if !text.contains("null") {
+            assert_eq!(back, m, "{text}");
+        }
+        assert_eq!(back.stamp(), m.stamp());
+    }
+}
+
+#[test]
+fn f64_values_keep_every_bit_through_json() {
+    let mut t = trajectory();
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    for i in 0..t.n as usize {
+        for c in 0..3 {
+            // Random bit patterns of finite numbers within the message's limits.
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = f64::from_bits(x);
+            t.pos_enu_m[i][c] = if v.is_finite() { v % 1e5 } else { 0.5 };
+        }
+    }
+    let v = encode("trajectory", &t.stamp, &t);
+    let back: Trajectory = decode(&serde_json::from_str(&v.to_string()).unwrap()).unwrap();
+    for i in 0..t.n as usize {
+        for c in 0..3 {
+            assert_eq!(back.pos_enu_m[i][c].to_bits(), t.pos_enu_m[i][c].to_bits());
+        }
+    }
+}
+
+#[test]
+fn only_valid_slots_are_written() {
+    let v = encode("trajectory", &trajectory().stamp, &trajectory());
+    assert_eq!(v["n"], 3);
+    assert_eq!(v["pos_enu_m"].as_array().unwrap().len(), 3);
+    assert_eq!(v["yaw_enu_rad"].as_array().unwrap().len(), 3);
+    assert_eq!(v["topic"], "trajectory");
+    assert_eq!(v["seq"], 7);
+    assert_eq!(v["t_origin_ns"], 1_234_567_890_123u64);
+    let d = detections();
+    let v = encode("detections", &d.stamp, &d);
+    assert_eq!(v["items"].as_array().unwrap().len(), 2);
+    assert_eq!(v["items"][0]["bbox"]["w"].as_f64().unwrap() as f32, 33.3);
+    assert!(
+        v.to_string().len() < 400,
+        "two boxes, not 32: {}",
+        v.to_string().len()
+    );
+    assert!(v.get("_pad").is_none());
+}
+
+fn error_of(topic: &str, v: Value) -> String {
+    AnyMessage::from_json(topic, &v).unwrap_err().to_string()
+}
+
+#[test]
+fn bad_json_is_refused_with_the_field_named() {
+    let good = encode("trajectory", &trajectory().stamp, &trajectory());
+    let mut v = good.clone();
+    v.as_object_mut().unwrap().remove("dt_s");
+    assert_eq!(error_of("trajectory", v), "field 'dt_s': missing");
+    let mut v = good.clone();
+    v["n"] = Value::from(200);
+    assert!(error_of("trajectory", v).contains("field 'pos_enu_m': 200 values"));
+    let mut v = good.clone();
+    v["pos_enu_m"][1] = serde_json::json!([1.0, "x", 2.0]);
+    assert!(error_of("trajectory", v).starts_with("field 'pos_enu_m[1]'"));
+    let mut v = good.clone();
+    v["pos_enu_m"][2][0] = Value::from(1e9);
+    assert_eq!(
+        error_of("trajectory", v),
+        "invalid message: field 'pos_enu_m': out of range"
+    );
+    let mut v = good.clone();
+    v["topic"] = Value::from("shot");
+    assert!(error_of("trajectory", v).contains("field 'topic'"));
+    let d = detections();
+    let mut v = encode("detections", &d.stamp, &d);
+    v["items"][1]["bbox"]["w"] = Value::from("wide");
+    assert_eq!(
+        error_of("detections", v),
+        "field 'items[1].bbox.w': expected a number or null"
+    );
+    let mut v = encode("detections", &d.stamp, &d);
+    v["n"] = Value::from(3);
+    assert!(error_of("detections", v).contains("field 'items': expected 3 values"));
+    assert_eq!(
+        error_of("detections", Value::from(3)),
+        "expected a JSON object"
+    );
+    assert_eq!(error_of("nope", good), "unknown topic 'nope'");
+    let mut v = encode("shot", &stamp(1), &shot());
+    v["motion"] = Value::from(9);
+    assert!(error_of("shot", v).contains("field 'motion'"));
+    let mut v = encode("shot", &stamp(1), &shot());
+    v["motion"] = Value::from(-1);
+    assert_eq!(
+        error_of("shot", v),
+        "field 'motion': expected a whole number 0..=255"
+    );
+}
+
+#[test]
+fn a_client_request_needs_no_envelope() {
+    let v = serde_json::json!({
+        "shot": encode("shot", &stamp(0), &shot()),
+        "request_id": 12,
+        "source": 1,
+    });
+    let r: ShotRequest = decode(&v).unwrap();
+    assert_eq!(r.stamp, Stamp::default());
+    assert_eq!(r.request_id, 12);
+    assert_eq!(r.shot.distance_m, 8.0);
+}
+
+#[test]
+fn a_shift_moves_every_absolute_time_but_not_absent_ones() {
+    let mut m = AnyMessage::Trajectory(Box::new(trajectory()));
+    m.shift_times(-1_000);
+    let AnyMessage::Trajectory(t) = &m else {
+        unreachable!()
+    };
+    assert_eq!(t.t_start_ns, 1_234_600_000_000 - 1_000);
+    assert_eq!(t.stamp.t_origin_ns, 1_234_567_890_123 - 1_000);
+    let mut truth = SimTruth::zeroed();
+    truth.setpoint.rx_ns = 0;
+    shift_times(&mut truth, 5);
+    assert_eq!(truth.setpoint.rx_ns, 0, "0 means no setpoint yet");
+}
+
+#[test]
+fn every_topic_has_a_schema_naming_its_fields() {
+    for topic in MESSAGE_TOPICS {
+        let s = schema_of(topic).unwrap();
+        assert_eq!(s["type"], "object");
+        assert!(s["properties"]["t_origin_ns"].is_object(), "{topic}");
+    }
+    let s = schema_of("detections").unwrap();
+    assert!(s["properties"]["items"]["items"]["properties"]["bbox"]["properties"]["w"].is_object());
+    assert!(schema_of("frames").is_none());
+    let h = FrameHeader {
+        width: 640,
+        ..Default::default()
+    };
+    assert_eq!(frame_header_json(&h)["width"], 640);
+}

@@ -11,9 +11,12 @@ mod keys;
 mod launcher;
 mod loadtest;
 mod params;
+mod record;
+mod replay;
 mod sim;
 mod systemd;
 mod top;
+mod view;
 
 use clap::{Parser, Subcommand};
 use harness::process::{load_config, ProcessArgs};
@@ -77,7 +80,17 @@ enum Command {
         /// Exit after this many seconds without a message (exit code 1 when nothing arrived).
         #[arg(long, default_value_t = 10.0)]
         timeout: f64,
+        /// One JSON object a line (only the valid slots), as MCAP recordings hold them.
+        #[arg(long)]
+        json: bool,
     },
+    /// Record every topic of a running system (or `--topics`) into an MCAP file for Foxglove
+    /// and `cinepilot replay`; Ctrl-C closes the file.
+    Record(record::RecordArgs),
+    /// Publish a recording's messages again with their recorded timing (`--speed`, `--topics`).
+    Replay(replay::ReplayArgs),
+    /// Serve a domain live to Foxglove (WebSocket) and take shot requests from its publish panel.
+    View(view::ViewArgs),
     /// Plan one trajectory offline from a scenario file (JSON; see processes/planner/README.md)
     /// and write the timed trajectory, ideal shot path, costs, iterations and plan time.
     ///
@@ -241,7 +254,19 @@ fn main() -> ExitCode {
             args,
             count,
             timeout,
-        } => echo::run(&config(&args), &topic, count, timeout),
+            json,
+        } => echo::run(
+            &config(&args),
+            &topic,
+            &echo::EchoOptions {
+                count,
+                timeout_s: timeout,
+                json,
+            },
+        ),
+        Command::Record(a) => record::run(&config(&a.args), &a),
+        Command::Replay(a) => replay::run(&config(&a.args), &a),
+        Command::View(a) => view::run(&config(&a.args), &a),
         Command::Plan { scenario, out } => plan(&scenario, &out),
         Command::Keys { which } => keys::run(which),
         Command::Clean { domain } => {

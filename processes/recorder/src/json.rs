@@ -548,6 +548,14 @@ macro_rules! any_message {
                 }
             }
 
+            /// The message in Rust's debug notation (the inner struct, as `cinepilot echo`
+            /// has always printed it).
+            pub fn debug_text(&self) -> String {
+                match self {
+                    $(Self::$ty(m) => format!("{:?}", **m),)*
+                }
+            }
+
             /// Moves every absolute time by `dt_ns` (replay onto today's clock).
             pub fn shift_times(&mut self, dt_ns: i64) {
                 match self {

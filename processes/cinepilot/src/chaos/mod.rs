@@ -173,6 +173,7 @@ pub fn run(args: ChaosArgs) -> Result<ExitCode, String> {
         no_signing: false,
         kill: Vec::new(),
         stop: Vec::new(),
+        live: crate::sim::args::LiveArgs::default(),
     };
     let flight = fly_scenario(&sim_args, &faults)?;
     crate::sim::report::print(&flight.report);

@@ -129,6 +129,11 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
             no_signing: false,
             kill: Vec::new(),
             stop: Vec::new(),
+            // Nor the recording.
+            live: crate::sim::args::LiveArgs {
+                no_record: true,
+                ..Default::default()
+            },
         };
         let before = Before {
             loadavg: verdict::loadavg(),

@@ -37,6 +37,23 @@ pub struct SimArgs {
     /// (`system.watchdog_ms`) gets it killed and restarted as hung.
     #[arg(long, value_parser = parse_stop)]
     pub stop: Vec<Fault>,
+    #[command(flatten)]
+    pub live: LiveArgs,
+}
+
+/// The flight's recording and its live view.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct LiveArgs {
+    /// Do not write the flight's recording, `flight.mcap` (every topic as a channel, the camera
+    /// as JPEG at 10 Hz; Foxglove opens it, `cinepilot replay` publishes it again).
+    #[arg(long)]
+    pub no_record: bool,
+    /// Serve the flight live to Foxglove (WebSocket on 127.0.0.1:`--view-port`) while it flies.
+    #[arg(long)]
+    pub view: bool,
+    /// The port of `--view` (0: any free one, printed).
+    #[arg(long, default_value_t = 8765)]
+    pub view_port: u16,
 }
 
 impl SimArgs {

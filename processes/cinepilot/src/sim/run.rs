@@ -4,6 +4,8 @@
 
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use cinepilot_eval::metrics::Pinhole;
@@ -11,7 +13,7 @@ use harness::process::ProcessArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 use world::WorldMap;
 
-use super::args::{Fault, FaultAction, SimArgs};
+use super::args::{Fault, FaultAction, LiveArgs, SimArgs};
 use super::record::{Recorder, Recording};
 use super::report::{self, FlightReport, Setup};
 use crate::flight_scenario::{self, Placement};
@@ -134,7 +136,9 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
         loaded.name,
         out.display()
     );
-    let bar = ProgressBar::new((duration * 10.0) as u64);
+    let live = Live::start(&args.live, &domain, &out)?;
+    // Whole seconds: the bar's length and position are the flight's seconds.
+    let bar = ProgressBar::new(duration.ceil() as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {prefix}  {msg}")
             .expect("template")
@@ -173,6 +177,10 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
         v.finish();
     }
     bar.finish_and_clear();
+    // Closed before the launcher stops, which removes the domain once no port is left in it.
+    if let Some(live) = live {
+        println!("{}", live.finish()?);
+    }
     let outcome = launcher.stop();
     let shm_after = harness::clean::domain_files(&domain);
     let report = report::write(
@@ -214,6 +222,85 @@ fn free_udp_port() -> Result<u16, String> {
         .map_err(|e| format!("cannot find a free UDP port: {e}"))
 }
 
+/// [s] between the plain progress lines printed when stdout is not a terminal.
+const PLAIN_PROGRESS_EVERY_S: f64 = 5.0;
+
+/// The flight's recording (`<out>/flight.mcap`) and live Foxglove view, relayed from the bus
+/// on a thread of their own (the bus ports are made and used on that thread).
+struct Live {
+    stop: Arc<AtomicBool>,
+    thread: JoinHandle<Result<recorder::Summary, String>>,
+}
+
+impl Live {
+    /// Starts what `live` asks for (nothing: `None`); returns once the file is open and the
+    /// bridge listens, or with the reason it could not.
+    fn start(live: &LiveArgs, domain: &str, out: &std::path::Path) -> Result<Option<Self>, String> {
+        if live.no_record && !live.view {
+            return Ok(None);
+        }
+        let path = (!live.no_record).then(|| out.join("flight.mcap"));
+        let port = live.view.then_some(live.view_port);
+        let (thread_domain, stop) = (domain.to_string(), Arc::new(AtomicBool::new(false)));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let topics = recorder::parse_topics(None)?;
+            let opened = (|| {
+                let mut relay = recorder::Relay::open(
+                    &thread_domain,
+                    "recorder",
+                    &topics,
+                    recorder::ViewOptions::default(),
+                )?;
+                if let Some(p) = &path {
+                    relay.record_to(p)?;
+                }
+                let port = port.map(|p| relay.serve("127.0.0.1", p)).transpose()?;
+                Ok::<_, String>((relay, port))
+            })();
+            let mut relay = match opened {
+                Ok((relay, port)) => {
+                    let _ = ready_tx.send(Ok(port));
+                    relay
+                }
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e.clone()));
+                    return Err(e);
+                }
+            };
+            relay.run(
+                iceoryx2::prelude::SignalHandlingMode::Disabled,
+                &flag,
+                None,
+                &mut |_| {},
+            )?;
+            relay.finish()
+        });
+        match ready_rx.recv() {
+            Ok(Ok(port)) => {
+                if let Some(port) = port {
+                    println!(
+                        "cinepilot sim: {}",
+                        crate::view::serving_line("127.0.0.1", port, domain)
+                    );
+                }
+                Ok(Some(Self { stop, thread }))
+            }
+            Ok(Err(e)) => Err(format!("recording: {e}")),
+            Err(_) => Err("recording: its thread ended at start".into()),
+        }
+    }
+
+    /// Stops relaying, closes the file, and says what it holds.
+    fn finish(self) -> Result<recorder::Summary, String> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread
+            .join()
+            .map_err(|_| "recording: its thread panicked".to_string())?
+    }
+}
+
 /// Runs the flight: polls the launcher, records the bus, injects the faults, shows progress.
 fn fly(
     launcher: &mut Launcher,
@@ -228,6 +315,7 @@ fn fly(
     let mut injected: Vec<Option<f64>> = vec![None; faults.len()];
     let mut shm_before_fault = vec![(0, 0); faults.len()];
     let mut pending: Vec<bool> = vec![true; faults.len()];
+    let mut next_line_s = PLAIN_PROGRESS_EVERY_S;
     while started.elapsed().as_secs_f64() < setup.duration_s && !stop.load(Ordering::Relaxed) {
         launcher.poll();
         let now_s = started.elapsed().as_secs_f64();
@@ -260,8 +348,17 @@ fn fly(
                 rec.plans.len()
             ));
         }
-        bar.set_position((now_s * 10.0) as u64);
+        bar.set_position(now_s as u64);
         bar.set_prefix(format!("{now_s:5.1} s of {:.0} s", setup.duration_s));
+        // Piped, the bar is hidden: a plain line every 5 s instead.
+        if bar.is_hidden() && now_s >= next_line_s {
+            next_line_s += PLAIN_PROGRESS_EVERY_S;
+            println!(
+                "{now_s:5.1} s of {:.0} s: {}",
+                setup.duration_s,
+                bar.message()
+            );
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
     Flew {

@@ -189,7 +189,7 @@ impl Channels {
     /// Logs a message on its raw channel and on its views.
     pub fn on_message(&mut self, m: &AnyMessage) {
         let unix_ns = self.clock.unix_ns(m.stamp().t_origin_ns);
-        if let Some((ch, tally)) = self.raw.get_mut(m.topic()) {
+        if let Some((ch, tally)) = self.raw.get_mut(m.topic()).filter(|(ch, _)| ch.has_sinks()) {
             let t = next_log_time(tally, unix_ns);
             let bytes = serde_json::to_vec(&m.to_json()).unwrap_or_default();
             ch.log_with_meta(&bytes, PartialMetadata::with_log_time(t));
@@ -220,7 +220,8 @@ impl Channels {
 
     /// Writes a frame as JPEG if `jpeg_hz` allows one now (by capture time).
     pub fn on_frame(&mut self, header: &FrameHeader, pixels: &[u8]) {
-        let Some(view) = &mut self.image else {
+        // Nobody records or watches: no encoding.
+        let Some(view) = self.image.as_mut().filter(|v| v.channel.has_sinks()) else {
             return;
         };
         let t = header.stamp.t_origin_ns;

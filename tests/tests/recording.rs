@@ -99,6 +99,18 @@ fn a_sim_flights_mcap_reads_with_the_python_mcap_package_every_topic_a_channel_n
     ] {
         assert_eq!(channels[view]["schema"], schema);
     }
+    // The layout in the repo opens channels the recording has.
+    let layout = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/foxglove-layout.json");
+    let layout = std::fs::read_to_string(layout).expect("docs/foxglove-layout.json");
+    let named: Vec<&str> = layout
+        .split('"')
+        .filter(|s| s.starts_with('/'))
+        .map(|s| s.split(['{', '.']).next().unwrap())
+        .collect();
+    assert!(named.len() >= 10, "{named:?}");
+    for topic in named {
+        assert!(channels.contains_key(topic), "the layout names '{topic}'");
+    }
     // The counts match what the processes published: from each publisher's first message
     // (seq 0) on, no seq is missing (above); and the plans are those the flight report counts
     // (the sim's own reader subscribes a moment after the recorder, which starts before the

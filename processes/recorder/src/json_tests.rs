@@ -82,7 +82,7 @@ fn samples() -> Vec<AnyMessage> {
     state.stamp = stamp(4);
     state.pos_enu_m = [1.0, 2.0, 10.000_000_000_000_002];
     state.q_enu_flu = [0.5f64.sqrt(), 0.0, 0.0, 0.5f64.sqrt()];
-    state.yaw_enu_rad = 1.5707963267948966;
+    state.yaw_enu_rad = std::f64::consts::FRAC_PI_2;
     state.armed = 1;
     state.offboard = 1;
     state.attitude_known = 1;

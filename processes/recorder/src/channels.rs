@@ -299,3 +299,45 @@ pub fn jpeg(header: &FrameHeader, pixels: &[u8], quality: i32) -> Result<Vec<u8>
     }
     Ok(out.to_vec())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_times_never_step_back_on_a_channel_and_holds_are_counted() {
+        let mut t = Tally::default();
+        let times: Vec<u64> = [10, 20, 15, 30]
+            .iter()
+            .map(|&x| next_log_time(&mut t, x))
+            .collect();
+        assert_eq!(times, [10, 20, 20, 30]);
+        assert_eq!((t.messages, t.held), (4, 1));
+        let c = Clock::now();
+        let mono = monotonic_ns();
+        let unix = c.unix_ns(mono);
+        assert!(unix > 1_600_000_000_000_000_000, "Unix time, not boot time");
+        assert_eq!(c.unix_ns(mono + 5) - unix, 5);
+    }
+
+    #[test]
+    fn raw_channels_are_named_for_their_topic_and_back() {
+        assert_eq!(raw_topic("stats"), "/cinepilot/stats");
+        assert_eq!(bus_topic("/cinepilot/stats"), Some("stats"));
+        assert_eq!(bus_topic("/camera/image"), None);
+    }
+
+    #[test]
+    fn a_frame_becomes_a_jpeg() {
+        let h = FrameHeader {
+            width: 8,
+            height: 4,
+            stride: 24,
+            pixel_format: shared_types::PixelFormat::Bgr8 as u32,
+            ..Default::default()
+        };
+        let data = jpeg(&h, &[128u8; 96], 80).unwrap();
+        assert_eq!(&data[..2], &[0xff, 0xd8]);
+        assert!(jpeg(&h, &[0u8; 10], 80).is_err(), "too few pixels");
+    }
+}

@@ -237,3 +237,19 @@ impl Relay {
         Ok(summary)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn topics_are_every_topic_or_the_named_ones_and_a_misspelt_one_is_named() {
+        assert_eq!(parse_topics(None).unwrap().len(), ALL_TOPICS.len());
+        assert_eq!(
+            parse_topics(Some("trajectory, shot")).unwrap(),
+            ["trajectory", "shot"]
+        );
+        let e = parse_topics(Some("trajectory,shots")).unwrap_err();
+        assert!(e.contains("'shots'") && e.contains("known: frames"), "{e}");
+    }
+}

@@ -465,3 +465,55 @@ fn a_foxglove_client_on_the_bridge_gets_camera_and_plans_and_its_shot_request_re
     let summary = view.seen.lock().unwrap().join("\n");
     assert!(summary.contains("published 1, refused 1"), "{summary}");
 }
+
+#[test]
+fn a_recording_stopped_by_sigterm_is_complete_and_bad_messages_are_dropped_and_counted() {
+    let _serial = one_at_a_time();
+    let cfg = TestConfig::new("record_bad", "");
+    let path = cfg.file("r.mcap");
+    let mut record = Proc::spawn(
+        &bin("cinepilot"),
+        &[
+            "record",
+            "--config",
+            cfg.path.to_str().unwrap(),
+            "--topics",
+            "vehicle_state",
+            "--out",
+            path.to_str().unwrap(),
+        ],
+    );
+    record
+        .wait_line(Duration::from_secs(10), |l| {
+            l.starts_with("cinepilot record:").then_some(())
+        })
+        .expect("the recorder starts");
+    let bus = Bus::open(&cfg.domain, "record_bad_test").unwrap();
+    let publisher = bus.publisher::<VehicleState>().unwrap();
+    let mut good = VehicleState::zeroed();
+    good.q_enu_flu = [1.0, 0.0, 0.0, 0.0];
+    let mut bad = good;
+    bad.pos_enu_m[2] = f64::NAN;
+    // The recorder subscribed before it said it started: 10 good and 5 bad, interleaved.
+    for i in 0..15 {
+        let m = if i % 3 == 2 { bad } else { good };
+        publisher.send(m, shared_types::monotonic_ns()).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(record
+        .terminate(Duration::from_secs(10))
+        .is_some_and(|s| s.success()));
+    std::thread::sleep(Duration::from_millis(200));
+    let lines = record.seen.lock().unwrap().join("\n");
+    assert!(
+        lines.contains("dropped as invalid: 5 vehicle_state=5"),
+        "{lines}"
+    );
+    // The file is finished (the independent reader reads its summary) and holds every good one.
+    let r = python("mcap_reader.py", &[path.to_str().unwrap()]);
+    assert!(r["summary_channels"].as_u64().unwrap() >= 1, "{r}");
+    let c = &r["channels"]["/cinepilot/vehicle_state"];
+    assert!(c["count"].as_u64().unwrap() >= 10, "{c}");
+    assert_eq!(c["log_time_back"], 0);
+}

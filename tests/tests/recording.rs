@@ -266,10 +266,13 @@ fn a_fresh_planner_fed_by_a_replay_plans_the_recorded_trajectories() {
         .filter(|n| n.t_start_ns as i64 - t0 > 3_000_000_000)
     {
         let t_rec = n.t_start_ns as i64 - offset;
-        // The recorded plan made nearest in time (the two planners' 5 Hz timers have their
-        // own phases), compared where both are defined.
+        // The recorded plan made from the same inputs (a plan's origin is its forecast's or
+        // state's, moved by the replay's offset), nearest in time (the two planners' 5 Hz timers
+        // have their own phases); compared where both are defined.
+        let origin_rec = n.stamp.t_origin_ns as i64 - offset;
         let Some(o) = orig
             .iter()
+            .filter(|o| (o.stamp.t_origin_ns as i64 - origin_rec).abs() < 2_000_000)
             .min_by_key(|o| (o.t_start_ns as i64 - t_rec).abs())
             .filter(|o| (o.t_start_ns as i64 - t_rec).abs() < 150_000_000)
         else {
@@ -288,7 +291,7 @@ fn a_fresh_planner_fed_by_a_replay_plans_the_recorded_trajectories() {
         first_m.extend(first);
         path_m.push(worst);
     }
-    assert!(first_m.len() >= 20, "{} plans compared", first_m.len());
+    assert!(first_m.len() >= 15, "{} plans compared", first_m.len());
     let (first_p90, path_p50, path_p90) = (
         percentile(first_m.clone(), 0.9),
         percentile(path_m.clone(), 0.5),

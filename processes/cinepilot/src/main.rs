@@ -11,10 +11,13 @@ mod keys;
 mod launcher;
 mod loadtest;
 mod params;
+mod record;
+mod replay;
 mod shot;
 mod sim;
 mod systemd;
 mod top;
+mod view;
 
 use clap::{Parser, Subcommand};
 use harness::process::{load_config, ProcessArgs};
@@ -78,12 +81,22 @@ enum Command {
         /// Exit after this many seconds without a message (exit code 1 when nothing arrived).
         #[arg(long, default_value_t = 10.0)]
         timeout: f64,
+        /// One JSON object a line (only the valid slots), as MCAP recordings hold them.
+        #[arg(long)]
+        json: bool,
     },
     /// Direct a running flight: ask the director for another shot (published on
     /// `shot_request`, checked by the director, blended into by the planner, framed by the
     /// tracker). Exit 0 once the director has put it on `shot`; 1 when none did within
     /// --timeout; 2 when the request is refused here (the message names the option).
     Shot(shot::ShotArgs),
+    /// Record every topic of a running system (or `--topics`) into an MCAP file for Foxglove
+    /// and `cinepilot replay`; Ctrl-C closes the file.
+    Record(record::RecordArgs),
+    /// Publish a recording's messages again with their recorded timing (`--speed`, `--topics`).
+    Replay(replay::ReplayArgs),
+    /// Serve a domain live to Foxglove (WebSocket) and take shot requests from its publish panel.
+    View(view::ViewArgs),
     /// Plan one trajectory offline from a scenario file (JSON; see processes/planner/README.md)
     /// and write the timed trajectory, ideal shot path, costs, iterations and plan time.
     ///
@@ -248,7 +261,16 @@ fn main() -> ExitCode {
             args,
             count,
             timeout,
-        } => echo::run(&config(&args), &topic, count, timeout),
+            json,
+        } => echo::run(
+            &config(&args),
+            &topic,
+            &echo::EchoOptions {
+                count,
+                timeout_s: timeout,
+                json,
+            },
+        ),
         Command::Shot(a) => {
             let cfg = config(&a.args);
             match shot::request(&a, &cfg) {
@@ -259,6 +281,9 @@ fn main() -> ExitCode {
                 Ok(_) => shot::run(&a, &cfg),
             }
         }
+        Command::Record(a) => record::run(&config(&a.args), &a),
+        Command::Replay(a) => replay::run(&config(&a.args), &a),
+        Command::View(a) => view::run(&config(&a.args), &a),
         Command::Plan { scenario, out } => plan(&scenario, &out),
         Command::Keys { which } => keys::run(which),
         Command::Clean { domain } => {

@@ -368,10 +368,17 @@ fn foreign_systems_and_components_are_counted_and_dropped() {
         Parsed::Nothing
     );
     assert_eq!(
-        t.handle(0, &hdr(1, 154), &heartbeat(0, true)),
+        t.handle(0, &hdr(1, 99), &heartbeat(0, true)),
         Parsed::Nothing
     );
     assert_eq!(t.counters.foreign, 2);
+    // The vehicle's gimbal device is no foreigner: its HEARTBEAT is known, not needed.
+    let unused = t.counters.unused;
+    assert_eq!(
+        t.handle(0, &hdr(1, 154), &heartbeat(0, true)),
+        Parsed::Nothing
+    );
+    assert_eq!((t.counters.foreign, t.counters.unused), (2, unused + 1));
     assert!(!t.armed());
     assert_eq!(
         t.handle(0, &hdr(1, 1), &heartbeat(3 << 16, true)),

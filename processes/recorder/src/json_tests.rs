@@ -135,6 +135,19 @@ fn samples() -> Vec<AnyMessage> {
 
     let mut traj = trajectory();
     traj.hold = 1;
+
+    let mut camera = GimbalState::zeroed();
+    camera.stamp = stamp(12);
+    camera.q_enu_flu = [0.5_f64.sqrt(), 0.0, 0.5_f64.sqrt(), 0.0];
+
+    let mut sighting = ActorSighting::zeroed();
+    sighting.stamp = stamp(13);
+    sighting.frame_seq = 77;
+    sighting.pos_enu_m = [12.5, -3.25, 0.1];
+    sighting.cov_m2 = [[1.0, 0.2, 0.0], [0.2, 0.5, 0.0], [0.0, 0.0, 0.3]];
+    sighting.range_m = 14.0;
+    sighting.method = SightingMethod::SizeOnly as u8;
+
     vec![
         AnyMessage::Detections(Box::new(detections())),
         AnyMessage::Track(Box::new(track)),
@@ -145,6 +158,8 @@ fn samples() -> Vec<AnyMessage> {
         AnyMessage::Shot(Box::new(shot_msg)),
         AnyMessage::ShotRequest(Box::new(request)),
         AnyMessage::Trajectory(Box::new(traj)),
+        AnyMessage::GimbalState(Box::new(camera)),
+        AnyMessage::ActorSighting(Box::new(sighting)),
         AnyMessage::SimTruth(Box::new(truth)),
         AnyMessage::StageStats(Box::new(stats)),
     ]

@@ -68,6 +68,9 @@ system_config! {
     /// The forecaster's params are its library's `ForecasterConfig`, typed by the process (see
     /// [`SystemConfig::params`]): this crate does not depend on the algorithm crates.
     forecaster: toml::Table,
+    /// The vision localiser's params are `cinepilot_localiser::LocaliserParams`: the actor's
+    /// ground point from the tracker's box, for the forecaster.
+    localiser: toml::Table,
     /// The director publishes the shot to film (`cinepilot_director::DirectorParams`).
     director: toml::Table,
     /// The planner's params are `cinepilot_planner::params::PlannerParams`.

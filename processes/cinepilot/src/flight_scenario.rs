@@ -207,6 +207,27 @@ pub struct Placement<'a> {
     pub link_port: u16,
     /// The flight's signing keys; `None` flies an unsigned link.
     pub keys: Option<&'a FlightKeys>,
+    /// What the forecaster follows the actor by.
+    pub sources: ActorSources,
+}
+
+/// What the forecaster follows the actor by: its GPS module, the camera, or both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ActorSources {
+    /// The actor wears its GPS module (off: the simulator's module sends nothing).
+    pub gps: bool,
+    /// The localiser's sightings reach the forecaster.
+    pub vision: bool,
+}
+
+impl Default for ActorSources {
+    /// The paper's system: GPS only (the localiser runs and is scored, unread).
+    fn default() -> Self {
+        Self {
+            gps: true,
+            vision: false,
+        }
+    }
 }
 
 /// Signing keys made for one flight: the flight controller's and the actor module's.
@@ -391,13 +412,55 @@ pub fn system_config(
             altitude.insert("height_map".into(), hm.clone());
         }
     }
+    if let Some(hm) = altitude.get("height_map") {
+        // The localiser's ground is the terrain too.
+        if cfg.contains_key("localiser") {
+            set(&mut cfg, &["localiser", "params", "height_map"], hm.clone());
+        }
+    }
     // A ground actor's height comes from the terrain, not from its GPS altitude.
     set(
         &mut cfg,
         &["forecaster", "params", "altitude"],
         altitude.into(),
     );
+    sources(&mut cfg, at.sources)?;
     Ok(cfg)
+}
+
+/// The actor's GPS module on or off, and the forecaster's inputs to match.
+fn sources(cfg: &mut toml::Table, sources: ActorSources) -> Result<(), String> {
+    if !sources.gps && !sources.vision {
+        return Err("the forecaster needs the actor's GPS or vision, or both".into());
+    }
+    if sources.vision && !cfg.contains_key("localiser") {
+        return Err("vision needs the localiser: the base configuration has no [localiser]".into());
+    }
+    if !sources.gps {
+        set(
+            cfg,
+            &["sim", "params", "world", "gps", "enabled"],
+            false.into(),
+        );
+    }
+    let inputs = cfg
+        .get_mut("forecaster")
+        .and_then(toml::Value::as_table_mut)
+        .ok_or("the base configuration has no [forecaster]")?
+        .entry("inputs")
+        .or_insert_with(|| toml::Table::new().into())
+        .as_table_mut()
+        .ok_or("forecaster.inputs is not a table")?;
+    if !sources.gps {
+        inputs.remove("actor_fix");
+    }
+    if sources.vision {
+        let mut sighting = toml::Table::new();
+        sighting.insert("deadline_ms".into(), 1000.0.into());
+        sighting.insert("queue".into(), 8.into());
+        inputs.insert("actor_sighting".into(), sighting.into());
+    }
+    Ok(())
 }
 
 /// The map table with every file path made absolute (the config is written elsewhere).
@@ -483,6 +546,7 @@ mod tests {
                 sim_port: 15000,
                 link_port: 15001,
                 keys: None,
+                sources: ActorSources::default(),
             },
         )
         .unwrap();
@@ -544,11 +608,58 @@ mod tests {
                 sim_port: 15000,
                 link_port: 15001,
                 keys: None,
+                sources: ActorSources::default(),
             },
         )
         .unwrap();
         let timeline = cfg["director"]["params"]["timeline"].as_array().unwrap();
         assert_eq!(timeline.len(), 2);
+    }
+
+    #[test]
+    fn without_the_actor_s_gps_the_module_is_off_and_the_forecaster_reads_the_localiser() {
+        let dir = tempfile::tempdir().unwrap();
+        let loaded = load(None).unwrap();
+        let config = |sources| {
+            system_config(
+                &base_config(None).unwrap(),
+                &loaded,
+                &Placement {
+                    domain: "t_sources",
+                    out_dir: dir.path(),
+                    sim_port: 15000,
+                    link_port: 15001,
+                    keys: None,
+                    sources,
+                },
+            )
+        };
+        let inputs = |cfg: &toml::Table| cfg["forecaster"]["inputs"].as_table().unwrap().clone();
+        let gps_only = config(ActorSources::default()).unwrap();
+        assert!(inputs(&gps_only).contains_key("actor_fix"));
+        assert!(!inputs(&gps_only).contains_key("actor_sighting"));
+        let vision_only = config(ActorSources {
+            gps: false,
+            vision: true,
+        })
+        .unwrap();
+        assert!(!inputs(&vision_only).contains_key("actor_fix"));
+        assert!(inputs(&vision_only).contains_key("actor_sighting"));
+        assert_eq!(
+            vision_only["sim"]["params"]["world"]["gps"]["enabled"].as_bool(),
+            Some(false)
+        );
+        // It is a valid configuration with every input produced.
+        let path = dir.path().join("config.toml");
+        std::fs::write(&path, toml::to_string(&vision_only).unwrap()).unwrap();
+        let sys = rt_config::load(&path).unwrap();
+        crate::params::check(&sys).unwrap();
+        sys.graph().check().unwrap();
+        assert!(config(ActorSources {
+            gps: false,
+            vision: false
+        })
+        .is_err());
     }
 
     #[test]

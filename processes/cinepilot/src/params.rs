@@ -8,6 +8,9 @@ use rt_config::{Params, SystemConfig};
 /// Parses and validates the params of every process whose library owns its params type.
 pub fn check(cfg: &SystemConfig) -> Result<(), String> {
     checked::<cinepilot_forecaster::ForecasterConfig>(cfg, "forecaster")?;
+    if cfg.localiser.enabled {
+        checked::<cinepilot_localiser::LocaliserParams>(cfg, "localiser")?;
+    }
     checked::<cinepilot_planner::params::PlannerParams>(cfg, "planner")?;
     checked::<autopilot::AutopilotParams>(cfg, "autopilot")?;
     checked::<cinepilot_sim::params::SimParams>(cfg, "sim")?;

@@ -17,6 +17,8 @@ use world::geodetic::{Geodetic, LocalFrame};
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GpsConfig {
+    /// The module is on (false: the actor wears none, `cinepilot sim --no-actor-gps`).
+    pub enabled: bool,
     /// Nominal fix rate [Hz].
     pub rate_hz: f64,
     /// Std dev of each fix's time offset from its nominal slot [s] (kept within ±40 % of the
@@ -43,6 +45,7 @@ pub struct GpsConfig {
 impl Default for GpsConfig {
     fn default() -> Self {
         Self {
+            enabled: true,
             rate_hz: 5.0,
             jitter_std_s: 0.01,
             dropout_probability: 0.0,
@@ -127,7 +130,7 @@ impl Gps {
         true_pos: &Vector3<f64>,
         true_vel: &Vector3<f64>,
     ) -> Option<GpsFix> {
-        if t_s < self.due_t {
+        if !self.config.enabled || t_s < self.due_t {
             return None;
         }
         self.slot += 1;

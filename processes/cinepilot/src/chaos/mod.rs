@@ -171,6 +171,8 @@ pub fn run(args: ChaosArgs) -> Result<ExitCode, String> {
         config: args.config.clone(),
         no_video: true,
         no_signing: false,
+        no_actor_gps: false,
+        fuse_vision: false,
         kill: Vec::new(),
         stop: Vec::new(),
         live: crate::sim::args::LiveArgs::default(),

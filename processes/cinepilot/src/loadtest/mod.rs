@@ -127,6 +127,8 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
             // The recorder's video would be load of the test's own making.
             no_video: true,
             no_signing: false,
+            no_actor_gps: false,
+            fuse_vision: false,
             kill: Vec::new(),
             stop: Vec::new(),
             // Nor the recording.

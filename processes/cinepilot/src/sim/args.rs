@@ -23,6 +23,14 @@ pub struct SimArgs {
     /// Do not write the annotated camera video (`camera.avi`).
     #[arg(long)]
     pub no_video: bool,
+    /// Film without GPS: the actor wears no GPS module, and the forecaster follows it by the
+    /// camera alone (the localiser's sightings: the tracker's box, the gimbal's attitude and
+    /// the drone's pose).
+    #[arg(long)]
+    pub no_actor_gps: bool,
+    /// Fuse the localiser's sightings with the actor's GPS in the forecaster.
+    #[arg(long)]
+    pub fuse_vision: bool,
     /// Fly with unsigned MAVLink links. By default both links (the flight controller's and
     /// the actor's GPS module's) are signed and unsigned traffic is refused, with keys made
     /// for the flight in `<out>/keys/`.

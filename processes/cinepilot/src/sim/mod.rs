@@ -15,6 +15,7 @@ pub mod record;
 pub mod report;
 pub mod run;
 pub mod segments;
+pub mod vision_score;
 
 pub use args::SimArgs;
 pub use run::run;

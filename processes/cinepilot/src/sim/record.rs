@@ -6,7 +6,7 @@ use cinepilot_eval::metrics::PathSample;
 use cinepilot_planner::params::PlannerParams;
 use harness::{Bus, FrameSubscriber, Subscriber};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use shared_types::{ActorForecast, Detections, Shot, SimTruth, Track, Trajectory};
+use shared_types::{ActorForecast, ActorSighting, Detections, Shot, SimTruth, Track, Trajectory};
 
 use crate::flight_video::VideoRecorder;
 
@@ -41,6 +41,24 @@ pub struct Recording {
     pub trajectories: Vec<Box<Trajectory>>,
     /// [s] flight time of each `shot` message the director published, with the message.
     pub shots: Vec<(f64, Shot)>,
+    /// Every forecast at its look-aheads, to score against truth.
+    pub forecast_checks: Vec<ForecastCheck>,
+    /// [s] flight time of each localiser sighting (the frame's capture), with its ground point.
+    pub sightings: Vec<(f64, [f64; 3])>,
+}
+
+/// [s] the look-aheads a forecast is scored at.
+pub const LOOK_AHEADS_S: [f64; 3] = [0.0, 2.0, 5.0];
+
+/// One forecast, reduced to its positions at [`LOOK_AHEADS_S`].
+#[derive(Debug, Clone, Copy)]
+pub struct ForecastCheck {
+    /// [s] flight time of its first sample.
+    pub t0_s: f64,
+    /// What it rested on (`shared_types::FORECAST_FROM_*`).
+    pub sources: u8,
+    /// Its positions at each look-ahead (None past its end).
+    pub at: [Option<[f64; 3]>; 3],
 }
 
 /// The shot the planner flew from a moment on: the configured one, then each change that the
@@ -171,6 +189,7 @@ pub struct Recorder {
     detections: Subscriber<Detections>,
     tracks: Subscriber<Track>,
     shots: Subscriber<Shot>,
+    sightings: Subscriber<ActorSighting>,
     /// Only while a video is written.
     frames: Option<FrameSubscriber>,
     rec: Recording,
@@ -203,6 +222,9 @@ impl Recorder {
             shots: bus
                 .subscriber(shared_types::topics::SHOT.max_queue)
                 .map_err(e)?,
+            sightings: bus
+                .subscriber(shared_types::topics::ACTOR_SIGHTING.max_queue)
+                .map_err(e)?,
             frames: match with_frames {
                 true => Some(bus.frame_subscriber(1).map_err(e)?),
                 false => None,
@@ -233,6 +255,10 @@ impl Recorder {
         self.truth
             .take_each(|t| rec.truth.push((mono_s(t.stamp.t_origin_ns) - t0, *t)));
         self.shots.take_each(|m| rec.shots.push((now_s, *m)));
+        self.sightings.take_each(|m| {
+            rec.sightings
+                .push((mono_s(m.stamp.t_origin_ns) - t0, m.pos_enu_m))
+        });
         self.detections.take_each(|d| {
             rec.detections.push(*d);
             if let Some(v) = video.as_deref_mut() {
@@ -263,9 +289,17 @@ impl Recorder {
         let next_forecast_s = &mut self.next_forecast_s;
         self.forecasts.take_each(|f| {
             let t = mono_s(f.t0_ns) - t0;
+            let n = (f.n as usize).min(f.pos_enu_m.len());
+            rec.forecast_checks.push(ForecastCheck {
+                t0_s: t,
+                sources: f.sources,
+                at: LOOK_AHEADS_S.map(|ahead| {
+                    let i = (ahead / f.dt_s).round() as usize;
+                    (i < n).then(|| f.pos_enu_m[i])
+                }),
+            });
             if t >= *next_forecast_s {
                 *next_forecast_s = t + FORECAST_EVERY_S;
-                let n = (f.n as usize).min(f.pos_enu_m.len());
                 let step = ((1.0 / f.dt_s).round() as usize).max(1);
                 rec.forecasts
                     .push(f.pos_enu_m[..n].iter().step_by(step).copied().collect());

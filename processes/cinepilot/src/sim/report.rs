@@ -19,6 +19,7 @@ use world::WorldMap;
 use super::args::{Fault, FaultAction};
 use super::record::{actor_centre, camera_pose, flight_s, shot_at, Recording};
 use super::segments::{self, ShotSegment};
+use super::vision_score;
 use crate::flight_scenario::Loaded;
 use crate::flight_video::VideoRecorder;
 use crate::launcher::{EventKind, Outcome};
@@ -142,6 +143,10 @@ pub struct FlightReport {
     pub shots: Vec<ShotSegment>,
     /// [m/s³] the planner's jerk limit, which the jerk across each transition is held to.
     pub jerk_limit_m_s3: f64,
+    /// The forecast against truth over the scored window.
+    pub forecast: Option<vision_score::ForecastScore>,
+    /// The localiser's sightings against truth over the scored window.
+    pub localisation: Option<vision_score::LocalisationScore>,
 }
 
 /// The vision loop's record: detector rate, whether it found the actor where it could be seen,
@@ -319,6 +324,8 @@ fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
         video_frames: 0,
         shots: Vec::new(),
         jerk_limit_m_s3: planner.limits.max_jerk_m_s3,
+        forecast: vision_score::forecast(rec, scored_from.unwrap_or(0.0)),
+        localisation: vision_score::localisation(rec, scored_from.unwrap_or(0.0), setup.duration_s),
     }
 }
 
@@ -625,6 +632,7 @@ pub fn print(r: &FlightReport) {
     }
     line("whole flight", &r.whole_flight);
     segments::print(&r.shots, r.jerk_limit_m_s3);
+    vision_score::print(r.forecast.as_ref(), r.localisation.as_ref());
     if let Some(f) = &r.framing {
         println!(
             "  framing (truth): actor in the image {:.1} % of {} samples; error from the shot's screen position median {:.1} % / p90 {:.1} % of the image width",

@@ -77,6 +77,10 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
             sim_port,
             link_port,
             keys: keys.as_ref(),
+            sources: flight_scenario::ActorSources {
+                gps: !args.no_actor_gps,
+                vision: args.no_actor_gps || args.fuse_vision,
+            },
         },
     )?;
     let config_path = out.join("config.toml");

@@ -44,7 +44,8 @@ pub const STREAMS: &[StreamRow] = &[
     row::<GPS_RAW_INT_DATA>(5.0, t::gps_raw_int),
     row::<BATTERY_STATUS_DATA>(1.0, t::battery_status),
     row::<GIMBAL_MANAGER_STATUS_DATA>(1.0, t::gimbal_manager_status),
-    row::<GIMBAL_DEVICE_ATTITUDE_STATUS_DATA>(10.0, t::gimbal_device_attitude_status),
+    // 30 Hz, as a serial gimbal reports (vision localisation interpolates between reports).
+    row::<GIMBAL_DEVICE_ATTITUDE_STATUS_DATA>(30.0, t::gimbal_device_attitude_status),
 ];
 
 /// When one row is next due.

@@ -1,0 +1,76 @@
+//! cinepilot-localiser: `track`, `vehicle_state` and `gimbal_state` in, `actor_sighting` out
+//! for every box the tracker is tracking (see the library for the geometry and the pose's
+//! interpolation). A line every 10 s says what was localised and what was not, and why.
+
+use cinepilot_localiser::{Localiser, LocaliserParams, Terrain};
+use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
+use shared_types::{ActorSighting, GimbalState, Track, VehicleState};
+use std::time::{Duration, Instant};
+
+fn main() {
+    harness::run::<LocaliserStage>("localiser");
+}
+
+struct LocaliserStage {
+    localiser: Localiser,
+    tracks: Input<Track>,
+    states: Input<VehicleState>,
+    gimbals: Input<GimbalState>,
+    sightings: Publisher<ActorSighting>,
+    last_report: Instant,
+}
+
+impl Stage for LocaliserStage {
+    type Params = LocaliserParams;
+    const SCHEDULE: Schedule = Schedule::OnData;
+
+    fn new(params: LocaliserParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let config = ctx.config();
+        let (w, h) = (config.frames.width as f64, config.frames.height as f64);
+        let terrain = match &params.height_map {
+            Some(spec) => {
+                let base = config.source.parent().unwrap_or(std::path::Path::new("."));
+                Terrain::Map(spec.load(base).map_err(StartError::startup)?)
+            }
+            None => Terrain::flat(),
+        };
+        Ok(Self {
+            localiser: Localiser::new(params, w, h, terrain),
+            tracks: ctx.subscribe()?,
+            states: ctx.subscribe()?,
+            gimbals: ctx.subscribe()?,
+            sightings: ctx.publish()?,
+            last_report: Instant::now(),
+        })
+    }
+
+    fn process(&mut self, event: Event, _: &mut Cycle<'_>) -> Control {
+        // Poses first, so that a frame finds the samples around its time.
+        let l = &mut self.localiser;
+        self.states.take_each(|s| l.on_vehicle_state(s));
+        self.gimbals.take_each(|g| l.on_gimbal_state(g));
+        if self.tracks.has_data(event) {
+            let mut out = Vec::new();
+            self.tracks.take_each(|t| out.extend(l.on_track(t)));
+            for s in out {
+                if let Err(e) = self.sightings.send(s, s.stamp.t_origin_ns) {
+                    tracing::warn!("cannot publish the sighting: {e}");
+                }
+            }
+        }
+        if self.last_report.elapsed() > Duration::from_secs(10) {
+            self.last_report = Instant::now();
+            let c = self.localiser.counters;
+            tracing::info!(
+                sightings = c.sightings,
+                size_only = c.size_only,
+                not_tracking = c.not_tracking,
+                box_too_small = c.box_too_small,
+                no_pose = c.no_pose,
+                not_localised = c.not_localised,
+                "localiser"
+            );
+        }
+        Control::Continue
+    }
+}

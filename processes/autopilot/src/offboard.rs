@@ -241,10 +241,18 @@ pub struct TakeoffSequence {
     altitude_m: f64,
     next_try_ns: u64,
     done: bool,
+    /// When the take-off command went out, and whether PX4 has reported AUTO.TAKEOFF since:
+    /// the mode comes with the 1 Hz HEARTBEAT, so the vehicle is off the ground before the
+    /// link learns it is taking off, and handing over then would hold it at 20 cm.
+    takeoff_sent_ns: Option<u64>,
+    seen_taking_off: bool,
 }
 
 /// Commands of the sequence are repeated no faster than this until they take effect.
 const TAKEOFF_RETRY_NS: u64 = 2_000_000_000;
+/// [ns] after the take-off command, an airborne vehicle that never reported AUTO.TAKEOFF is
+/// handed over anyway (a flight controller that skips the mode).
+const TAKEOFF_MODE_WAIT_NS: u64 = 3_000_000_000;
 
 impl TakeoffSequence {
     pub fn new(kind: AutopilotKind, altitude_m: f64) -> Self {
@@ -253,6 +261,8 @@ impl TakeoffSequence {
             altitude_m,
             next_try_ns: 0,
             done: false,
+            takeoff_sent_ns: None,
+            seen_taking_off: false,
         }
     }
 
@@ -276,7 +286,16 @@ impl TakeoffSequence {
         }
         let taking_off = self.kind == AutopilotKind::Px4
             && Px4Mode::from_custom_mode(custom_mode) == Px4Mode::AUTO_TAKEOFF;
-        if armed && !landed && !taking_off {
+        self.seen_taking_off |= taking_off;
+        // After our own take-off command, PX4's take-off has ended only once it was seen:
+        // AUTO.TAKEOFF, then another mode (Hold at the take-off altitude).
+        let climbed = match (self.kind, self.takeoff_sent_ns) {
+            (AutopilotKind::Px4, Some(sent)) => {
+                self.seen_taking_off || now_ns.saturating_sub(sent) > TAKEOFF_MODE_WAIT_NS
+            }
+            _ => true,
+        };
+        if armed && !landed && !taking_off && climbed {
             self.done = true;
             return None;
         }
@@ -294,6 +313,7 @@ impl TakeoffSequence {
                 AutopilotKind::Px4 => f32::NAN,
                 AutopilotKind::Ardupilot => self.altitude_m as f32,
             };
+            self.takeoff_sent_ns = Some(now_ns);
             Some(TakeoffStep::Takeoff { altitude_m })
         } else {
             None
@@ -476,11 +496,29 @@ mod tests {
         );
         let step = s.poll(2_100 * MS, true, true, PX4_POSCTL, false).unwrap();
         assert!(matches!(step, TakeoffStep::Takeoff { altitude_m } if altitude_m.is_nan()));
+        // Off the ground before the HEARTBEAT says AUTO.TAKEOFF: not handed over at 20 cm.
+        assert_eq!(s.poll(2_300 * MS, true, false, PX4_POSCTL, false), None);
+        assert!(!s.done(), "the take-off mode not seen yet");
         let takeoff_mode = (4 << 16) | (2 << 24);
         assert_eq!(s.poll(5_000 * MS, true, false, takeoff_mode, false), None);
         assert!(!s.done(), "still climbing");
         assert_eq!(s.poll(6_000 * MS, true, false, PX4_LOITER, false), None);
         assert!(s.done());
+    }
+
+    #[test]
+    fn an_airborne_vehicle_that_never_reports_the_take_off_mode_is_handed_over_after_a_wait() {
+        let mut s = TakeoffSequence::new(AutopilotKind::Px4, 5.0);
+        s.poll(0, false, true, PX4_POSCTL, false);
+        s.poll(2_100 * MS, true, true, PX4_POSCTL, false);
+        s.poll(2_500 * MS, true, false, PX4_POSCTL, false);
+        assert!(!s.done());
+        s.poll(5_200 * MS, true, false, PX4_POSCTL, false);
+        assert!(s.done());
+        // A link that starts with the vehicle already flying hands over at once.
+        let mut restarted = TakeoffSequence::new(AutopilotKind::Px4, 5.0);
+        restarted.poll(0, true, false, PX4_OFFBOARD, true);
+        assert!(restarted.done());
     }
 
     #[test]

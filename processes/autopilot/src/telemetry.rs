@@ -262,12 +262,10 @@ impl Telemetry {
     }
 
     fn set_attitude_raw(&mut self, q_ned_frd: Quaternion<f64>) {
-        let n = q_ned_frd.norm();
-        if !(n.is_finite() && (n - 1.0).abs() < 0.05) {
-            self.counters.invalid += 1;
-            return;
+        match unit(q_ned_frd) {
+            Some(q) => self.set_attitude(q),
+            None => self.counters.invalid += 1,
         }
-        self.set_attitude(UnitQuaternion::from_quaternion(q_ned_frd));
     }
 
     fn set_attitude(&mut self, q_ned_frd: UnitQuaternion<f64>) {
@@ -346,13 +344,10 @@ impl Telemetry {
     /// is then added.
     fn gimbal(&mut self, now_ns: u64, g: &GIMBAL_DEVICE_ATTITUDE_STATUS_DATA) -> Parsed {
         use mavlink::dialects::ardupilotmega::GimbalDeviceFlags as F;
-        let q = q_from_wire(g.q);
-        let n = q.norm();
-        if !(n.is_finite() && (n - 1.0).abs() < 0.05) {
+        let Some(mut q_ned_frd) = unit(q_from_wire(g.q)) else {
             self.counters.invalid += 1;
             return Parsed::Nothing;
-        }
-        let mut q_ned_frd = UnitQuaternion::from_quaternion(q);
+        };
         let earth = g.flags.contains(F::GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME)
             || (g.flags.contains(F::GIMBAL_DEVICE_FLAGS_YAW_LOCK)
                 && !g
@@ -409,6 +404,13 @@ impl Telemetry {
         self.counters.actor_fixes += 1;
         Parsed::Actor(fix)
     }
+}
+
+/// `q` as a rotation when it is one to within 5 % of unit norm (a wire quaternion of f32s);
+/// None for anything else.
+fn unit(q: Quaternion<f64>) -> Option<UnitQuaternion<f64>> {
+    let n = q.norm();
+    (n.is_finite() && (n - 1.0).abs() < 0.05).then(|| UnitQuaternion::from_quaternion(q))
 }
 
 /// An unstamped fix (reception time and sender filled in by the caller).

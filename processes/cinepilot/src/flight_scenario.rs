@@ -532,6 +532,18 @@ pub fn set(table: &mut toml::Table, path: &[&str], value: toml::Value) {
 mod tests {
     use super::*;
 
+    /// A flight's placement in `domain` on fixed ports, writing into `out`.
+    fn placement<'a>(domain: &'a str, out: &'a Path, sources: ActorSources) -> Placement<'a> {
+        Placement {
+            domain,
+            out_dir: out,
+            sim_port: 15000,
+            link_port: 15001,
+            keys: None,
+            sources,
+        }
+    }
+
     #[test]
     fn the_built_in_scenario_loads_and_becomes_a_valid_system_configuration() {
         let loaded = load(None).unwrap();
@@ -540,14 +552,7 @@ mod tests {
         let cfg = system_config(
             rt_config::profile("sim").unwrap(),
             &loaded,
-            &Placement {
-                domain: "t_sim",
-                out_dir: dir.path(),
-                sim_port: 15000,
-                link_port: 15001,
-                keys: None,
-                sources: ActorSources::default(),
-            },
+            &placement("t_sim", dir.path(), ActorSources::default()),
         )
         .unwrap();
         let text = toml::to_string(&cfg).unwrap();
@@ -602,14 +607,7 @@ mod tests {
         let cfg = system_config(
             &base_config(None).unwrap(),
             &loaded,
-            &Placement {
-                domain: "t_shots",
-                out_dir: dir.path(),
-                sim_port: 15000,
-                link_port: 15001,
-                keys: None,
-                sources: ActorSources::default(),
-            },
+            &placement("t_shots", dir.path(), ActorSources::default()),
         )
         .unwrap();
         let timeline = cfg["director"]["params"]["timeline"].as_array().unwrap();
@@ -624,14 +622,7 @@ mod tests {
             system_config(
                 &base_config(None).unwrap(),
                 &loaded,
-                &Placement {
-                    domain: "t_sources",
-                    out_dir: dir.path(),
-                    sim_port: 15000,
-                    link_port: 15001,
-                    keys: None,
-                    sources,
-                },
+                &placement("t_sources", dir.path(), sources),
             )
         };
         let inputs = |cfg: &toml::Table| cfg["forecaster"]["inputs"].as_table().unwrap().clone();

@@ -79,14 +79,14 @@ impl Recording {
     /// The truth as scoring samples with the ideal shot position at each, as the planner
     /// defines it (on the planner's clock, from the actor's true centre and heading, with its
     /// altitude floor).
-    pub fn samples(&self, planner: &PlannerParams) -> Vec<PathSample> {
+    /// `changes`: [`Recording::shot_changes`] of this recording.
+    pub fn samples(&self, planner: &PlannerParams, changes: &[ShotChange]) -> Vec<PathSample> {
         let framing = &planner.planner.framing;
-        let changes = self.shot_changes(planner);
         self.truth
             .iter()
             .map(|(t, m)| {
                 let actor = actor_centre(m);
-                let mut ideal = shot_at(&changes, *t)
+                let mut ideal = shot_at(changes, *t)
                     .geometry_at(self.t0_mono_s + t, framing)
                     .camera_position(&actor, m.actor_yaw_enu_rad);
                 if let Some(floor) = planner.planner.min_altitude_m {
@@ -124,11 +124,15 @@ impl Recording {
                 l.stamp = Default::default();
                 l == key
             });
+            if repeats {
+                continue;
+            }
+            let t_mono = self.t0_mono_s + t;
+            let to = cinepilot_planner::params::shot_from_message(m, framing);
             let first_is_configured = last.message.is_none() && m.transition_s == 0.0 && {
-                let next = cinepilot_planner::params::shot_from_message(m, framing);
                 let (a, b) = (
-                    last.shot.geometry_at(self.t0_mono_s + t, framing),
-                    next.geometry_at(self.t0_mono_s + t, framing),
+                    last.shot.geometry_at(t_mono, framing),
+                    to.geometry_at(t_mono, framing),
                 );
                 (a.distance_m - b.distance_m).abs() < 1e-6
                     && (a.phi_rel_rad - b.phi_rel_rad).abs() < 1e-9
@@ -136,13 +140,10 @@ impl Recording {
             };
             let next = cinepilot_planner::params::transition(
                 last.shot.clone(),
-                cinepilot_planner::params::shot_from_message(m, framing),
-                self.t0_mono_s + t,
+                to,
+                t_mono,
                 m.transition_s,
             );
-            if repeats {
-                continue;
-            }
             if first_is_configured {
                 // The director's first message is the configured shot: the same segment.
                 let c = changes.last_mut().expect("the configured shot");

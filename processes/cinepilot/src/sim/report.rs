@@ -17,7 +17,7 @@ use shared_types::{track_status, SimTruth};
 use world::WorldMap;
 
 use super::args::{Fault, FaultAction};
-use super::record::{actor_centre, camera_pose, flight_s, shot_at, Recording};
+use super::record::{actor_centre, camera_pose, flight_s, shot_at, Recording, ShotChange};
 use super::segments::{self, ShotSegment};
 use super::vision_score;
 use crate::flight_scenario::Loaded;
@@ -173,9 +173,9 @@ pub struct VisionScore {
 /// the report.
 pub fn write(out: &Path, setup: &Setup, flown: &Flown) -> Result<FlightReport, String> {
     let rec = flown.recording;
-    let samples = rec.samples(setup.planner);
-    let mut report = score(setup, flown, &samples);
     let changes = rec.shot_changes(setup.planner);
+    let samples = rec.samples(setup.planner, &changes);
+    let mut report = score(setup, flown, &samples, &changes);
     report.shots = segments::score(
         setup,
         rec,
@@ -233,7 +233,12 @@ pub fn write(out: &Path, setup: &Setup, flown: &Flown) -> Result<FlightReport, S
 }
 
 /// The report's scores of the flight's truth `samples` (without the files).
-fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
+fn score(
+    setup: &Setup,
+    flown: &Flown,
+    samples: &[PathSample],
+    changes: &[ShotChange],
+) -> FlightReport {
     let (rec, planner) = (flown.recording, &setup.planner.planner);
     let config = ScoreConfig {
         drone_radius_m: planner.drone_radius_m,
@@ -256,8 +261,7 @@ fn score(setup: &Setup, flown: &Flown, samples: &[PathSample]) -> FlightReport {
                 (eye, q, actor_centre(m))
             })
             .collect();
-        let g = shot_at(&rec.shot_changes(setup.planner), from)
-            .geometry_at(rec.t0_mono_s + from, &planner.framing);
+        let g = shot_at(changes, from).geometry_at(rec.t0_mono_s + from, &planner.framing);
         metrics::framing(&setup.camera, &views, (g.screen_x, g.screen_y))
     });
     let mut latency = Vec::new();

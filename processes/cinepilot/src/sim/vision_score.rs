@@ -43,16 +43,21 @@ pub struct LocalisationScore {
     pub localised_share: f64,
 }
 
-/// The actor's true ground point at flight time `t`, from the nearest truth sample within
-/// `tolerance`.
-fn truth_at(rec: &Recording, t: f64, tolerance: f64) -> Option<Vector2<f64>> {
-    let i = rec.truth.partition_point(|(ts, _)| *ts < t);
+/// The item of `items` (sorted by `time`) nearest to `t`, if within `tolerance`.
+fn nearest<T>(items: &[T], time: impl Fn(&T) -> f64, t: f64, tolerance: f64) -> Option<&T> {
+    let i = items.partition_point(|x| time(x) < t);
     [i.checked_sub(1), Some(i)]
         .into_iter()
         .flatten()
-        .filter_map(|k| rec.truth.get(k))
-        .filter(|(ts, _)| (ts - t).abs() <= tolerance)
-        .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+        .filter_map(|k| items.get(k))
+        .filter(|x| (time(x) - t).abs() <= tolerance)
+        .min_by(|a, b| (time(a) - t).abs().total_cmp(&(time(b) - t).abs()))
+}
+
+/// The actor's true ground point at flight time `t`, from the nearest truth sample within
+/// `tolerance`.
+fn truth_at(rec: &Recording, t: f64, tolerance: f64) -> Option<Vector2<f64>> {
+    nearest(&rec.truth, |(ts, _)| *ts, t, tolerance)
         .map(|(_, m)| Vector2::new(m.actor_pos_enu_m[0], m.actor_pos_enu_m[1]))
 }
 
@@ -117,14 +122,7 @@ pub fn localisation(rec: &Recording, from_s: f64, to_s: f64) -> Option<Localisat
         .collect();
     let localised = scored
         .iter()
-        .filter(|t| {
-            let i = times.partition_point(|s| s < t);
-            [i.checked_sub(1), Some(i)]
-                .into_iter()
-                .flatten()
-                .filter_map(|k| times.get(k))
-                .any(|s| (s - **t).abs() <= LOCALISED_WITHIN_S)
-        })
+        .filter(|t| nearest(&times, |s| *s, **t, LOCALISED_WITHIN_S).is_some())
         .count();
     Some(LocalisationScore {
         sightings: seen.len(),

@@ -16,7 +16,7 @@
 //!   service, queue and history. Which process publishes or reads a topic is not here but in
 //!   the system configuration's declared graph (`rt_config::graph`, `cinepilot graph`).
 //! - [`flight`]: actor fixes and forecasts, vehicle state, shots, trajectories, sim truth.
-//! - [`vision`]: detections, the track, the gimbal command.
+//! - [`vision`]: detections, the track, the gimbal command, the forecast actor in view.
 //! - [`frame`]: the camera frame's header (the pixels travel as a slice behind it).
 //! - [`stats`]: every stage's latency summary.
 //! - [`time`] and [`validate`]: the [`Stamp`], the monotonic clock, and the checks receivers run.

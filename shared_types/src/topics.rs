@@ -60,6 +60,8 @@ macro_rules! for_each_topic {
                 "The camera's attitude from the gimbal, earth frame (for vision localisation).";
             ACTOR_SIGHTING: actor_sighting, ActorSighting, 8, 0, 2, 8, false;
                 "The actor located from the camera alone (tracker box, gimbal, drone pose), with a covariance.";
+            ACTOR_IN_VIEW: actor_in_view, ActorInView, 4, 0, 2, 8, false;
+                "Where the forecast puts the actor in each frame (the tracker searches there when it loses the track).";
             SIM_TRUTH: sim_truth, SimTruth, 4, 1, 2, 8, false;
                 "The simulator's ground truth (drone pose, gimbal, actor) for the simulated camera and scoring.";
             STATS: stats, StageStats, 64, 0, 32, 8, true;

@@ -152,3 +152,60 @@ impl Message for GimbalCmd {
         Ok(())
     }
 }
+
+/// Where the forecast puts the actor as the camera saw it at a frame's capture time: the cue
+/// the tracker searches around when its track is lost. Angles are from the optical axis, in the
+/// gimbal's command convention (yaw positive to the right, pitch positive up), so they stay
+/// meaningful when the actor is outside the image or behind the camera.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.ActorInView.v1")]
+pub struct ActorInView {
+    /// `t_origin_ns`: the frame's capture time.
+    pub stamp: Stamp,
+    pub frame_seq: u64,
+    /// [rad] the forecast actor's centre right of the optical axis, -pi..pi.
+    pub yaw_rad: f64,
+    /// [rad] ... and above it, -pi/2..pi/2.
+    pub pitch_rad: f64,
+    /// [rad] one standard deviation of the forecast's position, as an angle at its range.
+    pub sigma_rad: f64,
+    /// [m] camera to the forecast actor.
+    pub range_m: f64,
+    /// [s] frame time minus the forecast's first sample (how far it was extrapolated).
+    pub forecast_age_s: f64,
+    /// [px] its projection into the frame (meaningful when `in_image` is 1).
+    pub x_px: f32,
+    pub y_px: f32,
+    /// 1 when the projection falls inside the frame, in front of the camera.
+    pub in_image: u8,
+    pub _pad: [u8; 7],
+}
+
+impl Message for ActorInView {
+    message_common!();
+    fn validate(&self) -> Result<(), Invalid> {
+        use core::f64::consts::{FRAC_PI_2, PI};
+        in_range("yaw_rad", self.yaw_rad, -PI - 1e-9, PI + 1e-9)?;
+        in_range(
+            "pitch_rad",
+            self.pitch_rad,
+            -FRAC_PI_2 - 1e-9,
+            FRAC_PI_2 + 1e-9,
+        )?;
+        in_range("sigma_rad", self.sigma_rad, 0.0, 10.0)?;
+        in_range("range_m", self.range_m, 0.0, 100_000.0)?;
+        in_range("forecast_age_s", self.forecast_age_s, -60.0, 60.0)?;
+        if self.in_image > 1 {
+            return Err(Invalid {
+                field: "in_image",
+                reason: "must be 0 or 1",
+            });
+        }
+        if self.in_image == 1 {
+            in_range("x_px", self.x_px as f64, -100_000.0, 100_000.0)?;
+            in_range("y_px", self.y_px as f64, -100_000.0, 100_000.0)?;
+        }
+        Ok(())
+    }
+}

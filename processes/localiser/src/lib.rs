@@ -9,7 +9,12 @@
 //! outside the samples (older than the history, or newer than the latest sample by more than
 //! `max_extrapolation_ms`) is not localised, and counted.
 //!
+//! With each track it also places the latest forecast in that frame ([`in_view`]), for the
+//! tracker to search around when it loses the actor.
+//!
 //! Pure: no IPC, no clock.
+
+pub mod in_view;
 
 use std::collections::VecDeque;
 
@@ -19,7 +24,10 @@ use cinepilot_forecaster::localise::{
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rt_config::ParamError;
 use serde::Deserialize;
-use shared_types::{ActorSighting, GimbalState, Message, SightingMethod, Track, VehicleState};
+use shared_types::{
+    ActorForecast, ActorInView, ActorSighting, GimbalState, Message, SightingMethod, Track,
+    VehicleState,
+};
 use world::map::heightmap::HeightMap;
 use world::HeightMapSpec;
 
@@ -246,6 +254,8 @@ pub struct Counters {
     /// The geometry gave no position (behind the camera, not finite).
     pub not_localised: u64,
     pub size_only: u64,
+    /// Frames the forecast was placed in (`actor_in_view`).
+    pub in_view: u64,
 }
 
 /// Boxes in, sightings out.
@@ -256,6 +266,8 @@ pub struct Localiser {
     terrain: Terrain,
     positions: History<Vector3<f64>>,
     attitudes: History<UnitQuaternion<f64>>,
+    forecast: Option<Box<ActorForecast>>,
+    size_px: (f64, f64),
     pub counters: Counters,
 }
 
@@ -269,6 +281,8 @@ impl Localiser {
             terrain,
             positions: History::default(),
             attitudes: History::default(),
+            forecast: None,
+            size_px: (width_px, height_px),
             counters: Counters::default(),
         }
     }
@@ -284,6 +298,26 @@ impl Localiser {
             g.stamp.t_origin_ns,
             UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
         );
+    }
+
+    pub fn on_forecast(&mut self, f: &ActorForecast) {
+        self.forecast = Some(Box::new(*f));
+    }
+
+    /// Where the latest forecast puts the actor's centre in track `t`'s frame (whatever the
+    /// track's status), or `None` without a forecast covering the frame's time or a pose then.
+    pub fn in_view(&mut self, t: &Track) -> Option<ActorInView> {
+        let t_ns = t.stamp.t_origin_ns;
+        let (pos, var, age_s) = in_view::forecast_at(self.forecast.as_deref()?, t_ns)?;
+        let pose = self.pose_at(t_ns)?;
+        let centre = pos + Vector3::new(0.0, 0.0, 0.5 * self.size.height_m);
+        let mut v = in_view::view_of(&centre, &var, &pose, &self.k, self.size_px)?;
+        v.stamp.t_origin_ns = t_ns;
+        v.frame_seq = t.frame_seq;
+        v.forecast_age_s = age_s;
+        v.validate().ok()?;
+        self.counters.in_view += 1;
+        Some(v)
     }
 
     /// The camera's pose at `t_ns`, interpolated (or extrapolated a little).
@@ -476,6 +510,7 @@ mod tests {
                 no_pose: 3,
                 not_localised: 0,
                 size_only: 0,
+                in_view: 0,
             }
         );
     }

@@ -1,10 +1,12 @@
 //! cinepilot-localiser: `track`, `vehicle_state` and `gimbal_state` in, `actor_sighting` out
 //! for every box the tracker is tracking (see the library for the geometry and the pose's
-//! interpolation). A line every 10 s says what was localised and what was not, and why.
+//! interpolation), and with `actor_forecast` read, `actor_in_view` for every frame: where the
+//! forecast puts the actor in it. A line every 10 s says what was localised and what was not,
+//! and why.
 
 use cinepilot_localiser::{Localiser, LocaliserParams, Terrain};
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
-use shared_types::{ActorSighting, GimbalState, Track, VehicleState};
+use shared_types::{ActorForecast, ActorInView, ActorSighting, GimbalState, Track, VehicleState};
 use std::time::{Duration, Instant};
 
 fn main() {
@@ -17,6 +19,8 @@ struct LocaliserStage {
     states: Input<VehicleState>,
     gimbals: Input<GimbalState>,
     sightings: Publisher<ActorSighting>,
+    forecasts: Option<Input<ActorForecast>>,
+    in_view: Option<Publisher<ActorInView>>,
     last_report: Instant,
 }
 
@@ -40,6 +44,8 @@ impl Stage for LocaliserStage {
             states: ctx.subscribe()?,
             gimbals: ctx.subscribe()?,
             sightings: ctx.publish()?,
+            forecasts: ctx.subscribe_optional()?,
+            in_view: ctx.publish_optional()?,
             last_report: Instant::now(),
         })
     }
@@ -49,12 +55,28 @@ impl Stage for LocaliserStage {
         let l = &mut self.localiser;
         self.states.take_each(|s| l.on_vehicle_state(s));
         self.gimbals.take_each(|g| l.on_gimbal_state(g));
+        if let Some(f) = self.forecasts.as_ref().and_then(|f| f.take_latest()) {
+            l.on_forecast(&f);
+        }
         if self.tracks.has_data(event) {
-            let mut out = Vec::new();
-            self.tracks.take_each(|t| out.extend(l.on_track(t)));
+            let (mut out, mut views) = (Vec::new(), Vec::new());
+            let cue = self.in_view.is_some();
+            self.tracks.take_each(|t| {
+                out.extend(l.on_track(t));
+                if cue {
+                    views.extend(l.in_view(t));
+                }
+            });
             for s in out {
                 if let Err(e) = self.sightings.send(s, s.stamp.t_origin_ns) {
                     tracing::warn!("cannot publish the sighting: {e}");
+                }
+            }
+            if let Some(p) = &self.in_view {
+                for v in views {
+                    if let Err(e) = p.send(v, v.stamp.t_origin_ns) {
+                        tracing::warn!("cannot publish the actor in view: {e}");
+                    }
                 }
             }
         }
@@ -68,6 +90,7 @@ impl Stage for LocaliserStage {
                 box_too_small = c.box_too_small,
                 no_pose = c.no_pose,
                 not_localised = c.not_localised,
+                in_view = c.in_view,
                 "localiser"
             );
         }

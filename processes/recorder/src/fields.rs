@@ -7,9 +7,9 @@
 //! `n_series` latency series. Padding is never visited (it decodes as zero).
 
 use shared_types::{
-    ActorFix, ActorForecast, ActorSighting, BoxPx, Detection, Detections, FrameHeader, GimbalCmd,
-    GimbalState, LatencySeries, SetpointSeen, Shot, ShotRequest, SimTruth, StageStats, Track,
-    Trajectory, VehicleState,
+    ActorFix, ActorForecast, ActorInView, ActorSighting, BoxPx, Detection, Detections, FrameHeader,
+    GimbalCmd, GimbalState, LatencySeries, SetpointSeen, Shot, ShotRequest, SimTruth, StageStats,
+    Track, Trajectory, VehicleState,
 };
 
 /// What went wrong with one field (its path, e.g. `items[2].bbox.w`, and why).
@@ -145,6 +145,20 @@ impl Fields for ActorSighting {
         v.rows3("cov_m2", &mut self.cov_m2, 3)?;
         v.f64("range_m", &mut self.range_m)?;
         v.u8("method", &mut self.method)
+    }
+}
+
+impl Fields for ActorInView {
+    fn fields(&mut self, v: &mut dyn Visitor) -> Visit {
+        v.u64("frame_seq", &mut self.frame_seq)?;
+        v.f64("yaw_rad", &mut self.yaw_rad)?;
+        v.f64("pitch_rad", &mut self.pitch_rad)?;
+        v.f64("sigma_rad", &mut self.sigma_rad)?;
+        v.f64("range_m", &mut self.range_m)?;
+        v.f64("forecast_age_s", &mut self.forecast_age_s)?;
+        v.f32("x_px", &mut self.x_px)?;
+        v.f32("y_px", &mut self.y_px)?;
+        v.u8("in_image", &mut self.in_image)
     }
 }
 

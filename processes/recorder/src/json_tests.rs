@@ -148,6 +148,18 @@ fn samples() -> Vec<AnyMessage> {
     sighting.range_m = 14.0;
     sighting.method = SightingMethod::SizeOnly as u8;
 
+    let mut in_view = ActorInView::zeroed();
+    in_view.stamp = stamp(14);
+    in_view.frame_seq = 78;
+    in_view.yaw_rad = -0.3;
+    in_view.pitch_rad = 0.05;
+    in_view.sigma_rad = 0.02;
+    in_view.range_m = 15.5;
+    in_view.forecast_age_s = 0.125;
+    in_view.x_px = 201.5;
+    in_view.y_px = 250.25;
+    in_view.in_image = 1;
+
     vec![
         AnyMessage::Detections(Box::new(detections())),
         AnyMessage::Track(Box::new(track)),
@@ -160,6 +172,7 @@ fn samples() -> Vec<AnyMessage> {
         AnyMessage::Trajectory(Box::new(traj)),
         AnyMessage::GimbalState(Box::new(camera)),
         AnyMessage::ActorSighting(Box::new(sighting)),
+        AnyMessage::ActorInView(Box::new(in_view)),
         AnyMessage::SimTruth(Box::new(truth)),
         AnyMessage::StageStats(Box::new(stats)),
     ]

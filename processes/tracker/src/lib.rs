@@ -2,15 +2,18 @@
 //!
 //! [`track::TargetTracker`] follows one actor with KCF on every frame, confirmed, corrected and
 //! re-acquired from the detector's boxes; [`pd::GimbalPd`] turns the screen error of its box
-//! (box centre - the shot's desired position) into gimbal rates. Free of IPC: `main.rs` wires
+//! (box centre - the shot's desired position) into gimbal rates; [`search::Search`] steers it
+//! around the forecast while the track is lost. Free of IPC: `main.rs` wires
 //! them to `frames`, `detections` and `shot`, and publishes `track` and `gimbal_cmd`.
 
 pub mod params;
 pub mod pd;
+pub mod search;
 pub mod track;
 
 pub use params::TrackerParams;
 pub use pd::{GimbalPd, PdParams, Rates};
+pub use search::{Search, SearchParams};
 pub use track::{iou, Target, TargetTracker, TrackState};
 
 use shared_types::track_status;

@@ -1,13 +1,19 @@
 //! cinepilot-tracker: KCF on every frame, re-initialised from `detections`, aimed by the
 //! `shot`; publishes `track` and `gimbal_cmd` per frame, stamped with the frame's capture time.
+//! With `actor_in_view` read, a lost track makes the gimbal search around the forecast.
 
-use cinepilot_tracker::{gimbal_command, GimbalPd, Target, TargetTracker, TrackerParams};
+use cinepilot_tracker::search::search_command;
+use cinepilot_tracker::{
+    gimbal_command, GimbalPd, PdParams, Search, Target, TargetTracker, TrackerParams,
+};
 use frame_codec::FrameReader;
 use harness::{
     Control, Cycle, Event, Exit, FrameSubscriber, Input, Port, Publisher, Schedule, Setup, Stage,
     StartError,
 };
-use shared_types::{ActorKind, Detection, Detections, GimbalCmd, Shot, Track};
+use shared_types::{
+    track_status, ActorInView, ActorKind, Detection, Detections, GimbalCmd, Shot, Track,
+};
 
 fn main() {
     harness::run::<TrackerStage>("tracker");
@@ -17,10 +23,13 @@ struct TrackerStage {
     frames: Port<FrameSubscriber>,
     detections: Input<Detections>,
     shots: Option<Input<Shot>>,
+    cues: Option<Input<ActorInView>>,
     track_pub: Publisher<Track>,
     gimbal_pub: Publisher<GimbalCmd>,
     tracker: TargetTracker,
     pd: GimbalPd,
+    pd_params: PdParams,
+    search: Search,
     target: Target,
     /// The newest detections not yet given to the tracker.
     pending: Option<Vec<Detection>>,
@@ -39,6 +48,7 @@ impl Stage for TrackerStage {
             frames: ctx.subscribe_frames()?,
             detections: ctx.subscribe()?,
             shots: ctx.subscribe_optional()?,
+            cues: ctx.subscribe_optional()?,
             track_pub: ctx.publish()?,
             gimbal_pub: ctx.publish()?,
             target: Target {
@@ -47,6 +57,8 @@ impl Stage for TrackerStage {
                 sp_y: params.sp_y,
             },
             pd: GimbalPd::new(params.pd.clone()),
+            pd_params: params.pd.clone(),
+            search: Search::new(params.search.clone()),
             tracker: TargetTracker::new(params),
             pending: None,
             last_status: u8::MAX,
@@ -68,6 +80,9 @@ impl Stage for TrackerStage {
                 self.detector_silent = false;
                 tracing::info!("re-detections again");
             }
+        } else if let Some(cues) = self.cues.as_ref().filter(|c| c.has_data(event)) {
+            let search = &mut self.search;
+            cues.take_each(|c| search.on_cue(c));
         } else if self.shots.as_ref().is_some_and(|s| s.has_data(event)) {
             self.on_shot();
         } else if self.frames.missed(event) {
@@ -92,6 +107,12 @@ impl TrackerStage {
         };
         let header = *frame.header();
         let t_frame = header.stamp.t_origin_ns;
+        let hint = self
+            .search
+            .fresh_cue(t_frame)
+            .filter(|c| c.in_image == 1)
+            .map(|c| (c.x_px, c.y_px));
+        self.tracker.set_hint(hint);
         let (tracker, pending, target) = (&mut self.tracker, &self.pending, &self.target);
         let state = self.reader.process(rec, frame, |image| {
             tracker.step(image, t_frame, pending.as_deref(), target)
@@ -111,7 +132,31 @@ impl TrackerStage {
             tracing::info!(status = state.status, counters = ?self.tracker.counters(), "track status");
             self.last_status = state.status;
         }
-        let (yaw, pitch, hold) = gimbal_command(&mut self.pd, &state, t_frame);
+        let (yaw, pitch, hold) = if state.status == track_status::LOST {
+            if !self.search.active() {
+                self.pd.reset();
+            }
+            let was = self.search.counters.searches;
+            let cmd = search_command(
+                &mut self.pd,
+                &mut self.search,
+                &self.target,
+                &self.pd_params,
+                t_frame,
+            );
+            if self.search.counters.searches != was {
+                tracing::info!("track lost: searching around the forecast");
+            }
+            cmd
+        } else {
+            if self.search.active() {
+                // The scan's error history is not the box's.
+                self.search.end();
+                self.pd.reset();
+                tracing::info!(counters = ?self.search.counters, "search over");
+            }
+            gimbal_command(&mut self.pd, &state, t_frame)
+        };
         rec.series("pd_ignored").invalid = self.pd.ignored();
         let sent = self
             .track_pub

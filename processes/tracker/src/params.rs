@@ -1,6 +1,7 @@
 //! `[tracker.params]`.
 
 use crate::pd::PdParams;
+use crate::search::SearchParams;
 use serde::Deserialize;
 use shared_types::ActorKind;
 
@@ -39,6 +40,8 @@ pub struct TrackerParams {
     /// [px] boxes smaller than this (either side) are degenerate and ignored.
     pub min_box_px: f32,
     pub pd: PdParams,
+    /// What the gimbal does while the track is lost.
+    pub search: SearchParams,
 }
 
 impl Default for TrackerParams {
@@ -59,6 +62,7 @@ impl Default for TrackerParams {
             reinit_iou: 0.7,
             min_box_px: 4.0,
             pd: PdParams::default(),
+            search: SearchParams::default(),
         }
     }
 }
@@ -128,6 +132,10 @@ impl TrackerParams {
         self.pd.validate().map_err(|(k, why)| BadParam {
             key: format!("pd.{k}"),
             why: why.into(),
+        })?;
+        self.search.validate().map_err(|(k, why)| BadParam {
+            key: format!("search.{k}"),
+            why: why.into(),
         })
     }
 }
@@ -173,5 +181,7 @@ mod tests {
         assert_eq!(p.validate().unwrap_err().key, "actor_kind");
         let p: TrackerParams = toml::from_str("lost_after_s = 0.5").unwrap();
         assert_eq!(p.validate().unwrap_err().key, "lost_after_s");
+        let p: TrackerParams = toml::from_str("[search]\nsweep_deg_s = -3").unwrap();
+        assert_eq!(p.validate().unwrap_err().key, "search.sweep_deg_s");
     }
 }

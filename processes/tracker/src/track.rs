@@ -6,7 +6,9 @@
 //! box has drifted from it (IoU below `reinit_iou`) KCF restarts on the detection. Without
 //! confirmation the track goes COASTING after `coast_after_s` and LOST after `lost_after_s`; a
 //! KCF failure holds the box as COASTING for `failed_lost_after_s`. A lost track is re-acquired
-//! from the detection of the right class nearest to the desired screen position.
+//! from the detection of the right class nearest to where the forecast puts the actor in the
+//! frame (when the caller gives it, [`TargetTracker::set_hint`]), else to the desired screen
+//! position.
 //!
 //! KCF runs on the frame scaled towards `track_width` pixels wide (its cost grows with the
 //! search window, 2.5 times the box), but not below the scale that keeps the target
@@ -72,6 +74,8 @@ pub struct TargetTracker {
     kcf_scale: f64,
     /// The last box of a lost track and when it was lost, to re-acquire the same actor.
     last_seen: Option<(BoxPx, u64)>,
+    /// [px] where the forecast puts the actor in the next frame, to re-acquire it by.
+    hint_px: Option<(f32, f32)>,
     counters: TrackerCounters,
 }
 
@@ -102,8 +106,15 @@ impl TargetTracker {
             failed_since_ns: None,
             kcf_scale: 1.0,
             last_seen: None,
+            hint_px: None,
             counters: TrackerCounters::default(),
         }
+    }
+
+    /// Where the forecast puts the actor in the next frame (pixels), or `None`: a lost track
+    /// is re-acquired from the detection nearest to it.
+    pub fn set_hint(&mut self, hint_px: Option<(f32, f32)>) {
+        self.hint_px = hint_px;
     }
 
     pub fn counters(&self) -> TrackerCounters {
@@ -248,8 +259,15 @@ impl TargetTracker {
                             .min_by(|a, b| a.1.total_cmp(&b.1))
                             .map(|(d, _)| d)
                     });
+                    // ... else the one nearest where the forecast puts it ...
+                    let hinted = self.hint_px.and_then(|(hx, hy)| {
+                        candidates.iter().min_by(|a, b| {
+                            let dist = |d: &BoxPx| (centre(d).0 - hx).hypot(centre(d).1 - hy);
+                            dist(a).total_cmp(&dist(b))
+                        })
+                    });
                     // ... else the one nearest the desired screen position.
-                    let nearest = same.or_else(|| {
+                    let nearest = same.or(hinted).or_else(|| {
                         candidates.iter().min_by(|a, b| {
                             let dist = |d: &BoxPx| {
                                 let (x, y) = centre(d);
@@ -446,6 +464,29 @@ mod tests {
         assert_eq!(s.status, track_status::TRACKING);
         assert_eq!(t.counters().acquisitions, 2);
         assert_eq!(t.counters().losses, 1);
+    }
+
+    #[test]
+    fn a_lost_actor_is_reacquired_where_the_forecast_puts_it_not_nearest_the_centre() {
+        let mut t = TargetTracker::new(TrackerParams::default());
+        // A bystander at the centre, the actor (by the forecast) near the left edge.
+        let (bystander, actor) = (bx(290.0, 180.0, 60.0, 120.0), bx(40.0, 200.0, 60.0, 120.0));
+        let dets = [
+            det(bystander, ActorKind::Person),
+            det(actor, ActorKind::Person),
+        ];
+        t.set_hint(Some((75.0, 255.0)));
+        let s = t.step(&scene(actor), 0, Some(&dets), &PERSON).unwrap();
+        assert_eq!(s.status, track_status::TRACKING);
+        assert!(s.bbox.x < 100.0, "took the bystander: {:?}", s.bbox);
+        let mut unhinted = TargetTracker::new(TrackerParams::default());
+        let s = unhinted
+            .step(&scene(actor), 0, Some(&dets), &PERSON)
+            .unwrap();
+        assert!(
+            s.bbox.x > 200.0,
+            "without a forecast, the one nearest the centre"
+        );
     }
 
     #[test]

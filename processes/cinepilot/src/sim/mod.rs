@@ -6,11 +6,13 @@
 //!
 //! [`args`]: the command line; [`run`]: start the process set, fly, inject the faults;
 //! [`record`]: what is taken off the bus; [`segments`]: the flight scored shot by shot;
+//! [`losses`]: each loss of the track and how soon it was re-acquired;
 //! [`report`]: scores -> `FlightReport`, printed and
 //! written with the figures. Scores and figures come from `cinepilot_eval`, the same layer the
 //! Table-1 evaluation uses.
 
 pub mod args;
+pub mod losses;
 pub mod record;
 pub mod report;
 pub mod run;

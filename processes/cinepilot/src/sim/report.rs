@@ -167,6 +167,8 @@ pub struct VisionScore {
     pub tracking_share: f64,
     /// Transitions from tracking or coasting to lost.
     pub track_losses: usize,
+    /// Each loss, and how soon after the actor was back in sight it was tracked again.
+    pub losses: super::losses::LossScore,
 }
 
 /// Scores the flight, writes the figures, `truth.csv` and `report.json` into `out`, and returns
@@ -445,6 +447,7 @@ fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f
             with_target as f64 / rec.tracks.len() as f64
         },
         track_losses: losses,
+        losses: super::losses::score(rec, world),
     }
 }
 
@@ -658,6 +661,7 @@ pub fn print(r: &FlightReport) {
         v.track_losses,
         r.video_frames
     );
+    super::losses::print(&v.losses);
     println!(
         "  plans {}, hold trajectories {}, restarts: {}",
         r.plans,

@@ -55,6 +55,12 @@ fn check_truncation(truncation: f64) -> Result<(), MapError> {
 /// Cells per block edge of [`SignedDistanceMap::block_min`].
 const BLOCK: usize = 4;
 
+/// Voxels per edge of the blocks [`SignedDistanceMap::apply_block`] writes (at multiples of it;
+/// the blocks at the grid's far edges are partial).
+pub const UPDATE_BLOCK: usize = 8;
+/// Voxels in one such block.
+pub const UPDATE_BLOCK_VOXELS: usize = UPDATE_BLOCK * UPDATE_BLOCK * UPDATE_BLOCK;
+
 impl SignedDistanceMap {
     /// The map of `values` on `grid`, with its block minima.
     fn assemble(grid: GridSpec, truncation: f64, values: Vec<f32>) -> Self {
@@ -219,6 +225,86 @@ impl SignedDistanceMap {
     /// Values at voxel centres, x fastest, m.
     pub fn values(&self) -> &[f32] {
         &self.values
+    }
+
+    /// Writes one [`UPDATE_BLOCK`]^3 block of values (x fastest within the block; entries beyond
+    /// the grid's edge in a partial block are ignored) into this field, and into the sight field
+    /// when `sight` is given, then recomputes only the entries of the block minima the block
+    /// reaches: an online map (issue 16) sends the few blocks a sensor frame changed instead of
+    /// the whole field.
+    ///
+    /// A `sight` block for a map without a sight field is refused rather than inventing one (the
+    /// rest of such a field would have to be guessed); `None` leaves an existing sight field as it
+    /// is.
+    pub fn apply_block(
+        &mut self,
+        block: [u32; 3],
+        collision: &[f32; UPDATE_BLOCK_VOXELS],
+        sight: Option<&[f32; UPDATE_BLOCK_VOXELS]>,
+    ) -> Result<(), MapError> {
+        let dims = self.grid.dims;
+        let lo = block.map(|b| b as usize * UPDATE_BLOCK);
+        if (0..3).any(|a| lo[a] >= dims[a]) {
+            return Err(MapError::Grid(format!(
+                "block {block:?} lies outside the grid of {dims:?} voxels"
+            )));
+        }
+        if !collision.iter().all(|v| v.is_finite()) {
+            return Err(MapError::Grid(format!(
+                "block {block:?}: collision values must be finite"
+            )));
+        }
+        match (sight, self.sight.as_deref_mut()) {
+            (Some(values), Some(field)) => field.apply_block(block, values, None)?,
+            (Some(_), None) => {
+                return Err(MapError::Grid(format!(
+                    "block {block:?} carries sight values but the map has no sight field"
+                )))
+            }
+            (None, _) => {}
+        }
+        let hi = [0, 1, 2].map(|a| (lo[a] + UPDATE_BLOCK).min(dims[a]));
+        for k in lo[2]..hi[2] {
+            for j in lo[1]..hi[1] {
+                let src = UPDATE_BLOCK * ((j - lo[1]) + UPDATE_BLOCK * (k - lo[2]));
+                let dst = self.grid.index(lo[0], j, k);
+                let n = hi[0] - lo[0];
+                self.values[dst..dst + n].copy_from_slice(&collision[src..src + n]);
+            }
+        }
+        // Minima block `b` spans the voxels b*BLOCK ..= (b+1)*BLOCK along each axis, so the
+        // written voxels lo..hi reach the blocks from ceil((lo - BLOCK) / BLOCK) to (hi - 1) / BLOCK.
+        let reach = |a: usize| {
+            lo[a].saturating_sub(BLOCK).div_ceil(BLOCK)
+                ..((hi[a] - 1) / BLOCK + 1).min(self.block_dims[a])
+        };
+        let [bx, by, _] = self.block_dims;
+        for c in reach(2) {
+            for b in reach(1) {
+                for a in reach(0) {
+                    self.block_min[a + bx * (b + by * c)] = self.voxel_min([a, b, c]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The smallest value over the voxels of minima block `b` and the layer above it.
+    fn voxel_min(&self, b: [usize; 3]) -> f32 {
+        let d = self.grid.dims;
+        let span = |a: usize| (b[a] * BLOCK)..=((b[a] + 1) * BLOCK).min(d[a] - 1);
+        let mut m = f32::INFINITY;
+        for k in span(2) {
+            for j in span(1) {
+                let row = self.grid.index(0, j, k);
+                for &v in
+                    &self.values[row + b[0] * BLOCK..=row + ((b[0] + 1) * BLOCK).min(d[0] - 1)]
+                {
+                    m = if v < m { v } else { m };
+                }
+            }
+        }
+        m
     }
 
     /// Interpolated signed distance at `p`, m.
@@ -483,6 +569,67 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn applying_every_block_of_a_field_onto_a_blank_map_reproduces_it_with_its_block_minima() {
+        // Dims that are not multiples of the block edge, so the far blocks are partial.
+        let grid = GridSpec::from_bounds(
+            Vector3::new(-6.0, -6.0, -2.0),
+            Vector3::new(5.3, 6.7, 6.1),
+            0.3,
+        )
+        .unwrap();
+        let (_, prims) = world();
+        let target = SignedDistanceMap::from_primitives(grid, &prims, 3.0).unwrap();
+        let sight_target = SignedDistanceMap::from_primitives(grid, &prims[..1], 3.0).unwrap();
+        let blank = || SignedDistanceMap::from_values(grid, 3.0, vec![3.0; grid.len()]).unwrap();
+        let mut map = blank().with_sight_field(blank());
+        let [nx, ny, nz] = grid.dims.map(|d| d.div_ceil(UPDATE_BLOCK));
+        let block_of = |field: &SignedDistanceMap, b: [usize; 3]| {
+            let mut out = [3.0_f32; UPDATE_BLOCK_VOXELS];
+            for (n, v) in out.iter_mut().enumerate() {
+                let (i, j, k) = (n % UPDATE_BLOCK, (n / UPDATE_BLOCK) % UPDATE_BLOCK, n / 64);
+                let p = [
+                    b[0] * UPDATE_BLOCK + i,
+                    b[1] * UPDATE_BLOCK + j,
+                    b[2] * UPDATE_BLOCK + k,
+                ];
+                if (0..3).all(|a| p[a] < grid.dims[a]) {
+                    *v = field.values()[grid.index(p[0], p[1], p[2])];
+                }
+            }
+            out
+        };
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = block_of(&target, [i, j, k]);
+                    let s = block_of(&sight_target, [i, j, k]);
+                    map.apply_block([i as u32, j as u32, k as u32], &c, Some(&s))
+                        .unwrap();
+                }
+            }
+        }
+        let expected = SignedDistanceMap::from_values(grid, 3.0, target.values().to_vec())
+            .unwrap()
+            .with_sight_field(
+                SignedDistanceMap::from_values(grid, 3.0, sight_target.values().to_vec()).unwrap(),
+            );
+        assert!(map == expected, "the assembled map differs from the field");
+        let outside = [nx as u32, 0, 0];
+        assert!(map
+            .apply_block(outside, &[0.0; UPDATE_BLOCK_VOXELS], None)
+            .is_err());
+        let mut plain = blank();
+        let err = plain
+            .apply_block(
+                [0, 0, 0],
+                &[0.0; UPDATE_BLOCK_VOXELS],
+                Some(&[0.0; UPDATE_BLOCK_VOXELS]),
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("no sight field"), "{err}");
     }
 
     #[test]

@@ -43,7 +43,7 @@ pub fn source_key(parts: &[&[u8]]) -> u32 {
 }
 
 /// Serialises `map` with its source key.
-fn encode(map: &SignedDistanceMap, key: u32) -> Vec<u8> {
+pub fn encode(map: &SignedDistanceMap, key: u32) -> Vec<u8> {
     let g = map.grid();
     let mut out = Vec::with_capacity(HEADER_BYTES + 4 * g.len() + 4);
     out.extend_from_slice(MAGIC);

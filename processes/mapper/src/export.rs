@@ -1,0 +1,140 @@
+//! What a flight leaves behind: the surface as a PLY point cloud (the world crate's loader reads
+//! it, so a learnt map can be given as a map next time), the fields as a planner map cache, and
+//! the measures of the map against a known truth for the flight report.
+
+use std::io::Write;
+use std::path::Path;
+
+use nalgebra::Vector3;
+use world::MapError;
+
+use crate::tsdf::VoxelState;
+use crate::{Mapper, MapperError};
+
+/// How far the mapped surface lies from the true one, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceError {
+    /// Surface points measured.
+    pub points: usize,
+    pub median_m: f64,
+    pub p90_m: f64,
+    pub max_m: f64,
+}
+
+impl Mapper {
+    /// The surface: a point wherever the TSDF changes sign between two observed neighbouring
+    /// voxels, interpolated linearly between their centres.
+    pub fn surface_points(&self) -> Vec<Vector3<f64>> {
+        let g = self.tsdf.grid;
+        let (d, w) = (&self.tsdf.distance_m, &self.tsdf.weight);
+        let strides = [1, g.dims[0], g.dims[0] * g.dims[1]];
+        let mut out = Vec::new();
+        for k in 0..g.dims[2] {
+            for j in 0..g.dims[1] {
+                for i in 0..g.dims[0] {
+                    let a = g.index(i, j, k);
+                    if w[a] <= 0.0 {
+                        continue;
+                    }
+                    let v = [i, j, k];
+                    for axis in 0..3 {
+                        if v[axis] + 1 >= g.dims[axis] {
+                            continue;
+                        }
+                        let b = a + strides[axis];
+                        if w[b] <= 0.0 || (d[a] >= 0.0) == (d[b] >= 0.0) {
+                            continue;
+                        }
+                        let s = (d[a] / (d[a] - d[b])) as f64;
+                        let mut p = g.center(i, j, k);
+                        p[axis] += s * g.voxel_size;
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Writes [`Mapper::surface_points`] as a binary little-endian PLY file of `double` x, y, z
+    /// vertices.
+    pub fn write_surface_ply(&self, path: &Path) -> Result<(), MapperError> {
+        let points = self.surface_points();
+        let mut bytes = format!(
+            "ply\nformat binary_little_endian 1.0\ncomment CinePilot mapper surface, ENU m\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nend_header\n",
+            points.len()
+        )
+        .into_bytes();
+        bytes.reserve(24 * points.len());
+        for p in &points {
+            for v in p.iter() {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        write_atomically(path, &bytes)
+    }
+
+    /// Writes the planner map ([`Mapper::to_planner_map`]) as a `planner::map::cache` file of
+    /// source key `key`, so the learnt map is a given map next time.
+    pub fn write_cache(&self, path: &Path, key: u32) -> Result<(), MapperError> {
+        let bytes = planner::map::cache::encode(&self.to_planner_map(), key);
+        write_atomically(path, &bytes)
+    }
+
+    /// The error of the surface points against `truth` (the true signed distance at a point),
+    /// `None` without surface points.
+    pub fn surface_error(&self, truth: impl Fn(&Vector3<f64>) -> f64) -> Option<SurfaceError> {
+        let mut errors: Vec<f64> = self
+            .surface_points()
+            .iter()
+            .map(|p| truth(p).abs())
+            .collect();
+        if errors.is_empty() {
+            return None;
+        }
+        errors.sort_by(f64::total_cmp);
+        let at = |q: f64| errors[((errors.len() - 1) as f64 * q).round() as usize];
+        Some(SurfaceError {
+            points: errors.len(),
+            median_m: at(0.5),
+            p90_m: at(0.9),
+            max_m: errors[errors.len() - 1],
+        })
+    }
+
+    /// Share of the voxels whose centres lie within `within_m` of the true surface (|`truth`| at
+    /// most that) that have been observed; 1 when there are none.
+    pub fn coverage(&self, truth: impl Fn(&Vector3<f64>) -> f64, within_m: f64) -> f64 {
+        let g = self.tsdf.grid;
+        let (mut near, mut known) = (0usize, 0usize);
+        for k in 0..g.dims[2] {
+            for j in 0..g.dims[1] {
+                for i in 0..g.dims[0] {
+                    if truth(&g.center(i, j, k)).abs() <= within_m {
+                        near += 1;
+                        known += usize::from(self.voxel_state([i, j, k]) != VoxelState::Unknown);
+                    }
+                }
+            }
+        }
+        if near == 0 {
+            1.0
+        } else {
+            known as f64 / near as f64
+        }
+    }
+}
+
+/// Writes `bytes` through a temporary file and a rename, so a crash never leaves half a file.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), MapperError> {
+    let io = |source| MapError::Io {
+        path: path.into(),
+        source,
+    };
+    let tmp = path.with_extension("partial");
+    let mut f = std::fs::File::create(&tmp).map_err(io)?;
+    f.write_all(bytes).map_err(io)?;
+    f.sync_all().map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)?;
+    Ok(())
+}

@@ -1,0 +1,158 @@
+//! A LiDAR sweep as a spherical range image (elevation rows, azimuth columns, the nearest return
+//! in each bin), so point batches are integrated projectively like depth images.
+//!
+//! Sparse beams must not let free space leak behind a surface: the bins are 1.5 times the
+//! sweep's own angular spacing (so neighbouring beams fall in neighbouring bins), an empty bin
+//! between two returning bins on opposite sides takes the nearer of them, and a voxel wider
+//! than a bin is looked up over every bin it covers, taking the nearest return. Each choice errs
+//! toward the surface being nearer, never farther.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use nalgebra::Vector3;
+use world::cloud::PointCloudObstacle;
+
+use crate::tsdf::{Sample, Sensor};
+
+/// Most bins an image may have (4 bytes each).
+const MAX_BINS: f64 = (1u64 << 22) as f64;
+/// Most bins a voxel's footprint reaches each way from its centre bin.
+const MAX_FOOTPRINT_BINS: usize = 8;
+
+/// The nearest return of one sweep in each direction bin, seen from the sweep's origin.
+pub(crate) struct RangeImage {
+    bin_rad: f64,
+    rows: usize,
+    cols: usize,
+    /// m; `INFINITY` where no return fell.
+    range_m: Vec<f32>,
+    /// Half the diagonal of a voxel, m: a voxel's reach from its centre.
+    voxel_reach_m: f64,
+}
+
+/// Range, elevation and azimuth of a direction.
+fn spherical(d: &Vector3<f64>) -> (f64, f64, f64) {
+    let r = d.norm();
+    (r, (d.z / r).clamp(-1.0, 1.0).asin(), d.y.atan2(d.x))
+}
+
+impl RangeImage {
+    /// The image of the returns within `max_range_m` of `origin`; `None` when fewer than two
+    /// distinct directions returned.
+    pub fn new(
+        origin: &Vector3<f64>,
+        points: &[Vector3<f64>],
+        max_range_m: f64,
+        voxel_size_m: f64,
+    ) -> Option<Self> {
+        let rays: Vec<Vector3<f64>> = points
+            .iter()
+            .map(|p| p - origin)
+            .filter(|d| d.norm() > 1e-6 && d.norm() <= max_range_m)
+            .collect();
+        let units = rays.iter().map(|d| d.normalize()).collect();
+        // Chords between unit vectors are angles to well within a percent at sweep spacings.
+        let spacing_rad = PointCloudObstacle::new(units, 0.0).median_spacing(4096)?;
+        let mut bin_rad = (1.5 * spacing_rad).max(1e-4);
+        while (PI / bin_rad).ceil() * (2.0 * PI / bin_rad).ceil() > MAX_BINS {
+            bin_rad *= 1.25;
+        }
+        let (rows, cols) = (
+            (PI / bin_rad).ceil() as usize,
+            (2.0 * PI / bin_rad).ceil() as usize,
+        );
+        let mut image = Self {
+            bin_rad,
+            rows,
+            cols,
+            range_m: vec![f32::INFINITY; rows * cols],
+            voxel_reach_m: 0.866 * voxel_size_m,
+        };
+        for d in &rays {
+            let (r, el, az) = spherical(d);
+            let b = image.row(el) * cols + image.col(az);
+            image.range_m[b] = image.range_m[b].min(r as f32);
+        }
+        image.close_gaps();
+        Some(image)
+    }
+
+    fn row(&self, el: f64) -> usize {
+        (((el + FRAC_PI_2) / self.bin_rad) as usize).min(self.rows - 1)
+    }
+
+    fn col(&self, az: f64) -> usize {
+        (((az + PI) / self.bin_rad) as usize).min(self.cols - 1)
+    }
+
+    /// The range in bin (`row`, `col` wrapped around in azimuth).
+    fn at(&self, row: usize, col: isize) -> f32 {
+        self.range_m[row * self.cols + col.rem_euclid(self.cols as isize) as usize]
+    }
+
+    /// An empty bin between returns on opposite sides (left and right, above and below, or
+    /// across a diagonal) takes the nearer of the pair.
+    fn close_gaps(&mut self) {
+        let mut closed = self.range_m.clone();
+        for row in 1..self.rows.saturating_sub(1) {
+            for col in 0..self.cols {
+                if self.range_m[row * self.cols + col].is_finite() {
+                    continue;
+                }
+                let c = col as isize;
+                let pairs = [
+                    (self.at(row, c - 1), self.at(row, c + 1)),
+                    (self.at(row - 1, c), self.at(row + 1, c)),
+                    (self.at(row - 1, c - 1), self.at(row + 1, c + 1)),
+                    (self.at(row - 1, c + 1), self.at(row + 1, c - 1)),
+                ];
+                for (a, b) in pairs {
+                    if a.is_finite() && b.is_finite() {
+                        let v = &mut closed[row * self.cols + col];
+                        *v = v.min(a.min(b));
+                    }
+                }
+            }
+        }
+        self.range_m = closed;
+    }
+
+    /// The nearest return over the bins within `reach` of (`row`, `col`); the azimuth reach
+    /// widens toward the poles, where bins narrow.
+    fn nearest_within(&self, row: usize, col: usize, reach: usize) -> f32 {
+        let el = -FRAC_PI_2 + (row as f64 + 0.5) * self.bin_rad;
+        let az_reach = ((reach as f64 / el.cos().max(1e-3)).ceil() as usize).min(self.cols / 2);
+        let mut best = f32::INFINITY;
+        for r in row.saturating_sub(reach)..=(row + reach).min(self.rows - 1) {
+            for dc in -(az_reach as isize)..=az_reach as isize {
+                best = best.min(self.at(r, col as isize + dc));
+            }
+        }
+        best
+    }
+}
+
+impl Sensor for RangeImage {
+    /// `p` relative to the sweep's origin (the sensor frame is the world's, moved there).
+    fn sample(&self, p: &Vector3<f64>) -> Sample {
+        let (rho, el, az) = spherical(p);
+        if rho < 1e-9 {
+            return Sample::Outside;
+        }
+        let (row, col) = (self.row(el), self.col(az));
+        let reach = ((self.voxel_reach_m / rho) / self.bin_rad) as usize;
+        let range = if reach == 0 {
+            self.range_m[row * self.cols + col]
+        } else {
+            self.nearest_within(row, col, reach.min(MAX_FOOTPRINT_BINS))
+        };
+        if range.is_finite() {
+            Sample::Return {
+                measured_m: range as f64,
+                depth_m: rho,
+            }
+        } else {
+            Sample::NoReturn { depth_m: rho }
+        }
+    }
+}

@@ -11,6 +11,9 @@ use world::MapError;
 use crate::tsdf::VoxelState;
 use crate::{Mapper, MapperError};
 
+/// The weight both voxels of a surface crossing need: one full observation.
+const SURFACE_WEIGHT: f32 = 1.0;
+
 /// How far the mapped surface lies from the true one, m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SurfaceError {
@@ -22,8 +25,11 @@ pub struct SurfaceError {
 }
 
 impl Mapper {
-    /// The surface: a point wherever the TSDF changes sign between two observed neighbouring
-    /// voxels, interpolated linearly between their centres.
+    /// The surface: a point wherever the TSDF changes sign between two neighbouring voxels that
+    /// each carry at least one full observation's weight, interpolated linearly between their
+    /// centres. A voxel with less was only ever seen well behind a return (the drop-off's weight):
+    /// typically just past a grazing surface's edge, where views disagree and no surface was
+    /// measured.
     pub fn surface_points(&self) -> Vec<Vector3<f64>> {
         let g = self.tsdf.grid;
         let (d, w) = (&self.tsdf.distance_m, &self.tsdf.weight);
@@ -33,7 +39,7 @@ impl Mapper {
             for j in 0..g.dims[1] {
                 for i in 0..g.dims[0] {
                     let a = g.index(i, j, k);
-                    if w[a] <= 0.0 {
+                    if w[a] < SURFACE_WEIGHT {
                         continue;
                     }
                     let v = [i, j, k];
@@ -42,7 +48,7 @@ impl Mapper {
                             continue;
                         }
                         let b = a + strides[axis];
-                        if w[b] <= 0.0 || (d[a] >= 0.0) == (d[b] >= 0.0) {
+                        if w[b] < SURFACE_WEIGHT || (d[a] >= 0.0) == (d[b] >= 0.0) {
                             continue;
                         }
                         let s = (d[a] / (d[a] - d[b])) as f64;

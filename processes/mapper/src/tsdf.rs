@@ -84,15 +84,30 @@ impl Tsdf {
         )
     }
 
-    /// Folds one observation `sample_m` (already clamped to the band) into voxel `index`.
+    /// Folds one observation `sample_m` (already clamped to the band) of weight `weight` into
+    /// voxel `index`.
     #[inline]
-    fn observe(&mut self, index: usize, sample_m: f32) -> (VoxelState, VoxelState) {
+    fn observe(&mut self, index: usize, sample_m: f32, weight: f32) -> (VoxelState, VoxelState) {
         let (d, w) = (self.distance_m[index], self.weight[index]);
-        let mean = (d * w + sample_m) / (w + 1.0);
+        let mean = (d * w + sample_m * weight) / (w + weight);
         self.distance_m[index] = mean;
-        self.weight[index] = (w + 1.0).min(self.max_weight);
+        self.weight[index] = (w + weight).min(self.max_weight);
         let h = self.half_voxel_m;
-        (classify(d, w, h), classify(mean, w + 1.0, h))
+        (classify(d, w, h), classify(mean, w + weight, h))
+    }
+
+    /// The weight of an observation `sdf_m` from the return: 1 down to a voxel behind it, then
+    /// falling linearly to 0 at the band's end (voxblox's drop-off). A voxel just behind a
+    /// surface along one ray is often free space beside it, seen from other views; the drop-off
+    /// keeps those views in charge of it, and the surface where they agree.
+    #[inline]
+    fn weight_of(&self, sdf_m: f64) -> f32 {
+        let (h, trunc) = (2.0 * self.half_voxel_m as f64, self.truncation_m as f64);
+        if sdf_m >= -h || trunc <= h {
+            1.0
+        } else {
+            ((trunc + sdf_m) / (trunc - h)) as f32
+        }
     }
 
     /// Integrates what `sensor` measured into the voxels of `region` (index ranges along x, y,
@@ -127,17 +142,17 @@ impl Tsdf {
                             depth_m,
                         } if depth_m <= max_range_m => {
                             let sdf = measured_m - depth_m;
-                            (sdf >= -trunc).then(|| sdf.min(trunc))
+                            (sdf > -trunc).then(|| (sdf.min(trunc), self.weight_of(sdf)))
                         }
                         Sample::NoReturn { depth_m } if no_return_is_free => {
-                            (depth_m <= max_range_m).then_some(trunc)
+                            (depth_m <= max_range_m).then_some((trunc, 1.0))
                         }
                         _ => None,
                     };
                     p += step_x;
-                    let Some(s) = sample else { continue };
+                    let Some((s, w)) = sample else { continue };
                     let index = g.index(i, j, k);
-                    let (before, after) = self.observe(index, s as f32);
+                    let (before, after) = self.observe(index, s as f32, w);
                     if before != after {
                         changed(Change {
                             index,

@@ -1,0 +1,209 @@
+//! The two distance fields the planner reads: updated view by view they equal the fields of
+//! the final occupancy computed at once, the changed blocks rebuild the planner's map exactly,
+//! and unseen space blocks a plan without hiding the actor.
+
+mod support;
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use mapper::{Mapper, MapperConfig, VoxelState};
+use nalgebra::Vector3;
+use planner::sight::line_of_sight_is_clear;
+use planner::{
+    actor, DroneState, OccupancyGrid, PlanRequest, Planner, PlannerConfig, Shot, ShotParams,
+    ShotScale, SignedDistanceMap,
+};
+use support::{mapper, ring_of_views, Pinhole, Scene};
+
+/// The fields `from_occupancy` computes from the mapper's current voxel states: obstacles are
+/// occupied and unknown voxels for collision, occupied ones for sight.
+fn batch_fields(map: &Mapper) -> (SignedDistanceMap, SignedDistanceMap) {
+    let g = map.config().grid;
+    let (mut collision, mut sight) = (OccupancyGrid::new(g), OccupancyGrid::new(g));
+    for k in 0..g.dims[2] {
+        for j in 0..g.dims[1] {
+            for i in 0..g.dims[0] {
+                let s = map.voxel_state([i, j, k]);
+                collision.occupied_mut()[g.index(i, j, k)] = s != VoxelState::Free;
+                sight.occupied_mut()[g.index(i, j, k)] = s == VoxelState::Occupied;
+            }
+        }
+    }
+    let t = map.config().esdf_truncation_m;
+    (
+        SignedDistanceMap::from_occupancy(&collision, t).unwrap(),
+        SignedDistanceMap::from_occupancy(&sight, t).unwrap(),
+    )
+}
+
+fn max_difference(a: &SignedDistanceMap, b: &SignedDistanceMap) -> f32 {
+    a.values()
+        .iter()
+        .zip(b.values())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn ten_views_integrated_one_by_one_give_the_fields_of_the_final_occupancy_and_their_blocks_rebuild_the_map(
+) {
+    let h = 0.25;
+    let scene = Scene {
+        primitives: [
+            Scene::a_box().primitives,
+            Scene::a_sphere().primitives[1..].to_vec(),
+        ]
+        .concat()
+        .into_iter()
+        .map(|p| match p {
+            world::geometry::Primitive::Sphere(mut s) => {
+                s.center.x += 4.5;
+                world::geometry::Primitive::Sphere(s)
+            }
+            other => other,
+        })
+        .collect(),
+    };
+    // Dims that are not multiples of the block edge: the far blocks are partial.
+    let mut map = mapper([-9.0, -8.0, -1.0], [11.3, 8.6, 6.1], h);
+    let mut planner_map = map.to_planner_map();
+    let camera = Pinhole::small();
+    let views = ring_of_views(Vector3::new(2.0, 0.0, 1.5), 7.5, 3.5, 0.0, 1.8 * PI, 10);
+    let mut blocks_sent = 0;
+    for (n, pose) in views.iter().enumerate() {
+        let depth = camera.render(&scene, pose);
+        map.integrate_depth(n as u64, &camera.image(&depth), pose)
+            .unwrap();
+        let updates = map.take_changed_blocks();
+        let mut seen = std::collections::HashSet::new();
+        for u in &updates {
+            assert!(
+                seen.insert(u.block),
+                "block {:?} sent twice in one call",
+                u.block
+            );
+            planner_map
+                .apply_block(u.block, &u.collision, Some(&u.sight))
+                .unwrap();
+        }
+        blocks_sent += updates.len();
+        if n == 4 {
+            // Intermediate states agree too.
+            let (collision, sight) = batch_fields(&map);
+            assert_eq!(max_difference(&map.collision_field(), &collision), 0.0);
+            assert_eq!(max_difference(&map.sight_field(), &sight), 0.0);
+        }
+    }
+    assert!(blocks_sent > 0);
+    // Nothing changed since the last call: nothing to send.
+    assert!(map.take_changed_blocks().is_empty());
+
+    let (collision, sight) = batch_fields(&map);
+    // Within one voxel is what the planner needs; the windowed update is in fact exact.
+    let (dc, ds) = (
+        max_difference(&map.collision_field(), &collision),
+        max_difference(&map.sight_field(), &sight),
+    );
+    assert!(
+        dc <= h as f32 && ds <= h as f32,
+        "collision off by {dc} m, sight by {ds} m"
+    );
+    assert_eq!((dc, ds), (0.0, 0.0), "the incremental fields are not exact");
+    // Inside the seen surfaces the field points out, and the sight field differs from the
+    // collision field only where the map is unknown.
+    assert!(map.sight_field().distance(&Vector3::new(-2.1, 0.0, 1.5)) < 0.0);
+    assert!(
+        planner_map == map.to_planner_map(),
+        "blocks applied in order differ from the map"
+    );
+}
+
+#[test]
+fn unseen_space_blocks_a_plan_but_does_not_hide_the_actor() {
+    let h = 0.5;
+    let grid = planner::GridSpec::from_bounds(
+        Vector3::new(-10.0, -15.0, -2.0),
+        Vector3::new(40.0, 25.0, 20.0),
+        h,
+    )
+    .unwrap();
+    let shot = Shot::Static {
+        params: ShotParams {
+            scale: ShotScale::Fraction(0.2),
+            phi_rel_rad: std::f64::consts::FRAC_PI_2,
+            theta_rel_rad: 0.15,
+            screen_x: 0.5,
+            screen_y: 0.5,
+        },
+    };
+    let forecast = actor::from_timed_positions(&[
+        (0.0, Vector3::new(0.0, 0.0, 1.0)),
+        (12.0, Vector3::new(24.0, 0.0, 1.0)),
+    ]);
+    let config = PlannerConfig::default();
+    let start = shot
+        .geometry_at(0.0, &config.framing)
+        .camera_position(&forecast[0].position, 0.0);
+    let drone = DroneState {
+        position: start,
+        velocity: Vector3::new(2.0, 0.0, 0.0),
+    };
+    let plan = |map: &Mapper| {
+        let mut planner = Planner::new(Arc::new(map.to_planner_map()), config.clone()).unwrap();
+        let request = PlanRequest {
+            t0: 0.0,
+            drone,
+            actor_forecast: &forecast,
+            shot: &shot,
+        };
+        planner.plan(&request, None).unwrap()
+    };
+
+    // Only the sphere the drone stands in is known.
+    let mut map = Mapper::new(MapperConfig::new(grid)).unwrap();
+    map.seed_free(&start, 4.0).unwrap();
+    let ahead = start + Vector3::new(12.0, 0.0, 0.0);
+    let result = plan(&map);
+    // The shot's straight line runs into unseen space: solid for collision.
+    let ideal_end = *result.ideal_path.last().unwrap();
+    let collision = map.collision_field();
+    let deepest = (0..=100)
+        .map(|s| collision.distance(&start.lerp(&ideal_end, s as f64 / 100.0)))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        deepest < 0.0,
+        "the straight line clears unseen space by {deepest} m"
+    );
+    // The planner keeps the drone in the space it knows instead of following the shot.
+    let farthest = result
+        .trajectory
+        .positions
+        .iter()
+        .map(|p| (p - start).norm())
+        .fold(0.0, f64::max);
+    assert!(
+        farthest < 4.0,
+        "the plan went {farthest} m into unseen space"
+    );
+    assert!((ideal_end - start).norm() > 15.0);
+    assert!(map.collision_field().distance(&ahead) < 0.0);
+    assert!(map.sight_field().distance(&ahead) > 0.0);
+    let actor_later = Vector3::new(12.0, 0.0, 1.0);
+    let planner_map = map.to_planner_map();
+    assert!(
+        line_of_sight_is_clear(&planner_map, &start, &actor_later, 0.5),
+        "unknown space hid the actor"
+    );
+
+    // Once the space is known free, the same shot is flown.
+    map.seed_free(&Vector3::new(15.0, 0.0, 8.0), 30.0).unwrap();
+    let result = plan(&map);
+    assert!(result.collision_free && result.braking.is_none());
+    let end = *result.trajectory.positions.last().unwrap();
+    assert!(
+        (end - ideal_end).norm() < 2.0,
+        "the known-free shot ends at {end:?}"
+    );
+    assert!(map.collision_field().distance(&ahead) > 0.0);
+}

@@ -1,2 +1,100 @@
-//! Placeholder replaced below.
-fn main() {}
+//! Benchmarks of the mapper's three per-frame costs on a box scene at 0.5 m voxels, 30 m range,
+//! 640 x 480 depth frames: the TSDF integration of a frame (target 20 ms, one core), the update
+//! of both fields after a frame in steady state (target 5 ms), and writing one frame's changed
+//! blocks into a planner map (target 1 ms).
+
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use mapper::{BlockUpdate, Mapper};
+use nalgebra::{Isometry3, Vector3};
+use support::{look_at, mapper, Pinhole, Scene};
+
+const TARGET: Vector3<f64> = Vector3::new(0.0, 0.0, 1.5);
+
+/// A camera 12 m from the box, 4 m up, at azimuth `deg`.
+fn pose(deg: f64) -> Isometry3<f64> {
+    let a = deg.to_radians();
+    look_at(Vector3::new(12.0 * a.cos(), 12.0 * a.sin(), 4.0), TARGET)
+}
+
+/// The scene's mapper after a full circle of views every 10 degrees: the steady state.
+fn steady_mapper(scene: &Scene, camera: &Pinhole) -> Mapper {
+    let mut map = mapper([-40.0, -40.0, -2.0], [40.0, 40.0, 20.0], 0.5);
+    for n in 0..36 {
+        let pose = pose(10.0 * n as f64);
+        let depth = camera.render(scene, &pose);
+        map.integrate_depth(n, &camera.image(&depth), &pose)
+            .unwrap();
+    }
+    map.take_changed_blocks();
+    map
+}
+
+fn benches(c: &mut Criterion) {
+    let scene = Scene::a_box();
+    let camera = Pinhole::vga();
+    let mut map = steady_mapper(&scene, &camera);
+    // Frames one degree apart, continuing around the circle.
+    let frames: Vec<(Isometry3<f64>, Vec<f32>)> = (0..45)
+        .map(|n| {
+            let pose = pose(n as f64 + 0.5);
+            let depth = camera.render(&scene, &pose);
+            (pose, depth)
+        })
+        .collect();
+
+    let (pose0, depth0) = &frames[0];
+    c.bench_function("tsdf_integration_640x480_0.5m_voxels_30m", |b| {
+        let mut m = map.clone();
+        b.iter(|| {
+            m.integrate_depth_deferred(0, &camera.image(depth0), pose0)
+                .unwrap()
+        })
+    });
+
+    let mut group = c.benchmark_group("esdf");
+    group.sample_size(10);
+    group.bench_function("update_after_one_steady_state_frame", |b| {
+        let mut next = 0;
+        b.iter_custom(|iters| {
+            let mut timed = Duration::ZERO;
+            for _ in 0..iters {
+                let (pose, depth) = &frames[next % frames.len()];
+                next += 1;
+                map.integrate_depth_deferred(0, &camera.image(depth), pose)
+                    .unwrap();
+                let started = Instant::now();
+                map.update_fields();
+                timed += started.elapsed();
+            }
+            timed
+        })
+    });
+    group.finish();
+
+    // One frame's changed blocks: a frame from a new pose after the steady state.
+    let mut fresh = steady_mapper(&scene, &camera);
+    let (pose, depth) = (pose(5.0), camera.render(&scene, &pose(5.0)));
+    fresh
+        .integrate_depth(0, &camera.image(&depth), &pose)
+        .unwrap();
+    let blocks: Vec<BlockUpdate> = fresh.take_changed_blocks();
+    eprintln!("one steady-state frame changed {} blocks", blocks.len());
+    let mut planner_map = fresh.to_planner_map();
+    c.bench_function("apply_block_of_one_frame", |b| {
+        b.iter(|| {
+            for u in &blocks {
+                planner_map
+                    .apply_block(u.block, &u.collision, Some(&u.sight))
+                    .unwrap();
+            }
+        })
+    });
+}
+
+criterion_group!(mapper_benches, benches);
+criterion_main!(mapper_benches);

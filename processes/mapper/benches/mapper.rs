@@ -29,6 +29,16 @@ fn steady_mapper(scene: &Scene, camera: &Pinhole) -> Mapper {
         let depth = camera.render(scene, &pose);
         map.integrate_depth(n, &camera.image(&depth), &pose)
             .unwrap();
+        if n == 0 {
+            // The first frame into an unknown map changes the most: reported, not timed.
+            let s = map.stats();
+            eprintln!(
+                "first frame: TSDF {:.2} ms, fields {:.2} ms, {} blocks changed",
+                1e3 * s.last_integration_s,
+                1e3 * s.last_field_update_s,
+                s.last_blocks_changed
+            );
+        }
     }
     map.take_changed_blocks();
     map

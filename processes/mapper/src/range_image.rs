@@ -51,16 +51,14 @@ impl RangeImage {
             .filter(|d| d.norm() > 1e-6 && d.norm() <= max_range_m)
             .collect();
         let units = rays.iter().map(|d| d.normalize()).collect();
-        // Chords between unit vectors are angles to well within a percent at sweep spacings.
+        // The median chord between neighbouring unit directions: the sweep's angular spacing
+        // (chord and angle agree to well within a percent at such spacings).
         let spacing_rad = PointCloudObstacle::new(units, 0.0).median_spacing(4096)?;
-        let mut bin_rad = (1.5 * spacing_rad).max(1e-4);
-        while (PI / bin_rad).ceil() * (2.0 * PI / bin_rad).ceil() > MAX_BINS {
-            bin_rad *= 1.25;
-        }
-        let (rows, cols) = (
-            (PI / bin_rad).ceil() as usize,
-            (2.0 * PI / bin_rad).ceil() as usize,
-        );
+        // Square bins that tile the sphere exactly: `rows` over the elevation's pi, twice as
+        // many columns over the azimuth's 2 pi.
+        let max_rows = (MAX_BINS / 2.0).sqrt() as usize;
+        let rows = ((PI / (1.5 * spacing_rad)).ceil() as usize).clamp(2, max_rows);
+        let (bin_rad, cols) = (PI / rows as f64, 2 * rows);
         let mut image = Self {
             bin_rad,
             rows,
@@ -70,19 +68,18 @@ impl RangeImage {
         };
         for d in &rays {
             let (r, el, az) = spherical(d);
-            let b = image.row(el) * cols + image.col(az);
-            image.range_m[b] = image.range_m[b].min(r as f32);
+            let (row, col) = image.cell(el, az);
+            let nearest = &mut image.range_m[row * cols + col];
+            *nearest = nearest.min(r as f32);
         }
         image.close_gaps();
         Some(image)
     }
 
-    fn row(&self, el: f64) -> usize {
-        (((el + FRAC_PI_2) / self.bin_rad) as usize).min(self.rows - 1)
-    }
-
-    fn col(&self, az: f64) -> usize {
-        (((az + PI) / self.bin_rad) as usize).min(self.cols - 1)
+    /// The row and column of the bin holding elevation `el` and azimuth `az`.
+    fn cell(&self, el: f64, az: f64) -> (usize, usize) {
+        let count = |angle: f64, n: usize| ((angle / self.bin_rad) as usize).min(n - 1);
+        (count(el + FRAC_PI_2, self.rows), count(az + PI, self.cols))
     }
 
     /// The range in bin (`row`, `col` wrapped around in azimuth).
@@ -139,7 +136,7 @@ impl Sensor for RangeImage {
         if rho < 1e-9 {
             return Sample::Outside;
         }
-        let (row, col) = (self.row(el), self.col(az));
+        let (row, col) = self.cell(el, az);
         let reach = ((self.voxel_reach_m / rho) / self.bin_rad) as usize;
         let range = if reach == 0 {
             self.range_m[row * self.cols + col]

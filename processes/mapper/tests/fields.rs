@@ -149,15 +149,16 @@ fn unseen_space_blocks_a_plan_but_does_not_hide_the_actor() {
         position: start,
         velocity: Vector3::new(2.0, 0.0, 0.0),
     };
+    let request = PlanRequest {
+        t0: 0.0,
+        drone,
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
     let plan = |map: &Mapper| {
-        let mut planner = Planner::new(Arc::new(map.to_planner_map()), config.clone()).unwrap();
-        let request = PlanRequest {
-            t0: 0.0,
-            drone,
-            actor_forecast: &forecast,
-            shot: &shot,
-        };
-        planner.plan(&request, None).unwrap()
+        Planner::new(Arc::new(map.to_planner_map()), config)
+            .and_then(|mut planner| planner.plan(&request, None))
+            .unwrap()
     };
 
     // Only the sphere the drone stands in is known.

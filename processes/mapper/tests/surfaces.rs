@@ -167,3 +167,37 @@ fn a_lidar_ring_of_a_wall_at_20_m_leaves_no_free_voxel_behind_it() {
         );
     }
 }
+
+#[test]
+fn a_view_of_the_empty_sky_is_free_only_when_no_return_is_said_to_be_free() {
+    let grid = mapper::GridSpec::from_bounds(
+        Vector3::new(-5.0, -5.0, 0.0),
+        Vector3::new(45.0, 5.0, 10.0),
+        0.5,
+    )
+    .unwrap();
+    let camera = Pinhole::small();
+    let sky = vec![0.0_f32; camera.width * camera.height];
+    let pose = support::look_at(Vector3::new(0.0, 0.0, 5.0), Vector3::new(10.0, 0.0, 5.0));
+    let ahead = Vector3::new(20.0, 0.0, 5.0);
+    let beyond_range = Vector3::new(40.0, 0.0, 5.0);
+    for no_return_is_free in [false, true] {
+        let config = mapper::MapperConfig {
+            no_return_is_free,
+            ..mapper::MapperConfig::new(grid)
+        };
+        let mut map = mapper::Mapper::new(config).unwrap();
+        map.integrate_depth(0, &camera.image(&sky), &pose).unwrap();
+        let expected = if no_return_is_free {
+            VoxelState::Free
+        } else {
+            VoxelState::Unknown
+        };
+        assert_eq!(map.state_at(&ahead), Some(expected));
+        assert_eq!(map.state_at(&beyond_range), Some(VoxelState::Unknown));
+        assert_eq!(
+            map.collision_field().distance(&ahead) > 0.0,
+            no_return_is_free
+        );
+    }
+}

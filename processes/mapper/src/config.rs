@@ -1,7 +1,9 @@
 //! The mapper's settings: the grid it maps on, the sensor range, the TSDF's truncation and
 //! weights, and the distance fields' truncation. Checked once, when a [`crate::Mapper`] is made.
 
-use crate::{invalid, GridSpec, MapperError};
+use planner::GridSpec;
+
+use crate::error::{invalid, MapperError};
 
 /// Settings of a [`crate::Mapper`]; [`MapperConfig::new`] gives the defaults for a grid.
 #[derive(Debug, Clone, Copy, PartialEq)]

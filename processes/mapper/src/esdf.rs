@@ -11,8 +11,13 @@
 //! grid: the update is exact, and its cost follows what changed, not the map's size.
 
 use planner::edt::{squared_distance_transform, EdtScratch};
+use planner::GridSpec;
 
-use crate::{GridSpec, BLOCK_EDGE};
+/// Voxels per edge of a change-tracking block (blocks start at multiples of it; the blocks at
+/// the grid's far edges are partial). The planner's [`planner::sdf::UPDATE_BLOCK`].
+pub const BLOCK_EDGE: usize = planner::sdf::UPDATE_BLOCK;
+/// Voxels in one block.
+pub const BLOCK_VOXELS: usize = planner::sdf::UPDATE_BLOCK_VOXELS;
 
 /// A set of blocks (by linear block index), in the order they were first added.
 #[derive(Debug, Clone, Default)]

@@ -8,8 +8,9 @@ use std::path::Path;
 use nalgebra::Vector3;
 use world::MapError;
 
+use crate::error::MapperError;
+use crate::mapper::Mapper;
 use crate::tsdf::VoxelState;
-use crate::{Mapper, MapperError};
 
 /// The weight both voxels of a surface crossing need: one full observation.
 const SURFACE_WEIGHT: f32 = 1.0;

@@ -3,7 +3,7 @@
 
 use nalgebra::{Isometry3, Vector3};
 
-use crate::{invalid, MapperError};
+use crate::error::{invalid, MapperError};
 
 /// A pinhole depth image in the camera's optical frame (z forward, x right, y down).
 ///

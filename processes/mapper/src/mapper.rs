@@ -6,11 +6,12 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Vector3};
 use planner::SignedDistanceMap;
 
-use crate::esdf::{BlockSet, Blocks, DistanceField, Truncation};
+use crate::config::MapperConfig;
+use crate::error::{invalid, MapperError};
+use crate::esdf::{BlockSet, Blocks, DistanceField, Truncation, BLOCK_EDGE, BLOCK_VOXELS};
 use crate::input::{view_bounds, Camera, DepthImage, PointBatch};
 use crate::range_image::RangeImage;
 use crate::tsdf::{region, Change, Tsdf, VoxelState};
-use crate::{invalid, MapperConfig, MapperError, BLOCK_EDGE, BLOCK_VOXELS};
 
 /// The values of one changed block of both fields, x fastest within the block; voxels beyond
 /// the grid's edge (in the partial blocks at its far faces) hold the clamped truncation.

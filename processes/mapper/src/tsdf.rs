@@ -13,7 +13,7 @@ use std::ops::Range;
 
 use nalgebra::{Isometry3, Vector3};
 
-use crate::GridSpec;
+use planner::GridSpec;
 
 /// What the map knows of a voxel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -327,3 +327,55 @@ fn clusters(blocks: &Blocks, dirty: &[usize], link: usize) -> Vec<([usize; 3], [
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+    use planner::{OccupancyGrid, SignedDistanceMap};
+
+    #[test]
+    fn scattered_changes_in_rounds_give_the_field_of_the_whole_grid_bit_for_bit() {
+        // Dims off the block edge, voxels small against the truncation: windows overlap and
+        // reach the grid's faces.
+        let grid =
+            GridSpec::from_bounds(Vector3::zeros(), Vector3::new(14.1, 9.3, 6.2), 0.3).unwrap();
+        let (blocks, t) = (Blocks::of(&grid), Truncation::new(&grid, 2.0));
+        let mut field = DistanceField::uniform(&grid, &blocks, true, &t);
+        let mut changed = BlockSet::new(blocks.len());
+        let mut state = 99_u64;
+        let mut next = |n: usize| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as usize % n
+        };
+        for round in 0..6 {
+            // A few boxes of voxels flipped, some at the grid's faces and corners.
+            for _ in 0..4 {
+                let lo = grid.dims.map(|d| next(d));
+                let size = [next(9) + 1, next(9) + 1, next(5) + 1];
+                let obstacle = round % 2 == 1 && next(2) == 0;
+                for k in lo[2]..(lo[2] + size[2]).min(grid.dims[2]) {
+                    for j in lo[1]..(lo[1] + size[1]).min(grid.dims[1]) {
+                        for i in lo[0]..(lo[0] + size[0]).min(grid.dims[0]) {
+                            field.set(&blocks, grid.index(i, j, k), [i, j, k], obstacle);
+                        }
+                    }
+                }
+            }
+            field.update(&grid, &blocks, &t, &mut changed);
+            let mut occupancy = OccupancyGrid::new(grid);
+            occupancy.occupied_mut().copy_from_slice(&field.obstacle);
+            let whole = SignedDistanceMap::from_occupancy(&occupancy, 2.0).unwrap();
+            let differing = whole
+                .values()
+                .iter()
+                .zip(&field.values)
+                .filter(|(a, b)| a.to_bits() != b.to_bits())
+                .count();
+            assert_eq!(differing, 0, "round {round}: {differing} voxels differ");
+        }
+        assert!(!changed.list.is_empty());
+    }
+}

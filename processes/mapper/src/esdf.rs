@@ -353,7 +353,7 @@ mod tests {
         for round in 0..6 {
             // A few boxes of voxels flipped, some at the grid's faces and corners.
             for _ in 0..4 {
-                let lo = grid.dims.map(|d| next(d));
+                let lo = grid.dims.map(&mut next);
                 let size = [next(9) + 1, next(9) + 1, next(5) + 1];
                 let obstacle = round % 2 == 1 && next(2) == 0;
                 for k in lo[2]..(lo[2] + size[2]).min(grid.dims[2]) {

@@ -17,12 +17,14 @@
 //!   the system configuration's declared graph (`rt_config::graph`, `cinepilot graph`).
 //! - [`flight`]: actor fixes and forecasts, vehicle state, shots, trajectories, sim truth.
 //! - [`vision`]: detections, the track, the gimbal command, the forecast actor in view.
+//! - [`mapping`]: range-sensor scans and the mapper's distance-field blocks.
 //! - [`frame`]: the camera frame's header (the pixels travel as a slice behind it).
 //! - [`stats`]: every stage's latency summary.
 //! - [`time`] and [`validate`]: the [`Stamp`], the monotonic clock, and the checks receivers run.
 
 pub mod flight;
 pub mod frame;
+pub mod mapping;
 pub mod stats;
 pub mod time;
 pub mod topics;
@@ -31,6 +33,7 @@ pub mod vision;
 
 pub use flight::*;
 pub use frame::*;
+pub use mapping::*;
 pub use stats::*;
 pub use time::{monotonic_ns, Stamp};
 pub use topics::{TopicSpec, ALL_TOPICS};

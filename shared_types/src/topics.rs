@@ -62,6 +62,10 @@ macro_rules! for_each_topic {
                 "The actor located from the camera alone (tracker box, gimbal, drone pose), with a covariance.";
             ACTOR_IN_VIEW: actor_in_view, ActorInView, 4, 0, 2, 8, false;
                 "Where the forecast puts the actor in each frame (the tracker searches there when it loses the track).";
+            POINT_SCAN: point_scan, PointScan, 4, 0, 2, 8, false;
+                "One sweep of the drone's range sensor (returns and see-through beams), world frame, for the mapper.";
+            MAP_UPDATE: map_update, MapUpdate, 16, 0, 2, 8, false;
+                "Blocks of the mapper's collision and sight distance fields, for the planner to write into its map.";
             SIM_TRUTH: sim_truth, SimTruth, 4, 1, 2, 8, false;
                 "The simulator's ground truth (drone pose, gimbal, actor) for the simulated camera and scoring.";
             STATS: stats, StageStats, 64, 0, 32, 8, true;

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 /// What is relayed, shared by `record` and `view`.
 #[derive(Debug, clap::Args)]
 pub struct RelayArgs {
-    /// Topics, comma-separated (default: every topic).
+    /// Topics, comma-separated (default: every topic but the bulky `point_scan` and `map_update`).
     #[arg(long, value_name = "A,B")]
     pub topics: Option<String>,
     /// Camera frames written as JPEG per second (0: none).

@@ -7,7 +7,7 @@
 //! `n_series` latency series. Padding is never visited (it decodes as zero).
 
 use shared_types::{
-    ActorFix, ActorForecast, ActorInView, ActorSighting, BoxPx, Detection, Detections, FrameHeader,
+    ActorFix, ActorForecast, ActorInView, ActorSighting, MapUpdate, PointScan, BoxPx, Detection, Detections, FrameHeader,
     GimbalCmd, GimbalState, LatencySeries, SetpointSeen, Shot, ShotRequest, SimTruth, StageStats,
     Track, Trajectory, VehicleState,
 };
@@ -33,6 +33,8 @@ pub trait Visitor {
     fn f32(&mut self, name: &'static str, v: &mut f32) -> Visit;
     /// A fixed-length vector (`[f64; 3]`, a quaternion).
     fn f64s(&mut self, name: &'static str, v: &mut [f64]) -> Visit;
+    /// A fixed-length block of f32 (a map block's distances).
+    fn f32s(&mut self, name: &'static str, v: &mut [f32]) -> Visit;
     /// The first `n` rows of a horizon of 3-vectors; `n` was visited before.
     fn rows3(&mut self, name: &'static str, rows: &mut [[f64; 3]], n: u32) -> Visit;
     /// The first `n` values of a horizon of scalars; `n` was visited before.
@@ -159,6 +161,38 @@ impl Fields for ActorInView {
         v.f32("x_px", &mut self.x_px)?;
         v.f32("y_px", &mut self.y_px)?;
         v.u8("in_image", &mut self.in_image)
+    }
+}
+
+impl Fields for PointScan {
+    fn fields(&mut self, v: &mut dyn Visitor) -> Visit {
+        v.f64s("origin_enu_m", &mut self.origin_enu_m)?;
+        v.f32("max_range_m", &mut self.max_range_m)?;
+        let (beams, returned) = (&mut self.beam_enu_m, &mut self.returned);
+        v.list("n", "beams", &mut self.n, beams.len(), &mut |i, v| {
+            v.f32s("enu_m", &mut beams[i])?;
+            v.u8("returned", &mut returned[i])
+        })
+    }
+}
+
+impl Fields for MapUpdate {
+    fn fields(&mut self, v: &mut dyn Visitor) -> Visit {
+        v.f64s("grid_origin_m", &mut self.grid_origin_m)?;
+        v.f64("voxel_size_m", &mut self.voxel_size_m)?;
+        for (name, d) in ["nx", "ny", "nz"].into_iter().zip(&mut self.grid_dims) {
+            v.u32(name, d)?;
+        }
+        v.f32("truncation_m", &mut self.truncation_m)?;
+        v.u8("refresh", &mut self.refresh)?;
+        let (blocks, collision, sight) = (&mut self.blocks, &mut self.collision_m, &mut self.sight_m);
+        v.list("n", "blocks", &mut self.n, blocks.len(), &mut |i, v| {
+            for (name, b) in ["bx", "by", "bz"].into_iter().zip(&mut blocks[i]) {
+                v.u32(name, b)?;
+            }
+            v.f32s("collision_m", &mut collision[i])?;
+            v.f32s("sight_m", &mut sight[i])
+        })
     }
 }
 

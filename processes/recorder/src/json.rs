@@ -83,6 +83,10 @@ impl Visitor for Encoder {
     fn f64s(&mut self, name: &'static str, v: &mut [f64]) -> Visit {
         self.put(name, Value::from(v.to_vec()))
     }
+    fn f32s(&mut self, name: &'static str, v: &mut [f32]) -> Visit {
+        let wide: Vec<f64> = v.iter().map(|&x| x as f64).collect();
+        self.put(name, Value::from(wide))
+    }
     fn rows3(&mut self, name: &'static str, rows: &mut [[f64; 3]], n: u32) -> Visit {
         self.put(name, rows_json(rows, n))
     }
@@ -224,6 +228,13 @@ impl Visitor for Decoder<'_> {
         let a = self.array(name, v.len())?;
         self.fill(name, a, v)
     }
+    fn f32s(&mut self, name: &'static str, v: &mut [f32]) -> Visit {
+        let a = self.array(name, v.len())?;
+        for (o, x) in v.iter_mut().zip(a) {
+            *o = self.number(name, x)? as f32;
+        }
+        Ok(())
+    }
     fn rows3(&mut self, name: &'static str, rows: &mut [[f64; 3]], n: u32) -> Visit {
         let a = self.horizon(name, n, rows.len())?;
         for (i, (row, v)) in rows.iter_mut().zip(a).enumerate() {
@@ -340,6 +351,9 @@ impl Visitor for Schema {
     fn f64s(&mut self, name: &'static str, v: &mut [f64]) -> Visit {
         self.put(name, vector_schema(v.len()))
     }
+    fn f32s(&mut self, name: &'static str, v: &mut [f32]) -> Visit {
+        self.put(name, vector_schema(v.len()))
+    }
     fn rows3(&mut self, name: &'static str, rows: &mut [[f64; 3]], _: u32) -> Visit {
         let s =
             serde_json::json!({"type": "array", "items": vector_schema(3), "maxItems": rows.len()});
@@ -404,6 +418,9 @@ impl Visitor for Shift {
         Ok(())
     }
     fn f64s(&mut self, _: &'static str, _: &mut [f64]) -> Visit {
+        Ok(())
+    }
+    fn f32s(&mut self, _: &'static str, _: &mut [f32]) -> Visit {
         Ok(())
     }
     fn rows3(&mut self, _: &'static str, _: &mut [[f64; 3]], _: u32) -> Visit {

@@ -160,6 +160,31 @@ fn samples() -> Vec<AnyMessage> {
     in_view.y_px = 250.25;
     in_view.in_image = 1;
 
+    let mut scan = PointScan::zeroed();
+    scan.stamp = stamp(15);
+    scan.origin_enu_m = [1.0, -2.5, 4.25];
+    scan.max_range_m = 30.0;
+    scan.n = 3;
+    scan.beam_enu_m[0] = [10.5, 0.25, -4.0];
+    scan.beam_enu_m[1] = [0.0, 1.0, 0.5];
+    scan.beam_enu_m[2] = [-3.125, 7.0, -4.25];
+    scan.returned[..3].copy_from_slice(&[1, 0, 1]);
+
+    let mut update = MapUpdate::zeroed();
+    update.stamp = stamp(16);
+    update.grid_origin_m = [-40.0, -25.0, -1.0];
+    update.voxel_size_m = 0.5;
+    update.grid_dims = [261, 131, 53];
+    update.truncation_m = 5.0;
+    update.n = 2;
+    update.blocks[0] = [3, 4, 1];
+    update.blocks[1] = [32, 16, 6];
+    for (i, v) in update.collision_m[0].iter_mut().enumerate() {
+        *v = -5.0 + i as f32 / 64.0;
+    }
+    update.sight_m[1] = [5.0; shared_types::MAP_BLOCK_VOXELS];
+    update.sight_m[1][7] = -0.25;
+
     vec![
         AnyMessage::Detections(Box::new(detections())),
         AnyMessage::Track(Box::new(track)),
@@ -173,6 +198,8 @@ fn samples() -> Vec<AnyMessage> {
         AnyMessage::GimbalState(Box::new(camera)),
         AnyMessage::ActorSighting(Box::new(sighting)),
         AnyMessage::ActorInView(Box::new(in_view)),
+        AnyMessage::PointScan(Box::new(scan)),
+        AnyMessage::MapUpdate(Box::new(update)),
         AnyMessage::SimTruth(Box::new(truth)),
         AnyMessage::StageStats(Box::new(stats)),
     ]

@@ -19,10 +19,20 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// The topics of `--topics a,b` (every topic when `None`), checked against the topic table.
+/// Topics left out unless named: a range sensor's sweeps and the map's blocks run to megabytes
+/// a second, more than the rest of a flight together (the map the flight learnt is written at its
+/// end anyway).
+pub const BULKY_TOPICS: &[&str] = &["point_scan", "map_update"];
+
+/// The topics of `--topics a,b` (every topic but [`BULKY_TOPICS`] when `None`), checked
+/// against the topic table.
 pub fn parse_topics(list: Option<&str>) -> Result<Vec<&'static str>, String> {
     let Some(list) = list else {
-        return Ok(ALL_TOPICS.iter().map(|t| t.name).collect());
+        return Ok(ALL_TOPICS
+            .iter()
+            .map(|t| t.name)
+            .filter(|n| !BULKY_TOPICS.contains(n))
+            .collect());
     };
     list.split(',')
         .map(str::trim)
@@ -244,7 +254,10 @@ mod tests {
 
     #[test]
     fn topics_are_every_topic_or_the_named_ones_and_a_misspelt_one_is_named() {
-        assert_eq!(parse_topics(None).unwrap().len(), ALL_TOPICS.len());
+        assert_eq!(
+            parse_topics(None).unwrap().len(),
+            ALL_TOPICS.len() - BULKY_TOPICS.len()
+        );
         assert_eq!(
             parse_topics(Some("trajectory, shot")).unwrap(),
             ["trajectory", "shot"]

@@ -73,11 +73,16 @@ fn validate_pose(pose: &Isometry3<f64>) -> Result<(), MapperError> {
     Ok(())
 }
 
-/// One LiDAR sweep: the returns of beams cast from one `origin`, world frame, m.
+/// One LiDAR sweep: the returns of beams cast from one `origin`, world frame, m, and the
+/// directions of the beams that returned nothing within range (`open`: the sensor saw through
+/// them, so the space along them is free out to the range). Directions the sweep never sampled
+/// (above and below its fan) stay unknown.
 #[derive(Debug, Clone, Copy)]
 pub struct PointBatch<'a> {
     pub origin: Vector3<f64>,
     pub points: &'a [Vector3<f64>],
+    /// Directions (any length) of the beams without a return.
+    pub open: &'a [Vector3<f64>],
 }
 
 impl PointBatch<'_> {
@@ -92,6 +97,16 @@ impl PointBatch<'_> {
             .position(|p| !p.iter().all(|v| v.is_finite()))
         {
             return Err(invalid(format!("points.points[{i}]"), "must be finite"));
+        }
+        if let Some(i) = self
+            .open
+            .iter()
+            .position(|d| !(d.iter().all(|v| v.is_finite()) && d.norm() > 1e-9))
+        {
+            return Err(invalid(
+                format!("points.open[{i}]"),
+                "must be a finite, non-zero direction",
+            ));
         }
         Ok(())
     }

@@ -180,7 +180,9 @@ impl Mapper {
         let started = Instant::now();
         let range = self.config.max_range_m;
         let g = self.config.grid;
-        let Some(image) = RangeImage::new(&batch.origin, batch.points, range, g.voxel_size) else {
+        let Some(image) =
+            RangeImage::new(&batch.origin, batch.points, batch.open, range, g.voxel_size)
+        else {
             return Ok(());
         };
         let (mut lo, mut hi) = (batch.origin, batch.origin);
@@ -189,6 +191,11 @@ impl Mapper {
                 lo = lo.inf(p);
                 hi = hi.sup(p);
             }
+        }
+        for d in batch.open {
+            let far = batch.origin + d.normalize() * range;
+            lo = lo.inf(&far);
+            hi = hi.sup(&far);
         }
         let pad = Vector3::repeat(self.config.tsdf_truncation_m);
         let reach = Vector3::repeat(range);
@@ -201,7 +208,8 @@ impl Mapper {
             region(&g, &lo, &hi),
             &to_sensor,
             &image,
-            false,
+            // Only the open bins (beams that saw through) answer `NoReturn`.
+            true,
         );
         Ok(())
     }

@@ -6,6 +6,12 @@
 //! between two returning bins on opposite sides takes the nearer of them, and a voxel wider
 //! than a bin is looked up over every bin it covers, taking the nearest return. Each choice errs
 //! toward the surface being nearer, never farther.
+//!
+//! Beams that saw through (no return within range) mark their bins open: a voxel whose
+//! direction falls in an open bin is free out to the range, one in a bin the sweep never
+//! sampled is left as it was (unknown at first). Single empty bins between open ones are
+//! opened, as gaps between returns are closed, so the sky above a sweep is not a sieve of
+//! unknown voxels.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -26,6 +32,8 @@ pub(crate) struct RangeImage {
     cols: usize,
     /// m; `INFINITY` where no return fell.
     range_m: Vec<f32>,
+    /// Bins a beam without a return passed through.
+    open: Vec<bool>,
     /// Half the diagonal of a voxel, m: a voxel's reach from its centre.
     voxel_reach_m: f64,
 }
@@ -42,6 +50,7 @@ impl RangeImage {
     pub fn new(
         origin: &Vector3<f64>,
         points: &[Vector3<f64>],
+        open: &[Vector3<f64>],
         max_range_m: f64,
         voxel_size_m: f64,
     ) -> Option<Self> {
@@ -50,7 +59,16 @@ impl RangeImage {
             .map(|p| p - origin)
             .filter(|d| d.norm() > 1e-6 && d.norm() <= max_range_m)
             .collect();
-        let units = rays.iter().map(|d| d.normalize()).collect();
+        let open: Vec<Vector3<f64>> = open
+            .iter()
+            .filter(|d| d.norm() > 1e-9)
+            .map(|d| d.normalize())
+            .collect();
+        let units = rays
+            .iter()
+            .map(|d| d.normalize())
+            .chain(open.iter().copied())
+            .collect();
         // The median chord between neighbouring unit directions: the sweep's angular spacing
         // (chord and angle agree to well within a percent at such spacings).
         let spacing_rad = PointCloudObstacle::new(units, 0.0).median_spacing(4096)?;
@@ -64,6 +82,7 @@ impl RangeImage {
             rows,
             cols,
             range_m: vec![f32::INFINITY; rows * cols],
+            open: vec![false; rows * cols],
             voxel_reach_m: 0.866 * voxel_size_m,
         };
         for d in &rays {
@@ -72,7 +91,13 @@ impl RangeImage {
             let nearest = &mut image.range_m[row * cols + col];
             *nearest = nearest.min(r as f32);
         }
+        for d in &open {
+            let (_, el, az) = spherical(d);
+            let (row, col) = image.cell(el, az);
+            image.open[row * cols + col] = true;
+        }
         image.close_gaps();
+        image.open_gaps();
         Some(image)
     }
 
@@ -114,6 +139,32 @@ impl RangeImage {
         self.range_m = closed;
     }
 
+    /// An empty bin (no return, not open) between open bins on opposite sides is opened.
+    fn open_gaps(&mut self) {
+        let mut opened = self.open.clone();
+        let open_at = |row: usize, col: isize| {
+            self.open[row * self.cols + col.rem_euclid(self.cols as isize) as usize]
+        };
+        for row in 1..self.rows.saturating_sub(1) {
+            for col in 0..self.cols {
+                let i = row * self.cols + col;
+                if self.open[i] || self.range_m[i].is_finite() {
+                    continue;
+                }
+                let c = col as isize;
+                opened[i] = [
+                    (open_at(row, c - 1), open_at(row, c + 1)),
+                    (open_at(row - 1, c), open_at(row + 1, c)),
+                    (open_at(row - 1, c - 1), open_at(row + 1, c + 1)),
+                    (open_at(row - 1, c + 1), open_at(row + 1, c - 1)),
+                ]
+                .iter()
+                .any(|&(a, b)| a && b);
+            }
+        }
+        self.open = opened;
+    }
+
     /// The nearest return over the bins within `reach` of (`row`, `col`); the azimuth reach
     /// widens toward the poles, where bins narrow.
     fn nearest_within(&self, row: usize, col: usize, reach: usize) -> f32 {
@@ -148,8 +199,10 @@ impl Sensor for RangeImage {
                 measured_m: range as f64,
                 depth_m: rho,
             }
-        } else {
+        } else if self.open[row * self.cols + col] {
             Sample::NoReturn { depth_m: rho }
+        } else {
+            Sample::Outside
         }
     }
 }

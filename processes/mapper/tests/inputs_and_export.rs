@@ -87,6 +87,7 @@ fn bad_inputs_are_refused_with_the_field_named() {
     let batch = PointBatch {
         origin: Vector3::zeros(),
         points: &points,
+        open: &[],
     };
     assert_eq!(
         field_of(map.integrate_points(0, &batch)),
@@ -95,6 +96,7 @@ fn bad_inputs_are_refused_with_the_field_named() {
     let batch = PointBatch {
         origin: Vector3::new(f64::INFINITY, 0.0, 0.0),
         points: &points[..3],
+        open: &[],
     };
     assert_eq!(field_of(map.integrate_points(0, &batch)), "points.origin");
     assert_eq!(

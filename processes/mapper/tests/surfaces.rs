@@ -134,6 +134,7 @@ fn a_lidar_ring_of_a_wall_at_20_m_leaves_no_free_voxel_behind_it() {
         let batch = PointBatch {
             origin,
             points: &points,
+            open: &[],
         };
         map.integrate_points(0, &batch).unwrap();
         let g = map.config().grid;
@@ -166,6 +167,45 @@ fn a_lidar_ring_of_a_wall_at_20_m_leaves_no_free_voxel_behind_it() {
             Some(VoxelState::Occupied)
         );
     }
+}
+
+#[test]
+fn a_lidar_sweep_frees_the_sky_it_saw_through_and_leaves_what_it_never_sampled_unknown() {
+    let h = 0.5;
+    // A fan of beams from -10 to +20 degrees, all round; the ground is far below the range.
+    let origin = Vector3::new(0.0, 0.0, 40.0);
+    let mut map = mapper([-12.0, -12.0, 30.0], [12.0, 12.0, 52.0], h);
+    let mut open = Vec::new();
+    for e in -10..=20 {
+        for a in 0..360 {
+            let (el, az) = ((e as f64).to_radians(), (a as f64).to_radians());
+            open.push(Vector3::new(
+                el.cos() * az.cos(),
+                el.cos() * az.sin(),
+                el.sin(),
+            ));
+        }
+    }
+    let batch = PointBatch {
+        origin,
+        points: &[],
+        open: &open,
+    };
+    map.integrate_points(0, &batch).unwrap();
+    // Within the fan, 8 m out: free. Straight above and below (outside the fan): unknown.
+    for p in [
+        Vector3::new(8.0, 0.0, 41.0),
+        Vector3::new(-6.0, -5.0, 39.5),
+        Vector3::new(0.0, 8.0, 43.0),
+    ] {
+        assert_eq!(map.state_at(&p), Some(VoxelState::Free), "{p:?}");
+    }
+    for p in [Vector3::new(0.0, 0.0, 48.0), Vector3::new(0.5, 0.0, 33.0)] {
+        assert_eq!(map.state_at(&p), Some(VoxelState::Unknown), "{p:?}");
+    }
+    let field = map.collision_field();
+    assert!(field.distance(&Vector3::new(8.0, 0.0, 41.0)) > 0.0);
+    assert!(field.distance(&Vector3::new(0.0, 0.0, 48.0)) < 0.0);
 }
 
 #[test]

@@ -7,9 +7,9 @@
 //! `n_series` latency series. Padding is never visited (it decodes as zero).
 
 use shared_types::{
-    ActorFix, ActorForecast, ActorInView, ActorSighting, MapUpdate, PointScan, BoxPx, Detection, Detections, FrameHeader,
-    GimbalCmd, GimbalState, LatencySeries, SetpointSeen, Shot, ShotRequest, SimTruth, StageStats,
-    Track, Trajectory, VehicleState,
+    ActorFix, ActorForecast, ActorInView, ActorSighting, BoxPx, Detection, Detections, FrameHeader,
+    GimbalCmd, GimbalState, LatencySeries, MapUpdate, PointScan, SetpointSeen, Shot, ShotRequest,
+    SimTruth, StageStats, Track, Trajectory, VehicleState,
 };
 
 /// What went wrong with one field (its path, e.g. `items[2].bbox.w`, and why).
@@ -185,7 +185,8 @@ impl Fields for MapUpdate {
         }
         v.f32("truncation_m", &mut self.truncation_m)?;
         v.u8("refresh", &mut self.refresh)?;
-        let (blocks, collision, sight) = (&mut self.blocks, &mut self.collision_m, &mut self.sight_m);
+        let (blocks, collision, sight) =
+            (&mut self.blocks, &mut self.collision_m, &mut self.sight_m);
         v.list("n", "blocks", &mut self.n, blocks.len(), &mut |i, v| {
             for (name, b) in ["bx", "by", "bz"].into_iter().zip(&mut blocks[i]) {
                 v.u32(name, b)?;

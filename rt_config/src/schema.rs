@@ -71,6 +71,9 @@ system_config! {
     /// The vision localiser's params are `cinepilot_localiser::LocaliserParams`: the actor's
     /// ground point from the tracker's box, for the forecaster.
     localiser: toml::Table,
+    /// The online mapper's params are `mapper::params::MapperParams`: the range sensor's sweeps
+    /// integrated into the distance fields the planner flies in (`cinepilot sim --unknown-map`).
+    mapper: toml::Table,
     /// The director publishes the shot to film (`cinepilot_director::DirectorParams`).
     director: toml::Table,
     /// The planner's params are `cinepilot_planner::params::PlannerParams`.

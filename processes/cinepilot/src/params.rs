@@ -11,6 +11,9 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
     if cfg.localiser.enabled {
         checked::<cinepilot_localiser::LocaliserParams>(cfg, "localiser")?;
     }
+    if cfg.mapper.enabled {
+        checked::<mapper::params::MapperParams>(cfg, "mapper")?;
+    }
     checked::<cinepilot_planner::params::PlannerParams>(cfg, "planner")?;
     checked::<autopilot::AutopilotParams>(cfg, "autopilot")?;
     checked::<cinepilot_sim::params::SimParams>(cfg, "sim")?;

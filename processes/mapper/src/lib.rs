@@ -16,6 +16,7 @@ mod esdf;
 mod export;
 mod input;
 mod mapper;
+pub mod params;
 mod range_image;
 mod tsdf;
 
@@ -27,3 +28,7 @@ pub use input::{DepthImage, PointBatch};
 pub use mapper::{BlockUpdate, Mapper, MapperStats};
 pub use planner::GridSpec;
 pub use tsdf::VoxelState;
+
+/// The key the mapper's `map.sdf` is written with (`planner::map::cache`): a learnt map, not
+/// one built from a spec.
+pub const CACHE_KEY: u32 = 0x4d41_5050; // "MAPP"

@@ -302,6 +302,22 @@ impl Mapper {
             .collect()
     }
 
+    /// Block `block`'s current values (as of the last update of the fields), for a refresh of a
+    /// block already sent; `None` outside the grid.
+    pub fn block(&self, block: [u32; 3]) -> Option<BlockUpdate> {
+        let g = &self.config.grid;
+        let c = block.map(|v| v as usize);
+        if (0..3).any(|a| c[a] * BLOCK_EDGE >= g.dims[a]) {
+            return None;
+        }
+        let pad = self.truncation_f32();
+        Some(BlockUpdate {
+            block,
+            collision: self.block_values(&self.collision.values, c, pad),
+            sight: self.block_values(&self.sight.values, c, pad),
+        })
+    }
+
     fn truncation_f32(&self) -> f32 {
         self.config.esdf_truncation_m as f32
     }

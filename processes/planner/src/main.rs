@@ -12,7 +12,7 @@ use cinepilot_planner::{
     ActorSample, DroneState, PlanRequest, Planner, PlannerConfig, Rejected, Shot,
 };
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
-use shared_types::{monotonic_ns, ActorForecast, Trajectory, VehicleState};
+use shared_types::{monotonic_ns, ActorForecast, MapUpdate, Trajectory, VehicleState};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -26,6 +26,8 @@ struct PlannerStage {
     forecasts: Input<ActorForecast>,
     states: Input<VehicleState>,
     shots: Option<Input<shared_types::Shot>>,
+    map_updates: Option<Input<MapUpdate>>,
+    map_log: MapUpdateLog,
     trajectories: Publisher<Trajectory>,
     samples: Vec<ActorSample>,
     max_age: MaxAges,
@@ -58,6 +60,8 @@ impl Stage for PlannerStage {
             forecasts: ctx.subscribe()?,
             states: ctx.subscribe()?,
             shots: ctx.subscribe_optional()?,
+            map_updates: ctx.subscribe_optional()?,
+            map_log: MapUpdateLog::default(),
             trajectories: ctx.publish()?,
             samples: Vec::with_capacity(cfg.points * 2),
             max_age: MaxAges::from_ms(params.max_state_age_ms, params.max_forecast_age_ms),
@@ -77,6 +81,8 @@ impl Stage for PlannerStage {
             self.state = self.states.take_latest().or(self.state);
         } else if self.shots.as_ref().is_some_and(|s| s.has_data(event)) {
             self.take_shot();
+        } else if self.map_updates.as_ref().is_some_and(|s| s.has_data(event)) {
+            self.take_map_updates(cycle);
         } else if event == Event::Tick {
             self.tick(cycle);
         }
@@ -84,7 +90,68 @@ impl Stage for PlannerStage {
     }
 }
 
+/// What became of the mapper's blocks.
+#[derive(Debug, Default)]
+struct MapUpdateLog {
+    blocks: u64,
+    refused: u64,
+    last_report_ns: u64,
+}
+
 impl PlannerStage {
+    /// Writes the mapper's blocks into the map; an update for another grid, or a block the map
+    /// refuses, is counted and dropped (the map keeps what it had, which errs toward unknown).
+    fn take_map_updates(&mut self, cycle: &mut Cycle<'_>) {
+        let Some(updates) = self.map_updates.as_ref() else {
+            return;
+        };
+        let started = std::time::Instant::now();
+        let (planner, log) = (&mut self.planner, &mut self.map_log);
+        updates.take_each(|u| {
+            let map = planner.map_mut();
+            let g = *map.grid();
+            let same_grid = (0..3).all(|k| (u.grid_origin_m[k] - g.origin[k]).abs() < 1e-6)
+                && (u.voxel_size_m - g.voxel_size).abs() < 1e-9
+                && (0..3).all(|k| u.grid_dims[k] as usize == g.dims[k])
+                && (u.truncation_m as f64 - map.truncation()).abs() < 1e-4;
+            if !same_grid {
+                log.refused += u.n as u64;
+                if log.refused.is_power_of_two() {
+                    tracing::warn!(
+                        refused = log.refused,
+                        "map_update for another grid ({:?} of {} m at {:?}) than the planner's ({:?} of {} m at {:?}): dropped",
+                        u.grid_dims, u.voxel_size_m, u.grid_origin_m, g.dims, g.voxel_size, g.origin
+                    );
+                }
+                return;
+            }
+            for i in 0..u.n as usize {
+                match map.apply_block(u.blocks[i], &u.collision_m[i], Some(&u.sight_m[i])) {
+                    Ok(()) => log.blocks += 1,
+                    Err(e) => {
+                        log.refused += 1;
+                        if log.refused.is_power_of_two() {
+                            tracing::warn!(refused = log.refused, "map block dropped: {e}");
+                        }
+                    }
+                }
+            }
+        });
+        cycle
+            .recorder
+            .series("map_update")
+            .record_ns(started.elapsed().as_nanos() as u64);
+        let now = cycle.now_ns;
+        if now.saturating_sub(log.last_report_ns) > 10_000_000_000 {
+            log.last_report_ns = now;
+            tracing::info!(
+                blocks = log.blocks,
+                refused = log.refused,
+                "map updates applied"
+            );
+        }
+    }
+
     fn take_shot(&mut self) {
         let Some(m) = self.shots.as_ref().and_then(|s| s.take_latest()) else {
             return;

@@ -288,6 +288,12 @@ impl Planner {
         &self.map
     }
 
+    /// The map to write an online mapper's blocks into (copied first only if someone else
+    /// still holds it).
+    pub fn map_mut(&mut self) -> &mut SignedDistanceMap {
+        Arc::make_mut(&mut self.map)
+    }
+
     fn smooth_cost(config: &PlannerConfig, start_velocity: Vector3<f64>) -> SmoothCost {
         SmoothCost {
             n: config.points,

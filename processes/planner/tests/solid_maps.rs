@@ -412,3 +412,37 @@ fn walking_shots_in_a_lidar_scan_of_boxes_keep_out_of_them_and_see_what_they_let
     );
     check(&results, "surface scan");
 }
+
+#[test]
+fn an_online_map_starts_unknown_solid_for_collision_and_clear_for_sight_and_takes_no_world() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = build(
+        dir.path(),
+        serde_json::json!({
+            "bounds": { "min": [-5.0, -5.0, -1.0], "max": [5.0, 5.0, 4.0] },
+            "voxel_size_m": 0.5,
+            "online": true
+        }),
+    );
+    let p = Vector3::new(0.3, -1.2, 2.0);
+    assert!(
+        map.distance(&p) < 0.0,
+        "unknown space is solid for collision"
+    );
+    assert!(
+        map.sight().distance(&p) > 0.0,
+        "and does not hide the actor"
+    );
+    let spec: MapSpec = serde_json::from_value(serde_json::json!({
+        "bounds": { "min": [-5.0, -5.0, -1.0], "max": [5.0, 5.0, 4.0] },
+        "voxel_size_m": 0.5,
+        "online": true,
+        "primitives": [{ "type": "sphere", "center": [0.0, 0.0, 1.0], "radius": 1.0 }]
+    }))
+    .unwrap();
+    let err = spec
+        .build(&dir.path().join("s.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("map.online"), "{err}");
+}

@@ -188,6 +188,11 @@ pub struct MapSpec {
     /// Cache file for the built map, relative to the scenario file.
     #[serde(default)]
     pub cache: Option<PathBuf>,
+    /// The map is learnt in flight: the planner starts with every voxel unknown (solid for
+    /// collision, transparent for lines of sight) and writes in the mapper's `map_update`
+    /// blocks. Only the grid (`bounds`, `voxel_size_m`) and `truncation_m` are read.
+    #[serde(default)]
+    pub online: bool,
 }
 
 /// What the points of a cloud are, which decides what the map fills in around them.

@@ -173,6 +173,7 @@ pub fn run(args: ChaosArgs) -> Result<ExitCode, String> {
         no_signing: false,
         no_actor_gps: false,
         fuse_vision: false,
+        unknown_map: false,
         kill: Vec::new(),
         stop: Vec::new(),
         live: crate::sim::args::LiveArgs::default(),

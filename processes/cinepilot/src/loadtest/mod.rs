@@ -129,6 +129,7 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
             no_signing: false,
             no_actor_gps: false,
             fuse_vision: false,
+            unknown_map: false,
             kill: Vec::new(),
             stop: Vec::new(),
             // Nor the recording.

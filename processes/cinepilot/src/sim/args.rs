@@ -31,6 +31,11 @@ pub struct SimArgs {
     /// Fuse the localiser's sightings with the actor's GPS in the forecaster.
     #[arg(long)]
     pub fuse_vision: bool,
+    /// Fly a world the planner is not given: the drone's LiDAR sweeps it, the mapper learns it
+    /// in flight and the planner flies only what the mapper has seen (unknown space is solid).
+    /// The learnt map is written to `<out>/map/` and scored against the world in the report.
+    #[arg(long)]
+    pub unknown_map: bool,
     /// Fly with unsigned MAVLink links. By default both links (the flight controller's and
     /// the actor's GPS module's) are signed and unsigned traffic is refused, with keys made
     /// for the flight in `<out>/keys/`.

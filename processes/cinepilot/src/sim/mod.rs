@@ -6,13 +6,16 @@
 //!
 //! [`args`]: the command line; [`run`]: start the process set, fly, inject the faults;
 //! [`record`]: what is taken off the bus; [`segments`]: the flight scored shot by shot;
-//! [`losses`]: each loss of the track and how soon it was re-acquired;
+//! [`losses`]: each loss of the track and how soon it was re-acquired; [`online_map`]: the
+//! configuration of a flight whose map is learnt (`--unknown-map`);
 //! [`report`]: scores -> `FlightReport`, printed and
 //! written with the figures. Scores and figures come from `cinepilot_eval`, the same layer the
 //! Table-1 evaluation uses.
 
 pub mod args;
 pub mod losses;
+pub mod map_score;
+pub mod online_map;
 pub mod record;
 pub mod report;
 pub mod run;

@@ -36,6 +36,8 @@ pub struct Setup<'a> {
     /// The simulated camera, for the framing and vision scores.
     pub camera: Pinhole,
     pub faults: &'a [Fault],
+    /// Where the mapper writes the learnt map, and its sensor's range (`--unknown-map`).
+    pub learnt_map: Option<(PathBuf, f64)>,
 }
 
 /// What the flight left behind.
@@ -147,6 +149,8 @@ pub struct FlightReport {
     pub forecast: Option<vision_score::ForecastScore>,
     /// The localiser's sightings against truth over the scored window.
     pub localisation: Option<vision_score::LocalisationScore>,
+    /// The learnt map against the world (`--unknown-map`).
+    pub map: Option<super::map_score::MapScore>,
 }
 
 /// The vision loop's record: detector rate, whether it found the actor where it could be seen,
@@ -332,6 +336,11 @@ fn score(
         jerk_limit_m_s3: planner.limits.max_jerk_m_s3,
         forecast: vision_score::forecast(rec, scored_from.unwrap_or(0.0)),
         localisation: vision_score::localisation(rec, scored_from.unwrap_or(0.0), setup.duration_s),
+        map: setup.learnt_map.as_ref().and_then(|(dir, range_m)| {
+            super::map_score::score(dir, setup.world, rec, *range_m)
+                .map_err(|e| eprintln!("the learnt map is not scored: {e}"))
+                .ok()
+        }),
     }
 }
 
@@ -640,6 +649,9 @@ pub fn print(r: &FlightReport) {
     line("whole flight", &r.whole_flight);
     segments::print(&r.shots, r.jerk_limit_m_s3);
     vision_score::print(r.forecast.as_ref(), r.localisation.as_ref());
+    if let Some(m) = &r.map {
+        super::map_score::print(m);
+    }
     if let Some(f) = &r.framing {
         println!(
             "  framing (truth): actor in the image {:.1} % of {} samples; error from the shot's screen position median {:.1} % / p90 {:.1} % of the image width",

@@ -68,7 +68,7 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
     let keys = (!args.no_signing)
         .then(|| flight_scenario::FlightKeys::make(&out))
         .transpose()?;
-    let table = flight_scenario::system_config(
+    let mut table = flight_scenario::system_config(
         &base,
         &loaded,
         &Placement {
@@ -83,6 +83,15 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
             },
         },
     )?;
+    let learnt_map = if args.unknown_map {
+        let range_m = super::online_map::apply(&mut table, &out)?;
+        let dir = out.join(super::online_map::MAP_DIR);
+        // A map from an earlier flight into the same folder is not this flight's.
+        let _ = std::fs::remove_dir_all(&dir);
+        Some((dir, range_m))
+    } else {
+        None
+    };
     let config_path = out.join("config.toml");
     let text = toml::to_string(&table).map_err(|e| format!("configuration: {e}"))?;
     std::fs::write(
@@ -132,6 +141,7 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
             vertical_fov_rad: planner.planner.framing.vertical_fov_rad,
         },
         faults,
+        learnt_map,
     };
 
     println!(

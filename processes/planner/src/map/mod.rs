@@ -62,6 +62,65 @@ pub trait BuildDistanceMap {
     fn build(&self, file: &Path) -> Result<(SignedDistanceMap, MapReport), ScenarioError>;
 }
 
+/// The map before anything was seen: every voxel unknown (its collision field all solid, its
+/// sight field all clear), on the grid the mapper fills in.
+pub fn unknown_map(grid: GridSpec, truncation_m: f64) -> Result<SignedDistanceMap, MapError> {
+    let t = truncation_m as f32;
+    let sight = SignedDistanceMap::from_values(grid, truncation_m, vec![t; grid.len()])?;
+    Ok(
+        SignedDistanceMap::from_values(grid, truncation_m, vec![-t; grid.len()])?
+            .with_sight_field(sight),
+    )
+}
+
+trait OnlineMap {
+    fn unknown(
+        &self,
+        grid: GridSpec,
+        file: &Path,
+        started: Instant,
+    ) -> Result<(SignedDistanceMap, MapReport), ScenarioError>;
+}
+
+impl OnlineMap for MapSpec {
+    /// The online map's start: refused when the spec also gives a world (an online map is
+    /// learnt, not given).
+    fn unknown(
+        &self,
+        grid: GridSpec,
+        file: &Path,
+        started: Instant,
+    ) -> Result<(SignedDistanceMap, MapReport), ScenarioError> {
+        let given = !self.primitives.is_empty()
+            || !self.point_clouds.is_empty()
+            || self.height_map.is_some()
+            || self.cache.is_some();
+        if given {
+            return Err(ScenarioError::Field {
+                path: file.into(),
+                field: "map.online".into(),
+                message: "an online map starts empty: remove primitives, point_clouds, height_map and cache (the simulator's world stays in the scenario)".into(),
+            });
+        }
+        let map = unknown_map(grid, self.truncation_m).map_err(|e| ScenarioError::Field {
+            path: file.into(),
+            field: "map".into(),
+            message: e.to_string(),
+        })?;
+        Ok((
+            map,
+            MapReport {
+                dims: grid.dims,
+                voxel_size_m: grid.voxel_size,
+                occupied_voxels: None,
+                build_time_s: started.elapsed().as_secs_f64(),
+                cache: None,
+                clouds: Vec::new(),
+            },
+        ))
+    }
+}
+
 impl BuildDistanceMap for MapSpec {
     fn build(&self, file: &Path) -> Result<(SignedDistanceMap, MapReport), ScenarioError> {
         let started = Instant::now();
@@ -111,6 +170,9 @@ impl BuildDistanceMap for MapSpec {
         }
         let grid = GridSpec::from_bounds(lo, hi, self.voxel_size_m)
             .map_err(|e| field("map.voxel_size_m", e.to_string()))?;
+        if self.online {
+            return self.unknown(grid, file, started);
+        }
         let primitives = self.primitives(file)?;
         let mut occupied = None;
         let mut cloud_reports = Vec::new();

@@ -1,0 +1,243 @@
+//! cinepilot-mapper: `point_scan` in, `map_update` out. Each sweep is integrated into the TSDF,
+//! the two distance fields are brought up to date around what changed, and the changed blocks
+//! go out, followed by a few blocks already sent (in turn: a planner that started late or
+//! missed a message converges). The sphere around the first sweep's origin is seeded free (the
+//! drone stands there). When the process stops it writes the learnt map (`surface.ply`, points
+//! on the surface that the world loader reads; `map.sdf`, the planner's cache format) to
+//! `output_dir`. A line every 10 s says what the map holds.
+
+use std::collections::HashSet;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use harness::{Control, Cycle, Event, Exit, Input, Publisher, Schedule, Setup, Stage, StartError};
+use mapper::params::MapperParams;
+use mapper::{BlockUpdate, Mapper, PointBatch};
+use nalgebra::Vector3;
+use shared_types::{MapUpdate, PointScan, MAX_UPDATE_BLOCKS};
+
+fn main() {
+    harness::run::<MapperStage>("mapper");
+}
+
+struct MapperStage {
+    mapper: Mapper,
+    params: MapperParams,
+    output_dir: Option<PathBuf>,
+    scans: Input<PointScan>,
+    updates: Publisher<MapUpdate>,
+    /// Every block sent so far, in the order first sent, and the next to refresh.
+    sent: Vec<[u32; 3]>,
+    sent_set: HashSet<[u32; 3]>,
+    refresh_cursor: usize,
+    seeded: bool,
+    counters: Counters,
+    last_report: Instant,
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    scans: u64,
+    refused: u64,
+    blocks_sent: u64,
+    refreshed: u64,
+    publish_failures: u64,
+}
+
+impl Stage for MapperStage {
+    type Params = MapperParams;
+    const SCHEDULE: Schedule = Schedule::OnData;
+
+    fn new(params: MapperParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+        let config = params
+            .config()
+            .map_err(|e| StartError::Config(format!("mapper.params.{}: {}", e.key, e.why)))?;
+        let mapper = Mapper::new(config).map_err(|e| StartError::Config(e.to_string()))?;
+        let base = ctx
+            .config()
+            .source
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default();
+        let output_dir = params.output_dir.as_ref().map(|d| base.join(d));
+        let g = config.grid;
+        tracing::info!(dims = ?g.dims, voxel_m = g.voxel_size, "mapping");
+        Ok(Self {
+            mapper,
+            output_dir,
+            params,
+            scans: ctx.subscribe()?,
+            updates: ctx.publish()?,
+            sent: Vec::new(),
+            sent_set: HashSet::new(),
+            refresh_cursor: 0,
+            seeded: false,
+            counters: Counters::default(),
+            last_report: Instant::now(),
+        })
+    }
+
+    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+        if self.scans.has_data(event) {
+            // The newest sweep only: an older one that waited is superseded, and integrating a
+            // backlog would only delay the map the planner needs now.
+            let Some(scan) = latest(&self.scans) else {
+                return Control::Continue;
+            };
+            self.on_scan(&scan, cycle);
+        }
+        if self.last_report.elapsed() > Duration::from_secs(10) {
+            self.last_report = Instant::now();
+            let s = self.mapper.stats();
+            tracing::info!(
+                scans = self.counters.scans,
+                refused = self.counters.refused,
+                known_voxels = s.known_voxels,
+                occupied_voxels = s.occupied_voxels,
+                coverage = s.coverage(),
+                blocks_sent = self.counters.blocks_sent,
+                refreshed = self.counters.refreshed,
+                publish_failures = self.counters.publish_failures,
+                integration_ms = s.last_integration_s * 1e3,
+                field_update_ms = s.last_field_update_s * 1e3,
+                "map"
+            );
+        }
+        Control::Continue
+    }
+
+    fn stop(&mut self, exit: Exit) {
+        tracing::info!(?exit, "mapper stopped");
+        let Some(dir) = &self.output_dir else {
+            return;
+        };
+        let written = std::fs::create_dir_all(dir)
+            .map_err(|e| e.to_string())
+            .and_then(|()| {
+                self.mapper
+                    .write_surface_ply(&dir.join("surface.ply"))
+                    .map_err(|e| e.to_string())
+            })
+            .and_then(|()| {
+                self.mapper
+                    .write_cache(&dir.join("map.sdf"), mapper::CACHE_KEY)
+                    .map_err(|e| e.to_string())
+            });
+        match written {
+            Ok(()) => tracing::info!(dir = %dir.display(), "learnt map written"),
+            Err(e) => tracing::error!(dir = %dir.display(), "cannot write the learnt map: {e}"),
+        }
+    }
+}
+
+/// The newest valid scan waiting, copied once (a scan is 100 kB).
+fn latest(scans: &Input<PointScan>) -> Option<Box<PointScan>> {
+    let mut out: Option<Box<PointScan>> = None;
+    scans.take_each(|s| match &mut out {
+        Some(b) => **b = *s,
+        None => out = Some(Box::new(*s)),
+    });
+    out
+}
+
+impl MapperStage {
+    fn on_scan(&mut self, scan: &PointScan, cycle: &mut Cycle<'_>) {
+        let origin = Vector3::from(scan.origin_enu_m);
+        let n = scan.n as usize;
+        let (mut points, mut open) = (Vec::with_capacity(n), Vec::new());
+        for (b, &r) in scan.beam_enu_m[..n].iter().zip(&scan.returned[..n]) {
+            let d = Vector3::new(b[0] as f64, b[1] as f64, b[2] as f64);
+            if r == 1 {
+                points.push(origin + d);
+            } else {
+                open.push(d);
+            }
+        }
+        let started = Instant::now();
+        if !self.seeded {
+            self.seeded = true;
+            if let Err(e) = self
+                .mapper
+                .seed_free(&origin, self.params.seed_free_radius_m)
+            {
+                tracing::warn!("cannot seed the start free: {e}");
+            }
+        }
+        let batch = PointBatch {
+            origin,
+            points: &points,
+            open: &open,
+        };
+        if let Err(e) = self
+            .mapper
+            .integrate_points_deferred(scan.stamp.t_origin_ns, &batch)
+        {
+            self.counters.refused += 1;
+            if self.counters.refused.is_power_of_two() {
+                tracing::warn!(refused = self.counters.refused, "scan refused: {e}");
+            }
+            return;
+        }
+        self.counters.scans += 1;
+        let changed = self.mapper.take_changed_blocks();
+        cycle
+            .recorder
+            .series("integrate")
+            .record_ns(started.elapsed().as_nanos() as u64);
+        for b in &changed {
+            if self.sent_set.insert(b.block) {
+                self.sent.push(b.block);
+            }
+        }
+        let refresh = self.refresh_blocks(changed.len());
+        self.publish(&changed, 0, scan.stamp.t_origin_ns);
+        self.publish(&refresh, 1, scan.stamp.t_origin_ns);
+    }
+
+    /// The next blocks in turn among those sent, not more than the refresh allowance.
+    fn refresh_blocks(&mut self, just_sent: usize) -> Vec<BlockUpdate> {
+        let k = self
+            .params
+            .refresh_blocks_per_scan
+            .min(self.sent.len().saturating_sub(just_sent));
+        let mut out = Vec::with_capacity(k);
+        for _ in 0..k {
+            self.refresh_cursor %= self.sent.len();
+            if let Some(b) = self.mapper.block(self.sent[self.refresh_cursor]) {
+                out.push(b);
+            }
+            self.refresh_cursor += 1;
+        }
+        self.counters.refreshed += out.len() as u64;
+        out
+    }
+
+    fn publish(&mut self, blocks: &[BlockUpdate], refresh: u8, t_origin_ns: u64) {
+        let g = self.mapper.config().grid;
+        let t = self.mapper.config().esdf_truncation_m as f32;
+        for chunk in blocks.chunks(MAX_UPDATE_BLOCKS) {
+            let sent = self.updates.send_with(t_origin_ns, |m| {
+                m.grid_origin_m = g.origin.into();
+                m.voxel_size_m = g.voxel_size;
+                m.grid_dims = g.dims.map(|d| d as u32);
+                m.truncation_m = t;
+                m.refresh = refresh;
+                m.n = chunk.len() as u32;
+                for (i, b) in chunk.iter().enumerate() {
+                    m.blocks[i] = b.block;
+                    m.collision_m[i] = *b.collision;
+                    m.sight_m[i] = *b.sight;
+                }
+            });
+            match sent {
+                Ok(()) => self.counters.blocks_sent += chunk.len() as u64,
+                Err(e) => {
+                    self.counters.publish_failures += 1;
+                    if self.counters.publish_failures.is_power_of_two() {
+                        tracing::warn!("cannot publish the map update: {e}");
+                    }
+                }
+            }
+        }
+    }
+}

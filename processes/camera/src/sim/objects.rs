@@ -240,7 +240,15 @@ pub(super) struct Terrain {
     pub(super) heights: Vec<f32>,
     pub(super) z_min: f32,
     pub(super) z_max: f32,
+    /// The highest sample of each block of [`BLOCK_CELLS`]² cells (its corner samples
+    /// included), row-major: a ray that passes over a block above this cannot meet the surface
+    /// there, so the march skips the block instead of stepping through it.
+    block_max: Vec<f32>,
+    block_cols: usize,
 }
+
+/// Cells per edge of a [`Terrain`] block.
+const BLOCK_CELLS: usize = 8;
 
 impl Terrain {
     pub(super) fn new(map: HeightMap) -> Self {
@@ -248,12 +256,55 @@ impl Terrain {
             .heights
             .iter()
             .fold((0.0f64, 0.0f64), |(lo, hi), &h| (lo.min(h), hi.max(h)));
+        let heights: Vec<f32> = map.heights.iter().map(|&h| h as f32).collect();
+        let cells = (map.cols - 1, map.rows - 1);
+        let (bc, br) = (cells.0.div_ceil(BLOCK_CELLS), cells.1.div_ceil(BLOCK_CELLS));
+        let mut block_max = vec![f32::NEG_INFINITY; bc * br];
+        for r in 0..map.rows {
+            for c in 0..map.cols {
+                let h = heights[r * map.cols + c];
+                // A sample is a corner of the cells on both sides of it.
+                for rb in [
+                    r.saturating_sub(1) / BLOCK_CELLS,
+                    r.min(cells.1 - 1) / BLOCK_CELLS,
+                ] {
+                    for cb in [
+                        c.saturating_sub(1) / BLOCK_CELLS,
+                        c.min(cells.0 - 1) / BLOCK_CELLS,
+                    ] {
+                        let m = &mut block_max[rb * bc + cb];
+                        *m = m.max(h);
+                    }
+                }
+            }
+        }
         Self {
-            heights: map.heights.iter().map(|&h| h as f32).collect(),
+            heights,
             map,
             z_min: lo as f32,
             z_max: hi as f32,
+            block_max,
+            block_cols: bc,
         }
+    }
+
+    /// The block under (x, y) (clamped into the map), its highest sample and the x, y bounds of
+    /// its cells.
+    #[inline]
+    fn block_at(&self, x: f32, y: f32) -> (f32, [f32; 2], [f32; 2]) {
+        let m = &self.map;
+        let cell = m.cell_size as f32;
+        let span = BLOCK_CELLS as f32 * cell;
+        let (ox, oy) = (m.origin.x as f32, m.origin.y as f32);
+        let rows = self.block_max.len() / self.block_cols;
+        let bx = (((x - ox) / span).max(0.0) as usize).min(self.block_cols - 1);
+        let by = (((y - oy) / span).max(0.0) as usize).min(rows - 1);
+        let lo = [ox + bx as f32 * span, oy + by as f32 * span];
+        (
+            self.block_max[by * self.block_cols + bx],
+            lo,
+            [lo[0] + span, lo[1] + span],
+        )
     }
 
     /// Bilinear height at (x, y), 0 outside the samples (the plane beyond the map).
@@ -323,45 +374,161 @@ impl Terrain {
         } else if o.z > self.z_max {
             t1 = f32::NEG_INFINITY;
         }
-        let clearance = |t: f32| {
-            let p = o + d * t;
-            p.z - self.height_at(p.x, p.y)
-        };
+        #[inline(always)]
+        fn above(terrain: &Terrain, o: &V3, d: &V3, t: f32) -> f32 {
+            let (x, y, z) = (o.x + d.x * t, o.y + d.y * t, o.z + d.z * t);
+            z - terrain.height_at(x, y)
+        }
+        let clearance = |t: f32| above(self, o, d, t);
         let mut t = t0.max(NEAR_M);
         if t_start > t && t_start < t1 && clearance(t_start) > 0.0 {
             t = t_start;
         }
         if t <= t1 {
-            if clearance(t) <= 0.0 {
+            let mut c_t = clearance(t);
+            if c_t <= 0.0 {
                 return t;
             }
             let horizontal = (d.x * d.x + d.y * d.y).sqrt().max(1e-6);
             let step0 = 0.5 * hm.cell_size as f32 / horizontal;
+            // The smallest advance: past a block's edge without stalling on rounding.
+            let nudge = 1e-3 * step0;
             while t < t1 {
-                let t_next = (t + step0.max(0.02 * t)).min(t1);
-                if clearance(t_next) <= 0.0 {
-                    let (mut a, mut b) = (t, t_next);
-                    for _ in 0..5 {
-                        let mid = 0.5 * (a + b);
-                        if clearance(mid) > 0.0 {
-                            a = mid;
-                        } else {
-                            b = mid;
-                        }
+                // The block ahead of the ray and where the ray leaves it (2D slab exit).
+                let p = o + d * (t + nudge);
+                let (top, lo, hi) = self.block_at(p.x, p.y);
+                let mut exit = t1;
+                for k in 0..2 {
+                    if d[k] > 1e-12 {
+                        exit = exit.min((hi[k] - o[k]) / d[k]);
+                    } else if d[k] < -1e-12 {
+                        exit = exit.min((lo[k] - o[k]) / d[k]);
                     }
-                    return b;
                 }
-                if t_next >= t1 {
-                    break;
+                let exit = exit.max(t + nudge).min(t1);
+                // The ray is lowest over the block at one end of its stretch there.
+                if (o.z + d.z * t).min(o.z + d.z * exit) > top {
+                    t = exit;
+                    c_t = clearance(t);
+                    continue;
                 }
-                t = t_next;
+                while t < exit {
+                    let t_next = (t + step0.max(0.02 * t)).min(exit);
+                    let c_next = clearance(t_next);
+                    if c_next <= 0.0 {
+                        // The crossing by false position: the clearance is smooth within a
+                        // step, so two secant steps on the bracket are as close as five halvings.
+                        let (mut a, mut ca, mut b, mut cb) = (t, c_t, t_next, c_next);
+                        for _ in 0..2 {
+                            let m = a + (b - a) * ca / (ca - cb).max(1e-12);
+                            let cm = clearance(m);
+                            if cm > 0.0 {
+                                (a, ca) = (m, cm);
+                            } else {
+                                (b, cb) = (m, cm);
+                            }
+                        }
+                        return a + (b - a) * ca / (ca - cb).max(1e-12);
+                    }
+                    (t, c_t) = (t_next, c_next);
+                }
             }
         }
-        // Past the samples (or the height range) without a hit: the plane beyond them.
+        // Past the samples (or the height range) without a hit: the plane beyond them, or the
+        // step up to it at the map's edge when the ray leaves the samples below z = 0.
         if plane > t1 {
             plane
+        } else if t1.is_finite() && o.z + d.z * t1 <= 0.0 && t1 >= t0 {
+            t1
         } else {
             f32::INFINITY
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    /// Hills and a ridge on a 101 x 101 map of 2 m cells (features wider than the march's
+    /// steps of half a cell: a crest narrower than a step could always slip between two).
+    fn hills() -> Terrain {
+        let (rows, cols, cell) = (101usize, 101usize, 2.0);
+        let mut heights = Vec::with_capacity(rows * cols);
+        for r in 0..rows {
+            for c in 0..cols {
+                let (x, y) = (c as f64 * cell - 100.0, r as f64 * cell - 100.0);
+                let hill = 12.0 * (-((x - 30.0).powi(2) + (y + 10.0).powi(2)) / 900.0).exp();
+                let ridge = 6.0 * (-(x + y).powi(2) / 50.0).exp();
+                heights.push(hill + ridge + 0.5 * (0.3 * x).sin());
+            }
+        }
+        Terrain::new(HeightMap {
+            origin: Vector2::new(-100.0, -100.0),
+            cell_size: cell,
+            rows,
+            cols,
+            heights,
+        })
+    }
+
+    /// The first crossing by tiny fixed steps: slow and sure.
+    fn reference(t: &Terrain, o: &V3, d: &V3) -> f32 {
+        let mut s = NEAR_M;
+        while s < 400.0 {
+            let p = o + d * s;
+            if p.z <= t.height_at(p.x, p.y) {
+                return s;
+            }
+            s += 0.01;
+        }
+        f32::INFINITY
+    }
+
+    #[test]
+    fn the_block_skipping_march_finds_the_same_terrain_as_a_fine_march() {
+        let t = hills();
+        let mut seed = 99u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as f32 / (1u64 << 31) as f32
+        };
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..400 {
+            let o = V3::new(
+                200.0 * rnd() - 100.0,
+                200.0 * rnd() - 100.0,
+                4.0 + 30.0 * rnd(),
+            );
+            let az = std::f32::consts::TAU * rnd();
+            let el = -0.6 + 0.7 * rnd();
+            let d = V3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+            let (fast, slow) = (t.march(&o, &d, NEAR_M), reference(&t, &o, &d));
+            // How deep the ray goes under the surface within 2 m past its first contact: a ray
+            // that only grazes a crest may pass between two march steps, as it always could.
+            let depth = (0..200)
+                .map(|i| {
+                    let p = o + d * (slow + 0.01 * i as f32);
+                    t.height_at(p.x, p.y) - p.z
+                })
+                .fold(0.0f32, f32::max);
+            if slow.is_finite() && depth > 0.3 {
+                hits += 1;
+                assert!(
+                    (fast - slow).abs() <= 0.05 + 0.01 * slow,
+                    "ray {o:?} {d:?}: march {fast}, reference {slow}"
+                );
+            } else if !slow.is_finite() {
+                misses += 1;
+                assert!(
+                    !fast.is_finite() || fast > 390.0,
+                    "ray {o:?} {d:?}: march {fast}, reference none"
+                );
+            }
+        }
+        assert!(hits > 100 && misses > 20, "{hits} hits, {misses} misses");
     }
 }

@@ -212,6 +212,27 @@ impl Renderer {
         Ok(&self.image)
     }
 
+    /// The terrain depth of pixel (`u`, `v`) between two neighbours at depths `a` and `b`
+    /// (NaN: none there): their mean where they agree to 2 % (the surface is smooth between
+    /// them at that range), no terrain where both miss on a rising ray, else its own march (a
+    /// crest against the sky, or a nearer slope in front of a farther one), from a little short
+    /// of the nearer neighbour: nothing between two neighbouring pixels rises nearer than both.
+    fn between(&self, terrain: &Terrain, cam: &Camera, u: usize, v: usize, a: f32, b: f32) -> f32 {
+        if a.is_finite() && b.is_finite() && (a - b).abs() <= 0.02 * a.min(b) {
+            return 0.5 * (a + b);
+        }
+        let d = cam.c0 + cam.c2 * self.row_b[v] + cam.c1 * self.col_a[u];
+        if a == f32::INFINITY && b == f32::INFINITY && d.z > 0.0 {
+            return f32::INFINITY;
+        }
+        let start = if a.is_finite() && b.is_finite() {
+            0.9 * a.min(b)
+        } else {
+            NEAR_M
+        };
+        terrain.march(&cam.o, &d, start.max(NEAR_M))
+    }
+
     /// Sky and ground for every pixel; resets the depth buffers.
     fn draw_background(&mut self, cam: &Camera) -> opencv::Result<()> {
         let (w, h) = (self.width, self.height);
@@ -227,7 +248,11 @@ impl Renderer {
             // too (both exact when the column is a vertical plane, i.e. without camera roll;
             // the gimbal keeps roll near zero). So each march starts at the previous row's hit;
             // a start found under the surface (roll) marches from scratch.
-            for u in 0..w {
+            //
+            // Only every other column is marched so; a pixel between two marched ones whose
+            // depths agree to 2 % takes their mean (the surface is smooth between them at that
+            // range), and one at an edge (a crest against the sky or a nearer slope) is marched.
+            for u in (0..w).step_by(2) {
                 let mut t_start = NEAR_M;
                 let mut rising_missed = false;
                 for v in (0..h).rev() {
@@ -244,6 +269,19 @@ impl Renderer {
                     } else if d.z > 0.0 {
                         rising_missed = true;
                     }
+                }
+            }
+            // The columns skipped, from their left and right neighbours.
+            for u in (1..w).step_by(2) {
+                for v in 0..h {
+                    let i = v * w + u;
+                    let right = if u + 1 >= w {
+                        f32::NAN
+                    } else {
+                        self.ground_t[i + 1]
+                    };
+                    self.ground_t[i] =
+                        self.between(terrain, cam, u, v, self.ground_t[i - 1], right);
                 }
             }
         }

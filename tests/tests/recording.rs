@@ -275,12 +275,14 @@ fn a_fresh_planner_fed_by_a_replay_plans_the_recorded_trajectories() {
     {
         let t_rec = n.t_start_ns as i64 - offset;
         // The recorded plan made from the same inputs (a plan's origin is its forecast's or
-        // state's, moved by the replay's offset), nearest in time (the two planners' 5 Hz timers
-        // have their own phases); compared where both are defined.
+        // state's, moved by the replay's offset: within 25 ms, two 100 Hz states, because under
+        // load the two planners' ticks can pick neighbouring states of the same forecast),
+        // nearest in time (the two planners' 5 Hz timers have their own phases); compared where
+        // both are defined.
         let origin_rec = n.stamp.t_origin_ns as i64 - offset;
         let Some(o) = orig
             .iter()
-            .filter(|o| (o.stamp.t_origin_ns as i64 - origin_rec).abs() < 2_000_000)
+            .filter(|o| (o.stamp.t_origin_ns as i64 - origin_rec).abs() < 25_000_000)
             .min_by_key(|o| (o.t_start_ns as i64 - t_rec).abs())
             .filter(|o| (o.t_start_ns as i64 - t_rec).abs() < 150_000_000)
         else {

@@ -1,13 +1,15 @@
 //! cinepilot-sim: the simulated PX4-like vehicle, gimbal, actor and the actor's GPS module behind
 //! a MAVLink server (the autopilot link talks to it as to a real flight controller), stepped at
 //! 100 Hz against the wall clock, in the scenario's world (obstacles and terrain from the map),
-//! with ground truth on `sim_truth` and a collision watch.
+//! with ground truth on `sim_truth`, a collision watch, and LiDAR sweeps on `point_scan` when
+//! `lidar.enabled` and the outputs declare it.
 
+use cinepilot_sim::lidar::{Lidar, ScanCounts};
 use cinepilot_sim::mavlink_server::MavlinkServer;
 use cinepilot_sim::modes::FlightMode;
 use cinepilot_sim::params::SimParams;
-use harness::{Control, Cycle, Event, Publisher, Schedule, Setup, Stage, StartError};
-use shared_types::{ActorKind, SimTruth};
+use harness::{Control, Cycle, Event, Exit, Publisher, Schedule, Setup, Stage, StartError};
+use shared_types::{ActorKind, PointScan, SimTruth};
 use std::sync::Arc;
 use std::time::Duration;
 use world::WorldMap;
@@ -26,6 +28,22 @@ struct SimStage {
     next_truth_ns: u64,
     colliding: bool,
     collisions: u64,
+    lidar: Option<LidarOutput>,
+}
+
+/// The LiDAR and its topic. A sweep of the default world costs well under a millisecond
+/// (`benches/lidar.rs`), so it is cast on the loop's thread, in place in the loaned message.
+struct LidarOutput {
+    lidar: Lidar,
+    scans: Publisher<PointScan>,
+    period_ns: u64,
+    next_ns: u64,
+    /// Sweeps published, beams in them, beams that returned.
+    published: u64,
+    beams: u64,
+    returns: u64,
+    /// Sweeps not taken because the sensor was inside the ground or an obstacle.
+    buried: u64,
 }
 
 impl Stage for SimStage {
@@ -52,6 +70,27 @@ impl Stage for SimStage {
             "world ready"
         );
         let world = Arc::new(world);
+        let lidar = match (params.lidar.enabled, ctx.publish_optional::<PointScan>()?) {
+            (true, Some(scans)) => Some(LidarOutput {
+                lidar: Lidar::new(&params.lidar),
+                scans,
+                period_ns: (1e9 / params.lidar.rate_hz) as u64,
+                next_ns: 0,
+                published: 0,
+                beams: 0,
+                returns: 0,
+                buried: 0,
+            }),
+            (true, None) => {
+                tracing::warn!("lidar.enabled but point_scan is not among the sim's outputs");
+                None
+            }
+            (false, Some(_)) => {
+                tracing::warn!("point_scan is declared but lidar.enabled is false: no sweeps");
+                None
+            }
+            (false, None) => None,
+        };
         let ground = Arc::clone(&world);
         let server = MavlinkServer::new(
             server_config,
@@ -69,6 +108,7 @@ impl Stage for SimStage {
             next_truth_ns: 0,
             colliding: false,
             collisions: 0,
+            lidar,
         })
     }
 
@@ -93,6 +133,9 @@ impl Stage for SimStage {
             );
         }
         self.colliding = now_colliding;
+        if let Some(out) = self.lidar.as_mut() {
+            out.sweep(&self.world, &v.pos_enu_m, v.yaw_rad, now, cycle);
+        }
         if now >= self.next_truth_ns {
             self.next_truth_ns = now + self.truth_period_ns;
             let a = sim.actor().state();
@@ -120,6 +163,59 @@ impl Stage for SimStage {
             }
         }
         Control::Continue
+    }
+
+    fn stop(&mut self, _exit: Exit) {
+        let l = self.lidar.as_ref();
+        tracing::info!(
+            collisions = self.collisions,
+            lidar_scans = l.map_or(0, |l| l.published),
+            lidar_beams = l.map_or(0, |l| l.beams),
+            lidar_returns = l.map_or(0, |l| l.returns),
+            lidar_buried = l.map_or(0, |l| l.buried),
+            "sim stopped"
+        );
+    }
+}
+
+impl LidarOutput {
+    /// Publishes a sweep from the drone at `pos_enu_m`, `yaw_rad` when one is due, stamped with
+    /// the loop time `now_ns` the physics was stepped to (the clock of `sim_truth`); the cast
+    /// time goes to the `lidar_cast` series.
+    fn sweep(
+        &mut self,
+        world: &WorldMap,
+        pos_enu_m: &nalgebra::Vector3<f64>,
+        yaw_rad: f64,
+        now_ns: u64,
+        cycle: &mut Cycle<'_>,
+    ) {
+        if now_ns < self.next_ns {
+            return;
+        }
+        self.next_ns = now_ns + self.period_ns;
+        if self.lidar.is_buried(world, pos_enu_m, yaw_rad) {
+            self.buried += 1;
+            return;
+        }
+        let t0 = shared_types::monotonic_ns();
+        let mut counts = ScanCounts::default();
+        let lidar = &mut self.lidar;
+        let sent = self.scans.send_with(now_ns, |m| {
+            counts = lidar.scan_into(world, pos_enu_m, yaw_rad, m);
+        });
+        cycle
+            .recorder
+            .series("lidar_cast")
+            .record_ns(shared_types::monotonic_ns() - t0);
+        match sent {
+            Ok(()) => {
+                self.published += 1;
+                self.beams += counts.beams as u64;
+                self.returns += counts.returns as u64;
+            }
+            Err(e) => tracing::warn!("cannot publish a point scan: {e}"),
+        }
     }
 }
 

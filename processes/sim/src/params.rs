@@ -1,11 +1,12 @@
 //! The simulator process's params in the system TOML (`[sim.params]`): where its MAVLink
-//! server listens and whom it sends to, its system ids, how often it publishes ground truth, and
-//! the simulated world.
+//! server listens and whom it sends to, its system ids, how often it publishes ground truth,
+//! the simulated world and the LiDAR on the drone.
 
 use rt_config::ParamError;
 use serde::Deserialize;
 use std::net::SocketAddr;
 
+use crate::lidar::LidarConfig;
 use crate::mavlink_server::{ServerConfig, ServerSigning};
 use crate::SimConfig;
 
@@ -42,6 +43,9 @@ pub struct SimParams {
     /// MAVLink 2 signing, as a flight controller and a GPS module provisioned with keys do.
     #[serde(default)]
     pub signing: SimSigning,
+    /// The LiDAR on the drone (`point_scan`); off unless `enabled`.
+    #[serde(default)]
+    pub lidar: LidarConfig,
 }
 
 /// `[sim.params.signing]`: the keys of the simulated flight controller and of the actor's GPS
@@ -87,6 +91,7 @@ impl SimParams {
             v.parse()
                 .map_err(|e| ParamError::new(key, format!("'{v}' is not an address:port: {e}")))
         };
+        self.lidar.validate()?;
         if !(self.truth_rate_hz.is_finite()
             && self.truth_rate_hz > 0.0
             && self.truth_rate_hz <= 1000.0)
@@ -182,5 +187,7 @@ mod tests {
         assert_eq!(p.server_config().unwrap_err().key, "bind");
         let p: SimParams = toml::from_str("actor_gps_system_id = 1").unwrap();
         assert_eq!(p.server_config().unwrap_err().key, "actor_gps_system_id");
+        let p: SimParams = toml::from_str("[lidar]\nmax_range_m = -1").unwrap();
+        assert_eq!(p.server_config().unwrap_err().key, "lidar.max_range_m");
     }
 }

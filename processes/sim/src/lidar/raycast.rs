@@ -337,12 +337,17 @@ mod tests {
         let mut n = noise();
         let mut hits = 0;
         for _ in 0..2000 {
-            let r = ray([8.0 * n(), 8.0 * n(), 2.0 + 8.0 * n()], [n(), n(), n()]);
+            // From around the primitives towards their middle, so that most beams hit.
+            let o = [8.0 * n(), 8.0 * n(), 2.0 + 8.0 * n()];
+            let r = ray(
+                o,
+                [2.0 * n() - o[0], 2.0 * n() - o[1], 2.0 + 2.0 * n() - o[2]],
+            );
             for p in &prims {
                 let far = r.at(20.0);
                 match primitive_entry(p, &r, 20.0) {
                     None => assert!(!p.segment_intersects(&r.origin, &far), "{p:?}"),
-                    Some(t) if t == 0.0 => assert!(p.contains(&r.origin)),
+                    Some(0.0) => assert!(p.contains(&r.origin)),
                     Some(t) => {
                         hits += 1;
                         assert!(p.signed_distance(&r.at(t)).abs() < 1e-9, "{p:?}");
@@ -351,7 +356,7 @@ mod tests {
                 }
             }
         }
-        assert!(hits > 200, "{hits}");
+        assert!(hits > 2000, "{hits}");
     }
 
     #[test]

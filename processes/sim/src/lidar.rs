@@ -24,6 +24,10 @@ use self::raycast::Ray;
 
 /// [m] a noisy return is never closer than this (a beam must be a non-zero vector).
 pub const MIN_RANGE_M: f64 = 0.01;
+/// [m] the sensor is never lower than this above the ground: the simulated vehicle rests with
+/// its position on the ground, where a real one stands on its landing gear with the sensor
+/// above it, so a drone on the ground still scans (the mapper can start before take-off).
+pub const MIN_SENSOR_HEIGHT_M: f64 = 0.1;
 
 /// `[sim.params.lidar]`: the sensor's rows, sweep, range, noise and mount.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -206,18 +210,20 @@ impl Lidar {
         &self.config
     }
 
-    /// [m] the sensor's position, ENU, on a drone at `pos_enu_m` heading `yaw_rad`.
-    pub fn origin(&self, pos_enu_m: &Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
+    /// [m] the sensor's position, ENU, on a drone at `pos_enu_m` heading `yaw_rad`: the mount
+    /// offset turned by the yaw, at least [`MIN_SENSOR_HEIGHT_M`] above the ground.
+    pub fn origin(&self, world: &WorldMap, pos_enu_m: &Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
         let [f, l, u] = self.config.mount_offset_m;
         let (s, c) = yaw_rad.sin_cos();
-        pos_enu_m + Vector3::new(c * f - s * l, s * f + c * l, u)
+        let mut p = pos_enu_m + Vector3::new(c * f - s * l, s * f + c * l, u);
+        p.z = p.z.max(world.ground(p.x, p.y) + MIN_SENSOR_HEIGHT_M);
+        p
     }
 
-    /// Whether the sensor is below the ground or inside an obstacle (the drone standing on the
-    /// ground with the sensor under its skids, or crashed): its sweep would be nothing but
-    /// zero-range returns, so the simulator does not publish it.
+    /// Whether the sensor is inside an obstacle (the drone crashed into it): its sweep would be
+    /// nothing but zero-range returns, so the simulator does not publish it.
     pub fn is_buried(&self, world: &WorldMap, pos_enu_m: &Vector3<f64>, yaw_rad: f64) -> bool {
-        raycast::inside_solid(world, &self.origin(pos_enu_m, yaw_rad))
+        raycast::inside_solid(world, &self.origin(world, pos_enu_m, yaw_rad))
     }
 
     /// Casts one sweep from a drone at `pos_enu_m` heading `yaw_rad` into `out` (all but its
@@ -229,7 +235,7 @@ impl Lidar {
         yaw_rad: f64,
         out: &mut PointScan,
     ) -> ScanCounts {
-        let origin = self.origin(pos_enu_m, yaw_rad);
+        let origin = self.origin(world, pos_enu_m, yaw_rad);
         let max_m = self.config.max_range_m;
         let sigma = self.config.range_noise_std_m;
         let (sy, cy) = yaw_rad.sin_cos();
@@ -375,6 +381,21 @@ mod tests {
                 "{b:?} {expected}"
             );
         }
+    }
+
+    #[test]
+    fn a_drone_standing_on_the_ground_scans_from_above_it_and_one_in_a_box_is_blind() {
+        let world = WorldMap {
+            primitives: vec![boxed([10.0, 0.0, 2.0], [1.0, 1.0, 2.0])],
+            ..WorldMap::default()
+        };
+        let mut lidar = Lidar::new(&LidarConfig::default());
+        let on_ground = Vector3::new(0.0, 0.0, 0.0);
+        assert!(!lidar.is_buried(&world, &on_ground, 0.0));
+        let scan = scan_of(&mut lidar, &world, [0.0, 0.0, 0.0], 0.0);
+        assert_eq!(scan.origin_enu_m, [0.0, 0.0, MIN_SENSOR_HEIGHT_M]);
+        scan.validate().unwrap();
+        assert!(lidar.is_buried(&world, &Vector3::new(10.0, 0.0, 1.0), 0.0));
     }
 
     #[test]

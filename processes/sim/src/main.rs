@@ -42,7 +42,7 @@ struct LidarOutput {
     published: u64,
     beams: u64,
     returns: u64,
-    /// Sweeps not taken because the sensor was inside the ground or an obstacle.
+    /// Sweeps not taken because the sensor was inside an obstacle.
     buried: u64,
 }
 

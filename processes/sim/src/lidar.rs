@@ -296,14 +296,21 @@ mod tests {
         })
     }
 
+    /// `beams` rows from `lo_deg` to `hi_deg`, the rest by default.
+    fn rows(beams: u32, lo_deg: f64, hi_deg: f64) -> LidarConfig {
+        LidarConfig {
+            beams,
+            min_elevation_deg: lo_deg,
+            max_elevation_deg: hi_deg,
+            ..LidarConfig::default()
+        }
+    }
+
     /// Three rows at -10, 0, +10 degrees, 20 m range: from 5 m up the ground is out of reach.
     fn three_rows() -> LidarConfig {
         LidarConfig {
-            beams: 3,
-            min_elevation_deg: -10.0,
-            max_elevation_deg: 10.0,
             max_range_m: 20.0,
-            ..LidarConfig::default()
+            ..rows(3, -10.0, 10.0)
         }
     }
 
@@ -336,13 +343,7 @@ mod tests {
 
     #[test]
     fn downward_beams_hit_flat_ground_at_the_range_of_the_height() {
-        let config = LidarConfig {
-            beams: 1,
-            min_elevation_deg: -30.0,
-            max_elevation_deg: -30.0,
-            ..LidarConfig::default()
-        };
-        let mut lidar = Lidar::new(&config);
+        let mut lidar = Lidar::new(&rows(1, -30.0, -30.0));
         let scan = scan_of(&mut lidar, &WorldMap::default(), [3.0, -2.0, 5.1], 0.3);
         assert_eq!(scan.n, 360);
         for (b, returned) in beams(&scan) {
@@ -364,13 +365,7 @@ mod tests {
             }),
             ..WorldMap::default()
         };
-        let config = LidarConfig {
-            beams: 2,
-            min_elevation_deg: -60.0,
-            max_elevation_deg: -30.0,
-            ..LidarConfig::default()
-        };
-        let mut lidar = Lidar::new(&config);
+        let mut lidar = Lidar::new(&rows(2, -60.0, -30.0));
         let scan = scan_of(&mut lidar, &world, [4.0, 1.0, 8.1], -1.0);
         let o = Vector3::from(scan.origin_enu_m);
         for (b, returned) in beams(&scan) {

@@ -76,7 +76,7 @@ fn box_signed_distance(local: Vector3<f64>, half: Vector3<f64>) -> f64 {
 
 /// Clips the segment `a + s (b - a)`, s in [0, 1], to the slab `lo <= x <= hi` along one axis;
 /// narrows `[s0, s1]` and returns false when the clipped segment is empty.
-fn clip_slab(a: f64, d: f64, lo: f64, hi: f64, s0: &mut f64, s1: &mut f64) -> bool {
+pub fn clip_slab(a: f64, d: f64, lo: f64, hi: f64, s0: &mut f64, s1: &mut f64) -> bool {
     if d.abs() < 1e-300 {
         return a >= lo && a <= hi;
     }

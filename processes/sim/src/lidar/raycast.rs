@@ -14,7 +14,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use world::cloud::PointCloudObstacle;
-use world::geometry::Primitive;
+use world::geometry::{clip_slab, Primitive};
 use world::map::heightmap::HeightMap;
 use world::WorldMap;
 
@@ -120,20 +120,6 @@ fn box_entry(a: Vector3<f64>, d: Vector3<f64>, half: &Vector3<f64>, limit_m: f64
     (0..3)
         .all(|k| clip_slab(a[k], d[k], -half[k], half[k], &mut t0, &mut t1))
         .then_some(t0)
-}
-
-/// Narrows `[t0, t1]` to where `a + t d` lies in `[lo, hi]`; false when that is empty.
-fn clip_slab(a: f64, d: f64, lo: f64, hi: f64, t0: &mut f64, t1: &mut f64) -> bool {
-    if d.abs() < 1e-300 {
-        return a >= lo && a <= hi;
-    }
-    let (mut ta, mut tb) = ((lo - a) / d, (hi - a) / d);
-    if ta > tb {
-        std::mem::swap(&mut ta, &mut tb);
-    }
-    *t0 = t0.max(ta);
-    *t1 = t1.min(tb);
-    *t0 <= *t1
 }
 
 /// [m] where the ray meets the ground within `[0, limit_m]`: the height map's patches where it
@@ -290,8 +276,6 @@ pub fn cloud_entry(cloud: &PointCloudObstacle, ray: &Ray, limit_m: f64) -> Optio
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::UnitQuaternion;
-    use world::geometry::{AxisAlignedBox, OrientedBox, Sphere, VerticalCylinder};
 
     fn ray(o: [f64; 3], d: [f64; 3]) -> Ray {
         Ray {
@@ -313,27 +297,17 @@ mod tests {
 
     #[test]
     fn every_primitive_is_entered_where_the_segment_test_first_touches_it() {
-        let prims = [
-            Primitive::Sphere(Sphere {
-                center: Vector3::new(1.0, 2.0, 3.0),
-                radius: 1.5,
-            }),
-            Primitive::Box(AxisAlignedBox {
-                center: Vector3::new(-1.0, 0.5, 2.0),
-                half_extents: Vector3::new(1.0, 2.0, 0.5),
-            }),
-            Primitive::OrientedBox(OrientedBox {
-                center: Vector3::new(0.5, -1.0, 1.0),
-                half_extents: Vector3::new(2.0, 0.5, 1.0),
-                rotation: UnitQuaternion::from_euler_angles(0.2, -0.3, 0.7),
-            }),
-            Primitive::Cylinder(VerticalCylinder {
-                center_xy: Vector2::new(2.0, -1.0),
-                radius: 0.8,
-                z_min: 0.0,
-                z_max: 4.0,
-            }),
-        ];
+        let spec: world::MapSpec = serde_json::from_str(
+            r#"{"bounds":{"min":[-10,-10,0],"max":[10,10,10]},"voxel_size_m":0.5,"primitives":[
+            {"type":"sphere","center":[1,2,3],"radius":1.5},
+            {"type":"box","center":[-1,0.5,2],"half_extents":[1,2,0.5]},
+            {"type":"oriented_box","center":[0.5,-1,1],"half_extents":[2,0.5,1],"quaternion_wxyz":[0.9,0.2,-0.3,0.25]},
+            {"type":"cylinder","center_xy":[2,-1],"radius":0.8,"z_min":0,"z_max":4}]}"#,
+        )
+        .unwrap();
+        let prims = WorldMap::from_spec(&spec, std::path::Path::new("x.json"))
+            .unwrap()
+            .primitives;
         let mut n = noise();
         let mut hits = 0;
         for _ in 0..2000 {

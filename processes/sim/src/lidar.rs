@@ -11,6 +11,7 @@
 //! actor's forecast before mapping.
 
 pub mod raycast;
+pub mod worker;
 
 use nalgebra::Vector3;
 use rand::{rngs::StdRng, Rng, SeedableRng};

@@ -4,7 +4,8 @@
 //! with ground truth on `sim_truth`, a collision watch, and LiDAR sweeps on `point_scan` when
 //! `lidar.enabled` and the outputs declare it.
 
-use cinepilot_sim::lidar::{Lidar, ScanCounts};
+use cinepilot_sim::lidar::worker::LidarWorker;
+use cinepilot_sim::lidar::Lidar;
 use cinepilot_sim::mavlink_server::MavlinkServer;
 use cinepilot_sim::modes::FlightMode;
 use cinepilot_sim::params::SimParams;
@@ -31,10 +32,9 @@ struct SimStage {
     lidar: Option<LidarOutput>,
 }
 
-/// The LiDAR and its topic. A sweep of the default world costs well under a millisecond
-/// (`benches/lidar.rs`), so it is cast on the loop's thread, in place in the loaned message.
+/// The LiDAR, cast on its worker thread, and its topic, published from the loop.
 struct LidarOutput {
-    lidar: Lidar,
+    worker: LidarWorker,
     scans: Publisher<PointScan>,
     period_ns: u64,
     next_ns: u64,
@@ -72,7 +72,8 @@ impl Stage for SimStage {
         let world = Arc::new(world);
         let lidar = match (params.lidar.enabled, ctx.publish_optional::<PointScan>()?) {
             (true, Some(scans)) => Some(LidarOutput {
-                lidar: Lidar::new(&params.lidar),
+                worker: LidarWorker::spawn(Lidar::new(&params.lidar), Arc::clone(&world))
+                    .map_err(StartError::startup)?,
                 scans,
                 period_ns: (1e9 / params.lidar.rate_hz) as u64,
                 next_ns: 0,
@@ -134,7 +135,7 @@ impl Stage for SimStage {
         }
         self.colliding = now_colliding;
         if let Some(out) = self.lidar.as_mut() {
-            out.sweep(&self.world, &v.pos_enu_m, v.yaw_rad, now, cycle);
+            out.sweep(&v.pos_enu_m, v.yaw_rad, now, cycle);
         }
         if now >= self.next_truth_ns {
             self.next_truth_ns = now + self.truth_period_ns;
@@ -179,42 +180,35 @@ impl Stage for SimStage {
 }
 
 impl LidarOutput {
-    /// Publishes a sweep from the drone at `pos_enu_m`, `yaw_rad` when one is due, stamped with
-    /// the loop time `now_ns` the physics was stepped to (the clock of `sim_truth`); the cast
-    /// time goes to the `lidar_cast` series.
+    /// Publishes the sweep the worker finished, if any, stamped with the loop time of its pose
+    /// (the clock of `sim_truth`), its cast time into the `lidar_cast` series; then, when a
+    /// sweep is due and the worker is free, hands it the drone's pose `pos_enu_m`, `yaw_rad`
+    /// at `now_ns`, the time the physics was just stepped to.
     fn sweep(
         &mut self,
-        world: &WorldMap,
         pos_enu_m: &nalgebra::Vector3<f64>,
         yaw_rad: f64,
         now_ns: u64,
         cycle: &mut Cycle<'_>,
     ) {
-        if now_ns < self.next_ns {
-            return;
-        }
-        self.next_ns = now_ns + self.period_ns;
-        if self.lidar.is_buried(world, pos_enu_m, yaw_rad) {
-            self.buried += 1;
-            return;
-        }
-        let t0 = shared_types::monotonic_ns();
-        let mut counts = ScanCounts::default();
-        let lidar = &mut self.lidar;
-        let sent = self.scans.send_with(now_ns, |m| {
-            counts = lidar.scan_into(world, pos_enu_m, yaw_rad, m);
-        });
-        cycle
-            .recorder
-            .series("lidar_cast")
-            .record_ns(shared_types::monotonic_ns() - t0);
-        match sent {
-            Ok(()) => {
-                self.published += 1;
-                self.beams += counts.beams as u64;
-                self.returns += counts.returns as u64;
+        if let Some(done) = self.worker.poll() {
+            cycle.recorder.series("lidar_cast").record_ns(done.cast_ns);
+            if done.buried {
+                self.buried += 1;
+            } else {
+                match self.scans.send_with(done.t_ns, |m| *m = *done.scan) {
+                    Ok(()) => {
+                        self.published += 1;
+                        self.beams += done.counts.beams as u64;
+                        self.returns += done.counts.returns as u64;
+                    }
+                    Err(e) => tracing::warn!("cannot publish a point scan: {e}"),
+                }
             }
-            Err(e) => tracing::warn!("cannot publish a point scan: {e}"),
+            self.worker.give_back(done.scan);
+        }
+        if now_ns >= self.next_ns && self.worker.request(pos_enu_m, yaw_rad, now_ns) {
+            self.next_ns = now_ns + self.period_ns;
         }
     }
 }

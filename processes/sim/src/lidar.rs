@@ -10,6 +10,7 @@
 //! is the static one, as a real system's would be once it removes the returns around the
 //! actor's forecast before mapping.
 
+mod cloud_cache;
 pub mod raycast;
 pub mod worker;
 
@@ -174,6 +175,7 @@ pub struct Lidar {
     rows: Vec<(f64, f64)>,
     columns: Vec<(f64, f64)>,
     rng: StdRng,
+    cache: raycast::CloudCache,
 }
 
 impl Lidar {
@@ -204,6 +206,7 @@ impl Lidar {
             rows,
             columns,
             rng: StdRng::seed_from_u64(config.seed),
+            cache: raycast::CloudCache::default(),
         }
     }
 
@@ -251,10 +254,11 @@ impl Lidar {
             })
         });
         for ((beam, returned), dir) in slots.zip(dirs) {
-            let range = raycast::cast(world, &Ray { origin, dir }, max_m).map(|t| {
-                let noise: f64 = self.rng.sample(StandardNormal);
-                (t + sigma * noise).clamp(MIN_RANGE_M, max_m)
-            });
+            let range =
+                raycast::cast(world, &Ray { origin, dir }, max_m, &mut self.cache).map(|t| {
+                    let noise: f64 = self.rng.sample(StandardNormal);
+                    (t + sigma * noise).clamp(MIN_RANGE_M, max_m)
+                });
             *returned = u8::from(range.is_some());
             let v = dir * range.unwrap_or(max_m);
             *beam = [v.x as f32, v.y as f32, v.z as f32];

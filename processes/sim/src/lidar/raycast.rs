@@ -10,10 +10,13 @@
 //! - Point-cloud obstacles (balls of half the map's voxel, [`world::cloud`]) have no closed
 //!   form: the ray is sphere-traced on their distance and stops within [`TRACE_HIT_M`] in front
 //!   of a ball, or gives up after [`MAX_TRACE_STEPS`] (a beam grazing many balls then sees
-//!   through them). Approximate.
+//!   through them), its long steps from a cache of distances ([`CloudCache`]). Approximate.
 
 use nalgebra::{Vector2, Vector3};
+use std::sync::Arc;
 use world::cloud::PointCloudObstacle;
+
+pub use super::cloud_cache::CloudCache;
 use world::geometry::{clip_slab, Primitive};
 use world::map::heightmap::HeightMap;
 use world::WorldMap;
@@ -22,6 +25,8 @@ use world::WorldMap;
 pub const TRACE_HIT_M: f64 = 0.005;
 /// Most sphere-tracing steps per beam through a point cloud.
 pub const MAX_TRACE_STEPS: usize = 256;
+/// [m] sphere tracing steps by the cached lower bound when it is longer than this.
+pub const CACHED_STEP_M: f64 = 0.5;
 
 /// A half-line `origin + t dir`, `dir` a unit vector, `t` in metres.
 #[derive(Debug, Clone, Copy)]
@@ -38,7 +43,8 @@ impl Ray {
 
 /// [m] distance along `ray` to the first surface of `world` within `max_range_m`, or `None`
 /// when the beam sees through. 0 when the origin is inside a solid (see [`inside_solid`]).
-pub fn cast(world: &WorldMap, ray: &Ray, max_range_m: f64) -> Option<f64> {
+/// `cache` speeds up sphere tracing through the world's point clouds.
+pub fn cast(world: &WorldMap, ray: &Ray, max_range_m: f64, cache: &mut CloudCache) -> Option<f64> {
     let mut hit: Option<f64> = None;
     let limit = |hit: Option<f64>| hit.unwrap_or(max_range_m);
     for p in &world.primitives {
@@ -51,8 +57,8 @@ pub fn cast(world: &WorldMap, ray: &Ray, max_range_m: f64) -> Option<f64> {
     }
     if let Some(t) = world
         .clouds
-        .as_deref()
-        .and_then(|c| cloud_entry(c, ray, limit(hit)))
+        .as_ref()
+        .and_then(|c| cloud_entry(c, ray, limit(hit), cache))
     {
         hit = Some(t);
     }
@@ -257,11 +263,23 @@ fn patch_entry(hm: &HeightMap, c: usize, r: usize, ray: &Ray, ta: f64, tb: f64) 
 }
 
 /// [m] where sphere tracing on the cloud's distance comes within [`TRACE_HIT_M`] of a ball,
-/// within `limit_m`.
-pub fn cloud_entry(cloud: &PointCloudObstacle, ray: &Ray, limit_m: f64) -> Option<f64> {
+/// within `limit_m`; steps from `cache` where it bounds the distance by more than
+/// [`CACHED_STEP_M`], from the cloud itself nearer.
+pub fn cloud_entry(
+    cloud: &Arc<PointCloudObstacle>,
+    ray: &Ray,
+    limit_m: f64,
+    cache: &mut CloudCache,
+) -> Option<f64> {
     let mut t = 0.0;
     for _ in 0..MAX_TRACE_STEPS {
-        let d = cloud.distance(&ray.at(t));
+        let p = ray.at(t);
+        let bound = cache.lower_bound(cloud, &p);
+        let d = if bound > CACHED_STEP_M {
+            bound
+        } else {
+            cloud.distance(&p)
+        };
         if d < TRACE_HIT_M {
             return Some(t);
         }
@@ -367,5 +385,42 @@ mod tests {
             }
         }
         assert!(on_map > 300, "{on_map}");
+    }
+
+    #[test]
+    fn a_beam_through_a_point_cloud_stops_at_its_first_ball_and_never_behind_it() {
+        // A wall of balls 0.2 m apart in the plane x = 6, and a loose cluster before it.
+        let mut points: Vec<Vector3<f64>> = (-20..=20)
+            .flat_map(|i| (0..=30).map(move |k| Vector3::new(6.0, 0.2 * i as f64, 0.2 * k as f64)))
+            .collect();
+        let mut n = noise();
+        points.extend((0..40).map(|_| Vector3::new(3.0 + n(), 2.0 * n(), 3.0 + 2.0 * n())));
+        let radius = 0.15;
+        let cloud = Arc::new(PointCloudObstacle::new(points.clone(), radius));
+        let mut cache = CloudCache::default();
+        let (mut hits, mut close) = (0, 0);
+        for _ in 0..600 {
+            let r = ray([0.0, 0.0, 3.0], [1.0, 0.8 * n(), 0.8 * n()]);
+            let exact = points
+                .iter()
+                .filter_map(|c| {
+                    let ball = Primitive::Sphere(world::geometry::Sphere { center: *c, radius });
+                    primitive_entry(&ball, &r, 20.0)
+                })
+                .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t))));
+            let traced = cloud_entry(&cloud, &r, 20.0, &mut cache);
+            if let Some(t) = traced {
+                assert!(exact.is_some_and(|e| t <= e + 1e-9) || exact.is_none());
+                assert!(cloud.distance(&r.at(t)) < TRACE_HIT_M);
+            }
+            if let Some(e) = exact {
+                hits += 1;
+                close += usize::from(traced.is_some_and(|t| (t - e).abs() < 0.05));
+            }
+        }
+        assert!(
+            hits > 300 && close as f64 > 0.95 * hits as f64,
+            "{close} of {hits}"
+        );
     }
 }

@@ -1,5 +1,5 @@
 //! The LiDAR on a thread of its own: a sweep costs about 0.5 ms in the default world but about
-//! 2 ms over a height map and far more through point clouds (`benches/lidar.rs`), and the
+//! 2 ms over a height map and 17 ms through a room of cloud points (`benches/lidar.rs`), and the
 //! physics loop must not wait for it. The loop hands the worker a pose; the worker casts into
 //! the one scan buffer and hands it back; the loop publishes it (its publisher lives on the
 //! loop's thread) and returns the buffer with the next pose. One sweep is in flight at a time:

@@ -32,7 +32,9 @@ struct SimStage {
     lidar: Option<LidarOutput>,
 }
 
-/// The LiDAR, cast on its worker thread, and its topic, published from the loop.
+/// The LiDAR, cast on its worker thread, and its topic, published from the loop. The worker is
+/// spawned in `new`, before the real-time settings apply to the loop's thread, so it runs at
+/// normal priority, below the loop.
 struct LidarOutput {
     worker: LidarWorker,
     scans: Publisher<PointScan>,

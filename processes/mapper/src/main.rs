@@ -31,6 +31,8 @@ struct MapperStage {
     sent_set: HashSet<[u32; 3]>,
     refresh_cursor: usize,
     seeded: bool,
+    /// Stamp of the last sweep integrated.
+    last_scan_ns: Option<u64>,
     counters: Counters,
     last_report: Instant,
 }
@@ -38,6 +40,8 @@ struct MapperStage {
 #[derive(Debug, Default)]
 struct Counters {
     scans: u64,
+    /// Sweeps that came sooner than `max_rate_hz` allows.
+    skipped: u64,
     refused: u64,
     blocks_sent: u64,
     refreshed: u64,
@@ -72,6 +76,7 @@ impl Stage for MapperStage {
             sent_set: HashSet::new(),
             refresh_cursor: 0,
             seeded: false,
+            last_scan_ns: None,
             counters: Counters::default(),
             last_report: Instant::now(),
         })
@@ -91,6 +96,7 @@ impl Stage for MapperStage {
             let s = self.mapper.stats();
             tracing::info!(
                 scans = self.counters.scans,
+                skipped = self.counters.skipped,
                 refused = self.counters.refused,
                 known_voxels = s.known_voxels,
                 occupied_voxels = s.occupied_voxels,
@@ -142,6 +148,17 @@ fn latest(scans: &Input<PointScan>) -> Option<Box<PointScan>> {
 
 impl MapperStage {
     fn on_scan(&mut self, scan: &PointScan, cycle: &mut Cycle<'_>) {
+        let t = scan.stamp.t_origin_ns;
+        let min_gap_ns = (1e9 / self.params.max_rate_hz) as u64;
+        // A little slack, so a 10 Hz sensor under a 5 Hz limit is taken every other sweep.
+        if self
+            .last_scan_ns
+            .is_some_and(|last| t.saturating_sub(last) + min_gap_ns / 10 < min_gap_ns)
+        {
+            self.counters.skipped += 1;
+            return;
+        }
+        self.last_scan_ns = Some(t);
         let origin = Vector3::from(scan.origin_enu_m);
         let n = scan.n as usize;
         let (mut points, mut open) = (Vec::with_capacity(n), Vec::new());

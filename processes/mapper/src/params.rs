@@ -35,6 +35,11 @@ pub struct MapperParams {
     /// [m] the sphere around the sensor's first position taken as free (the drone stands in it).
     #[serde(default = "default_seed")]
     pub seed_free_radius_m: f64,
+    /// [Hz] the most sweeps integrated a second: a sweep sooner than this after the last one is
+    /// skipped (counted), so a fast sensor cannot make the map a backlog (the planner replans at
+    /// 5 Hz).
+    #[serde(default = "default_rate")]
+    pub max_rate_hz: f64,
     /// Blocks already sent that each scan sends again, in turn, so that a planner that started
     /// late or missed a message converges (0: none).
     #[serde(default = "default_refresh")]
@@ -50,6 +55,9 @@ fn default_truncation() -> f64 {
 }
 fn default_range() -> f64 {
     30.0
+}
+fn default_rate() -> f64 {
+    5.0
 }
 fn default_seed() -> f64 {
     1.5
@@ -93,6 +101,7 @@ impl rt_config::Params for MapperParams {
         check("truncation_m", self.truncation_m, 0.05, 100.0)?;
         check("max_range_m", self.max_range_m, 0.5, 1_000.0)?;
         check("seed_free_radius_m", self.seed_free_radius_m, 0.0, 50.0)?;
+        check("max_rate_hz", self.max_rate_hz, 0.1, 100.0)?;
         if self.refresh_blocks_per_scan > 4096 {
             return Err(ParamError::new(
                 "refresh_blocks_per_scan",

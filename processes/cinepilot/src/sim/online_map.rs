@@ -49,6 +49,17 @@ pub fn apply(cfg: &mut toml::Table, out_dir: &Path) -> Result<f64, String> {
         outputs.push("point_scan".into());
     }
     set(cfg, &["sim", "params", "lidar", "enabled"], true.into());
+    // 20 m: twice what the planner's 10 s horizon needs at a walker's pace, and the TSDF's
+    // cost grows with the cube of it. A scenario's own `[sim.params.lidar]` wins.
+    let has_range = cfg
+        .get("sim")
+        .and_then(|s| s.get("params"))
+        .and_then(|p| p.get("lidar"))
+        .and_then(|l| l.get("max_range_m"))
+        .is_some();
+    if !has_range {
+        set(cfg, &["sim", "params", "lidar", "max_range_m"], 20.0.into());
+    }
     let range = cfg
         .get("sim")
         .and_then(|s| s.get("params"))

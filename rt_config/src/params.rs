@@ -23,6 +23,15 @@ impl ParamError {
             why: why.into(),
         }
     }
+
+    /// `Err` naming `key` unless `v` is a finite number within `lo..=hi`.
+    pub fn check_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ParamError> {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(ParamError::new(key, format!("{v} is outside {lo}..={hi}")))
+        }
+    }
 }
 
 /// A process's own settings, as its library types them.

@@ -135,13 +135,7 @@ impl LocaliserParams {
 
 impl rt_config::Params for LocaliserParams {
     fn validate(&self) -> Result<(), ParamError> {
-        let check = |key: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(ParamError::new(key, format!("{v} is outside {lo}..={hi}")))
-            }
-        };
+        let check = ParamError::check_range;
         check("vertical_fov_deg", self.vertical_fov_deg, 1.0, 170.0)?;
         if let Some(k) = &self.intrinsics {
             check("intrinsics.fx", k.fx, 1.0, 1e6)?;

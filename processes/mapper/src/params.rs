@@ -90,13 +90,7 @@ impl MapperParams {
 
 impl rt_config::Params for MapperParams {
     fn validate(&self) -> Result<(), ParamError> {
-        let check = |key: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(ParamError::new(key, format!("{v} is outside {lo}..={hi}")))
-            }
-        };
+        let check = ParamError::check_range;
         check("voxel_size_m", self.voxel_size_m, 0.01, 10.0)?;
         check("truncation_m", self.truncation_m, 0.05, 100.0)?;
         check("max_range_m", self.max_range_m, 0.5, 1_000.0)?;

@@ -33,8 +33,7 @@ fn the_default_scenario_is_filmed_on_a_map_learnt_in_flight_without_collision() 
     let planner_log = std::fs::read_to_string(dir.path().join("logs/planner.log")).unwrap();
     let applied = planner_log
         .lines()
-        .filter(|l| l.contains("map updates applied"))
-        .last()
+        .rfind(|l| l.contains("map updates applied"))
         .unwrap_or_else(|| panic!("no map update applied: {planner_log}"))
         .to_string();
     assert!(applied.contains("refused=0"), "{applied}");

@@ -25,6 +25,17 @@ fn graph_check_passes_on_the_sim_and_drone_profiles() {
 }
 
 #[test]
+fn the_shipped_vision_latency_bench_configuration_loads_and_its_graph_checks() {
+    let path = format!(
+        "{}/../processes/tracker/bench/vision_latency.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let (code, out, err) = run("cinepilot", &["graph", "--check", "--config", &path]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("graph ok: 4 processes"), "{out}");
+}
+
+#[test]
 fn graph_prints_who_publishes_and_who_reads_each_topic_and_writes_graphviz() {
     let (code, out, err) = run("cinepilot", &["graph", "--profile", "sim"]);
     assert_eq!(code, 0, "{err}");

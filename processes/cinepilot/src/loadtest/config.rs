@@ -47,7 +47,11 @@ pub fn base(profile: Profile, cores: usize, rt_from: Option<&str>) -> Result<Str
             continue;
         }
         if let Some(v) = value.as_table() {
-            merge(&mut cfg, &[section.as_str()], v);
+            // The real-time settings are the profile's (the drone's below, none for sim), not
+            // the bench's.
+            let mut v = v.clone();
+            v.remove("rt");
+            merge(&mut cfg, &[section.as_str()], &v);
         }
     }
     // The camera's source is replaced, not merged: the sim view's keys mean nothing to the

@@ -18,6 +18,7 @@ pub mod map_score;
 pub mod online_map;
 pub mod record;
 pub mod report;
+mod report_text;
 pub mod run;
 pub mod segments;
 pub mod vision_score;

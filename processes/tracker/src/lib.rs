@@ -27,10 +27,7 @@ pub fn gimbal_command(pd: &mut GimbalPd, state: &TrackState, t_ns: u64) -> (f32,
         }
         return (0.0, 0.0, true);
     }
-    match pd.update(state.err_x, state.err_y, t_ns) {
-        Some(r) => (r.yaw as f32, r.pitch as f32, false),
-        None => (0.0, 0.0, true),
-    }
+    pd.command(state.err_x, state.err_y, t_ns)
 }
 
 #[cfg(test)]

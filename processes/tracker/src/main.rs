@@ -3,9 +3,7 @@
 //! With `actor_in_view` read, a lost track makes the gimbal search around the forecast.
 
 use cinepilot_tracker::search::search_command;
-use cinepilot_tracker::{
-    gimbal_command, GimbalPd, PdParams, Search, Target, TargetTracker, TrackerParams,
-};
+use cinepilot_tracker::{gimbal_command, GimbalPd, Search, Target, TargetTracker, TrackerParams};
 use frame_codec::FrameReader;
 use harness::{
     Control, Cycle, Event, Exit, FrameSubscriber, Input, Port, Publisher, Schedule, Setup, Stage,
@@ -28,7 +26,6 @@ struct TrackerStage {
     gimbal_pub: Publisher<GimbalCmd>,
     tracker: TargetTracker,
     pd: GimbalPd,
-    pd_params: PdParams,
     search: Search,
     target: Target,
     /// The newest detections not yet given to the tracker.
@@ -57,7 +54,6 @@ impl Stage for TrackerStage {
                 sp_y: params.sp_y,
             },
             pd: GimbalPd::new(params.pd.clone()),
-            pd_params: params.pd.clone(),
             search: Search::new(params.search.clone()),
             tracker: TargetTracker::new(params),
             pending: None,
@@ -137,13 +133,7 @@ impl TrackerStage {
                 self.pd.reset();
             }
             let was = self.search.counters.searches;
-            let cmd = search_command(
-                &mut self.pd,
-                &mut self.search,
-                &self.target,
-                &self.pd_params,
-                t_frame,
-            );
+            let cmd = search_command(&mut self.pd, &mut self.search, &self.target, t_frame);
             if self.search.counters.searches != was {
                 tracing::info!("track lost: searching around the forecast");
             }

@@ -135,6 +135,20 @@ impl GimbalPd {
         self.last_t_ns = None;
     }
 
+    /// The settings it runs with (the fields of view turn angles into screen errors).
+    pub fn params(&self) -> &PdParams {
+        &self.params
+    }
+
+    /// The gimbal command for the screen error (`err_x`, `err_y`) at `t_ns`: the PD's rates,
+    /// or hold (yaw, pitch, hold) when the error is not finite.
+    pub fn command(&mut self, err_x: f64, err_y: f64, t_ns: u64) -> (f32, f32, bool) {
+        match self.update(err_x, err_y, t_ns) {
+            Some(r) => (r.yaw as f32, r.pitch as f32, false),
+            None => (0.0, 0.0, true),
+        }
+    }
+
     /// Errors ignored so far because they were not finite.
     pub fn ignored(&self) -> u64 {
         self.ignored

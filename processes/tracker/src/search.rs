@@ -180,17 +180,13 @@ pub fn search_command(
     pd: &mut GimbalPd,
     search: &mut Search,
     target: &Target,
-    pd_params: &PdParams,
     t_ns: u64,
 ) -> (f32, f32, bool) {
     let Some(aim) = search.aim(t_ns) else {
         return (0.0, 0.0, true);
     };
-    let (ex, ey) = aim_error(aim, target, pd_params);
-    match pd.update(ex, ey, t_ns) {
-        Some(r) => (r.yaw as f32, r.pitch as f32, false),
-        None => (0.0, 0.0, true),
-    }
+    let (ex, ey) = aim_error(aim, target, pd.params());
+    pd.command(ex, ey, t_ns)
 }
 
 #[cfg(test)]
@@ -218,11 +214,11 @@ mod tests {
 
     #[test]
     fn a_lost_actor_forecast_off_to_the_right_turns_the_gimbal_right_and_down() {
-        let (pdp, mut pd) = (PdParams::default(), GimbalPd::new(PdParams::default()));
+        let mut pd = GimbalPd::new(PdParams::default());
         let mut s = Search::new(SearchParams::default());
         // Forecast 40 degrees right and 10 below, far outside the image.
         s.on_cue(&cue(0, 40f64.to_radians(), -10f64.to_radians()));
-        let (yaw, pitch, hold) = search_command(&mut pd, &mut s, &CENTRE, &pdp, FRAME_NS);
+        let (yaw, pitch, hold) = search_command(&mut pd, &mut s, &CENTRE, FRAME_NS);
         assert!(!hold && yaw > 0.5 && pitch < 0.0, "{yaw} {pitch}");
         assert_eq!(s.counters.searches, 1);
     }
@@ -261,16 +257,16 @@ mod tests {
 
     #[test]
     fn without_a_recent_cue_the_gimbal_holds() {
-        let (pdp, mut pd) = (PdParams::default(), GimbalPd::new(PdParams::default()));
+        let mut pd = GimbalPd::new(PdParams::default());
         let mut s = Search::new(SearchParams::default());
         assert_eq!(
-            search_command(&mut pd, &mut s, &CENTRE, &pdp, 0),
+            search_command(&mut pd, &mut s, &CENTRE, 0),
             (0.0, 0.0, true)
         );
         s.on_cue(&cue(0, 0.3, 0.0));
         let late = 2_000_000_000;
         assert_eq!(
-            search_command(&mut pd, &mut s, &CENTRE, &pdp, late),
+            search_command(&mut pd, &mut s, &CENTRE, late),
             (0.0, 0.0, true)
         );
         assert_eq!(s.counters.no_cue, 2);

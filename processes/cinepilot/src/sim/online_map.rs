@@ -16,10 +16,7 @@ pub const MAP_DIR: &str = "map";
 
 /// Rewrites the flight's configuration `cfg` for an unknown map; returns the sensor's range, m.
 pub fn apply(cfg: &mut toml::Table, out_dir: &Path) -> Result<f64, String> {
-    let map = cfg
-        .get("sim")
-        .and_then(|s| s.get("params"))
-        .and_then(|p| p.get("map"))
+    let map = get(cfg, &["sim", "params", "map"])
         .and_then(toml::Value::as_table)
         .cloned()
         .ok_or("--unknown-map: the scenario has no [map] (nothing to learn a grid from)")?;
@@ -51,22 +48,18 @@ pub fn apply(cfg: &mut toml::Table, out_dir: &Path) -> Result<f64, String> {
     set(cfg, &["sim", "params", "lidar", "enabled"], true.into());
     // 20 m: twice what the planner's 10 s horizon needs at a walker's pace, and the TSDF's
     // cost grows with the cube of it. A scenario's own `[sim.params.lidar]` wins.
-    let has_range = cfg
-        .get("sim")
-        .and_then(|s| s.get("params"))
-        .and_then(|p| p.get("lidar"))
-        .and_then(|l| l.get("max_range_m"))
-        .is_some();
-    if !has_range {
-        set(cfg, &["sim", "params", "lidar", "max_range_m"], 20.0.into());
-    }
-    let range = cfg
-        .get("sim")
-        .and_then(|s| s.get("params"))
-        .and_then(|p| p.get("lidar"))
-        .and_then(|l| l.get("max_range_m"))
-        .cloned()
-        .unwrap_or(30.0.into());
+    const RANGE: &[&str] = &["sim", "params", "lidar", "max_range_m"];
+    let range = match get(cfg, RANGE) {
+        Some(r) => r.clone(),
+        None => {
+            set(cfg, RANGE, 20.0.into());
+            20.0.into()
+        }
+    };
+    let range_m = range
+        .as_float()
+        .or_else(|| range.as_integer().map(|i| i as f64))
+        .ok_or("sim.params.lidar.max_range_m is not a number")?;
 
     set(
         cfg,
@@ -78,7 +71,6 @@ pub fn apply(cfg: &mut toml::Table, out_dir: &Path) -> Result<f64, String> {
     scan.insert("queue".into(), 2.into());
     set(cfg, &["mapper", "inputs", "point_scan"], scan.into());
     let mut params = grid;
-    let range_m = range.as_float().unwrap_or(30.0);
     params.insert("max_range_m".into(), range);
     params.insert(
         "output_dir".into(),
@@ -86,6 +78,12 @@ pub fn apply(cfg: &mut toml::Table, out_dir: &Path) -> Result<f64, String> {
     );
     set(cfg, &["mapper", "params"], params.into());
     Ok(range_m)
+}
+
+/// The value at `path` in `cfg`, if there is one.
+fn get<'a>(cfg: &'a toml::Table, path: &[&str]) -> Option<&'a toml::Value> {
+    let (first, rest) = path.split_first()?;
+    rest.iter().try_fold(cfg.get(*first)?, |v, key| v.get(*key))
 }
 
 #[cfg(test)]

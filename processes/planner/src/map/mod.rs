@@ -73,52 +73,41 @@ pub fn unknown_map(grid: GridSpec, truncation_m: f64) -> Result<SignedDistanceMa
     )
 }
 
-trait OnlineMap {
-    fn unknown(
-        &self,
-        grid: GridSpec,
-        file: &Path,
-        started: Instant,
-    ) -> Result<(SignedDistanceMap, MapReport), ScenarioError>;
-}
-
-impl OnlineMap for MapSpec {
-    /// The online map's start: refused when the spec also gives a world (an online map is
-    /// learnt, not given).
-    fn unknown(
-        &self,
-        grid: GridSpec,
-        file: &Path,
-        started: Instant,
-    ) -> Result<(SignedDistanceMap, MapReport), ScenarioError> {
-        let given = !self.primitives.is_empty()
-            || !self.point_clouds.is_empty()
-            || self.height_map.is_some()
-            || self.cache.is_some();
-        if given {
-            return Err(ScenarioError::Field {
-                path: file.into(),
-                field: "map.online".into(),
-                message: "an online map starts empty: remove primitives, point_clouds, height_map and cache (the simulator's world stays in the scenario)".into(),
-            });
-        }
-        let map = unknown_map(grid, self.truncation_m).map_err(|e| ScenarioError::Field {
+/// The start of `spec`'s online map on `grid`: refused when the spec also gives a world (an
+/// online map is learnt, not given).
+fn online_start(
+    spec: &MapSpec,
+    grid: GridSpec,
+    file: &Path,
+    started: Instant,
+) -> Result<(SignedDistanceMap, MapReport), ScenarioError> {
+    let given = !spec.primitives.is_empty()
+        || !spec.point_clouds.is_empty()
+        || spec.height_map.is_some()
+        || spec.cache.is_some();
+    if given {
+        return Err(ScenarioError::Field {
             path: file.into(),
-            field: "map".into(),
-            message: e.to_string(),
-        })?;
-        Ok((
-            map,
-            MapReport {
-                dims: grid.dims,
-                voxel_size_m: grid.voxel_size,
-                occupied_voxels: None,
-                build_time_s: started.elapsed().as_secs_f64(),
-                cache: None,
-                clouds: Vec::new(),
-            },
-        ))
+            field: "map.online".into(),
+            message: "an online map starts empty: remove primitives, point_clouds, height_map and cache (the simulator's world stays in the scenario)".into(),
+        });
     }
+    let map = unknown_map(grid, spec.truncation_m).map_err(|e| ScenarioError::Field {
+        path: file.into(),
+        field: "map".into(),
+        message: e.to_string(),
+    })?;
+    Ok((
+        map,
+        MapReport {
+            dims: grid.dims,
+            voxel_size_m: grid.voxel_size,
+            occupied_voxels: None,
+            build_time_s: started.elapsed().as_secs_f64(),
+            cache: None,
+            clouds: Vec::new(),
+        },
+    ))
 }
 
 impl BuildDistanceMap for MapSpec {
@@ -171,7 +160,7 @@ impl BuildDistanceMap for MapSpec {
         let grid = GridSpec::from_bounds(lo, hi, self.voxel_size_m)
             .map_err(|e| field("map.voxel_size_m", e.to_string()))?;
         if self.online {
-            return self.unknown(grid, file, started);
+            return online_start(self, grid, file, started);
         }
         let primitives = self.primitives(file)?;
         let mut occupied = None;

@@ -2,11 +2,9 @@
 //! it, so a learnt map can be given as a map next time), the fields as a planner map cache, and
 //! the measures of the map against a known truth for the flight report.
 
-use std::io::Write;
 use std::path::Path;
 
 use nalgebra::Vector3;
-use world::MapError;
 
 use crate::error::MapperError;
 use crate::mapper::Mapper;
@@ -78,14 +76,14 @@ impl Mapper {
                 bytes.extend_from_slice(&v.to_le_bytes());
             }
         }
-        write_atomically(path, &bytes)
+        Ok(world::map::write_atomically(path, &bytes)?)
     }
 
     /// Writes the planner map ([`Mapper::to_planner_map`]) as a `planner::map::cache` file of
     /// source key `key`, so the learnt map is a given map next time.
     pub fn write_cache(&self, path: &Path, key: u32) -> Result<(), MapperError> {
         let bytes = planner::map::cache::encode(&self.to_planner_map(), key);
-        write_atomically(path, &bytes)
+        Ok(world::map::write_atomically(path, &bytes)?)
     }
 
     /// The error of the surface points against `truth` (the true signed distance at a point),
@@ -130,18 +128,4 @@ impl Mapper {
             known as f64 / near as f64
         }
     }
-}
-
-/// Writes `bytes` through a temporary file and a rename, so a crash never leaves half a file.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), MapperError> {
-    let io = |source| MapError::Io {
-        path: path.into(),
-        source,
-    };
-    let tmp = path.with_extension("partial");
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)?;
-    Ok(())
 }

@@ -30,7 +30,6 @@ struct MapperStage {
     sent: Vec<[u32; 3]>,
     sent_set: HashSet<[u32; 3]>,
     refresh_cursor: usize,
-    seeded: bool,
     /// Stamp of the last sweep integrated.
     last_scan_ns: Option<u64>,
     counters: Counters,
@@ -75,7 +74,6 @@ impl Stage for MapperStage {
             sent: Vec::new(),
             sent_set: HashSet::new(),
             refresh_cursor: 0,
-            seeded: false,
             last_scan_ns: None,
             counters: Counters::default(),
             last_report: Instant::now(),
@@ -158,7 +156,7 @@ impl MapperStage {
             self.counters.skipped += 1;
             return;
         }
-        self.last_scan_ns = Some(t);
+        let first = self.last_scan_ns.replace(t).is_none();
         let origin = Vector3::from(scan.origin_enu_m);
         let n = scan.n as usize;
         let (mut points, mut open) = (Vec::with_capacity(n), Vec::new());
@@ -171,8 +169,7 @@ impl MapperStage {
             }
         }
         let started = Instant::now();
-        if !self.seeded {
-            self.seeded = true;
+        if first {
             if let Err(e) = self
                 .mapper
                 .seed_free(&origin, self.params.seed_free_radius_m)

@@ -9,7 +9,6 @@
 //! a cache of another map is never mistaken for this one. Anything that does not check out
 //! (wrong magic, version, key or checksum, short file) is reported as a miss and the map rebuilt.
 
-use std::io::Write;
 use std::path::Path;
 
 use nalgebra::Vector3;
@@ -162,17 +161,7 @@ pub fn load_or_build(
         Err(e) => format!("cannot read cache: {e}"),
     };
     let map = build()?;
-    let io = |source| MapError::Io {
-        path: path.into(),
-        source,
-    };
-    let tmp = path.with_extension("tmp");
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(&encode(&map, key)).map_err(io)?;
-        f.sync_all().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)?;
+    world::map::write_atomically(path, &encode(&map, key))?;
     Ok((map, CacheOutcome::Rebuilt { reason }))
 }
 

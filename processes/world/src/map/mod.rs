@@ -13,6 +13,23 @@ use nalgebra::Vector3;
 
 use crate::error::MapError;
 
+/// Writes `bytes` to `path` through a temporary file beside it, synced, then renamed: a crash
+/// never leaves half a file where a map (a cache, a learnt surface) is read from next time.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), MapError> {
+    use std::io::Write;
+    let io = |source| MapError::Io {
+        path: path.into(),
+        source,
+    };
+    let tmp = path.with_extension("tmp");
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(bytes).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
 /// Reads a point cloud, choosing the format by extension: `.ply`, `.pcd`, or `.xyz`/`.txt`/`.pts`.
 pub fn load_point_cloud(path: &Path) -> Result<Vec<Vector3<f64>>, MapError> {
     let ext = path

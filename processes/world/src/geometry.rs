@@ -211,8 +211,16 @@ impl Primitive {
 
 /// Slab test of the segment `a + s d`, s in [0, 1], against a box centred at the origin.
 fn segment_hits_box(a: Vector3<f64>, d: Vector3<f64>, half: Vector3<f64>) -> bool {
-    let (mut s0, mut s1) = (0.0, 1.0);
-    (0..3).all(|k| clip_slab(a[k], d[k], -half[k], half[k], &mut s0, &mut s1))
+    box_entry(a, d, &half, 1.0).is_some()
+}
+
+/// Where the ray `a + t d`, `t` in `[0, limit]`, enters a box of half extents `half` centred at
+/// the origin (`0` when it starts inside), by the slab test.
+pub fn box_entry(a: Vector3<f64>, d: Vector3<f64>, half: &Vector3<f64>, limit: f64) -> Option<f64> {
+    let (mut t0, mut t1) = (0.0, limit);
+    (0..3)
+        .all(|k| clip_slab(a[k], d[k], -half[k], half[k], &mut t0, &mut t1))
+        .then_some(t0)
 }
 
 /// Exact signed distance from `p` to the union of `primitives` (infinity when there are none).

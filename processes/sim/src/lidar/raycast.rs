@@ -17,7 +17,7 @@ use std::sync::Arc;
 use world::cloud::PointCloudObstacle;
 
 pub use super::cloud_cache::CloudCache;
-use world::geometry::{clip_slab, Primitive};
+use world::geometry::{box_entry, clip_slab, Primitive};
 use world::map::heightmap::HeightMap;
 use world::WorldMap;
 
@@ -118,14 +118,6 @@ pub fn primitive_entry(prim: &Primitive, ray: &Ray, limit_m: f64) -> Option<f64>
             (t0 <= t1).then_some(t0)
         }
     }
-}
-
-/// Slab entry of the ray `a + t d`, `t` in `[0, limit]`, into a box centred at the origin.
-fn box_entry(a: Vector3<f64>, d: Vector3<f64>, half: &Vector3<f64>, limit_m: f64) -> Option<f64> {
-    let (mut t0, mut t1) = (0.0, limit_m);
-    (0..3)
-        .all(|k| clip_slab(a[k], d[k], -half[k], half[k], &mut t0, &mut t1))
-        .then_some(t0)
 }
 
 /// [m] where the ray meets the ground within `[0, limit_m]`: the height map's patches where it

@@ -435,11 +435,7 @@ fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f
         .iter()
         .filter(|(_, s)| *s != track_status::LOST)
         .count();
-    let losses = rec
-        .tracks
-        .windows(2)
-        .filter(|w| w[0].1 != track_status::LOST && w[1].1 == track_status::LOST)
-        .count();
+    let losses = super::losses::score(rec, world);
     VisionScore {
         detection_messages: rec.detections.len(),
         detections_per_s: rec.detections.len() as f64 / duration.max(1e-9),
@@ -456,8 +452,8 @@ fn vision_score(rec: &Recording, world: &WorldMap, camera: &Pinhole, duration: f
         } else {
             with_target as f64 / rec.tracks.len() as f64
         },
-        track_losses: losses,
-        losses: super::losses::score(rec, world),
+        track_losses: losses.losses.len(),
+        losses,
     }
 }
 

@@ -177,6 +177,11 @@ pub struct ActorInView {
     /// [px] its projection into the frame (meaningful when `in_image` is 1).
     pub x_px: f32,
     pub y_px: f32,
+    /// [px] `sigma_rad` at the image's scale (the focal length times its tangent).
+    pub sigma_px: f32,
+    /// [px] the height a box around the actor would have at the forecast (its class height
+    /// projected from head to feet); 0 when that cannot be known (behind the camera).
+    pub height_px: f32,
     /// 1 when the projection falls inside the frame, in front of the camera.
     pub in_image: u8,
     pub _pad: [u8; 7],
@@ -206,6 +211,8 @@ impl Message for ActorInView {
             in_range("x_px", self.x_px as f64, -100_000.0, 100_000.0)?;
             in_range("y_px", self.y_px as f64, -100_000.0, 100_000.0)?;
         }
+        in_range("sigma_px", self.sigma_px as f64, 0.0, 1e7)?;
+        in_range("height_px", self.height_px as f64, 0.0, 1e7)?;
         Ok(())
     }
 }

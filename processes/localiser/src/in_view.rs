@@ -37,17 +37,20 @@ pub fn forecast_at(f: &ActorForecast, t_ns: u64) -> Option<(Vector3<f64>, [f64; 
     Some((pos, var.into(), age_s))
 }
 
-/// The view of `centre` (the actor's centre, m ENU, with variance `var_m2`) from `pose` in an
-/// image `width` x `height` with intrinsics `k`. `None` when the actor is at the camera.
+/// The view of `centre` (the centre of an actor `height_m` tall, m ENU, with variance `var_m2`)
+/// from `pose` in an image `width` x `height` with intrinsics `k`. `None` when the actor is at
+/// the camera.
 pub fn view_of(
     centre: &Vector3<f64>,
+    height_m: f64,
     var_m2: &[f64; 3],
     pose: &CameraPose,
     k: &Intrinsics,
     size_px: (f64, f64),
 ) -> Option<ActorInView> {
     // Camera FLU: x along the optical axis, y left, z up.
-    let d = pose.q_enu_cam.inverse() * (centre - pose.pos_enu_m);
+    let to_camera = |p: Vector3<f64>| pose.q_enu_cam.inverse() * (p - pose.pos_enu_m);
+    let d = to_camera(*centre);
     let range_m = d.norm();
     if range_m.is_nan() || range_m <= 1e-6 {
         return None;
@@ -58,6 +61,14 @@ pub fn view_of(
     v.range_m = range_m;
     let sigma_m = var_m2.iter().copied().fold(0.0, f64::max).max(0.0).sqrt();
     v.sigma_rad = (sigma_m / range_m).atan().min(10.0);
+    v.sigma_px = (k.fx_px.max(k.fy_px) * v.sigma_rad.min(1.5).tan()).min(1e7) as f32;
+    // The box's height: the head and the feet projected (both must be in front).
+    let half = Vector3::new(0.0, 0.0, 0.5 * height_m);
+    let (head, feet) = (to_camera(centre + half), to_camera(centre - half));
+    if head.x > 1e-6 && feet.x > 1e-6 {
+        let rows = k.fy_px * (head.z / head.x - feet.z / feet.x);
+        v.height_px = rows.abs().min(1e7) as f32;
+    }
     if d.x > 1e-6 {
         let u = k.cx_px - k.fx_px * d.y / d.x;
         let w = k.cy_px - k.fy_px * d.z / d.x;
@@ -95,7 +106,7 @@ mod tests {
     fn an_actor_ahead_and_to_the_right_projects_right_of_centre_with_a_right_yaw() {
         // Camera looks east from 5 m up; actor 20 m east, 2 m south (right), at camera height.
         let c = Vector3::new(20.0, -2.0, 5.0);
-        let v = view_of(&c, &[1.0, 1.0, 0.25], &pose(0.0), &K, (640.0, 480.0)).unwrap();
+        let v = view_of(&c, 1.8, &[1.0, 1.0, 0.25], &pose(0.0), &K, (640.0, 480.0)).unwrap();
         assert!(
             (v.yaw_rad - (2.0f64 / 20.0).atan()).abs() < 1e-9,
             "{}",
@@ -108,6 +119,34 @@ mod tests {
         let range = (c - Vector3::new(0.0, 0.0, 5.0)).norm();
         assert!((v.sigma_rad - (1.0f64 / range).atan()).abs() < 1e-9);
         assert!((v.range_m - range).abs() < 1e-9);
+        assert!(
+            (v.sigma_px - 400.0 / range as f32).abs() < 1e-3,
+            "{}",
+            v.sigma_px
+        );
+        // At camera height, 20 m ahead: a 1.8 m actor is 400 * 1.8 / 20 rows tall.
+        assert!((v.height_px - 36.0).abs() < 1e-3, "{}", v.height_px);
+        v.validate().unwrap();
+    }
+
+    #[test]
+    fn an_actor_seen_from_above_is_shorter_on_the_image_than_one_seen_level() {
+        // The camera 10 m up, pitched down at an actor 10 m ahead: the vertical actor is seen
+        // at 45 degrees and spans fewer rows than at the same range level with the camera.
+        let down = CameraPose {
+            q_enu_cam: UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_4, 0.0),
+            pos_enu_m: Vector3::new(0.0, 0.0, 10.9),
+            ..pose(0.0)
+        };
+        let c = Vector3::new(10.0, 0.0, 0.9);
+        let v = view_of(&c, 1.8, &[0.0; 3], &down, &K, (640.0, 480.0)).unwrap();
+        let level = 400.0 * 1.8 / 200f64.sqrt();
+        assert_eq!(v.in_image, 1);
+        assert!(
+            v.height_px > 0.5 * level as f32 && v.height_px < 0.9 * level as f32,
+            "{} against {level} level",
+            v.height_px
+        );
         v.validate().unwrap();
     }
 
@@ -117,6 +156,7 @@ mod tests {
         let c = Vector3::new(3.0, -20.0, 5.0);
         let v = view_of(
             &c,
+            1.8,
             &[0.0; 3],
             &pose(std::f64::consts::FRAC_PI_2),
             &K,
@@ -124,6 +164,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(v.in_image, 0);
+        assert_eq!(v.height_px, 0.0, "no box behind the camera");
         assert!(
             v.yaw_rad > std::f64::consts::FRAC_PI_2,
             "behind, to the right: {}",

@@ -305,7 +305,14 @@ impl Localiser {
         let (pos, var, age_s) = in_view::forecast_at(self.forecast.as_deref()?, t_ns)?;
         let pose = self.pose_at(t_ns)?;
         let centre = pos + Vector3::new(0.0, 0.0, 0.5 * self.size.height_m);
-        let mut v = in_view::view_of(&centre, &var, &pose, &self.k, self.size_px)?;
+        let mut v = in_view::view_of(
+            &centre,
+            self.size.height_m,
+            &var,
+            &pose,
+            &self.k,
+            self.size_px,
+        )?;
         v.stamp.t_origin_ns = t_ns;
         v.frame_seq = t.frame_seq;
         v.forecast_age_s = age_s;

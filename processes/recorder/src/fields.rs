@@ -160,6 +160,8 @@ impl Fields for ActorInView {
         v.f64("forecast_age_s", &mut self.forecast_age_s)?;
         v.f32("x_px", &mut self.x_px)?;
         v.f32("y_px", &mut self.y_px)?;
+        v.f32("sigma_px", &mut self.sigma_px)?;
+        v.f32("height_px", &mut self.height_px)?;
         v.u8("in_image", &mut self.in_image)
     }
 }

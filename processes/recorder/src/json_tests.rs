@@ -158,6 +158,8 @@ fn samples() -> Vec<AnyMessage> {
     in_view.forecast_age_s = 0.125;
     in_view.x_px = 201.5;
     in_view.y_px = 250.25;
+    in_view.sigma_px = 12.5;
+    in_view.height_px = 96.0;
     in_view.in_image = 1;
 
     let mut scan = PointScan::zeroed();

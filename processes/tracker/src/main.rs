@@ -3,7 +3,9 @@
 //! With `actor_in_view` read, a lost track makes the gimbal search around the forecast.
 
 use cinepilot_tracker::search::search_command;
-use cinepilot_tracker::{gimbal_command, GimbalPd, Search, Target, TargetTracker, TrackerParams};
+use cinepilot_tracker::{
+    gimbal_command, Cue, GimbalPd, Search, Target, TargetTracker, TrackerParams,
+};
 use frame_codec::FrameReader;
 use harness::{
     Control, Cycle, Event, Exit, FrameSubscriber, Input, Port, Publisher, Schedule, Setup, Stage,
@@ -103,12 +105,8 @@ impl TrackerStage {
         };
         let header = *frame.header();
         let t_frame = header.stamp.t_origin_ns;
-        let hint = self
-            .search
-            .fresh_cue(t_frame)
-            .filter(|c| c.in_image == 1)
-            .map(|c| (c.x_px, c.y_px));
-        self.tracker.set_hint(hint);
+        self.tracker
+            .set_cue(self.search.fresh_cue(t_frame).map(Cue::of));
         let (tracker, pending, target) = (&mut self.tracker, &self.pending, &self.target);
         let state = self.reader.process(rec, frame, |image| {
             tracker.step(image, t_frame, pending.as_deref(), target)

@@ -39,6 +39,19 @@ pub struct TrackerParams {
     pub reinit_iou: f32,
     /// [px] boxes smaller than this (either side) are degenerate and ignored.
     pub min_box_px: f32,
+    /// A track starts (at first, or after a loss) only when this many detector outputs in a
+    /// row agree on the box (1 takes the first detection): a false detection seen once does
+    /// not become the target.
+    pub acquire_detections: u32,
+    /// [s] ... each within this of the one before it.
+    pub acquire_gap_s: f64,
+    /// With the forecast in view (`actor_in_view`), a lost track is re-acquired only from a
+    /// box whose centre is within this many of the forecast's standard deviations (plus the
+    /// actor's height on the image) of where the forecast puts it ... (0: no gate)
+    pub gate_sigmas: f32,
+    /// ... and whose height is within this factor, either way, of the height the forecast
+    /// actor would have there (widened by the forecast's range uncertainty).
+    pub gate_height_ratio: f32,
     pub pd: PdParams,
     /// What the gimbal does while the track is lost.
     pub search: SearchParams,
@@ -61,6 +74,10 @@ impl Default for TrackerParams {
             confirm_centre_dist: 0.5,
             reinit_iou: 0.7,
             min_box_px: 4.0,
+            acquire_detections: 2,
+            acquire_gap_s: 0.5,
+            gate_sigmas: 3.0,
+            gate_height_ratio: 2.0,
             pd: PdParams::default(),
             search: SearchParams::default(),
         }
@@ -129,6 +146,19 @@ impl TrackerParams {
         if !(self.min_box_px.is_finite() && self.min_box_px >= 1.0) {
             return bad("min_box_px", "must be >= 1 px");
         }
+        if !(1..=10).contains(&self.acquire_detections) {
+            return bad("acquire_detections", "must be 1..10");
+        }
+        if !(pos(self.acquire_gap_s) && self.acquire_gap_s <= 10.0) {
+            return bad("acquire_gap_s", "must be within 0..10 s (not 0)");
+        }
+        if !(self.gate_sigmas.is_finite() && (0.0..=100.0).contains(&self.gate_sigmas)) {
+            return bad("gate_sigmas", "must be within 0..100 (0: no gate)");
+        }
+        if !(self.gate_height_ratio.is_finite() && (1.0..=100.0).contains(&self.gate_height_ratio))
+        {
+            return bad("gate_height_ratio", "must be within 1..100");
+        }
         self.pd.validate().map_err(|(k, why)| BadParam {
             key: format!("pd.{k}"),
             why: why.into(),
@@ -181,6 +211,15 @@ mod tests {
         assert_eq!(p.validate().unwrap_err().key, "actor_kind");
         let p: TrackerParams = toml::from_str("lost_after_s = 0.5").unwrap();
         assert_eq!(p.validate().unwrap_err().key, "lost_after_s");
+        for (text, key) in [
+            ("acquire_detections = 0", "acquire_detections"),
+            ("acquire_gap_s = nan", "acquire_gap_s"),
+            ("gate_sigmas = -1", "gate_sigmas"),
+            ("gate_height_ratio = 0.5", "gate_height_ratio"),
+        ] {
+            let p: TrackerParams = toml::from_str(text).unwrap();
+            assert_eq!(p.validate().unwrap_err().key, key, "{text}");
+        }
         let p: TrackerParams = toml::from_str("[search]\nsweep_deg_s = -3").unwrap();
         assert_eq!(p.validate().unwrap_err().key, "search.sweep_deg_s");
     }

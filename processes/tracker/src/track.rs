@@ -7,8 +7,11 @@
 //! confirmation the track goes COASTING after `coast_after_s` and LOST after `lost_after_s`; a
 //! KCF failure holds the box as COASTING for `failed_lost_after_s`. A lost track is re-acquired
 //! from the detection of the right class nearest to where the forecast puts the actor in the
-//! frame (when the caller gives it, [`TargetTracker::set_hint`]), else to the desired screen
-//! position.
+//! frame (when the caller gives it, [`TargetTracker::set_cue`]), else to the desired screen
+//! position. With the forecast in view, a box that is far from it (in its standard deviations)
+//! or of a height the actor could not have there is not taken. A track starts only when
+//! `acquire_detections` detector outputs in a row agree on it, so a detection seen once (a
+//! false positive on a wall while the actor is hidden) does not become the target.
 //!
 //! KCF runs on the frame scaled towards `track_width` pixels wide (its cost grows with the
 //! search window, 2.5 times the box), but not below the scale that keeps the target
@@ -20,7 +23,7 @@ use opencv::core::{Mat, Ptr, Rect, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
 use opencv::tracking::{TrackerKCF, TrackerKCF_Params};
-use shared_types::{track_status, ActorKind, BoxPx, Detection};
+use shared_types::{track_status, ActorInView, ActorKind, BoxPx, Detection};
 
 /// What to film: the actor's class and where on screen it should be.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,6 +49,54 @@ pub struct TrackState {
     pub measured: bool,
 }
 
+/// Where the forecast puts the actor in a frame, to re-acquire it by (from `actor_in_view`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cue {
+    /// [px] the forecast actor's centre, when it projects into the frame.
+    pub at_px: Option<(f32, f32)>,
+    /// [px] one standard deviation of the forecast's position, on the image.
+    pub sigma_px: f32,
+    /// [px] the height the actor's box would have at the forecast; 0 when not known.
+    pub height_px: f32,
+    /// The forecast range's relative standard deviation.
+    pub range_rel_std: f32,
+}
+
+impl Cue {
+    pub fn of(v: &ActorInView) -> Self {
+        Self {
+            at_px: (v.in_image == 1).then_some((v.x_px, v.y_px)),
+            sigma_px: v.sigma_px,
+            height_px: v.height_px,
+            range_rel_std: v.sigma_rad.min(1.5).tan() as f32,
+        }
+    }
+
+    /// Whether box `b` could be the forecast actor: near where the forecast puts it (within
+    /// `sigmas` standard deviations plus the actor's height) and of a height within `ratio`
+    /// (widened by the range's uncertainty) of the forecast's. `sigmas` 0 admits every box.
+    pub fn admits(&self, b: &BoxPx, sigmas: f32, ratio: f32) -> bool {
+        if sigmas <= 0.0 {
+            return true;
+        }
+        if let Some((x, y)) = self.at_px {
+            let (cx, cy) = centre(b);
+            let reach = sigmas * self.sigma_px + self.height_px.max(b.h);
+            if (cx - x).hypot(cy - y) > reach {
+                return false;
+            }
+        }
+        if self.height_px > 0.0 {
+            let r = ratio * (1.0 + sigmas * self.range_rel_std);
+            let k = b.h / self.height_px;
+            if !(k >= 1.0 / r && k <= r) {
+                return false;
+            }
+        }
+        true
+    }
+}
+
 /// Counters for the stats and the logs.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TrackerCounters {
@@ -55,6 +106,11 @@ pub struct TrackerCounters {
     pub losses: u64,
     /// Detections dropped as degenerate (NaN, empty, tiny).
     pub bad_detections: u64,
+    /// Detections not taken to re-acquire: too far from the forecast or of the wrong size.
+    pub gated: u64,
+    /// Boxes a new track might have started from, which the next detector outputs did not
+    /// confirm (or not yet).
+    pub unconfirmed: u64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -74,8 +130,11 @@ pub struct TargetTracker {
     kcf_scale: f64,
     /// The last box of a lost track and when it was lost, to re-acquire the same actor.
     last_seen: Option<(BoxPx, u64)>,
-    /// [px] where the forecast puts the actor in the next frame, to re-acquire it by.
-    hint_px: Option<(f32, f32)>,
+    /// Where the forecast puts the actor in the next frame, to re-acquire it by.
+    cue: Option<Cue>,
+    /// A box a new track may start from: when it was seen and by how many detector outputs in
+    /// a row.
+    tentative: Option<(BoxPx, u64, u32)>,
     counters: TrackerCounters,
 }
 
@@ -106,15 +165,16 @@ impl TargetTracker {
             failed_since_ns: None,
             kcf_scale: 1.0,
             last_seen: None,
-            hint_px: None,
+            cue: None,
+            tentative: None,
             counters: TrackerCounters::default(),
         }
     }
 
-    /// Where the forecast puts the actor in the next frame (pixels), or `None`: a lost track
-    /// is re-acquired from the detection nearest to it.
-    pub fn set_hint(&mut self, hint_px: Option<(f32, f32)>) {
-        self.hint_px = hint_px;
+    /// Where the forecast puts the actor in the next frame, or `None`: a lost track is
+    /// re-acquired from the detection nearest to it that it admits.
+    pub fn set_cue(&mut self, cue: Option<Cue>) {
+        self.cue = cue;
     }
 
     pub fn counters(&self) -> TrackerCounters {
@@ -245,7 +305,28 @@ impl TargetTracker {
                     }
                 }
                 None => {
-                    // The same actor again if it reappears near where it was lost ...
+                    if let Some(cue) = self.cue {
+                        let before = candidates.len();
+                        let (k, r) = (self.params.gate_sigmas, self.params.gate_height_ratio);
+                        candidates.retain(|d| cue.admits(d, k, r));
+                        self.counters.gated += (before - candidates.len()) as u64;
+                    }
+                    // The box a new track is starting from, seen again ...
+                    let gap_ns = (self.params.acquire_gap_s * 1e9) as u64;
+                    let tentative = self
+                        .tentative
+                        .filter(|&(_, t, _)| t_ns.saturating_sub(t) <= gap_ns);
+                    let continuing = tentative.and_then(|(b, _, n)| {
+                        let (bx, by) = centre(&b);
+                        let reach = self.params.confirm_centre_dist * b.w.hypot(b.h);
+                        candidates
+                            .iter()
+                            .map(|d| (d, iou(&b, d), (centre(d).0 - bx).hypot(centre(d).1 - by)))
+                            .filter(|&(_, o, dist)| o >= self.params.confirm_iou || dist <= reach)
+                            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.2.total_cmp(&a.2)))
+                            .map(|(d, _, _)| (d, n + 1))
+                    });
+                    // ... else the same actor again if it reappears near where it was lost ...
                     let recent = self.last_seen.filter(|&(_, t)| {
                         t_ns.saturating_sub(t) as f64 * 1e-9 <= self.params.lost_after_s
                     });
@@ -260,14 +341,14 @@ impl TargetTracker {
                             .map(|(d, _)| d)
                     });
                     // ... else the one nearest where the forecast puts it ...
-                    let hinted = self.hint_px.and_then(|(hx, hy)| {
+                    let hinted = self.cue.and_then(|c| c.at_px).and_then(|(hx, hy)| {
                         candidates.iter().min_by(|a, b| {
                             let dist = |d: &BoxPx| (centre(d).0 - hx).hypot(centre(d).1 - hy);
                             dist(a).total_cmp(&dist(b))
                         })
                     });
                     // ... else the one nearest the desired screen position.
-                    let nearest = same.or(hinted).or_else(|| {
+                    let fresh = same.or(hinted).or_else(|| {
                         candidates.iter().min_by(|a, b| {
                             let dist = |d: &BoxPx| {
                                 let (x, y) = centre(d);
@@ -276,8 +357,19 @@ impl TargetTracker {
                             dist(a).total_cmp(&dist(b))
                         })
                     });
-                    if let Some(d) = nearest {
-                        if self.start_kcf(image, d)? {
+                    // A box not seen again in time, or not in this output, starts no track.
+                    let expired = self.tentative.is_some() && tentative.is_none();
+                    let replaced = tentative.is_some() && continuing.is_none() && fresh.is_some();
+                    if expired || replaced {
+                        self.counters.unconfirmed += 1;
+                        self.tentative = None;
+                    }
+                    let chosen = continuing.or(fresh.map(|d| (d, 1)));
+                    if let Some((d, n)) = chosen {
+                        if n < self.params.acquire_detections {
+                            self.tentative = Some((*d, t_ns, n));
+                        } else if self.start_kcf(image, d)? {
+                            self.tentative = None;
                             self.counters.acquisitions += 1;
                             self.bbox = Some(*d);
                             self.last_confirm_ns = t_ns;
@@ -330,6 +422,7 @@ impl TargetTracker {
         self.kcf = None;
         self.bbox = None;
         self.failed_since_ns = None;
+        self.tentative = None;
     }
 }
 
@@ -408,6 +501,20 @@ mod tests {
         assert!((iou(&a, &bx(5.0, 0.0, 10.0, 10.0)) - 1.0 / 3.0).abs() < 1e-6);
     }
 
+    const FRAME_NS: u64 = 33_000_000;
+
+    /// Two frames with the same detections (a track needs two detector outputs to start);
+    /// the state after the second.
+    fn acquire(t: &mut TargetTracker, img: &Mat, t_ns: u64, dets: &[Detection]) -> TrackState {
+        let first = t.step(img, t_ns, Some(dets), &PERSON).unwrap();
+        assert_eq!(
+            first.status,
+            track_status::LOST,
+            "one output starts no track"
+        );
+        t.step(img, t_ns + FRAME_NS, Some(dets), &PERSON).unwrap()
+    }
+
     #[test]
     fn acquires_the_target_class_nearest_the_desired_position_and_follows_it() {
         let mut t = TargetTracker::new(TrackerParams::default());
@@ -417,7 +524,7 @@ mod tests {
             det(b, ActorKind::Person),
             det(bx(310.0, 210.0, 60.0, 120.0), ActorKind::Car),
         ];
-        let s = t.step(&scene(b), 0, Some(&dets), &PERSON).unwrap();
+        let s = acquire(&mut t, &scene(b), 0, &dets);
         assert_eq!(s.status, track_status::TRACKING);
         assert_eq!(s.bbox, b);
         // The block moves 4 px a frame to the right; KCF follows without detections.
@@ -425,7 +532,7 @@ mod tests {
         for k in 1..=10u64 {
             let moved = bx(300.0 + 4.0 * k as f32, 200.0, 60.0, 120.0);
             last = t
-                .step(&scene(moved), k * 33_000_000, None, &PERSON)
+                .step(&scene(moved), (k + 1) * FRAME_NS, None, &PERSON)
                 .unwrap();
             assert!(last.measured);
         }
@@ -442,8 +549,7 @@ mod tests {
         let mut t = TargetTracker::new(p.clone());
         let b = bx(300.0, 200.0, 60.0, 120.0);
         let img = scene(b);
-        t.step(&img, 0, Some(&[det(b, ActorKind::Person)]), &PERSON)
-            .unwrap();
+        acquire(&mut t, &img, 0, &[det(b, ActorKind::Person)]);
         let at = |s: f64| (s * 1e9) as u64;
         let s = t
             .step(&img, at(p.coast_after_s + 0.1), None, &PERSON)
@@ -453,14 +559,12 @@ mod tests {
             .step(&img, at(p.lost_after_s + 0.1), None, &PERSON)
             .unwrap();
         assert_eq!(s.status, track_status::LOST);
-        let s = t
-            .step(
-                &img,
-                at(p.lost_after_s + 0.2),
-                Some(&[det(b, ActorKind::Person)]),
-                &PERSON,
-            )
-            .unwrap();
+        let s = acquire(
+            &mut t,
+            &img,
+            at(p.lost_after_s + 0.2),
+            &[det(b, ActorKind::Person)],
+        );
         assert_eq!(s.status, track_status::TRACKING);
         assert_eq!(t.counters().acquisitions, 2);
         assert_eq!(t.counters().losses, 1);
@@ -475,18 +579,116 @@ mod tests {
             det(bystander, ActorKind::Person),
             det(actor, ActorKind::Person),
         ];
-        t.set_hint(Some((75.0, 255.0)));
-        let s = t.step(&scene(actor), 0, Some(&dets), &PERSON).unwrap();
+        t.set_cue(Some(cue_at(75.0, 255.0)));
+        let s = acquire(&mut t, &scene(actor), 0, &dets);
         assert_eq!(s.status, track_status::TRACKING);
         assert!(s.bbox.x < 100.0, "took the bystander: {:?}", s.bbox);
+        assert_eq!(
+            t.counters().gated,
+            2,
+            "the bystander, far from the forecast, twice"
+        );
         let mut unhinted = TargetTracker::new(TrackerParams::default());
-        let s = unhinted
-            .step(&scene(actor), 0, Some(&dets), &PERSON)
-            .unwrap();
+        let s = acquire(&mut unhinted, &scene(actor), 0, &dets);
         assert!(
             s.bbox.x > 200.0,
             "without a forecast, the one nearest the centre"
         );
+    }
+
+    /// A confident forecast of a 120 px tall actor centred at (x, y).
+    fn cue_at(x: f32, y: f32) -> Cue {
+        Cue {
+            at_px: Some((x, y)),
+            sigma_px: 15.0,
+            height_px: 120.0,
+            range_rel_std: 0.05,
+        }
+    }
+
+    #[test]
+    fn a_detection_seen_once_does_not_become_the_target() {
+        // A false positive in one detector output (the actor hidden), then outputs without it.
+        let p = TrackerParams::default();
+        let mut t = TargetTracker::new(p.clone());
+        let ghost = bx(300.0, 200.0, 60.0, 120.0);
+        let img = scene(ghost);
+        let s = t
+            .step(&img, 0, Some(&[det(ghost, ActorKind::Person)]), &PERSON)
+            .unwrap();
+        assert_eq!(s.status, track_status::LOST);
+        for k in 1..30u64 {
+            let s = t.step(&img, k * FRAME_NS, Some(&[]), &PERSON).unwrap();
+            assert_eq!(s.status, track_status::LOST, "frame {k}");
+        }
+        assert_eq!(t.counters().acquisitions, 0);
+        assert_eq!(t.counters().unconfirmed, 1);
+        // A second sighting long after the first starts nothing either: it is a first again.
+        let s = t
+            .step(
+                &img,
+                40 * FRAME_NS,
+                Some(&[det(ghost, ActorKind::Person)]),
+                &PERSON,
+            )
+            .unwrap();
+        assert_eq!(s.status, track_status::LOST);
+    }
+
+    #[test]
+    fn boxes_far_from_a_confident_forecast_or_of_a_height_it_rules_out_are_not_reacquired() {
+        let mut t = TargetTracker::new(TrackerParams::default());
+        t.set_cue(Some(cue_at(100.0, 260.0)));
+        let far = bx(400.0, 200.0, 60.0, 120.0);
+        let tiny = bx(95.0, 250.0, 12.0, 24.0);
+        let huge = bx(20.0, 100.0, 160.0, 330.0);
+        let dets = [
+            det(far, ActorKind::Person),
+            det(tiny, ActorKind::Person),
+            det(huge, ActorKind::Person),
+        ];
+        for k in 0..5u64 {
+            let s = t
+                .step(&scene(far), k * FRAME_NS, Some(&dets), &PERSON)
+                .unwrap();
+            assert_eq!(s.status, track_status::LOST, "frame {k}: {s:?}");
+        }
+        assert_eq!(t.counters().gated, 15);
+        // The actor itself, where and as tall as forecast, is taken.
+        let actor = bx(70.0, 200.0, 60.0, 118.0);
+        let s = acquire(
+            &mut t,
+            &scene(actor),
+            10 * FRAME_NS,
+            &[det(actor, ActorKind::Person)],
+        );
+        assert_eq!(s.status, track_status::TRACKING);
+    }
+
+    #[test]
+    fn an_uncertain_forecast_admits_boxes_further_away_and_no_gate_admits_all() {
+        let b = bx(400.0, 200.0, 60.0, 120.0);
+        let confident = cue_at(100.0, 260.0);
+        assert!(!confident.admits(&b, 3.0, 2.0));
+        let unsure = Cue {
+            sigma_px: 120.0,
+            ..confident
+        };
+        assert!(unsure.admits(&b, 3.0, 2.0));
+        assert!(confident.admits(&b, 0.0, 2.0), "gate_sigmas = 0: no gate");
+        // Out of the image: no position to gate by, the height still counts.
+        let off = Cue {
+            at_px: None,
+            ..confident
+        };
+        assert!(off.admits(&b, 3.0, 2.0));
+        assert!(!off.admits(&bx(400.0, 200.0, 10.0, 20.0), 3.0, 2.0));
+        // Unknown height (0): position only.
+        let no_height = Cue {
+            height_px: 0.0,
+            ..confident
+        };
+        assert!(no_height.admits(&bx(95.0, 250.0, 12.0, 24.0), 3.0, 2.0));
     }
 
     #[test]

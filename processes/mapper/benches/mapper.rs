@@ -1,7 +1,10 @@
 //! Benchmarks of the mapper's three per-frame costs on a box scene at 0.5 m voxels, 30 m range,
 //! 640 x 480 depth frames: the TSDF integration of a frame (target 20 ms, one core), the update
 //! of both fields after a frame in steady state (target 5 ms), and writing one frame's changed
-//! blocks into a planner map (target 1 ms).
+//! blocks into a planner map (target 1 ms). And the same two costs for a LiDAR sweep (16 beams
+//! x 360 azimuths, 20 m returns) from a drone flying a ring through a yard of boxes and
+//! cylinders, 0.75 m between sweeps: the TSDF integration of a sweep and the update of both
+//! fields after one in steady state (target 5 ms).
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -9,9 +12,9 @@ mod support;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use mapper::{BlockUpdate, Mapper};
+use mapper::{BlockUpdate, Mapper, PointBatch};
 use nalgebra::{Isometry3, Vector3};
-use support::{look_at, mapper, Pinhole, Scene};
+use support::{look_at, mapper, Lidar, Pinhole, Scene};
 
 const TARGET: Vector3<f64> = Vector3::new(0.0, 0.0, 1.5);
 
@@ -42,6 +45,83 @@ fn steady_mapper(scene: &Scene, camera: &Pinhole) -> Mapper {
     }
     map.take_changed_blocks();
     map
+}
+
+/// The LiDAR's origin on its ring (10 m radius, 3 m up) after `n` steps of 0.75 m.
+fn ring_origin(n: usize) -> Vector3<f64> {
+    let a = n as f64 * 0.75 / 10.0;
+    Vector3::new(10.0 * a.cos(), 10.0 * a.sin(), 3.0)
+}
+
+/// Sweeps along the ring, `(origin, returns, open directions)`: one lap and a bit.
+type Sweep = (Vector3<f64>, Vec<Vector3<f64>>, Vec<Vector3<f64>>);
+
+fn sweeps(scene: &Scene, from: usize, n: usize) -> Vec<Sweep> {
+    let lidar = Lidar::sixteen_beams();
+    (from..from + n)
+        .map(|i| {
+            let o = ring_origin(i);
+            let (points, open) = lidar.sweep(scene, &o);
+            (o, points, open)
+        })
+        .collect()
+}
+
+fn integrate_sweep(map: &mut Mapper, s: &Sweep) {
+    let batch = PointBatch {
+        origin: s.0,
+        points: &s.1,
+        open: &s.2,
+    };
+    map.integrate_points_deferred(0, &batch).unwrap();
+}
+
+/// The yard's mapper after one lap of the ring (84 sweeps): the steady state.
+fn steady_sweep_mapper(scene: &Scene) -> Mapper {
+    let mut map = mapper([-40.0, -40.0, -2.0], [40.0, 40.0, 20.0], 0.5);
+    for (n, s) in sweeps(scene, 0, 84).iter().enumerate() {
+        integrate_sweep(&mut map, s);
+        map.update_fields();
+        if n == 0 {
+            let s = map.stats();
+            eprintln!(
+                "first sweep: TSDF {:.2} ms, fields {:.2} ms, {} blocks changed",
+                1e3 * s.last_integration_s,
+                1e3 * s.last_field_update_s,
+                s.last_blocks_changed
+            );
+        }
+    }
+    map.take_changed_blocks();
+    map
+}
+
+fn sweep_benches(c: &mut Criterion) {
+    let scene = Scene::a_yard();
+    let mut map = steady_sweep_mapper(&scene);
+    // The second lap, continuing from the first.
+    let laps = sweeps(&scene, 84, 84);
+    c.bench_function("tsdf_integration_of_one_sweep_16x360", |b| {
+        let mut m = map.clone();
+        b.iter(|| integrate_sweep(&mut m, &laps[0]))
+    });
+    let mut group = c.benchmark_group("esdf");
+    group.sample_size(10);
+    group.bench_function("update_after_one_steady_state_sweep", |b| {
+        let mut next = 0;
+        b.iter_custom(|iters| {
+            let mut timed = Duration::ZERO;
+            for _ in 0..iters {
+                integrate_sweep(&mut map, &laps[next % laps.len()]);
+                next += 1;
+                let started = Instant::now();
+                map.update_fields();
+                timed += started.elapsed();
+            }
+            timed
+        })
+    });
+    group.finish();
 }
 
 fn benches(c: &mut Criterion) {
@@ -106,5 +186,5 @@ fn benches(c: &mut Criterion) {
     });
 }
 
-criterion_group!(mapper_benches, benches);
+criterion_group!(mapper_benches, benches, sweep_benches);
 criterion_main!(mapper_benches);

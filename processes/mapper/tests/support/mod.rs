@@ -6,7 +6,7 @@
 
 use mapper::{DepthImage, GridSpec, Mapper, MapperConfig};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use world::geometry::{AxisAlignedBox, Primitive, Sphere};
+use world::geometry::{AxisAlignedBox, Primitive, Sphere, VerticalCylinder};
 
 /// A scene: the primitives the sensors see.
 pub struct Scene {
@@ -40,6 +40,56 @@ impl Scene {
         }
     }
 
+    /// A yard 60 m across: the ground, a dozen boxes (sheds, walls, a tall block) and a dozen
+    /// vertical cylinders (trees, poles), placed around the origin and clear of a ring of
+    /// 10 m radius at 3 m height where a drone can fly.
+    pub fn a_yard() -> Self {
+        let mut primitives = vec![ground()];
+        let boxes = [
+            ([0.0, 0.0, 2.0], [3.0, 2.0, 2.0]),
+            ([16.0, 4.0, 3.0], [2.0, 5.0, 3.0]),
+            ([-15.0, -6.0, 1.5], [4.0, 2.0, 1.5]),
+            ([5.0, -17.0, 5.0], [3.0, 3.0, 5.0]),
+            ([-6.0, 16.0, 1.0], [6.0, 0.5, 1.0]),
+            ([22.0, -12.0, 2.5], [2.0, 2.0, 2.5]),
+            ([-22.0, 12.0, 4.0], [3.0, 4.0, 4.0]),
+            ([3.0, 5.0, 0.75], [1.0, 1.0, 0.75]),
+            ([-4.0, -4.5, 1.25], [1.5, 1.0, 1.25]),
+            ([12.0, 14.0, 1.0], [1.0, 3.0, 1.0]),
+            ([-13.0, -16.0, 3.5], [2.5, 1.5, 3.5]),
+            ([25.0, 20.0, 6.0], [4.0, 4.0, 6.0]),
+        ];
+        for (c, h) in boxes {
+            primitives.push(Primitive::Box(AxisAlignedBox {
+                center: Vector3::from(c),
+                half_extents: Vector3::from(h),
+            }));
+        }
+        let cylinders = [
+            ([13.0, -3.0], 0.4, 6.0),
+            ([-12.0, 3.0], 0.6, 8.0),
+            ([7.0, 13.5], 0.3, 4.0),
+            ([-8.0, -14.0], 0.5, 7.0),
+            ([0.5, -14.0], 1.0, 3.0),
+            ([-16.0, 8.0], 0.4, 5.0),
+            ([18.0, -8.0], 0.8, 9.0),
+            ([-3.0, 13.0], 0.3, 6.0),
+            ([4.0, -5.5], 0.5, 2.5),
+            ([-5.0, 5.0], 0.7, 4.5),
+            ([20.0, 10.0], 1.5, 3.0),
+            ([-20.0, -20.0], 0.5, 10.0),
+        ];
+        for (xy, r, top) in cylinders {
+            primitives.push(Primitive::Cylinder(VerticalCylinder {
+                center_xy: nalgebra::Vector2::from(xy),
+                radius: r,
+                z_min: 0.0,
+                z_max: top,
+            }));
+        }
+        Self { primitives }
+    }
+
     /// The true signed distance at `p`, m.
     pub fn truth(&self, p: &Vector3<f64>) -> f64 {
         world::geometry::signed_distance(&self.primitives, p)
@@ -52,6 +102,7 @@ impl Scene {
             .filter_map(|p| match p {
                 Primitive::Box(b) => cast_box(origin, dir, b),
                 Primitive::Sphere(s) => cast_sphere(origin, dir, s),
+                Primitive::Cylinder(c) => cast_cylinder(origin, dir, c),
                 _ => None,
             })
             .min_by(f64::total_cmp)
@@ -96,6 +147,88 @@ fn cast_sphere(o: &Vector3<f64>, d: &Vector3<f64>, s: &Sphere) -> Option<f64> {
     let disc = b * b - 4.0 * a * c;
     let t = (-b - disc.max(0.0).sqrt()) / (2.0 * a);
     (disc >= 0.0 && t > 0.0).then_some(t)
+}
+
+fn cast_cylinder(o: &Vector3<f64>, d: &Vector3<f64>, c: &VerticalCylinder) -> Option<f64> {
+    // The ray within the infinite cylinder's side, then clipped to the height slab.
+    let (ox, oy) = (o.x - c.center_xy.x, o.y - c.center_xy.y);
+    let (a, b, cc) = (
+        d.x * d.x + d.y * d.y,
+        2.0 * (ox * d.x + oy * d.y),
+        ox * ox + oy * oy - c.radius * c.radius,
+    );
+    let (mut near, mut far) = if a < 1e-12 {
+        if cc > 0.0 {
+            return None;
+        }
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        let disc = b * b - 4.0 * a * cc;
+        if disc < 0.0 {
+            return None;
+        }
+        let s = disc.sqrt();
+        ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a))
+    };
+    if d.z.abs() < 1e-12 {
+        if o.z < c.z_min || o.z > c.z_max {
+            return None;
+        }
+    } else {
+        let (t0, t1) = ((c.z_min - o.z) / d.z, (c.z_max - o.z) / d.z);
+        near = near.max(t0.min(t1));
+        far = far.min(t0.max(t1));
+    }
+    (near <= far && near > 0.0).then_some(near)
+}
+
+/// A spinning LiDAR: `beams` beams spread evenly from `lowest_deg` to `highest_deg` of
+/// elevation, fired every `azimuth_step_deg` all round, returning within `range_m`.
+#[derive(Clone, Copy)]
+pub struct Lidar {
+    pub beams: usize,
+    pub lowest_deg: f64,
+    pub highest_deg: f64,
+    pub azimuth_step_deg: f64,
+    pub range_m: f64,
+}
+
+impl Lidar {
+    /// 16 beams from -45 to +15 degrees, 1 degree of azimuth (360 columns), 20 m range.
+    pub fn sixteen_beams() -> Self {
+        Self {
+            beams: 16,
+            lowest_deg: -45.0,
+            highest_deg: 15.0,
+            azimuth_step_deg: 1.0,
+            range_m: 20.0,
+        }
+    }
+
+    /// One sweep of `scene` from `origin` (level sensor): the returns within range, and the
+    /// directions of the beams that returned nothing.
+    pub fn sweep(
+        &self,
+        scene: &Scene,
+        origin: &Vector3<f64>,
+    ) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let (mut points, mut open) = (Vec::new(), Vec::new());
+        let columns = (360.0 / self.azimuth_step_deg).round() as usize;
+        for b in 0..self.beams {
+            let el = (self.lowest_deg
+                + (self.highest_deg - self.lowest_deg) * b as f64 / (self.beams.max(2) - 1) as f64)
+                .to_radians();
+            for a in 0..columns {
+                let az = (a as f64 * self.azimuth_step_deg).to_radians();
+                let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+                match scene.cast(origin, &dir) {
+                    Some(t) if t <= self.range_m => points.push(origin + dir * t),
+                    _ => open.push(dir),
+                }
+            }
+        }
+        (points, open)
+    }
 }
 
 /// A pinhole camera's intrinsics (square pixels, principal point at the centre).

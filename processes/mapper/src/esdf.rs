@@ -1,16 +1,10 @@
-//! The signed distance fields, kept equal to what `SignedDistanceMap::from_occupancy` computes
-//! from the current obstacles, by recomputing only windows around the blocks whose obstacles
-//! changed.
-//!
-//! A voxel's value depends only on whether it is an obstacle and on the boundary voxels within
-//! the truncation (`T / h + 1/2` voxels); a changed voxel changes the boundary within one voxel
-//! of itself. So after a change only the voxels within `reach` (that reach plus one) of the
-//! changed blocks can change, and their values need only the voxels within another `reach` of
-//! them. Each cluster of changed blocks is transformed in that window with the planner's exact
-//! distance transform, and the written values are bit for bit those of a transform of the whole
-//! grid: the update is exact, and its cost follows what changed, not the map's size.
+//! The signed distance fields, kept within a fraction of a voxel of what
+//! `SignedDistanceMap::from_occupancy` computes from the current obstacles, by waves from the
+//! voxels whose obstacle flag changed (the incremental Euclidean distance transform of the
+//! FIESTA and voxblox papers: each voxel keeps its nearest voxel of the other kind, and a change
+//! raises the voxels that lose theirs and lowers those a new one is nearer to). The cost follows
+//! the voxels whose distance changes, not the map's size nor how far apart the changes are.
 
-use planner::edt::{squared_distance_transform, EdtScratch};
 use planner::GridSpec;
 
 /// Voxels per edge of a change-tracking block (blocks start at multiples of it; the blocks at
@@ -42,6 +36,7 @@ impl BlockSet {
         }
     }
 
+    #[cfg(test)]
     pub fn contains(&self, block: usize) -> bool {
         self.member[block]
     }
@@ -84,32 +79,57 @@ impl Blocks {
     }
 }
 
-/// One distance field: which voxels are its obstacles, its values, and the blocks whose
-/// obstacles changed since it was last brought up to date.
+/// No voxel: a voxel with no site within the cap, the end of a list.
+const NONE: u32 = u32::MAX;
+/// [`DistanceField::mark`] bits.
+const QUEUED: u8 = 1;
+const TOUCHED: u8 = 2;
+
+/// One distance field: which voxels are its obstacles, its values, and for every voxel its
+/// nearest voxel of the other kind within the cap (its *site*), kept up to date by waves from
+/// the voxels that changed kind since the last update.
+///
+/// A free voxel's value is its distance to the nearest obstacle voxel and an obstacle's to the
+/// nearest free voxel, less half a voxel (as `SignedDistanceMap::from_occupancy` measures:
+/// the nearest voxel of the other kind is always a boundary voxel). A voxel that changes kind
+/// is a new site for its old kind's voxels (a lowering wave spreads it) and no longer a site
+/// for its new kind's: those voxels, found by the site's list, lose their site and take the
+/// best their neighbours offer (a raising wave). Sites spread from neighbour to neighbour (26),
+/// so a voxel may be left with a site a little farther than its nearest voxel of the other kind
+/// (the tests hold the values within a voxel of the exact transform); its sign is always exact.
 #[derive(Debug, Clone)]
 pub(crate) struct DistanceField {
     pub obstacle: Vec<bool>,
     pub values: Vec<f32>,
-    dirty: BlockSet,
-    scratch: Window,
-}
-
-/// Working memory of one window's transforms, reused across updates.
-#[derive(Debug, Clone, Default)]
-struct Window {
-    obstacle: Vec<bool>,
-    outside: Vec<f32>,
-    inside: Vec<f32>,
+    /// Each voxel's site, [`NONE`] when none is within the cap.
+    site: Vec<u32>,
+    /// The squared distance to the site, voxels², [`NONE`] without one.
+    d2: Vec<u32>,
+    /// The voxels whose site is this voxel, as a doubly linked list through `next` and `prev`.
+    head: Vec<u32>,
+    next: Vec<u32>,
+    prev: Vec<u32>,
+    /// Voxels that changed kind since the last update (a voxel may be listed more than once).
+    flipped: Vec<u32>,
+    /// [`QUEUED`] and [`TOUCHED`] bits.
+    mark: Vec<u8>,
+    queue: std::collections::VecDeque<u32>,
+    /// Voxels whose squared distance or kind changed in this update.
+    touched: Vec<u32>,
+    /// Voxels left without a site in this update: those that changed kind and those whose site
+    /// did.
+    orphans: Vec<u32>,
 }
 
 /// The transform's constants, as `SignedDistanceMap::from_occupancy` derives them (so the
-/// values agree bit for bit).
+/// values agree bit for bit where the distances do).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Truncation {
     /// Squared distance cap, voxels².
     cap: f32,
-    /// The cap's reach plus the voxel a change moves the boundary by, voxels.
-    reach: usize,
+    /// The largest squared distance below the cap, voxels²: a site farther than this gives
+    /// the same value as none.
+    max_d2: u32,
     voxel_m: f32,
     truncation_m: f32,
 }
@@ -117,50 +137,179 @@ pub(crate) struct Truncation {
 impl Truncation {
     pub fn new(grid: &GridSpec, truncation_m: f64) -> Self {
         let cap_vox = truncation_m / grid.voxel_size + 0.5;
+        let cap = (cap_vox * cap_vox) as f32;
+        let mut max_d2 = cap.floor().min(u32::MAX as f32 - 1.0) as u32;
+        if max_d2 as f32 >= cap {
+            max_d2 -= 1;
+        }
         Self {
-            cap: (cap_vox * cap_vox) as f32,
-            reach: cap_vox.ceil() as usize + 1,
+            cap,
+            max_d2,
             voxel_m: grid.voxel_size as f32,
             truncation_m: truncation_m as f32,
         }
     }
 
-    /// The value of a voxel at squared distance `outside` from the nearest obstacle boundary
-    /// (when free) or `inside` from the nearest free boundary (when an obstacle).
+    /// The value of a voxel at squared distance `d2` from the nearest voxel of the other kind.
     #[inline]
-    fn value(&self, obstacle: bool, outside: f32, inside: f32) -> f32 {
+    fn value(&self, obstacle: bool, d2: f32) -> f32 {
         let (t, h) = (self.truncation_m, self.voxel_m);
-        let d = if obstacle {
-            -(inside.sqrt() - 0.5) * h
-        } else {
-            (outside.sqrt() - 0.5) * h
-        };
+        let d = d2.min(self.cap).sqrt() - 0.5;
+        let d = if obstacle { -d * h } else { d * h };
         d.clamp(-t, t)
     }
 }
 
+/// The 26 neighbour offsets.
+const NEIGHBOURS: [[i32; 3]; 26] = {
+    let mut out = [[0; 3]; 26];
+    let mut n = 0;
+    let mut c = 0;
+    while c < 27 {
+        let o = [c % 3 - 1, (c / 3) % 3 - 1, c / 9 - 1];
+        if !(o[0] == 0 && o[1] == 0 && o[2] == 0) {
+            out[n] = o;
+            n += 1;
+        }
+        c += 1;
+    }
+    out
+};
+
+/// Index arithmetic on the grid's voxels.
+#[derive(Clone, Copy)]
+struct Lattice {
+    dims: [usize; 3],
+    /// The linear offsets of [`NEIGHBOURS`].
+    offsets: [isize; 26],
+}
+
+impl Lattice {
+    fn of(grid: &GridSpec) -> Self {
+        let [nx, ny, _] = grid.dims;
+        let offsets = NEIGHBOURS
+            .map(|o| o[0] as isize + nx as isize * (o[1] as isize + ny as isize * o[2] as isize));
+        Self {
+            dims: grid.dims,
+            offsets,
+        }
+    }
+
+    #[inline]
+    fn coords(&self, index: u32) -> [i32; 3] {
+        let i = index as usize;
+        let [nx, ny, _] = self.dims;
+        [
+            (i % nx) as i32,
+            ((i / nx) % ny) as i32,
+            (i / (nx * ny)) as i32,
+        ]
+    }
+
+    /// Calls `f(neighbour index, neighbour coords)` for each of `c`'s neighbours in the grid.
+    #[inline]
+    fn for_neighbours(&self, index: u32, c: [i32; 3], mut f: impl FnMut(u32, [i32; 3])) {
+        let interior = (0..3).all(|a| c[a] > 0 && (c[a] as usize) + 1 < self.dims[a]);
+        for (o, &off) in NEIGHBOURS.iter().zip(&self.offsets) {
+            let n = [c[0] + o[0], c[1] + o[1], c[2] + o[2]];
+            if !interior && (0..3).any(|a| n[a] < 0 || n[a] as usize >= self.dims[a]) {
+                continue;
+            }
+            f((index as isize + off) as u32, n);
+        }
+    }
+}
+
+#[inline]
+fn squared(a: [i32; 3], b: [i32; 3]) -> u32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as u32
+}
+
 impl DistanceField {
     /// A field that is all obstacle (`solid`) or all free, with the values the transform gives.
-    pub fn uniform(grid: &GridSpec, blocks: &Blocks, solid: bool, t: &Truncation) -> Self {
-        let v = t.value(solid, t.cap, t.cap);
+    pub fn uniform(grid: &GridSpec, solid: bool, t: &Truncation) -> Self {
+        let n = grid.len();
         Self {
-            obstacle: vec![solid; grid.len()],
-            values: vec![v; grid.len()],
-            dirty: BlockSet::new(blocks.len()),
-            scratch: Window::default(),
+            obstacle: vec![solid; n],
+            values: vec![t.value(solid, t.cap); n],
+            site: vec![NONE; n],
+            d2: vec![NONE; n],
+            head: vec![NONE; n],
+            next: vec![NONE; n],
+            prev: vec![NONE; n],
+            flipped: Vec::new(),
+            mark: vec![0; n],
+            queue: Default::default(),
+            touched: Vec::new(),
+            orphans: Vec::new(),
         }
     }
 
-    /// Sets voxel `index` (at `voxel`) to be an obstacle or not.
+    /// Sets voxel `index` to be an obstacle or not.
     #[inline]
-    pub fn set(&mut self, blocks: &Blocks, index: usize, voxel: [usize; 3], obstacle: bool) {
+    pub fn set(&mut self, index: usize, obstacle: bool) {
         if self.obstacle[index] != obstacle {
             self.obstacle[index] = obstacle;
-            self.dirty.insert(blocks.of_voxel(voxel));
+            self.flipped.push(index as u32);
         }
     }
 
-    /// Recomputes the values around the blocks whose obstacles changed; adds every block whose
+    #[inline]
+    fn touch(&mut self, v: u32) {
+        let m = &mut self.mark[v as usize];
+        if *m & TOUCHED == 0 {
+            *m |= TOUCHED;
+            self.touched.push(v);
+        }
+    }
+
+    #[inline]
+    fn enqueue(&mut self, v: u32) {
+        let m = &mut self.mark[v as usize];
+        if *m & QUEUED == 0 {
+            *m |= QUEUED;
+            self.queue.push_back(v);
+        }
+    }
+
+    /// Takes `v` off its site's list (if it has a site) and leaves it without one.
+    #[inline]
+    fn unlink(&mut self, v: u32) {
+        let s = self.site[v as usize];
+        if s == NONE {
+            return;
+        }
+        let (p, n) = (self.prev[v as usize], self.next[v as usize]);
+        if p == NONE {
+            self.head[s as usize] = n;
+        } else {
+            self.next[p as usize] = n;
+        }
+        if n != NONE {
+            self.prev[n as usize] = p;
+        }
+        self.site[v as usize] = NONE;
+        self.d2[v as usize] = NONE;
+    }
+
+    /// Gives `v` the site `s` at squared distance `d2`.
+    #[inline]
+    fn assign(&mut self, v: u32, s: u32, d2: u32) {
+        self.unlink(v);
+        let h = self.head[s as usize];
+        self.next[v as usize] = h;
+        self.prev[v as usize] = NONE;
+        if h != NONE {
+            self.prev[h as usize] = v;
+        }
+        self.head[s as usize] = v;
+        self.site[v as usize] = s;
+        self.d2[v as usize] = d2;
+        self.touch(v);
+    }
+
+    /// Brings the values up to date with the voxels that changed kind; adds every block whose
     /// values changed to `changed`.
     pub fn update(
         &mut self,
@@ -169,163 +318,125 @@ impl DistanceField {
         t: &Truncation,
         changed: &mut BlockSet,
     ) {
-        let dirty = self.dirty.take();
-        if dirty.is_empty() {
+        if self.flipped.is_empty() {
             return;
         }
-        // Blocks whose windows would overlap by more than half go into one window.
-        let link = (2 * t.reach).div_ceil(BLOCK_EDGE);
-        for cluster in clusters(blocks, &dirty, link) {
-            let (lo, hi) = cluster;
-            let dirty_lo = lo.map(|b| b * BLOCK_EDGE);
-            let dirty_hi = [0, 1, 2].map(|a| ((hi[a] + 1) * BLOCK_EDGE).min(grid.dims[a]));
-            let write_lo = dirty_lo.map(|v| v.saturating_sub(t.reach));
-            let write_hi = [0, 1, 2].map(|a| (dirty_hi[a] + t.reach).min(grid.dims[a]));
-            let win_lo = write_lo.map(|v| v.saturating_sub(t.reach));
-            let win_hi = [0, 1, 2].map(|a| (write_hi[a] + t.reach).min(grid.dims[a]));
-            self.transform_window(
-                grid,
-                blocks,
-                t,
-                (win_lo, win_hi),
-                (write_lo, write_hi),
-                changed,
-            );
-        }
-    }
-
-    /// Transforms the window `win` and writes the values of the voxels in `write` (both as
-    /// lower and exclusive upper voxel corners).
-    fn transform_window(
-        &mut self,
-        grid: &GridSpec,
-        blocks: &Blocks,
-        t: &Truncation,
-        win: ([usize; 3], [usize; 3]),
-        write: ([usize; 3], [usize; 3]),
-        changed: &mut BlockSet,
-    ) {
-        let (lo, hi) = win;
-        let wd = [0, 1, 2].map(|a| hi[a] - lo[a]);
-        let w = &mut self.scratch;
-        w.obstacle.clear();
-        for k in lo[2]..hi[2] {
-            for j in lo[1]..hi[1] {
-                let row = grid.index(lo[0], j, k);
-                w.obstacle
-                    .extend_from_slice(&self.obstacle[row..row + wd[0]]);
-            }
-        }
-        seed_boundaries(&w.obstacle, wd, t.cap, &mut w.outside, &mut w.inside);
-        debug_assert_eq!(w.outside.len(), wd.iter().product::<usize>());
-        let (outside, inside) = (&mut w.outside, &mut w.inside);
-        rayon::join(
-            || squared_distance_transform(outside, wd, t.cap, &mut EdtScratch::default()),
-            || squared_distance_transform(inside, wd, t.cap, &mut EdtScratch::default()),
-        );
-        let (wlo, whi) = write;
-        for k in wlo[2]..whi[2] {
-            for j in wlo[1]..whi[1] {
-                let local = (wlo[0] - lo[0]) + wd[0] * ((j - lo[1]) + wd[1] * (k - lo[2]));
-                let global = grid.index(wlo[0], j, k);
-                let mut last_block = usize::MAX;
-                for di in 0..whi[0] - wlo[0] {
-                    let (l, g) = (local + di, global + di);
-                    let v = t.value(w.obstacle[l], w.outside[l], w.inside[l]);
-                    if v.to_bits() != self.values[g].to_bits() {
-                        self.values[g] = v;
-                        let b = blocks.of_voxel([wlo[0] + di, j, k]);
-                        if b != last_block {
-                            changed.insert(b);
-                            last_block = b;
-                        }
-                    }
+        let lattice = Lattice::of(grid);
+        let flips = std::mem::take(&mut self.flipped);
+        // The raise: voxels whose site is now of their own kind lose it, and so do the voxels
+        // that changed kind.
+        for &v in &flips {
+            self.touch(v);
+            let kind = self.obstacle[v as usize];
+            let mut u = self.head[v as usize];
+            while u != NONE {
+                let after = self.next[u as usize];
+                if self.obstacle[u as usize] == kind {
+                    self.unlink(u);
+                    self.orphans.push(u);
+                    self.touch(u);
                 }
+                u = after;
+            }
+            // Its own site may still be of the other kind (when it changed kind too), but its
+            // neighbours may now offer a nearer one: it takes the best of theirs.
+            self.unlink(v);
+            self.orphans.push(v);
+        }
+        // Every site left is of the other kind: each orphan takes the best its neighbours
+        // offer, and spreads it.
+        let orphans = std::mem::take(&mut self.orphans);
+        for &r in &orphans {
+            if self.site[r as usize] == NONE && self.adopt(&lattice, t, r) {
+                self.enqueue(r);
             }
         }
+        self.orphans = orphans;
+        self.orphans.clear();
+        // The lowering: the voxels that changed kind are new sites, and the orphans' new sites
+        // spread.
+        for &v in &flips {
+            self.enqueue(v);
+        }
+        self.flipped = flips;
+        self.flipped.clear();
+        while let Some(u) = self.queue.pop_front() {
+            self.mark[u as usize] &= !QUEUED;
+            self.spread(&lattice, t, u);
+        }
+        // The values of the voxels whose distance or kind changed.
+        let touched = std::mem::take(&mut self.touched);
+        for &v in &touched {
+            let i = v as usize;
+            self.mark[i] &= !TOUCHED;
+            let d2 = match self.d2[i] {
+                NONE => t.cap,
+                d => d as f32,
+            };
+            let value = t.value(self.obstacle[i], d2);
+            if value.to_bits() != self.values[i].to_bits() {
+                self.values[i] = value;
+                let c = lattice.coords(v);
+                changed.insert(blocks.of_voxel(c.map(|x| x as usize)));
+            }
+        }
+        self.touched = touched;
+        self.touched.clear();
     }
-}
 
-/// The transforms' inputs over a window of obstacle flags: squared distance 0 at obstacle
-/// voxels with a free 6-neighbour (`outside`: what free voxels measure to) and at free voxels
-/// with an obstacle 6-neighbour (`inside`), `cap` elsewhere. Only boundary voxels can be the
-/// nearest of the other kind, so this is exact (see the planner's `sdf` module).
-fn seed_boundaries(
-    obstacle: &[bool],
-    dims: [usize; 3],
-    cap: f32,
-    outside: &mut Vec<f32>,
-    inside: &mut Vec<f32>,
-) {
-    let [nx, ny, nz] = dims;
-    let (sy, sz) = (nx, nx * ny);
-    outside.clear();
-    outside.resize(obstacle.len(), cap);
-    inside.clear();
-    inside.resize(obstacle.len(), cap);
-    for (idx, &me) in obstacle.iter().enumerate() {
-        let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / sz);
-        let neighbours = [
-            (i > 0, idx.wrapping_sub(1)),
-            (i + 1 < nx, idx + 1),
-            (j > 0, idx.wrapping_sub(sy)),
-            (j + 1 < ny, idx + sy),
-            (k > 0, idx.wrapping_sub(sz)),
-            (k + 1 < nz, idx + sz),
-        ];
-        if neighbours
-            .iter()
-            .any(|&(inside_grid, n)| inside_grid && obstacle[n] != me)
-        {
-            if me {
-                outside[idx] = 0.0;
+    /// Gives `v` (without a site) the nearest site its neighbours offer: themselves when of the
+    /// other kind, their sites when of the same. Whether it found one.
+    fn adopt(&mut self, lattice: &Lattice, t: &Truncation, v: u32) -> bool {
+        let c = lattice.coords(v);
+        let kind = self.obstacle[v as usize];
+        let (mut best, mut best_d2) = (NONE, t.max_d2.saturating_add(1));
+        lattice.for_neighbours(v, c, |n, nc| {
+            let (s, d2) = if self.obstacle[n as usize] != kind {
+                (n, squared(c, nc))
             } else {
-                inside[idx] = 0.0;
-            }
-        }
-    }
-}
-
-/// Groups `dirty` blocks into clusters of blocks within `link` blocks of one another (along
-/// every axis); each cluster as its lower and upper block corner (inclusive).
-fn clusters(blocks: &Blocks, dirty: &[usize], link: usize) -> Vec<([usize; 3], [usize; 3])> {
-    let mut pending = BlockSet::new(blocks.len());
-    for &b in dirty {
-        pending.insert(b);
-    }
-    let mut seen = BlockSet::new(blocks.len());
-    let mut out = Vec::new();
-    let mut stack = Vec::new();
-    let d = blocks.dims;
-    for &start in dirty {
-        if seen.contains(start) {
-            continue;
-        }
-        seen.insert(start);
-        stack.push(start);
-        let (mut lo, mut hi) = (blocks.coords(start), blocks.coords(start));
-        while let Some(b) = stack.pop() {
-            let c = blocks.coords(b);
-            for a in 0..3 {
-                lo[a] = lo[a].min(c[a]);
-                hi[a] = hi[a].max(c[a]);
-            }
-            let span = |a: usize| c[a].saturating_sub(link)..(c[a] + link + 1).min(d[a]);
-            for z in span(2) {
-                for y in span(1) {
-                    for x in span(0) {
-                        let n = x + d[0] * (y + d[1] * z);
-                        if pending.contains(n) && !seen.contains(n) {
-                            seen.insert(n);
-                            stack.push(n);
-                        }
-                    }
+                match self.site[n as usize] {
+                    NONE => return,
+                    s => (s, squared(c, lattice.coords(s))),
                 }
+            };
+            if d2 < best_d2 {
+                (best, best_d2) = (s, d2);
             }
+        });
+        if best == NONE {
+            return false;
         }
-        out.push((lo, hi));
+        self.assign(v, best, best_d2);
+        true
     }
-    out
+
+    /// Offers `u`'s neighbours `u` itself (to those of the other kind) or `u`'s site (to those
+    /// of its kind), queueing those it brings nearer.
+    fn spread(&mut self, lattice: &Lattice, t: &Truncation, u: u32) {
+        let c = lattice.coords(u);
+        let kind = self.obstacle[u as usize];
+        let s = self.site[u as usize];
+        let sc = if s == NONE { c } else { lattice.coords(s) };
+        let mut offers = [(0u32, 0u32, 0u32); 26];
+        let mut count = 0;
+        lattice.for_neighbours(u, c, |n, nc| {
+            let (site, d2) = if self.obstacle[n as usize] != kind {
+                (u, squared(c, nc))
+            } else if s != NONE {
+                (s, squared(sc, nc))
+            } else {
+                return;
+            };
+            if d2 < self.d2[n as usize] && d2 <= t.max_d2 {
+                offers[count] = (n, site, d2);
+                count += 1;
+            }
+        });
+        for &(n, site, d2) in &offers[..count] {
+            self.assign(n, site, d2);
+            self.enqueue(n);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -334,48 +445,99 @@ mod tests {
     use nalgebra::Vector3;
     use planner::{OccupancyGrid, SignedDistanceMap};
 
+    /// The largest difference from the transform of the whole grid, m, after checking that every
+    /// sign is exact.
+    fn error_against_batch(grid: &GridSpec, field: &DistanceField, truncation: f64) -> f32 {
+        let mut occupancy = OccupancyGrid::new(*grid);
+        occupancy.occupied_mut().copy_from_slice(&field.obstacle);
+        let whole = SignedDistanceMap::from_occupancy(&occupancy, truncation).unwrap();
+        let mut worst = 0.0_f32;
+        for (i, (a, b)) in whole.values().iter().zip(&field.values).enumerate() {
+            assert_eq!(*b < 0.0, field.obstacle[i], "voxel {i}: value {b}");
+            assert_eq!(*a < 0.0, *b < 0.0, "voxel {i}: {b} against {a}");
+            worst = worst.max((a - b).abs());
+        }
+        worst
+    }
+
     #[test]
-    fn scattered_changes_in_rounds_give_the_field_of_the_whole_grid_bit_for_bit() {
-        // Dims off the block edge, voxels small against the truncation: windows overlap and
-        // reach the grid's faces.
-        let grid =
-            GridSpec::from_bounds(Vector3::zeros(), Vector3::new(14.1, 9.3, 6.2), 0.3).unwrap();
-        let (blocks, t) = (Blocks::of(&grid), Truncation::new(&grid, 2.0));
-        let mut field = DistanceField::uniform(&grid, &blocks, true, &t);
-        let mut changed = BlockSet::new(blocks.len());
-        let mut state = 99_u64;
-        let mut next = |n: usize| {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 33) as usize % n
-        };
-        for round in 0..6 {
-            // A few boxes of voxels flipped, some at the grid's faces and corners.
-            for _ in 0..4 {
-                let lo = grid.dims.map(&mut next);
-                let size = [next(9) + 1, next(9) + 1, next(5) + 1];
-                let obstacle = round % 2 == 1 && next(2) == 0;
-                for k in lo[2]..(lo[2] + size[2]).min(grid.dims[2]) {
-                    for j in lo[1]..(lo[1] + size[1]).min(grid.dims[1]) {
-                        for i in lo[0]..(lo[0] + size[0]).min(grid.dims[0]) {
-                            field.set(&blocks, grid.index(i, j, k), [i, j, k], obstacle);
+    fn scattered_changes_in_rounds_stay_within_a_voxel_of_the_whole_grid_and_report_their_blocks() {
+        // Dims off the block edge, voxels small against the truncation: waves overlap and reach
+        // the grid's faces.
+        rounds_of_changes(0.3, 2.0, [14.1, 9.3, 6.2], 4, 20);
+    }
+
+    #[test]
+    fn sparse_single_voxels_far_from_one_another_stay_within_a_voxel_of_the_whole_grid() {
+        // A cap of 20 voxels and lone obstacle voxels: the narrow, long cells where spreading
+        // sites from neighbour to neighbour errs most.
+        rounds_of_changes(0.1, 2.0, [6.3, 5.9, 4.1], 0, 6);
+    }
+
+    /// Rounds of `boxes` random boxes of voxels and `singles` single voxels flipped in a grid of
+    /// `size` m, both uniform starts, each round checked against the transform of the whole grid.
+    fn rounds_of_changes(h: f64, truncation: f64, size: [f64; 3], boxes: usize, singles: usize) {
+        let grid = GridSpec::from_bounds(Vector3::zeros(), Vector3::from(size), h).unwrap();
+        let (blocks, t) = (Blocks::of(&grid), Truncation::new(&grid, truncation));
+        let mut worst = 0.0_f32;
+        for solid in [true, false] {
+            let mut field = DistanceField::uniform(&grid, solid, &t);
+            let mut changed = BlockSet::new(blocks.len());
+            let mut state = 99_u64 + solid as u64;
+            let mut next = |n: usize| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (state >> 33) as usize % n
+            };
+            for round in 0..12 {
+                let before = field.values.clone();
+                // A few boxes of voxels flipped, some at the grid's faces and corners, and
+                // single voxels flipped back and forth.
+                for _ in 0..boxes {
+                    let lo = grid.dims.map(&mut next);
+                    let size = [next(9) + 1, next(9) + 1, next(5) + 1];
+                    let obstacle = next(2) == 0;
+                    for k in lo[2]..(lo[2] + size[2]).min(grid.dims[2]) {
+                        for j in lo[1]..(lo[1] + size[1]).min(grid.dims[1]) {
+                            for i in lo[0]..(lo[0] + size[0]).min(grid.dims[0]) {
+                                field.set(grid.index(i, j, k), obstacle);
+                            }
+                        }
+                    }
+                }
+                for _ in 0..singles {
+                    let v = grid.dims.map(&mut next);
+                    let idx = grid.index(v[0], v[1], v[2]);
+                    let flag = field.obstacle[idx];
+                    field.set(idx, !flag);
+                    if next(3) == 0 {
+                        field.set(idx, flag);
+                    }
+                }
+                field.update(&grid, &blocks, &t, &mut changed);
+                let e = error_against_batch(&grid, &field, truncation);
+                assert!(e <= h as f32, "round {round}: off by {e} m");
+                worst = worst.max(e);
+                let reported = changed.take();
+                let mut report = BlockSet::new(blocks.len());
+                reported.iter().for_each(|&b| report.insert(b));
+                for k in 0..grid.dims[2] {
+                    for j in 0..grid.dims[1] {
+                        for i in 0..grid.dims[0] {
+                            let idx = grid.index(i, j, k);
+                            if before[idx].to_bits() != field.values[idx].to_bits() {
+                                assert!(
+                                    report.contains(blocks.of_voxel([i, j, k])),
+                                    "round {round}: voxel {:?} changed, its block not reported",
+                                    [i, j, k]
+                                );
+                            }
                         }
                     }
                 }
             }
-            field.update(&grid, &blocks, &t, &mut changed);
-            let mut occupancy = OccupancyGrid::new(grid);
-            occupancy.occupied_mut().copy_from_slice(&field.obstacle);
-            let whole = SignedDistanceMap::from_occupancy(&occupancy, 2.0).unwrap();
-            let differing = whole
-                .values()
-                .iter()
-                .zip(&field.values)
-                .filter(|(a, b)| a.to_bits() != b.to_bits())
-                .count();
-            assert_eq!(differing, 0, "round {round}: {differing} voxels differ");
         }
-        assert!(!changed.list.is_empty());
+        eprintln!("largest error: {worst} m ({} voxels)", worst / h as f32);
     }
 }

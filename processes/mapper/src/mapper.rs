@@ -83,8 +83,8 @@ impl Mapper {
             tsdf: Tsdf::new(grid, config.tsdf_truncation_m, config.max_weight),
             blocks,
             truncation,
-            collision: DistanceField::uniform(&grid, &blocks, true, &truncation),
-            sight: DistanceField::uniform(&grid, &blocks, false, &truncation),
+            collision: DistanceField::uniform(&grid, true, &truncation),
+            sight: DistanceField::uniform(&grid, false, &truncation),
             changed: BlockSet::new(blocks.len()),
             stats: MapperStats {
                 total_voxels: grid.len(),
@@ -224,19 +224,14 @@ impl Mapper {
         no_return_is_free: bool,
     ) {
         let range = self.config.max_range_m;
-        let (collision, sight, stats, blocks) = (
-            &mut self.collision,
-            &mut self.sight,
-            &mut self.stats,
-            &self.blocks,
-        );
+        let (collision, sight, stats) = (&mut self.collision, &mut self.sight, &mut self.stats);
         self.tsdf.integrate(
             region,
             world_to_sensor,
             sensor,
             range,
             no_return_is_free,
-            &mut |c| record(c, collision, sight, stats, blocks),
+            &mut |c| record(c, collision, sight, stats),
         );
         self.stats.integrations += 1;
         self.stats.last_stamp_ns = Some(stamp_ns);
@@ -255,14 +250,9 @@ impl Mapper {
                 format!("must be a non-negative number of metres, got {radius_m}"),
             ));
         }
-        let (collision, sight, stats, blocks) = (
-            &mut self.collision,
-            &mut self.sight,
-            &mut self.stats,
-            &self.blocks,
-        );
+        let (collision, sight, stats) = (&mut self.collision, &mut self.sight, &mut self.stats);
         self.tsdf.seed_free(center, radius_m, &mut |c| {
-            record(c, collision, sight, stats, blocks)
+            record(c, collision, sight, stats)
         });
         self.update_fields();
         Ok(())
@@ -370,7 +360,6 @@ fn record(
     collision: &mut DistanceField,
     sight: &mut DistanceField,
     stats: &mut MapperStats,
-    blocks: &Blocks,
 ) {
     use VoxelState::*;
     match (c.before, c.after) {
@@ -384,6 +373,6 @@ fn record(
     if c.after == Occupied {
         stats.occupied_voxels += 1;
     }
-    collision.set(blocks, c.index, c.voxel, c.after != Free);
-    sight.set(blocks, c.index, c.voxel, c.after == Occupied);
+    collision.set(c.index, c.after != Free);
+    sight.set(c.index, c.after == Occupied);
 }

@@ -42,10 +42,9 @@ pub(crate) trait Sensor {
     fn sample(&self, p_sensor: &Vector3<f64>) -> Sample;
 }
 
-/// A voxel whose state an integration changed: its index, its `(i, j, k)`, and both states.
+/// A voxel whose state an integration changed: its index and both states.
 pub(crate) struct Change {
     pub index: usize,
-    pub voxel: [usize; 3],
     pub before: VoxelState,
     pub after: VoxelState,
 }
@@ -156,7 +155,6 @@ impl Tsdf {
                     if before != after {
                         changed(Change {
                             index,
-                            voxel: [i, j, k],
                             before,
                             after,
                         });
@@ -192,7 +190,6 @@ impl Tsdf {
                     if before != VoxelState::Free {
                         changed(Change {
                             index,
-                            voxel: [i, j, k],
                             before,
                             after: VoxelState::Free,
                         });

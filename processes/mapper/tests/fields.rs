@@ -1,20 +1,21 @@
-//! The two distance fields the planner reads: updated view by view they equal the fields of
-//! the final occupancy computed at once, the changed blocks rebuild the planner's map exactly,
-//! and unseen space blocks a plan without hiding the actor.
+//! The two distance fields the planner reads: updated view by view or sweep by sweep they stay
+//! within a voxel of the fields of the same occupancy computed at once, with every sign exact,
+//! the changed blocks rebuild the planner's map exactly, and unseen space blocks a plan without
+//! hiding the actor.
 
 mod support;
 
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-use mapper::{Mapper, MapperConfig, VoxelState};
+use mapper::{Mapper, MapperConfig, PointBatch, VoxelState};
 use nalgebra::Vector3;
 use planner::sight::line_of_sight_is_clear;
 use planner::{
     actor, DroneState, OccupancyGrid, PlanRequest, Planner, PlannerConfig, Shot, ShotParams,
     ShotScale, SignedDistanceMap,
 };
-use support::{mapper, ring_of_views, Pinhole, Scene};
+use support::{look_at, mapper, ring_of_views, Lidar, Pinhole, Scene};
 
 /// The fields `from_occupancy` computes from the mapper's current voxel states: obstacles are
 /// occupied and unknown voxels for collision, occupied ones for sight.
@@ -43,6 +44,111 @@ fn max_difference(a: &SignedDistanceMap, b: &SignedDistanceMap) -> f32 {
         .zip(b.values())
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f32::max)
+}
+
+/// Every voxel's sign in both fields is its state's: negative exactly where collision counts
+/// it an obstacle (occupied or unknown), and where sight does (occupied).
+fn assert_signs_exact(map: &Mapper) {
+    let g = map.config().grid;
+    let (collision, sight) = (map.collision_field(), map.sight_field());
+    for k in 0..g.dims[2] {
+        for j in 0..g.dims[1] {
+            for i in 0..g.dims[0] {
+                let s = map.voxel_state([i, j, k]);
+                let idx = g.index(i, j, k);
+                assert_eq!(
+                    collision.values()[idx] < 0.0,
+                    s != VoxelState::Free,
+                    "collision sign at {:?} ({s:?})",
+                    [i, j, k]
+                );
+                assert_eq!(
+                    sight.values()[idx] < 0.0,
+                    s == VoxelState::Occupied,
+                    "sight sign at {:?} ({s:?})",
+                    [i, j, k]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn random_flights_of_sweeps_and_frames_keep_both_fields_within_a_voxel_of_the_batch_transform_and_their_blocks_rebuild_the_map(
+) {
+    let h = 0.5;
+    let scene = Scene::a_yard();
+    let lidar = Lidar::sixteen_beams();
+    let camera = Pinhole::small();
+    let mut worst = (0.0_f32, 0.0_f32);
+    for seed in 0..3_u64 {
+        let mut state = 0x9e37_79b9_7f4a_7c15 ^ seed;
+        let mut uniform = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Dims off the block edge; the yard's middle, the LiDAR reaching past the grid's faces.
+        let mut map = mapper([-18.0, -17.3, -1.0], [18.7, 18.0, 11.2], h);
+        let mut planner_map = map.to_planner_map();
+        // A drone wandering 0.5 to 1 m a step near the ring of 10 m radius, 2 to 5 m up.
+        let mut a = 2.0 * PI * uniform();
+        let mut z = 3.0;
+        for step in 0..14 {
+            a += (0.5 + 0.5 * uniform()) / 10.0;
+            z = (z + uniform() - 0.5).clamp(2.0, 5.0);
+            let r = 10.0 + 2.0 * (uniform() - 0.5);
+            let origin = Vector3::new(r * a.cos(), r * a.sin(), z);
+            if uniform() < 0.7 {
+                let (points, open) = lidar.sweep(&scene, &origin);
+                let batch = PointBatch {
+                    origin,
+                    points: &points,
+                    open: &open,
+                };
+                map.integrate_points(step, &batch).unwrap();
+            } else {
+                // A frame looking at a random point of the yard, sometimes two at once.
+                for _ in 0..1 + (uniform() < 0.3) as usize {
+                    let target = Vector3::new(
+                        24.0 * (uniform() - 0.5),
+                        24.0 * (uniform() - 0.5),
+                        3.0 * uniform(),
+                    );
+                    let pose = look_at(origin, target);
+                    let depth = camera.render(&scene, &pose);
+                    map.integrate_depth_deferred(step, &camera.image(&depth), &pose)
+                        .unwrap();
+                }
+                map.update_fields();
+            }
+            for u in map.take_changed_blocks() {
+                planner_map
+                    .apply_block(u.block, &u.collision, Some(&u.sight))
+                    .unwrap();
+            }
+            let (collision, sight) = batch_fields(&map);
+            let (dc, ds) = (
+                max_difference(&map.collision_field(), &collision),
+                max_difference(&map.sight_field(), &sight),
+            );
+            assert!(
+                dc <= h as f32 && ds <= h as f32,
+                "seed {seed} step {step}: collision off by {dc} m, sight by {ds} m"
+            );
+            assert_signs_exact(&map);
+            assert!(
+                planner_map == map.to_planner_map(),
+                "seed {seed} step {step}: the blocks sent do not rebuild the map"
+            );
+            worst = (worst.0.max(dc), worst.1.max(ds));
+        }
+    }
+    eprintln!(
+        "largest error: collision {} m, sight {} m (voxel {h} m)",
+        worst.0, worst.1
+    );
 }
 
 #[test]
@@ -91,8 +197,9 @@ fn ten_views_integrated_one_by_one_give_the_fields_of_the_final_occupancy_and_th
         if n == 4 {
             // Intermediate states agree too.
             let (collision, sight) = batch_fields(&map);
-            assert_eq!(max_difference(&map.collision_field(), &collision), 0.0);
-            assert_eq!(max_difference(&map.sight_field(), &sight), 0.0);
+            assert!(max_difference(&map.collision_field(), &collision) <= h as f32);
+            assert!(max_difference(&map.sight_field(), &sight) <= h as f32);
+            assert_signs_exact(&map);
         }
     }
     assert!(blocks_sent > 0);
@@ -100,7 +207,8 @@ fn ten_views_integrated_one_by_one_give_the_fields_of_the_final_occupancy_and_th
     assert!(map.take_changed_blocks().is_empty());
 
     let (collision, sight) = batch_fields(&map);
-    // Within one voxel is what the planner needs; the windowed update is in fact exact.
+    // Within one voxel is what the planner needs (the waves' error is a fraction of one), with
+    // every sign exact.
     let (dc, ds) = (
         max_difference(&map.collision_field(), &collision),
         max_difference(&map.sight_field(), &sight),
@@ -109,7 +217,7 @@ fn ten_views_integrated_one_by_one_give_the_fields_of_the_final_occupancy_and_th
         dc <= h as f32 && ds <= h as f32,
         "collision off by {dc} m, sight by {ds} m"
     );
-    assert_eq!((dc, ds), (0.0, 0.0), "the incremental fields are not exact");
+    assert_signs_exact(&map);
     // Inside the seen surfaces the field points out, and the sight field differs from the
     // collision field only where the map is unknown.
     assert!(map.sight_field().distance(&Vector3::new(-2.1, 0.0, 1.5)) < 0.0);

@@ -79,19 +79,35 @@ fn integrate_sweep(map: &mut Mapper, s: &Sweep) {
 /// The yard's mapper after one lap of the ring (84 sweeps): the steady state.
 fn steady_sweep_mapper(scene: &Scene) -> Mapper {
     let mut map = mapper([-40.0, -40.0, -2.0], [40.0, 40.0, 20.0], 0.5);
+    let mut first_lap = Vec::new();
     for (n, s) in sweeps(scene, 0, 84).iter().enumerate() {
         integrate_sweep(&mut map, s);
         map.update_fields();
+        let s = map.stats();
         if n == 0 {
-            let s = map.stats();
             eprintln!(
                 "first sweep: TSDF {:.2} ms, fields {:.2} ms, {} blocks changed",
                 1e3 * s.last_integration_s,
                 1e3 * s.last_field_update_s,
                 s.last_blocks_changed
             );
+        } else {
+            first_lap.push((s.last_field_update_s, s.last_blocks_changed));
         }
     }
+    // Each sweep of the first lap sees some space for the first time: reported, not timed.
+    first_lap.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (median, worst) = (
+        first_lap[first_lap.len() / 2],
+        first_lap[first_lap.len() - 1],
+    );
+    eprintln!(
+        "fields after the other sweeps of the first lap: median {:.2} ms ({} blocks), worst {:.2} ms ({} blocks)",
+        1e3 * median.0,
+        median.1,
+        1e3 * worst.0,
+        worst.1
+    );
     map.take_changed_blocks();
     map
 }
@@ -101,6 +117,13 @@ fn sweep_benches(c: &mut Criterion) {
     let mut map = steady_sweep_mapper(&scene);
     // The second lap, continuing from the first.
     let laps = sweeps(&scene, 84, 84);
+    let mut probe = map.clone();
+    integrate_sweep(&mut probe, &laps[0]);
+    probe.update_fields();
+    eprintln!(
+        "one steady-state sweep changed {} blocks",
+        probe.stats().last_blocks_changed
+    );
     c.bench_function("tsdf_integration_of_one_sweep_16x360", |b| {
         let mut m = map.clone();
         b.iter(|| integrate_sweep(&mut m, &laps[0]))

@@ -36,6 +36,12 @@ pub(crate) struct RangeImage {
     open: Vec<bool>,
     /// Half the diagonal of a voxel, m: a voxel's reach from its centre.
     voxel_reach_m: f64,
+    /// Nothing farther is measured, m.
+    max_range_m: f64,
+    /// The first and last rows holding a return or an open bin (`rows` and 0 when none do).
+    data_rows: (usize, usize),
+    /// The sine of each row's lower edge of elevation, and of the last row's upper edge.
+    edge_sin: Vec<f64>,
 }
 
 /// Range, elevation and azimuth of a direction.
@@ -84,6 +90,11 @@ impl RangeImage {
             range_m: vec![f32::INFINITY; rows * cols],
             open: vec![false; rows * cols],
             voxel_reach_m: 0.866 * voxel_size_m,
+            max_range_m,
+            data_rows: (0, 0),
+            edge_sin: (0..=rows)
+                .map(|r| (-FRAC_PI_2 + r as f64 * bin_rad).sin())
+                .collect(),
         };
         for d in &rays {
             let (r, el, az) = spherical(d);
@@ -98,6 +109,15 @@ impl RangeImage {
         }
         image.close_gaps();
         image.open_gaps();
+        let has_data = |r: &usize| {
+            let bins = *r * cols..(*r + 1) * cols;
+            image.range_m[bins.clone()].iter().any(|v| v.is_finite())
+                || image.open[bins].iter().any(|&o| o)
+        };
+        image.data_rows = (
+            (0..rows).find(has_data).unwrap_or(rows),
+            (0..rows).rev().find(has_data).unwrap_or(0),
+        );
         Some(image)
     }
 
@@ -183,16 +203,36 @@ impl RangeImage {
 impl Sensor for RangeImage {
     /// `p` relative to the sweep's origin (the sensor frame is the world's, moved there).
     fn sample(&self, p: &Vector3<f64>) -> Sample {
-        let (rho, el, az) = spherical(p);
-        if rho < 1e-9 {
+        // Beyond the range, or (by a margin of a row) above or below every row the voxel's
+        // footprint could reach that holds anything: outside, found without the angles.
+        let rho = p.norm();
+        if !(1e-9..=self.max_range_m).contains(&rho) {
             return Sample::Outside;
         }
-        let (row, col) = self.cell(el, az);
         let reach = ((self.voxel_reach_m / rho) / self.bin_rad) as usize;
-        let range = if reach == 0 {
+        let footprint = if reach == 0 {
+            0
+        } else {
+            reach.min(MAX_FOOTPRINT_BINS)
+        };
+        let sin_el = p.z / rho;
+        let (first, last) = self.data_rows;
+        if let Some(below) = first.checked_sub(footprint + 1) {
+            if sin_el < self.edge_sin[below] {
+                return Sample::Outside;
+            }
+        }
+        if let Some(&above) = self.edge_sin.get(last + footprint + 2) {
+            if sin_el >= above {
+                return Sample::Outside;
+            }
+        }
+        let (_, el, az) = spherical(p);
+        let (row, col) = self.cell(el, az);
+        let range = if footprint == 0 {
             self.range_m[row * self.cols + col]
         } else {
-            self.nearest_within(row, col, reach.min(MAX_FOOTPRINT_BINS))
+            self.nearest_within(row, col, footprint)
         };
         if range.is_finite() {
             Sample::Return {

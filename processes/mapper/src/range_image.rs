@@ -13,6 +13,7 @@
 //! opened, as gaps between returns are closed, so the sky above a sweep is not a sieve of
 //! unknown voxels.
 
+use std::cell::Cell;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use nalgebra::Vector3;
@@ -24,6 +25,8 @@ use crate::tsdf::{Sample, Sensor};
 const MAX_BINS: f64 = (1u64 << 22) as f64;
 /// Most bins a voxel's footprint reaches each way from its centre bin.
 const MAX_FOOTPRINT_BINS: usize = 8;
+/// Most bins whose footprint minima an image remembers (4 bytes each, for each reach).
+const MAX_REMEMBERED_BINS: usize = 1 << 18;
 
 /// The nearest return of one sweep in each direction bin, seen from the sweep's origin.
 pub(crate) struct RangeImage {
@@ -42,6 +45,10 @@ pub(crate) struct RangeImage {
     data_rows: (usize, usize),
     /// The sine of each row's lower edge of elevation, and of the last row's upper edge.
     edge_sin: Vec<f64>,
+    /// [`RangeImage::nearest_within`] of each bin for each reach from 1 to
+    /// [`MAX_FOOTPRINT_BINS`] (reach-major), NaN until first asked; empty for images of more
+    /// than [`MAX_REMEMBERED_BINS`] bins. Nearby voxels share footprints.
+    footprint_min: Vec<Cell<f32>>,
 }
 
 /// Range, elevation and azimuth of a direction.
@@ -95,6 +102,11 @@ impl RangeImage {
             edge_sin: (0..=rows)
                 .map(|r| (-FRAC_PI_2 + r as f64 * bin_rad).sin())
                 .collect(),
+            footprint_min: if rows * cols <= MAX_REMEMBERED_BINS {
+                vec![Cell::new(f32::NAN); MAX_FOOTPRINT_BINS * rows * cols]
+            } else {
+                Vec::new()
+            },
         };
         for d in &rays {
             let (r, el, az) = spherical(d);
@@ -229,8 +241,17 @@ impl Sensor for RangeImage {
         }
         let (_, el, az) = spherical(p);
         let (row, col) = self.cell(el, az);
+        let bin = row * self.cols + col;
         let range = if footprint == 0 {
-            self.range_m[row * self.cols + col]
+            self.range_m[bin]
+        } else if let Some(known) = self
+            .footprint_min
+            .get((footprint - 1) * self.rows * self.cols + bin)
+        {
+            if known.get().is_nan() {
+                known.set(self.nearest_within(row, col, footprint));
+            }
+            known.get()
         } else {
             self.nearest_within(row, col, footprint)
         };
@@ -239,7 +260,7 @@ impl Sensor for RangeImage {
                 measured_m: range as f64,
                 depth_m: rho,
             }
-        } else if self.open[row * self.cols + col] {
+        } else if self.open[bin] {
             Sample::NoReturn { depth_m: rho }
         } else {
             Sample::Outside

@@ -81,6 +81,10 @@ impl Blocks {
 
 /// No voxel: a voxel with no site within the cap, the end of a list.
 const NONE: u32 = u32::MAX;
+/// [`DistanceField::state`]: the obstacle flag (the top bit) and the squared distance to the
+/// site (the other bits, [`FAR`] without a site), one load for the waves.
+const OBSTACLE: u32 = 1 << 31;
+const FAR: u32 = OBSTACLE - 1;
 /// [`DistanceField::mark`] bits.
 const QUEUED: u8 = 1;
 const TOUCHED: u8 = 2;
@@ -99,12 +103,12 @@ const TOUCHED: u8 = 2;
 /// (the tests hold the values within a voxel of the exact transform); its sign is always exact.
 #[derive(Debug, Clone)]
 pub(crate) struct DistanceField {
-    pub obstacle: Vec<bool>,
     pub values: Vec<f32>,
+    /// Each voxel's obstacle flag and squared distance to its site, voxels² ([`OBSTACLE`],
+    /// [`FAR`]).
+    state: Vec<u32>,
     /// Each voxel's site, [`NONE`] when none is within the cap.
     site: Vec<u32>,
-    /// The squared distance to the site, voxels², [`NONE`] without one.
-    d2: Vec<u32>,
     /// The voxels whose site is this voxel, as a doubly linked list through `next` and `prev`.
     head: Vec<u32>,
     next: Vec<u32>,
@@ -138,7 +142,8 @@ impl Truncation {
     pub fn new(grid: &GridSpec, truncation_m: f64) -> Self {
         let cap_vox = truncation_m / grid.voxel_size + 0.5;
         let cap = (cap_vox * cap_vox) as f32;
-        let mut max_d2 = cap.floor().min(u32::MAX as f32 - 1.0) as u32;
+        // (A cap beyond 46 000 voxels is cut there.)
+        let mut max_d2 = cap.floor().min((FAR - 1) as f32) as u32;
         if max_d2 as f32 >= cap {
             max_d2 -= 1;
         }
@@ -231,10 +236,9 @@ impl DistanceField {
     pub fn uniform(grid: &GridSpec, solid: bool, t: &Truncation) -> Self {
         let n = grid.len();
         Self {
-            obstacle: vec![solid; n],
             values: vec![t.value(solid, t.cap); n],
+            state: vec![if solid { OBSTACLE | FAR } else { FAR }; n],
             site: vec![NONE; n],
-            d2: vec![NONE; n],
             head: vec![NONE; n],
             next: vec![NONE; n],
             prev: vec![NONE; n],
@@ -249,10 +253,22 @@ impl DistanceField {
     /// Sets voxel `index` to be an obstacle or not.
     #[inline]
     pub fn set(&mut self, index: usize, obstacle: bool) {
-        if self.obstacle[index] != obstacle {
-            self.obstacle[index] = obstacle;
+        if self.obstacle(index as u32) != obstacle {
+            self.state[index] ^= OBSTACLE;
             self.flipped.push(index as u32);
         }
+    }
+
+    /// Whether voxel `v` is an obstacle.
+    #[inline]
+    pub fn obstacle(&self, v: u32) -> bool {
+        self.state[v as usize] & OBSTACLE != 0
+    }
+
+    #[inline]
+    fn set_d2(&mut self, v: u32, d2: u32) {
+        let s = &mut self.state[v as usize];
+        *s = (*s & OBSTACLE) | d2;
     }
 
     #[inline]
@@ -290,7 +306,7 @@ impl DistanceField {
             self.prev[n as usize] = p;
         }
         self.site[v as usize] = NONE;
-        self.d2[v as usize] = NONE;
+        self.set_d2(v, FAR);
     }
 
     /// Gives `v` the site `s` at squared distance `d2`.
@@ -305,7 +321,7 @@ impl DistanceField {
         }
         self.head[s as usize] = v;
         self.site[v as usize] = s;
-        self.d2[v as usize] = d2;
+        self.set_d2(v, d2);
         self.touch(v);
     }
 
@@ -327,11 +343,11 @@ impl DistanceField {
         // that changed kind.
         for &v in &flips {
             self.touch(v);
-            let kind = self.obstacle[v as usize];
+            let kind = self.obstacle(v);
             let mut u = self.head[v as usize];
             while u != NONE {
                 let after = self.next[u as usize];
-                if self.obstacle[u as usize] == kind {
+                if self.obstacle(u) == kind {
                     self.unlink(u);
                     self.orphans.push(u);
                     self.touch(u);
@@ -369,11 +385,11 @@ impl DistanceField {
         for &v in &touched {
             let i = v as usize;
             self.mark[i] &= !TOUCHED;
-            let d2 = match self.d2[i] {
-                NONE => t.cap,
+            let d2 = match self.state[i] & FAR {
+                FAR => t.cap,
                 d => d as f32,
             };
-            let value = t.value(self.obstacle[i], d2);
+            let value = t.value(self.obstacle(v), d2);
             if value.to_bits() != self.values[i].to_bits() {
                 self.values[i] = value;
                 let c = lattice.coords(v);
@@ -388,10 +404,10 @@ impl DistanceField {
     /// other kind, their sites when of the same. Whether it found one.
     fn adopt(&mut self, lattice: &Lattice, t: &Truncation, v: u32) -> bool {
         let c = lattice.coords(v);
-        let kind = self.obstacle[v as usize];
-        let (mut best, mut best_d2) = (NONE, t.max_d2.saturating_add(1));
+        let kind = self.obstacle(v);
+        let (mut best, mut best_d2) = (NONE, t.max_d2 + 1);
         lattice.for_neighbours(v, c, |n, nc| {
-            let (s, d2) = if self.obstacle[n as usize] != kind {
+            let (s, d2) = if self.obstacle(n) != kind {
                 (n, squared(c, nc))
             } else {
                 match self.site[n as usize] {
@@ -414,20 +430,21 @@ impl DistanceField {
     /// of its kind), queueing those it brings nearer.
     fn spread(&mut self, lattice: &Lattice, t: &Truncation, u: u32) {
         let c = lattice.coords(u);
-        let kind = self.obstacle[u as usize];
+        let kind = self.state[u as usize] & OBSTACLE;
         let s = self.site[u as usize];
         let sc = if s == NONE { c } else { lattice.coords(s) };
         let mut offers = [(0u32, 0u32, 0u32); 26];
         let mut count = 0;
         lattice.for_neighbours(u, c, |n, nc| {
-            let (site, d2) = if self.obstacle[n as usize] != kind {
+            let state = self.state[n as usize];
+            let (site, d2) = if state & OBSTACLE != kind {
                 (u, squared(c, nc))
             } else if s != NONE {
                 (s, squared(sc, nc))
             } else {
                 return;
             };
-            if d2 < self.d2[n as usize] && d2 <= t.max_d2 {
+            if d2 < state & FAR && d2 <= t.max_d2 {
                 offers[count] = (n, site, d2);
                 count += 1;
             }
@@ -449,11 +466,13 @@ mod tests {
     /// sign is exact.
     fn error_against_batch(grid: &GridSpec, field: &DistanceField, truncation: f64) -> f32 {
         let mut occupancy = OccupancyGrid::new(*grid);
-        occupancy.occupied_mut().copy_from_slice(&field.obstacle);
+        for (i, o) in occupancy.occupied_mut().iter_mut().enumerate() {
+            *o = field.obstacle(i as u32);
+        }
         let whole = SignedDistanceMap::from_occupancy(&occupancy, truncation).unwrap();
         let mut worst = 0.0_f32;
         for (i, (a, b)) in whole.values().iter().zip(&field.values).enumerate() {
-            assert_eq!(*b < 0.0, field.obstacle[i], "voxel {i}: value {b}");
+            assert_eq!(*b < 0.0, field.obstacle(i as u32), "voxel {i}: value {b}");
             assert_eq!(*a < 0.0, *b < 0.0, "voxel {i}: {b} against {a}");
             worst = worst.max((a - b).abs());
         }
@@ -509,7 +528,7 @@ mod tests {
                 for _ in 0..singles {
                     let v = grid.dims.map(&mut next);
                     let idx = grid.index(v[0], v[1], v[2]);
-                    let flag = field.obstacle[idx];
+                    let flag = field.obstacle(idx as u32);
                     field.set(idx, !flag);
                     if next(3) == 0 {
                         field.set(idx, flag);

@@ -82,7 +82,8 @@ fn steady_sweep_mapper(scene: &Scene) -> Mapper {
     let mut first_lap = Vec::new();
     for (n, s) in sweeps(scene, 0, 84).iter().enumerate() {
         integrate_sweep(&mut map, s);
-        map.update_fields();
+        // (Taken, so that each sweep's count of changed blocks is its own.)
+        map.take_changed_blocks();
         let s = map.stats();
         if n == 0 {
             eprintln!(
@@ -108,7 +109,6 @@ fn steady_sweep_mapper(scene: &Scene) -> Mapper {
         1e3 * worst.0,
         worst.1
     );
-    map.take_changed_blocks();
     map
 }
 

@@ -258,7 +258,8 @@ impl Mapper {
         Ok(())
     }
 
-    /// Recomputes both fields around the voxels whose state changed since the last update.
+    /// Brings both fields up to date with the voxels whose state changed since the last update
+    /// (waves from those voxels: the cost follows the voxels whose distance changes).
     pub fn update_fields(&mut self) {
         let started = Instant::now();
         let before = self.changed.list.len();

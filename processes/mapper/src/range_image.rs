@@ -13,6 +13,7 @@
 //! opened, as gaps between returns are closed, so the sky above a sweep is not a sieve of
 //! unknown voxels.
 
+use std::cell::Cell;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use nalgebra::Vector3;
@@ -24,6 +25,8 @@ use crate::tsdf::{Sample, Sensor};
 const MAX_BINS: f64 = (1u64 << 22) as f64;
 /// Most bins a voxel's footprint reaches each way from its centre bin.
 const MAX_FOOTPRINT_BINS: usize = 8;
+/// Most bins whose footprint minima an image remembers (4 bytes each, for each reach).
+const MAX_REMEMBERED_BINS: usize = 1 << 18;
 
 /// The nearest return of one sweep in each direction bin, seen from the sweep's origin.
 pub(crate) struct RangeImage {
@@ -36,6 +39,16 @@ pub(crate) struct RangeImage {
     open: Vec<bool>,
     /// Half the diagonal of a voxel, m: a voxel's reach from its centre.
     voxel_reach_m: f64,
+    /// Nothing farther is measured, m.
+    max_range_m: f64,
+    /// The first and last rows holding a return or an open bin (`rows` and 0 when none do).
+    data_rows: (usize, usize),
+    /// The sine of each row's lower edge of elevation, and of the last row's upper edge.
+    edge_sin: Vec<f64>,
+    /// [`RangeImage::nearest_within`] of each bin for each reach from 1 to
+    /// [`MAX_FOOTPRINT_BINS`] (reach-major), NaN until first asked; empty for images of more
+    /// than [`MAX_REMEMBERED_BINS`] bins. Nearby voxels share footprints.
+    footprint_min: Vec<Cell<f32>>,
 }
 
 /// Range, elevation and azimuth of a direction.
@@ -84,6 +97,16 @@ impl RangeImage {
             range_m: vec![f32::INFINITY; rows * cols],
             open: vec![false; rows * cols],
             voxel_reach_m: 0.866 * voxel_size_m,
+            max_range_m,
+            data_rows: (0, 0),
+            edge_sin: (0..=rows)
+                .map(|r| (-FRAC_PI_2 + r as f64 * bin_rad).sin())
+                .collect(),
+            footprint_min: if rows * cols <= MAX_REMEMBERED_BINS {
+                vec![Cell::new(f32::NAN); MAX_FOOTPRINT_BINS * rows * cols]
+            } else {
+                Vec::new()
+            },
         };
         for d in &rays {
             let (r, el, az) = spherical(d);
@@ -98,6 +121,15 @@ impl RangeImage {
         }
         image.close_gaps();
         image.open_gaps();
+        let has_data = |r: &usize| {
+            let bins = *r * cols..(*r + 1) * cols;
+            image.range_m[bins.clone()].iter().any(|v| v.is_finite())
+                || image.open[bins].iter().any(|&o| o)
+        };
+        image.data_rows = (
+            (0..rows).find(has_data).unwrap_or(rows),
+            (0..rows).rev().find(has_data).unwrap_or(0),
+        );
         Some(image)
     }
 
@@ -183,23 +215,52 @@ impl RangeImage {
 impl Sensor for RangeImage {
     /// `p` relative to the sweep's origin (the sensor frame is the world's, moved there).
     fn sample(&self, p: &Vector3<f64>) -> Sample {
-        let (rho, el, az) = spherical(p);
-        if rho < 1e-9 {
+        // Beyond the range, or (by a margin of a row) above or below every row the voxel's
+        // footprint could reach that holds anything: outside, found without the angles.
+        let rho = p.norm();
+        if !(1e-9..=self.max_range_m).contains(&rho) {
             return Sample::Outside;
         }
-        let (row, col) = self.cell(el, az);
         let reach = ((self.voxel_reach_m / rho) / self.bin_rad) as usize;
-        let range = if reach == 0 {
-            self.range_m[row * self.cols + col]
+        let footprint = if reach == 0 {
+            0
         } else {
-            self.nearest_within(row, col, reach.min(MAX_FOOTPRINT_BINS))
+            reach.min(MAX_FOOTPRINT_BINS)
+        };
+        let sin_el = p.z / rho;
+        let (first, last) = self.data_rows;
+        if let Some(below) = first.checked_sub(footprint + 1) {
+            if sin_el < self.edge_sin[below] {
+                return Sample::Outside;
+            }
+        }
+        if let Some(&above) = self.edge_sin.get(last + footprint + 2) {
+            if sin_el >= above {
+                return Sample::Outside;
+            }
+        }
+        let (_, el, az) = spherical(p);
+        let (row, col) = self.cell(el, az);
+        let bin = row * self.cols + col;
+        let range = if footprint == 0 {
+            self.range_m[bin]
+        } else if let Some(known) = self
+            .footprint_min
+            .get((footprint - 1) * self.rows * self.cols + bin)
+        {
+            if known.get().is_nan() {
+                known.set(self.nearest_within(row, col, footprint));
+            }
+            known.get()
+        } else {
+            self.nearest_within(row, col, footprint)
         };
         if range.is_finite() {
             Sample::Return {
                 measured_m: range as f64,
                 depth_m: rho,
             }
-        } else if self.open[row * self.cols + col] {
+        } else if self.open[bin] {
             Sample::NoReturn { depth_m: rho }
         } else {
             Sample::Outside

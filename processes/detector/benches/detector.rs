@@ -58,6 +58,19 @@ fn main() {
     }
     let frames = common::vtest_frames(1, 200);
     bench("ssdlite 1 thread 640x480", "", &frames);
+    // A wide view: four frames in a 1280x960 mosaic, people half as large on the input.
+    let wide: Vec<Mat> = frames.chunks_exact(4).map(common::mosaic).collect();
+    bench("ssdlite 1280x960 whole frame", "", &wide);
+    bench(
+        "ssdlite 1280x960 2x2 tiles",
+        "[tiles]\ncols = 2\nrows = 2\nwhole_frame = false",
+        &wide,
+    );
+    bench(
+        "ssdlite 1280x960 2x2 tiles + whole",
+        "[tiles]\ncols = 2\nrows = 2",
+        &wide,
+    );
     bench("hog 1 thread 640x480", "backend = 'hog'", &frames[..60]);
     bench(
         "hog downscale 2 640x480",

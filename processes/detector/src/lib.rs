@@ -12,7 +12,7 @@ pub mod hog;
 pub mod params;
 pub mod text_graph;
 
-pub use params::{BackendKind, DetectorParams, Framework, OutputKind};
+pub use params::{BackendKind, DetectorParams, Framework, OutputKind, TileParams};
 
 use opencv::core::{Mat, Rect, Vector};
 use opencv::prelude::*;
@@ -121,12 +121,70 @@ impl Detector {
         if image.empty() {
             return Ok(Vec::new());
         }
-        let raw = match &mut self.backend {
-            Backend::Dnn(d) => d.detect(image, &self.params)?,
-            Backend::Hog(h) => h.detect(image)?,
-        };
-        let p = &self.params;
         let (w, h) = (image.cols() as f32, image.rows() as f32);
+        let mut raw = Vec::new();
+        // How many of `raw`'s first boxes come from the whole frame.
+        let mut from_whole = 0;
+        let regions = regions(image.cols(), image.rows(), &self.params.tiles);
+        let tile_h = regions.iter().map(|r| r.height).min().unwrap_or(0) as f32;
+        for region in &regions {
+            let region = *region;
+            let whole = region.width == image.cols() && region.height == image.rows();
+            let found = if whole {
+                self.detect_on(image)?
+            } else {
+                let tile = Mat::roi(image, region)?.try_clone()?;
+                self.detect_on(&tile)?
+            };
+            let (x0, y0) = (region.x as f32, region.y as f32);
+            let (x1, y1) = (x0 + region.width as f32, y0 + region.height as f32);
+            // A box that touches a tile's edge inside the frame is a person cut by it: the
+            // neighbouring tile (or the whole frame) sees it whole.
+            let margin = 2.0;
+            raw.extend(
+                found
+                    .into_iter()
+                    .map(|f| Found {
+                        bbox: BoxPx {
+                            x: f.bbox.x + x0,
+                            y: f.bbox.y + y0,
+                            ..f.bbox
+                        },
+                        ..f
+                    })
+                    .filter(|f| {
+                        let b = &f.bbox;
+                        whole
+                            || !((x0 > 0.0 && b.x <= x0 + margin)
+                                || (y0 > 0.0 && b.y <= y0 + margin)
+                                || (x1 < w && b.x + b.w >= x1 - margin)
+                                || (y1 < h && b.y + b.h >= y1 - margin))
+                    }),
+            );
+            if whole {
+                from_whole = raw.len();
+            }
+        }
+        if regions.len() > 1 && from_whole > 0 {
+            // A person small enough for a tile to see whole is placed better by the tile:
+            // the whole frame's coarser box of it goes (NMS would keep both, their IoU low).
+            let (coarse, fine) = raw.split_at(from_whole);
+            let keep: Vec<bool> = coarse
+                .iter()
+                .map(|c| {
+                    c.bbox.h >= 0.5 * tile_h
+                        || !fine.iter().any(|f| {
+                            f.kind == c.kind && overlap_of_smaller(&c.bbox, &f.bbox) >= 0.5
+                        })
+                })
+                .collect();
+            let mut i = 0;
+            raw.retain(|_| {
+                i += 1;
+                i > from_whole || keep[i - 1]
+            });
+        }
+        let p = &self.params;
         let candidates: Vec<Found> = raw
             .into_iter()
             .filter(|f| f.score >= p.score_threshold && f.score.is_finite())
@@ -139,6 +197,64 @@ impl Detector {
             .filter(|f| f.bbox.w >= p.min_box_px && f.bbox.h >= p.min_box_px)
             .collect();
         nms(candidates, p.nms_threshold)
+    }
+}
+
+impl Detector {
+    fn detect_on(&mut self, image: &Mat) -> Result<Vec<Found>, DetectorError> {
+        Ok(match &mut self.backend {
+            Backend::Dnn(d) => d.detect(image, &self.params)?,
+            Backend::Hog(h) => h.detect(image)?,
+        })
+    }
+}
+
+/// The regions of a `w` x `h` frame the detector runs on: the whole frame (when `tiles` asks
+/// for it, or has one tile), then the tiles, row by row. Tiles overlap by `overlap` of their
+/// size and together cover the frame.
+pub fn regions(w: i32, h: i32, tiles: &TileParams) -> Vec<Rect> {
+    let whole = Rect::new(0, 0, w, h);
+    if tiles.cols * tiles.rows <= 1 || w <= 0 || h <= 0 {
+        return vec![whole];
+    }
+    // n tiles of size s overlapping by o*s cover n*s - (n-1)*o*s = extent.
+    let span = |extent: i32, n: u32| -> Vec<(i32, i32)> {
+        let n_f = n as f64;
+        let size = extent as f64 / (n_f - (n_f - 1.0) * tiles.overlap as f64);
+        let step = size * (1.0 - tiles.overlap as f64);
+        (0..n)
+            .map(|i| {
+                let start = (i as f64 * step).round() as i32;
+                let end = if i + 1 == n {
+                    extent
+                } else {
+                    ((i as f64 * step + size).round() as i32).min(extent)
+                };
+                (start, end - start)
+            })
+            .collect()
+    };
+    let mut out = Vec::new();
+    if tiles.whole_frame {
+        out.push(whole);
+    }
+    for (y, th) in span(h, tiles.rows) {
+        for (x, tw) in span(w, tiles.cols) {
+            out.push(Rect::new(x, y, tw, th));
+        }
+    }
+    out
+}
+
+/// The area two boxes share over the smaller one's.
+fn overlap_of_smaller(a: &BoxPx, b: &BoxPx) -> f32 {
+    let ix = ((a.x + a.w).min(b.x + b.w) - a.x.max(b.x)).max(0.0);
+    let iy = ((a.y + a.h).min(b.y + b.h) - a.y.max(b.y)).max(0.0);
+    let smaller = (a.w * a.h).min(b.w * b.h);
+    if smaller > 0.0 {
+        ix * iy / smaller
+    } else {
+        0.0
     }
 }
 
@@ -194,6 +310,45 @@ fn nms(candidates: Vec<Found>, iou: f32) -> Result<Vec<Found>, DetectorError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tiles_overlap_as_asked_and_cover_the_frame_after_the_whole_frame() {
+        let t = TileParams {
+            cols: 3,
+            rows: 2,
+            overlap: 0.25,
+            whole_frame: true,
+        };
+        let r = regions(1280, 720, &t);
+        assert_eq!(r.len(), 7);
+        assert_eq!(r[0], Rect::new(0, 0, 1280, 720));
+        let tiles = &r[1..];
+        // Every pixel of the frame is in some tile.
+        for y in (0..720).step_by(7) {
+            for x in (0..1280).step_by(7) {
+                assert!(
+                    tiles
+                        .iter()
+                        .any(|t| t.contains(opencv::core::Point::new(x, y))),
+                    "({x}, {y}) in no tile"
+                );
+            }
+        }
+        // Neighbours share a quarter of a tile.
+        let (a, b) = (tiles[0], tiles[1]);
+        let shared = a.x + a.width - b.x;
+        assert!((shared - a.width / 4).abs() <= 1, "{a:?} {b:?}");
+        assert!(tiles
+            .iter()
+            .all(|t| t.x + t.width <= 1280 && t.y + t.height <= 720));
+        let one = regions(1280, 720, &TileParams::default());
+        assert_eq!(one, vec![Rect::new(0, 0, 1280, 720)], "1 x 1: the frame");
+        let no_whole = TileParams {
+            whole_frame: false,
+            ..t
+        };
+        assert_eq!(regions(1280, 720, &no_whole).len(), 6);
+    }
 
     fn found(x: f32, score: f32, kind: ActorKind) -> Found {
         Found {

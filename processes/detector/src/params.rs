@@ -26,6 +26,34 @@ pub struct DetectorParams {
     pub min_box_px: f32,
     pub model: ModelParams,
     pub hog: HogParams,
+    pub tiles: TileParams,
+}
+
+/// `[detector.params.tiles]`: besides (or instead of) the whole frame, the detector runs on
+/// `cols` x `rows` overlapping tiles, each scaled to the network's input on its own, so people
+/// too small on the whole frame (a wide street view, a distant actor) are seen at a larger
+/// scale. Each tile costs one more inference. 1 x 1: the whole frame only.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TileParams {
+    pub cols: u32,
+    pub rows: u32,
+    /// [0..0.9) of a tile's size shared with its neighbour (a person cut by one tile's edge is
+    /// whole in the next if it is narrower than this).
+    pub overlap: f32,
+    /// Also run on the whole frame (people larger than a tile).
+    pub whole_frame: bool,
+}
+
+impl Default for TileParams {
+    fn default() -> Self {
+        Self {
+            cols: 1,
+            rows: 1,
+            overlap: 0.25,
+            whole_frame: true,
+        }
+    }
 }
 
 impl Default for DetectorParams {
@@ -39,6 +67,7 @@ impl Default for DetectorParams {
             min_box_px: 8.0,
             model: ModelParams::default(),
             hog: HogParams::default(),
+            tiles: TileParams::default(),
         }
     }
 }
@@ -247,6 +276,15 @@ impl DetectorParams {
         m.ssd
             .validate()
             .map_err(|(key, why)| bad(&format!("model.ssd.{key}"), why))?;
+        let t = &self.tiles;
+        for (key, v) in [("tiles.cols", t.cols), ("tiles.rows", t.rows)] {
+            if !(1..=8).contains(&v) {
+                return Err(bad(key, "must be 1..=8"));
+            }
+        }
+        if !(t.overlap.is_finite() && (0.0..0.9).contains(&t.overlap)) {
+            return Err(bad("tiles.overlap", "must be within 0..0.9"));
+        }
         let h = &self.hog;
         if !(h.win_stride >= 8 && h.win_stride % 8 == 0) {
             return Err(bad("hog.win_stride", "must be a multiple of 8"));

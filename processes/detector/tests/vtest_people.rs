@@ -3,7 +3,7 @@
 mod common;
 
 use cinepilot_detector::{Detector, DetectorParams};
-use shared_types::ActorKind;
+use shared_types::{ActorKind, BoxPx};
 
 #[test]
 fn default_detector_finds_a_person_in_at_least_90_percent_of_vtest_frames() {
@@ -50,5 +50,104 @@ fn hog_detector_finds_people_in_vtest_without_any_model_file() {
         with_person * 2 >= frames.len(),
         "HOG found people in {with_person} of {}",
         frames.len()
+    );
+}
+
+fn iou(a: &shared_types::BoxPx, b: &shared_types::BoxPx) -> f32 {
+    let ix = ((a.x + a.w).min(b.x + b.w) - a.x.max(b.x)).max(0.0);
+    let iy = ((a.y + a.h).min(b.y + b.h) - a.y.max(b.y)).max(0.0);
+    ix * iy / (a.w * a.h + b.w * b.h - ix * iy)
+}
+
+/// Per configuration: people found (of the reference) and boxes matching no reference person.
+struct Found {
+    hits: usize,
+    extra: usize,
+}
+
+#[test]
+fn tiles_find_the_people_of_a_wide_view_that_the_whole_frame_is_too_coarse_for() {
+    let mut single = Detector::new(&DetectorParams::default()).unwrap();
+    assert_eq!(
+        single.backend_name(),
+        "dnn",
+        "{:?}",
+        single.fallback_reason()
+    );
+    let configs = [
+        "",
+        "[tiles]\ncols = 2\nrows = 2",
+        "[tiles]\ncols = 2\nrows = 2\nwhole_frame = false",
+    ];
+    let mut detectors: Vec<Detector> = configs
+        .iter()
+        .map(|c| {
+            let p: DetectorParams = toml::from_str(c).unwrap();
+            p.validate().unwrap();
+            Detector::new(&p).unwrap()
+        })
+        .collect();
+    let mut found: Vec<Found> = configs
+        .iter()
+        .map(|_| Found { hits: 0, extra: 0 })
+        .collect();
+    let frames = common::vtest_frames(15, 48);
+    let mut reference = 0;
+    for group in frames.chunks_exact(4) {
+        // The people each frame shows on its own, placed in the mosaic: the reference.
+        let mut truth = Vec::new();
+        for (i, f) in group.iter().enumerate() {
+            let (dx, dy) = (640.0 * (i % 2) as f32, 480.0 * (i / 2) as f32);
+            truth.extend(single.detect(f).unwrap().into_iter().map(|d| BoxPx {
+                x: d.bbox.x + dx,
+                y: d.bbox.y + dy,
+                ..d.bbox
+            }));
+        }
+        reference += truth.len();
+        let m = common::mosaic(group);
+        for (det, score) in detectors.iter_mut().zip(&mut found) {
+            let boxes = det.detect(&m).unwrap();
+            score.hits += truth
+                .iter()
+                .filter(|t| boxes.iter().any(|f| iou(t, &f.bbox) >= 0.5))
+                .count();
+            score.extra += boxes
+                .iter()
+                .filter(|f| !truth.iter().any(|b| iou(b, &f.bbox) >= 0.5))
+                .count();
+        }
+    }
+    let share = |n: usize| n as f64 / reference.max(1) as f64;
+    for (c, f) in configs.iter().zip(&found) {
+        eprintln!(
+            "{reference} people, {:?}: {:.0} % found, {} boxes matching none",
+            if c.is_empty() { "whole frame" } else { c },
+            100.0 * share(f.hits),
+            f.extra
+        );
+    }
+    assert!(reference >= 50, "only {reference} reference people");
+    let (whole, tiled, tiles_only) = (&found[0], &found[1], &found[2]);
+    assert!(
+        share(tiled.hits) >= 0.65,
+        "tiles and whole frame: {}",
+        tiled.hits
+    );
+    assert!(
+        share(tiles_only.hits) >= 0.65,
+        "tiles only: {}",
+        tiles_only.hits
+    );
+    assert!(
+        share(tiles_only.hits) >= share(whole.hits) + 0.3,
+        "tiles {}, whole frame {} of {reference}",
+        tiles_only.hits,
+        whole.hits
+    );
+    assert!(
+        share(tiles_only.extra) <= 0.3,
+        "tiles only: {} boxes matching no one",
+        tiles_only.extra
     );
 }

@@ -1,6 +1,7 @@
 //! Shared by the detector's tests: the sample footage, read as the camera publishes it.
+#![allow(dead_code)] // each test and bench that includes it uses part of it
 
-use opencv::core::{Mat, Size};
+use opencv::core::{Mat, Rect, Scalar, Size, CV_8UC3};
 use opencv::imgproc;
 use opencv::prelude::*;
 use opencv::videoio::{VideoCapture, CAP_ANY};
@@ -32,4 +33,16 @@ pub fn vtest_frames(step: usize, max: usize) -> Vec<Mat> {
         i += 1;
     }
     out
+}
+
+/// Four vtest frames side by side and one above the other (1280 x 960): a wide view of a busy
+/// plaza, each person half as large on the network's input as in one frame.
+pub fn mosaic(frames: &[Mat]) -> Mat {
+    let mut m = Mat::new_rows_cols_with_default(960, 1280, CV_8UC3, Scalar::all(0.0)).unwrap();
+    for (i, f) in frames.iter().take(4).enumerate() {
+        let r = Rect::new(640 * (i as i32 % 2), 480 * (i as i32 / 2), 640, 480);
+        let mut dst = Mat::roi_mut(&mut m, r).unwrap();
+        f.copy_to(&mut dst).unwrap();
+    }
+    m
 }

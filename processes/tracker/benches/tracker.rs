@@ -59,6 +59,7 @@ fn main() {
         };
         let mut tracker = TargetTracker::new(params.clone());
         let mut pd = GimbalPd::new(params.pd.clone());
+        let mut measured = 0;
         let ms = frames
             .iter()
             .enumerate()
@@ -67,9 +68,16 @@ fn main() {
                 let t = Instant::now();
                 let s = tracker.step(f, t_ns, dets.as_deref(), &target).unwrap();
                 gimbal_command(&mut pd, &s, t_ns);
+                measured += s.measured as usize;
                 t.elapsed().as_secs_f64() * 1e3
             })
             .collect();
+        // A fast tracker that measures no box is no tracker: say how many frames it measured.
+        println!(
+            "  box measured on {measured} of {} frames, {:?}",
+            frames.len(),
+            tracker.counters()
+        );
         report(&format!("kcf+pd track_width {width}"), ms);
     }
 }

@@ -1,0 +1,135 @@
+//! Replan timing percentiles and a fingerprint of the plans, for measuring the planner's speed
+//! and checking that an optimisation leaves its plans as they were:
+//! `cargo run --release -p cinepilot-planner --no-default-features --example replan_timing -- [REPEATS] [WORLDS]`.
+//!
+//! Part 1 times `REPEATS` (default 2000) full and warm replans in the benchmark's 40-sphere world
+//! (the same world, scene and warm start as `benches/planner.rs`) and prints the median, p99,
+//! p99.9 and maximum. Part 2 plans once cold and once warm in each of `WORLDS` (default 50)
+//! random 40-sphere worlds and prints each plan's iterations, final cost and a hash of its
+//! positions' bits, then the sums: two builds that print the same lines plan the same.
+
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use std::hash::{DefaultHasher, Hash, Hasher};
+use std::sync::Arc;
+use std::time::Instant;
+
+use cinepilot_planner::actor::ActorSample;
+use cinepilot_planner::{
+    DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, Shot, SignedDistanceMap,
+};
+use nalgebra::Vector3;
+use rand::{rngs::StdRng, Rng, SeedableRng};
+use support::{drone_on_shot, side_shot, walking_actor, world_grid};
+use world::geometry::{Primitive, Sphere};
+
+/// As the benchmark's: `count` random spheres from `seed`, none within 2 m of the start.
+fn sphere_world(count: usize, seed: u64, start: Vector3<f64>) -> Arc<SignedDistanceMap> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut spheres = Vec::with_capacity(count);
+    while spheres.len() < count {
+        let center = Vector3::new(
+            rng.random_range(0.0..26.0),
+            rng.random_range(-3.0..14.0),
+            rng.random_range(0.0..6.0),
+        );
+        let radius = rng.random_range(0.5..2.0);
+        if (center - start).norm() > radius + 2.0 {
+            spheres.push(Primitive::Sphere(Sphere { center, radius }));
+        }
+    }
+    Arc::new(SignedDistanceMap::from_primitives(world_grid(0.25), &spheres, 5.0).unwrap())
+}
+
+fn scene() -> (Vec<ActorSample>, Shot, DroneState) {
+    let (forecast, shot) = (walking_actor(), side_shot());
+    let drone = drone_on_shot(&shot, &forecast, &PlannerConfig::default().framing);
+    (forecast, shot, drone)
+}
+
+fn percentiles(name: &str, mut times_us: Vec<f64>) {
+    times_us.sort_by(f64::total_cmp);
+    let at = |q: f64| times_us[((times_us.len() - 1) as f64 * q).round() as usize];
+    println!(
+        "{name:>12}: median {:8.1} us  p99 {:8.1} us  p99.9 {:8.1} us  max {:8.1} us  ({} runs)",
+        at(0.5),
+        at(0.99),
+        at(0.999),
+        at(1.0),
+        times_us.len()
+    );
+}
+
+fn fingerprint(plan: &PlanResult) -> u64 {
+    let mut h = DefaultHasher::new();
+    for p in &plan.trajectory.positions {
+        for x in p.iter() {
+            x.to_bits().hash(&mut h);
+        }
+    }
+    h.finish()
+}
+
+fn main() {
+    let mut args = std::env::args()
+        .skip(1)
+        .map(|a| a.parse::<usize>().unwrap());
+    let repeats = args.next().unwrap_or(2000);
+    let worlds = args.next().unwrap_or(50);
+    let (forecast, shot, drone) = scene();
+    let request = PlanRequest {
+        t0: 0.0,
+        drone,
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    let warm_request = |previous: &PlanResult| PlanRequest {
+        t0: 0.2,
+        drone: DroneState {
+            position: previous.trajectory.positions[2],
+            velocity: previous.trajectory.velocities[2],
+        },
+        ..request
+    };
+
+    let map = sphere_world(40, 40, drone.position);
+    let mut planner = Planner::new(map, PlannerConfig::default()).unwrap();
+    let previous = planner.plan(&request, None).unwrap();
+    let next = warm_request(&previous);
+    for (name, warm) in [("full", None), ("warm", Some(&previous.trajectory))] {
+        let req = if warm.is_some() { &next } else { &request };
+        let times = (0..repeats)
+            .map(|_| {
+                let t = Instant::now();
+                std::hint::black_box(planner.plan(req, warm).unwrap());
+                t.elapsed().as_secs_f64() * 1e6
+            })
+            .collect();
+        percentiles(name, times);
+    }
+
+    let (mut iterations, mut cost, mut hash) = (0, 0.0, 0u64);
+    for seed in 0..worlds as u64 {
+        let map = sphere_world(40, 1000 + seed, drone.position);
+        let mut planner = Planner::new(map, PlannerConfig::default()).unwrap();
+        let cold = planner.plan(&request, None).unwrap();
+        let warm = planner
+            .plan(&warm_request(&cold), Some(&cold.trajectory))
+            .unwrap();
+        for (kind, plan) in [("cold", &cold), ("warm", &warm)] {
+            println!(
+                "world {seed:3} {kind}: iterations {:3} safety {} cost {:.12e} braking {} hash {:016x}",
+                plan.iterations,
+                plan.safety_rounds,
+                plan.final_costs.total,
+                plan.braking.is_some(),
+                fingerprint(plan)
+            );
+            iterations += plan.iterations;
+            cost += plan.final_costs.total;
+            hash = hash.rotate_left(5) ^ fingerprint(plan);
+        }
+    }
+    println!("total: iterations {iterations} cost {cost:.12e} hash {hash:016x}");
+}

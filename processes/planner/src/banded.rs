@@ -111,6 +111,44 @@ impl BandedCholesky {
             b[i * stride] = s / self.l[i * w];
         }
     }
+
+    /// Solves `A x = b` for the three axes of an interleaved `n x 3` trajectory at once
+    /// (`b[3 * i + axis]`): the same operations, in the same order, as [`Self::solve_strided`] on
+    /// each axis, so the results are identical, but the three independent substitutions overlap
+    /// instead of each waiting on its own chain of divisions.
+    pub fn solve_xyz(&self, b: &mut [f64]) {
+        let (n, bw, w) = (self.n, self.bw, self.bw + 1);
+        assert!(b.len() >= 3 * n);
+        let load = |b: &[f64], i: usize| [b[3 * i], b[3 * i + 1], b[3 * i + 2]];
+        for i in 0..n {
+            let mut s = load(b, i);
+            for j in i.saturating_sub(bw)..i {
+                let l = self.l[i * w + (i - j)];
+                let x = load(b, j);
+                for a in 0..3 {
+                    s[a] -= l * x[a];
+                }
+            }
+            let d = self.l[i * w];
+            for a in 0..3 {
+                b[3 * i + a] = s[a] / d;
+            }
+        }
+        for i in (0..n).rev() {
+            let mut s = load(b, i);
+            for j in i + 1..(i + bw + 1).min(n) {
+                let l = self.l[j * w + (j - i)];
+                let x = load(b, j);
+                for a in 0..3 {
+                    s[a] -= l * x[a];
+                }
+            }
+            let d = self.l[i * w];
+            for a in 0..3 {
+                b[3 * i + a] = s[a] / d;
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -155,6 +193,23 @@ mod tests {
         for i in 0..n {
             assert!((y[3 * i + 1] - rhs[(i, 0)]).abs() < 1e-10);
         }
+    }
+
+    #[test]
+    fn the_three_axis_solve_equals_three_strided_solves_bit_for_bit() {
+        let n = 40;
+        let l = BandedCholesky::factor(&pentadiagonal(n)).unwrap();
+        let b: Vec<f64> = (0..3 * n).map(|k| (k as f64 * 0.37).sin() * 3.0).collect();
+        let mut strided = b.clone();
+        for axis in 0..3 {
+            l.solve_strided(&mut strided[axis..], 3);
+        }
+        let mut xyz = b;
+        l.solve_xyz(&mut xyz);
+        assert!(strided
+            .iter()
+            .zip(&xyz)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
     #[test]

@@ -76,6 +76,9 @@ pub struct DescentBuffers {
     grad: Vec<f64>,
     step: Vec<f64>,
     previous: Vec<f64>,
+    /// The gradient at `previous`, restored with it when a step is undone (the objective is a
+    /// pure function of the trajectory, so evaluating it there again would give these values).
+    previous_grad: Vec<f64>,
 }
 
 impl DescentBuffers {
@@ -84,6 +87,7 @@ impl DescentBuffers {
             grad: vec![0.0; 3 * n],
             step: vec![0.0; 3 * n],
             previous: vec![0.0; 3 * n],
+            previous_grad: vec![0.0; 3 * n],
         }
     }
 }
@@ -113,6 +117,7 @@ pub fn covariant_descent(
         grad,
         step,
         previous,
+        previous_grad,
     } = buffers;
     let mut cost = evaluate(objective, xi, grad);
     let mut previous_cost = f64::INFINITY;
@@ -122,7 +127,8 @@ pub fn covariant_descent(
             let decrease = previous_cost - cost;
             if decrease < 0.0 || !cost.is_finite() {
                 xi.copy_from_slice(previous);
-                cost = evaluate(objective, xi, grad);
+                grad.copy_from_slice(previous_grad);
+                cost = previous_cost;
                 eta *= 2.0;
             } else if decrease < config.min_cost_decrease {
                 return DescentOutcome {
@@ -135,9 +141,7 @@ pub fn covariant_descent(
             }
         }
         step.copy_from_slice(grad);
-        for axis in 0..3 {
-            metric.solve_strided(&mut step[3 + axis..], 3);
-        }
+        metric.solve_xyz(&mut step[3..]);
         let metric_norm: f64 = grad[3..].iter().zip(&step[3..]).map(|(g, s)| g * s).sum();
         if metric_norm * metric_norm / 2.0 < config.min_metric_gradient {
             return DescentOutcome {
@@ -157,6 +161,7 @@ pub fn covariant_descent(
             };
         }
         previous.copy_from_slice(xi);
+        previous_grad.copy_from_slice(grad);
         previous_cost = cost;
         let inv_eta = 1.0 / eta;
         for (x, s) in xi[3..].iter_mut().zip(&step[3..]) {

@@ -39,19 +39,26 @@ impl LimitCost {
         }
     }
 
-    /// One residual's penalty: the stencil at point `i`, scaled by `1/dt^k`, against `limit`;
-    /// adds `weight` times its gradient into `grad`.
+    /// `1/dt^k` of a stencil of `k + 1` coefficients.
+    fn scale(&self, (_, coeffs): (isize, &[f64])) -> f64 {
+        self.dt.powi(-(coeffs.len() as i32 - 1))
+    }
+
+    /// One residual's penalty: the stencil at point `i`, scaled by `scale` (its
+    /// [`Self::scale`]), against `limit`; adds `weight` times its gradient into `grad`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
     fn penalty(
         &self,
         xi: &[f64],
         (offset, coeffs): (isize, &[f64]),
+        scale: f64,
         i: usize,
         limit: f64,
         weight: f64,
         grad: &mut [f64],
     ) -> f64 {
         let first = i as isize + offset;
-        let scale = self.dt.powi(-(coeffs.len() as i32 - 1));
         let r = coeffs
             .iter()
             .enumerate()
@@ -78,12 +85,17 @@ impl LimitCost {
         let norm = 1.0 / (self.n - 1) as f64;
         let w = weight * norm;
         let l = &self.limits;
+        let (sv, sa, sj) = (
+            self.scale(VELOCITY),
+            self.scale(ACCELERATION),
+            self.scale(JERK),
+        );
         let mut value = 0.0;
         for i in 0..self.n - 1 {
-            value += self.penalty(xi, VELOCITY, i, l.max_speed_m_s, w, grad);
-            value += self.penalty(xi, ACCELERATION, i, l.max_acceleration_m_s2, w, grad);
+            value += self.penalty(xi, VELOCITY, sv, i, l.max_speed_m_s, w, grad);
+            value += self.penalty(xi, ACCELERATION, sa, i, l.max_acceleration_m_s2, w, grad);
             if i + 2 < self.n {
-                value += self.penalty(xi, JERK, i, l.max_jerk_m_s3, w, grad);
+                value += self.penalty(xi, JERK, sj, i, l.max_jerk_m_s3, w, grad);
             }
         }
         value * norm

@@ -52,6 +52,10 @@ fn check_truncation(truncation: f64) -> Result<(), MapError> {
     }
 }
 
+/// How far inside the box of voxel centres [`SignedDistanceMap::is_inside`] wants a point, m
+/// (far more than the rounding of a point interpolated between two such points).
+const INTERIOR_MARGIN_M: f64 = 1e-6;
+
 /// Cells per block edge of [`SignedDistanceMap::block_min`].
 const BLOCK: usize = 4;
 
@@ -338,6 +342,10 @@ impl SignedDistanceMap {
         );
         let (value, mut grad) = self.trilinear(&pc, limit)?;
         let out = p - pc;
+        // Inside the box (most lookups) the norm below is 0: skip its square root.
+        if out.x == 0.0 && out.y == 0.0 && out.z == 0.0 {
+            return Some((value, grad));
+        }
         let beyond = out.norm();
         if beyond == 0.0 {
             return Some((value, grad));
@@ -350,9 +358,34 @@ impl SignedDistanceMap {
         Some((value + beyond, grad))
     }
 
+    /// Whether `p` lies inside the box of voxel centres by more than [`INTERIOR_MARGIN_M`] on
+    /// every side: then so does (up to rounding far below that margin) every point between two
+    /// such points, and [`Self::distance_and_gradient_below_inside`] holds for all of them.
+    #[inline]
+    pub fn is_inside(&self, p: &Vector3<f64>) -> bool {
+        let lo = self.grid.origin.add_scalar(INTERIOR_MARGIN_M);
+        let hi = self.grid.max_center().add_scalar(-INTERIOR_MARGIN_M);
+        (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k])
+    }
+
+    /// [`Self::distance_and_gradient_below`] for a point inside the box of voxel centres (as
+    /// [`Self::is_inside`] finds), where it is the interpolation alone (the clamp changes
+    /// nothing): the same values, without the clamp and the outside extension.
+    #[inline]
+    pub fn distance_and_gradient_below_inside(
+        &self,
+        p: &Vector3<f64>,
+        limit: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
+        debug_assert!(
+            (0..3).all(|k| p[k] >= self.grid.origin[k] && p[k] <= self.grid.max_center()[k])
+        );
+        self.trilinear(p, limit)
+    }
+
     /// Trilinear interpolation at a point inside the box of voxel centres; `None` if all eight
     /// corners exceed `limit`.
-    #[inline]
+    #[inline(always)]
     fn trilinear(&self, p: &Vector3<f64>, limit: f64) -> Option<(f64, Vector3<f64>)> {
         let g = &self.grid;
         let inv_h = self.inv_voxel_size;
@@ -496,6 +529,35 @@ mod tests {
         (0..3000)
             .map(|_| Vector3::new(next(-5.5, 5.5), next(-5.5, 5.5), next(-1.5, 5.5)))
             .collect()
+    }
+
+    #[test]
+    fn the_inside_lookup_is_the_lookup_bit_for_bit_on_segments_between_inside_points() {
+        let (grid, prims) = world();
+        let map = SignedDistanceMap::from_primitives(grid, &prims, 3.0).unwrap();
+        let probes = probe_points();
+        let bits =
+            |r: Option<(f64, Vector3<f64>)>| r.map(|(d, g)| [d, g.x, g.y, g.z].map(f64::to_bits));
+        let mut checked = 0;
+        for pair in probes.chunks_exact(2) {
+            let (q, a) = (pair[0], pair[1]);
+            if !(map.is_inside(&q) && map.is_inside(&a)) {
+                continue;
+            }
+            for k in 0..10 {
+                let p = q + (a - q) * ((k as f64 + 0.5) / 10.0);
+                for limit in [0.5, 1.5, f64::INFINITY] {
+                    assert_eq!(
+                        bits(map.distance_and_gradient_below_inside(&p, limit)),
+                        bits(map.distance_and_gradient_below(&p, limit))
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked > 10_000, "{checked}");
+        // A point beyond the grid is not inside.
+        assert!(!map.is_inside(&Vector3::new(0.0, 0.0, 7.0)));
     }
 
     #[test]

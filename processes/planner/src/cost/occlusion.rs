@@ -39,17 +39,33 @@ impl OcclusionCost<'_> {
     /// (holding `|L|` fixed).
     #[inline]
     fn segment_penalty(&self, q: &Vector3<f64>, a: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let map = self.map.sight();
+        let eps = self.epsilon;
+        // A segment whose ends are inside the grid lies inside it: its samples need neither the
+        // clamp nor the extension beyond the grid (the lookup is the same without them).
+        if map.is_inside(q) && map.is_inside(a) {
+            self.sum_samples(q, a, |p| map.distance_and_gradient_below_inside(p, eps))
+        } else {
+            self.sum_samples(q, a, |p| map.distance_and_gradient_below(p, eps))
+        }
+    }
+
+    /// The samples' mean penalty and its gradient, with `lookup` the distance (and gradient) at
+    /// a sample, `None` where it is certainly beyond `epsilon`.
+    #[inline(always)]
+    fn sum_samples(
+        &self,
+        q: &Vector3<f64>,
+        a: &Vector3<f64>,
+        lookup: impl Fn(&Vector3<f64>) -> Option<(f64, Vector3<f64>)>,
+    ) -> (f64, Vector3<f64>) {
         let l = a - q;
         let inv_k = 1.0 / self.samples as f64;
         let (mut sum, mut grad) = (0.0, Vector3::zeros());
         for k in 0..self.samples {
             let tau = (k as f64 + 0.5) * inv_k;
             let p = q + l * tau;
-            if let Some((d, grad_d)) = self
-                .map
-                .sight()
-                .distance_and_gradient_below(&p, self.epsilon)
-            {
+            if let Some((d, grad_d)) = lookup(&p) {
                 let (c, dc) = chomp_penalty(d, self.epsilon);
                 sum += c;
                 grad += grad_d * (dc * (1.0 - tau));

@@ -97,6 +97,13 @@ fn main() {
     let mut planner = Planner::new(map, PlannerConfig::default()).unwrap();
     let previous = planner.plan(&request, None).unwrap();
     let next = warm_request(&previous);
+    let warm = planner.plan(&next, Some(&previous.trajectory)).unwrap();
+    for (name, plan) in [("full", &previous), ("warm", &warm)] {
+        println!(
+            "{name:>12}: iterations {} safety rounds {} stop {:?} cost {:.6e}",
+            plan.iterations, plan.safety_rounds, plan.stop, plan.final_costs.total
+        );
+    }
     for (name, warm) in [("full", None), ("warm", Some(&previous.trajectory))] {
         let req = if warm.is_some() { &next } else { &request };
         let times = (0..repeats)

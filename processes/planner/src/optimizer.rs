@@ -113,13 +113,34 @@ pub fn covariant_descent(
     buffers: &mut DescentBuffers,
     objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
 ) -> DescentOutcome {
+    let cost = evaluate(objective, xi, &mut buffers.grad);
+    covariant_descent_evaluated(xi, cost, metric, config, deadline, buffers, objective)
+}
+
+/// Zeroes and returns the gradient buffer, for a caller that evaluates the objective at the
+/// start itself and then calls [`covariant_descent_evaluated`].
+pub fn start_gradient(buffers: &mut DescentBuffers) -> &mut [f64] {
+    buffers.grad.fill(0.0);
+    &mut buffers.grad
+}
+
+/// [`covariant_descent`] from a start the caller has evaluated already: `cost` is the
+/// objective at `xi`, and its gradient was written into [`start_gradient`]'s buffer.
+pub fn covariant_descent_evaluated(
+    xi: &mut [f64],
+    mut cost: f64,
+    metric: &BandedCholesky,
+    config: &OptimizerConfig,
+    deadline: Option<Instant>,
+    buffers: &mut DescentBuffers,
+    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+) -> DescentOutcome {
     let DescentBuffers {
         grad,
         step,
         previous,
         previous_grad,
     } = buffers;
-    let mut cost = evaluate(objective, xi, grad);
     let mut previous_cost = f64::INFINITY;
     let mut eta = config.eta;
     for i in 0..=config.max_iterations {

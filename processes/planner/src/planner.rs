@@ -29,7 +29,10 @@ use crate::cost::smooth::SmoothCost;
 use crate::cost::SpeedWeight;
 use crate::error::PlanError;
 use crate::feasible;
-use crate::optimizer::{covariant_descent, DescentBuffers, OptimizerConfig, StopReason};
+use crate::optimizer::{
+    covariant_descent, covariant_descent_evaluated, start_gradient, DescentBuffers,
+    OptimizerConfig, StopReason,
+};
 pub use crate::safety::SafetyConfig;
 use crate::safety::{path_clearance, raise_weights_near_the_map};
 use crate::sdf::SignedDistanceMap;
@@ -369,10 +372,12 @@ impl Planner {
         let v0 = request.drone.velocity;
         let parts = (&self.config, &*self.map, &self.actor[..], &self.ideal[..]);
         let objective = Self::objective(parts, v0, None, 1.0);
-        let initial_costs = objective.evaluate(&self.xi, &mut self.scratch_grad);
+        // The descent starts from this evaluation (its gradient included) instead of its own.
+        let initial_costs = objective.evaluate(&self.xi, start_gradient(&mut self.buffers));
         let deadline = Some(started + Duration::from_secs_f64(self.config.budget_ms * 1e-3));
-        let outcome = covariant_descent(
+        let outcome = covariant_descent_evaluated(
             &mut self.xi,
+            initial_costs.total,
             &self.metric,
             &self.config.optimizer,
             deadline,

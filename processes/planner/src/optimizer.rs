@@ -76,6 +76,9 @@ pub struct DescentBuffers {
     grad: Vec<f64>,
     step: Vec<f64>,
     previous: Vec<f64>,
+    /// The gradient at `previous`, restored with it when a step is undone (the objective is a
+    /// pure function of the trajectory, so evaluating it there again would give these values).
+    previous_grad: Vec<f64>,
 }
 
 impl DescentBuffers {
@@ -84,6 +87,7 @@ impl DescentBuffers {
             grad: vec![0.0; 3 * n],
             step: vec![0.0; 3 * n],
             previous: vec![0.0; 3 * n],
+            previous_grad: vec![0.0; 3 * n],
         }
     }
 }
@@ -109,12 +113,34 @@ pub fn covariant_descent(
     buffers: &mut DescentBuffers,
     objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
 ) -> DescentOutcome {
+    let cost = evaluate(objective, xi, &mut buffers.grad);
+    covariant_descent_evaluated(xi, cost, metric, config, deadline, buffers, objective)
+}
+
+/// Zeroes and returns the gradient buffer, for a caller that evaluates the objective at the
+/// start itself and then calls [`covariant_descent_evaluated`].
+pub fn start_gradient(buffers: &mut DescentBuffers) -> &mut [f64] {
+    buffers.grad.fill(0.0);
+    &mut buffers.grad
+}
+
+/// [`covariant_descent`] from a start the caller has evaluated already: `cost` is the
+/// objective at `xi`, and its gradient was written into [`start_gradient`]'s buffer.
+pub fn covariant_descent_evaluated(
+    xi: &mut [f64],
+    mut cost: f64,
+    metric: &BandedCholesky,
+    config: &OptimizerConfig,
+    deadline: Option<Instant>,
+    buffers: &mut DescentBuffers,
+    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+) -> DescentOutcome {
     let DescentBuffers {
         grad,
         step,
         previous,
+        previous_grad,
     } = buffers;
-    let mut cost = evaluate(objective, xi, grad);
     let mut previous_cost = f64::INFINITY;
     let mut eta = config.eta;
     for i in 0..=config.max_iterations {
@@ -122,7 +148,8 @@ pub fn covariant_descent(
             let decrease = previous_cost - cost;
             if decrease < 0.0 || !cost.is_finite() {
                 xi.copy_from_slice(previous);
-                cost = evaluate(objective, xi, grad);
+                grad.copy_from_slice(previous_grad);
+                cost = previous_cost;
                 eta *= 2.0;
             } else if decrease < config.min_cost_decrease {
                 return DescentOutcome {
@@ -135,9 +162,7 @@ pub fn covariant_descent(
             }
         }
         step.copy_from_slice(grad);
-        for axis in 0..3 {
-            metric.solve_strided(&mut step[3 + axis..], 3);
-        }
+        metric.solve_xyz(&mut step[3..]);
         let metric_norm: f64 = grad[3..].iter().zip(&step[3..]).map(|(g, s)| g * s).sum();
         if metric_norm * metric_norm / 2.0 < config.min_metric_gradient {
             return DescentOutcome {
@@ -157,6 +182,7 @@ pub fn covariant_descent(
             };
         }
         previous.copy_from_slice(xi);
+        previous_grad.copy_from_slice(grad);
         previous_cost = cost;
         let inv_eta = 1.0 / eta;
         for (x, s) in xi[3..].iter_mut().zip(&step[3..]) {

@@ -48,6 +48,22 @@ fn max_difference(a: &SignedDistanceMap, b: &SignedDistanceMap) -> f32 {
 
 /// Every voxel's sign in both fields is its state's: negative exactly where collision counts
 /// it an obstacle (occupied or unknown), and where sight does (occupied).
+/// Both fields within `h` (one voxel) of the batch transform of the same voxels, and every
+/// sign exact; `when` names the moment in the message. Returns how far off each field is (m).
+fn assert_within_a_voxel_of_the_batch(map: &Mapper, h: f64, when: &str) -> (f32, f32) {
+    let (collision, sight) = batch_fields(map);
+    let (dc, ds) = (
+        max_difference(&map.collision_field(), &collision),
+        max_difference(&map.sight_field(), &sight),
+    );
+    assert!(
+        dc <= h as f32 && ds <= h as f32,
+        "{when}: collision off by {dc} m, sight by {ds} m"
+    );
+    assert_signs_exact(map);
+    (dc, ds)
+}
+
 fn assert_signs_exact(map: &Mapper) {
     let g = map.config().grid;
     let (collision, sight) = (map.collision_field(), map.sight_field());
@@ -128,16 +144,8 @@ fn random_flights_of_sweeps_and_frames_keep_both_fields_within_a_voxel_of_the_ba
                     .apply_block(u.block, &u.collision, Some(&u.sight))
                     .unwrap();
             }
-            let (collision, sight) = batch_fields(&map);
-            let (dc, ds) = (
-                max_difference(&map.collision_field(), &collision),
-                max_difference(&map.sight_field(), &sight),
-            );
-            assert!(
-                dc <= h as f32 && ds <= h as f32,
-                "seed {seed} step {step}: collision off by {dc} m, sight by {ds} m"
-            );
-            assert_signs_exact(&map);
+            let (dc, ds) =
+                assert_within_a_voxel_of_the_batch(&map, h, &format!("seed {seed} step {step}"));
             assert!(
                 planner_map == map.to_planner_map(),
                 "seed {seed} step {step}: the blocks sent do not rebuild the map"
@@ -196,28 +204,16 @@ fn ten_views_integrated_one_by_one_give_the_fields_of_the_final_occupancy_and_th
         blocks_sent += updates.len();
         if n == 4 {
             // Intermediate states agree too.
-            let (collision, sight) = batch_fields(&map);
-            assert!(max_difference(&map.collision_field(), &collision) <= h as f32);
-            assert!(max_difference(&map.sight_field(), &sight) <= h as f32);
-            assert_signs_exact(&map);
+            assert_within_a_voxel_of_the_batch(&map, h, "after the fifth view");
         }
     }
     assert!(blocks_sent > 0);
     // Nothing changed since the last call: nothing to send.
     assert!(map.take_changed_blocks().is_empty());
 
-    let (collision, sight) = batch_fields(&map);
     // Within one voxel is what the planner needs (the waves' error is a fraction of one), with
     // every sign exact.
-    let (dc, ds) = (
-        max_difference(&map.collision_field(), &collision),
-        max_difference(&map.sight_field(), &sight),
-    );
-    assert!(
-        dc <= h as f32 && ds <= h as f32,
-        "collision off by {dc} m, sight by {ds} m"
-    );
-    assert_signs_exact(&map);
+    assert_within_a_voxel_of_the_batch(&map, h, "after the views");
     // Inside the seen surfaces the field points out, and the sight field differs from the
     // collision field only where the map is unknown.
     assert!(map.sight_field().distance(&Vector3::new(-2.1, 0.0, 1.5)) < 0.0);

@@ -4,43 +4,28 @@
 
 #[path = "../tests/support/mod.rs"]
 mod support;
+#[path = "support/worlds.rs"]
+mod worlds;
 
 use std::hint::black_box;
 use std::sync::Arc;
 
-use cinepilot_planner::actor::ActorSample;
 use cinepilot_planner::cost::obstacle::ObstacleCost;
 use cinepilot_planner::cost::occlusion::OcclusionCost;
 use cinepilot_planner::cost::shot::ShotCost;
 use cinepilot_planner::cost::smooth::SmoothCost;
 use cinepilot_planner::cost::SpeedWeight;
 use cinepilot_planner::{
-    DroneState, OccupancyGrid, PlanRequest, Planner, PlannerConfig, Shot, SignedDistanceMap,
+    DroneState, OccupancyGrid, PlanRequest, Planner, PlannerConfig, SignedDistanceMap,
 };
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Vector3;
-use rand::{rngs::StdRng, Rng, SeedableRng};
-use support::{drone_on_shot, side_shot, walking_actor, world_grid};
-use world::geometry::{Primitive, Sphere};
+use support::world_grid;
+use worlds::scene;
 
-/// `count` random spheres around the scene, none within 2 m of the drone's start (a world the
-/// drone starts inside, or too close to stop before, times the braking fallback, not a plan).
+/// The benchmark's `count`-sphere world (seeded by its count).
 fn sphere_world(count: usize) -> Arc<SignedDistanceMap> {
-    let mut rng = StdRng::seed_from_u64(count as u64);
-    let start = scene().2.position;
-    let mut spheres = Vec::with_capacity(count);
-    while spheres.len() < count {
-        let center = Vector3::new(
-            rng.random_range(0.0..26.0),
-            rng.random_range(-3.0..14.0),
-            rng.random_range(0.0..6.0),
-        );
-        let radius = rng.random_range(0.5..2.0);
-        if (center - start).norm() > radius + 2.0 {
-            spheres.push(Primitive::Sphere(Sphere { center, radius }));
-        }
-    }
-    Arc::new(SignedDistanceMap::from_primitives(world_grid(0.25), &spheres, 5.0).unwrap())
+    worlds::sphere_world(count, count as u64, scene().2.position)
 }
 
 /// A rolling terrain sampled as a point cloud every 0.2 m, as a survey scan would give.
@@ -62,13 +47,6 @@ fn terrain_occupancy(voxel: f64) -> OccupancyGrid {
     let mut occ = OccupancyGrid::new(world_grid(voxel));
     occ.insert_points(&terrain_points());
     occ
-}
-
-/// The behaviour tests' side shot of the walking actor, the drone starting on it.
-fn scene() -> (Vec<ActorSample>, Shot, DroneState) {
-    let (forecast, shot) = (walking_actor(), side_shot());
-    let drone = drone_on_shot(&shot, &forecast, &PlannerConfig::default().framing);
-    (forecast, shot, drone)
 }
 
 fn replans(c: &mut Criterion) {

@@ -10,43 +10,14 @@
 
 #[path = "../tests/support/mod.rs"]
 mod support;
+#[path = "../benches/support/worlds.rs"]
+mod worlds;
 
 use std::hash::{DefaultHasher, Hash, Hasher};
-use std::sync::Arc;
 use std::time::Instant;
 
-use cinepilot_planner::actor::ActorSample;
-use cinepilot_planner::{
-    DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, Shot, SignedDistanceMap,
-};
-use nalgebra::Vector3;
-use rand::{rngs::StdRng, Rng, SeedableRng};
-use support::{drone_on_shot, side_shot, walking_actor, world_grid};
-use world::geometry::{Primitive, Sphere};
-
-/// As the benchmark's: `count` random spheres from `seed`, none within 2 m of the start.
-fn sphere_world(count: usize, seed: u64, start: Vector3<f64>) -> Arc<SignedDistanceMap> {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut spheres = Vec::with_capacity(count);
-    while spheres.len() < count {
-        let center = Vector3::new(
-            rng.random_range(0.0..26.0),
-            rng.random_range(-3.0..14.0),
-            rng.random_range(0.0..6.0),
-        );
-        let radius = rng.random_range(0.5..2.0);
-        if (center - start).norm() > radius + 2.0 {
-            spheres.push(Primitive::Sphere(Sphere { center, radius }));
-        }
-    }
-    Arc::new(SignedDistanceMap::from_primitives(world_grid(0.25), &spheres, 5.0).unwrap())
-}
-
-fn scene() -> (Vec<ActorSample>, Shot, DroneState) {
-    let (forecast, shot) = (walking_actor(), side_shot());
-    let drone = drone_on_shot(&shot, &forecast, &PlannerConfig::default().framing);
-    (forecast, shot, drone)
-}
+use cinepilot_planner::{DroneState, PlanRequest, PlanResult, Planner, PlannerConfig};
+use worlds::{scene, sphere_world};
 
 fn percentiles(name: &str, mut times_us: Vec<f64>) {
     times_us.sort_by(f64::total_cmp);
@@ -72,9 +43,14 @@ fn fingerprint(plan: &PlanResult) -> u64 {
 }
 
 fn main() {
-    let mut args = std::env::args()
-        .skip(1)
-        .map(|a| a.parse::<usize>().unwrap());
+    let mut args = std::env::args().skip(1).map(|a| {
+        a.parse::<usize>().unwrap_or_else(|_| {
+            eprintln!(
+                "replan_timing: '{a}' is not a count (usage: replan_timing [REPEATS] [WORLDS])"
+            );
+            std::process::exit(2)
+        })
+    });
     let repeats = args.next().unwrap_or(2000);
     let worlds = args.next().unwrap_or(50);
     let (forecast, shot, drone) = scene();

@@ -107,7 +107,9 @@ impl PlannerStage {
         };
         let started = std::time::Instant::now();
         let (planner, log) = (&mut self.planner, &mut self.map_log);
+        let rec = &mut *cycle.recorder;
         updates.take_each(|u| {
+            let one = std::time::Instant::now();
             let map = planner.map_mut();
             let g = *map.grid();
             let same_grid = (0..3).all(|k| (u.grid_origin_m[k] - g.origin[k]).abs() < 1e-6)
@@ -136,10 +138,12 @@ impl PlannerStage {
                     }
                 }
             }
+            // One update (up to 32 blocks) ...
+            rec.series("map_update")
+                .record_ns(one.elapsed().as_nanos() as u64);
         });
-        cycle
-            .recorder
-            .series("map_update")
+        // ... and all those queued since the last wake-up.
+        rec.series("map_update_batch")
             .record_ns(started.elapsed().as_nanos() as u64);
         let now = cycle.now_ns;
         if now.saturating_sub(log.last_report_ns) > 10_000_000_000 {

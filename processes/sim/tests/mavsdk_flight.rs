@@ -86,8 +86,11 @@ fn mavsdk_sets_params_starts_offboard_after_half_a_second_repositions_and_return
         "{report}"
     );
     assert_eq!(report["mission_items"], 0);
-    // DO_REPOSITION flown: 4 m further north.
-    assert!(near(&report["reposition_ned"], 0, 9.0), "{report}");
+    // DO_REPOSITION flown: 4 m further north of where the drone arrived (the script's goto is
+    // relative to its position then, which is within the arrival tolerance of the target, not
+    // on it).
+    let north = f[0].as_f64().unwrap() + 4.0;
+    assert!(near(&report["reposition_ned"], 0, north), "{report}");
     // RTL: climbed to RTL_RETURN_ALT, landed at home, disarmed; the sim agrees.
     assert!(
         report["rtl_max_height_m"].as_f64().unwrap() > 5.5,

@@ -26,6 +26,29 @@ pub struct BoxPx {
 }
 
 impl BoxPx {
+    /// [px²]
+    pub fn area(&self) -> f32 {
+        self.w * self.h
+    }
+
+    /// [px²] the area this box shares with `other`.
+    pub fn overlap_area(&self, other: &BoxPx) -> f32 {
+        let ix = ((self.x + self.w).min(other.x + other.w) - self.x.max(other.x)).max(0.0);
+        let iy = ((self.y + self.h).min(other.y + other.h) - self.y.max(other.y)).max(0.0);
+        ix * iy
+    }
+
+    /// Intersection over union with `other` (0 when both are empty).
+    pub fn iou(&self, other: &BoxPx) -> f32 {
+        let inter = self.overlap_area(other);
+        let union = self.area() + other.area() - inter;
+        if union > 0.0 {
+            inter / union
+        } else {
+            0.0
+        }
+    }
+
     fn validate(&self, field: &'static str) -> Result<(), Invalid> {
         for v in [self.x, self.y] {
             in_range(field, v as f64, -100_000.0, 100_000.0)?;
@@ -214,5 +237,28 @@ impl Message for ActorInView {
         in_range("sigma_px", self.sigma_px as f64, 0.0, 1e7)?;
         in_range("height_px", self.height_px as f64, 0.0, 1e7)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::BoxPx;
+
+    fn bx(x: f32, y: f32, w: f32, h: f32) -> BoxPx {
+        BoxPx { x, y, w, h }
+    }
+
+    #[test]
+    fn iou_of_identical_disjoint_and_half_overlapping_boxes() {
+        let a = bx(0.0, 0.0, 10.0, 10.0);
+        assert_eq!(a.iou(&a), 1.0);
+        assert_eq!(a.iou(&bx(20.0, 0.0, 10.0, 10.0)), 0.0);
+        assert!((a.iou(&bx(5.0, 0.0, 10.0, 10.0)) - 1.0 / 3.0).abs() < 1e-6);
+        assert_eq!(a.overlap_area(&bx(5.0, 5.0, 10.0, 10.0)), 25.0);
+        assert_eq!(
+            bx(1.0, 1.0, 0.0, 0.0).iou(&bx(1.0, 1.0, 0.0, 0.0)),
+            0.0,
+            "empty boxes"
+        );
     }
 }

@@ -168,21 +168,14 @@ impl Detector {
         if regions.len() > 1 && from_whole > 0 {
             // A person small enough for a tile to see whole is placed better by the tile:
             // the whole frame's coarser box of it goes (NMS would keep both, their IoU low).
-            let (coarse, fine) = raw.split_at(from_whole);
-            let keep: Vec<bool> = coarse
-                .iter()
-                .map(|c| {
-                    c.bbox.h >= 0.5 * tile_h
-                        || !fine.iter().any(|f| {
-                            f.kind == c.kind && overlap_of_smaller(&c.bbox, &f.bbox) >= 0.5
-                        })
-                })
-                .collect();
-            let mut i = 0;
-            raw.retain(|_| {
-                i += 1;
-                i > from_whole || keep[i - 1]
+            let fine = raw.split_off(from_whole);
+            raw.retain(|c| {
+                c.bbox.h >= 0.5 * tile_h
+                    || !fine
+                        .iter()
+                        .any(|f| f.kind == c.kind && overlap_of_smaller(&c.bbox, &f.bbox) >= 0.5)
             });
+            raw.extend(fine);
         }
         let p = &self.params;
         let candidates: Vec<Found> = raw
@@ -198,9 +191,8 @@ impl Detector {
             .collect();
         nms(candidates, p.nms_threshold)
     }
-}
 
-impl Detector {
+    /// The back-end's raw boxes on `image` (the frame or one tile).
     fn detect_on(&mut self, image: &Mat) -> Result<Vec<Found>, DetectorError> {
         Ok(match &mut self.backend {
             Backend::Dnn(d) => d.detect(image, &self.params)?,
@@ -248,11 +240,9 @@ pub fn regions(w: i32, h: i32, tiles: &TileParams) -> Vec<Rect> {
 
 /// The area two boxes share over the smaller one's.
 fn overlap_of_smaller(a: &BoxPx, b: &BoxPx) -> f32 {
-    let ix = ((a.x + a.w).min(b.x + b.w) - a.x.max(b.x)).max(0.0);
-    let iy = ((a.y + a.h).min(b.y + b.h) - a.y.max(b.y)).max(0.0);
-    let smaller = (a.w * a.h).min(b.w * b.h);
+    let smaller = a.area().min(b.area());
     if smaller > 0.0 {
-        ix * iy / smaller
+        a.overlap_area(b) / smaller
     } else {
         0.0
     }

@@ -53,12 +53,6 @@ fn hog_detector_finds_people_in_vtest_without_any_model_file() {
     );
 }
 
-fn iou(a: &shared_types::BoxPx, b: &shared_types::BoxPx) -> f32 {
-    let ix = ((a.x + a.w).min(b.x + b.w) - a.x.max(b.x)).max(0.0);
-    let iy = ((a.y + a.h).min(b.y + b.h) - a.y.max(b.y)).max(0.0);
-    ix * iy / (a.w * a.h + b.w * b.h - ix * iy)
-}
-
 /// Per configuration: people found (of the reference) and boxes matching no reference person.
 struct Found {
     hits: usize,
@@ -110,11 +104,11 @@ fn tiles_find_the_people_of_a_wide_view_that_the_whole_frame_is_too_coarse_for()
             let boxes = det.detect(&m).unwrap();
             score.hits += truth
                 .iter()
-                .filter(|t| boxes.iter().any(|f| iou(t, &f.bbox) >= 0.5))
+                .filter(|t| boxes.iter().any(|f| t.iou(&f.bbox) >= 0.5))
                 .count();
             score.extra += boxes
                 .iter()
-                .filter(|f| !truth.iter().any(|b| iou(b, &f.bbox) >= 0.5))
+                .filter(|f| !truth.iter().any(|b| b.iou(&f.bbox) >= 0.5))
                 .count();
         }
     }

@@ -14,7 +14,7 @@ pub mod track;
 pub use params::TrackerParams;
 pub use pd::{GimbalPd, PdParams, Rates};
 pub use search::{Search, SearchParams};
-pub use track::{iou, Cue, Target, TargetTracker, TrackState};
+pub use track::{Cue, Target, TargetTracker, TrackState};
 
 use shared_types::track_status;
 

@@ -138,19 +138,6 @@ pub struct TargetTracker {
     counters: TrackerCounters,
 }
 
-/// Intersection over union of two boxes.
-pub fn iou(a: &BoxPx, b: &BoxPx) -> f32 {
-    let ix = ((a.x + a.w).min(b.x + b.w) - a.x.max(b.x)).max(0.0);
-    let iy = ((a.y + a.h).min(b.y + b.h) - a.y.max(b.y)).max(0.0);
-    let inter = ix * iy;
-    let union = a.w * a.h + b.w * b.h - inter;
-    if union > 0.0 {
-        inter / union
-    } else {
-        0.0
-    }
-}
-
 fn centre(b: &BoxPx) -> (f32, f32) {
     (b.x + b.w / 2.0, b.y + b.h / 2.0)
 }
@@ -280,19 +267,7 @@ impl TargetTracker {
             }
             match self.bbox {
                 Some(current) => {
-                    let (cx, cy) = centre(&current);
-                    let diag = current.w.hypot(current.h);
-                    let best = candidates
-                        .iter()
-                        .map(|d| {
-                            let (dx, dy) = centre(d);
-                            (d, iou(&current, d), (dx - cx).hypot(dy - cy) / diag)
-                        })
-                        .filter(|&(_, o, dist)| {
-                            o >= self.params.confirm_iou || dist <= self.params.confirm_centre_dist
-                        })
-                        .max_by(|a, b| a.1.total_cmp(&b.1).then(b.2.total_cmp(&a.2)));
-                    if let Some((d, overlap, _)) = best {
+                    if let Some((d, overlap)) = self.best_match(&current, &candidates) {
                         self.last_confirm_ns = t_ns;
                         if self.kcf.is_none() || overlap < self.params.reinit_iou {
                             if self.start_kcf(image, d)? {
@@ -317,14 +292,7 @@ impl TargetTracker {
                         .tentative
                         .filter(|&(_, t, _)| t_ns.saturating_sub(t) <= gap_ns);
                     let continuing = tentative.and_then(|(b, _, n)| {
-                        let (bx, by) = centre(&b);
-                        let reach = self.params.confirm_centre_dist * b.w.hypot(b.h);
-                        candidates
-                            .iter()
-                            .map(|d| (d, iou(&b, d), (centre(d).0 - bx).hypot(centre(d).1 - by)))
-                            .filter(|&(_, o, dist)| o >= self.params.confirm_iou || dist <= reach)
-                            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.2.total_cmp(&a.2)))
-                            .map(|(d, _, _)| (d, n + 1))
+                        self.best_match(&b, &candidates).map(|(d, _)| (d, n + 1))
                     });
                     // ... else the same actor again if it reappears near where it was lost ...
                     let recent = self.last_seen.filter(|&(_, t)| {
@@ -410,6 +378,25 @@ impl TargetTracker {
         })
     }
 
+    /// The candidate that confirms box `b` (IoU at least `confirm_iou`, or its centre within
+    /// `confirm_centre_dist` of `b`'s diagonals), the most overlapping first, then the nearest;
+    /// with its IoU.
+    fn best_match<'c>(&self, b: &BoxPx, candidates: &'c [BoxPx]) -> Option<(&'c BoxPx, f32)> {
+        let (cx, cy) = centre(b);
+        let diag = b.w.hypot(b.h);
+        candidates
+            .iter()
+            .map(|d| {
+                let (dx, dy) = centre(d);
+                (d, b.iou(d), (dx - cx).hypot(dy - cy) / diag)
+            })
+            .filter(|&(_, o, dist)| {
+                o >= self.params.confirm_iou || dist <= self.params.confirm_centre_dist
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.2.total_cmp(&a.2)))
+            .map(|(d, o, _)| (d, o))
+    }
+
     /// Forgets the target (the shot changed class, or the track was lost).
     pub fn drop_track(&mut self) {
         if let Some(b) = self.bbox {
@@ -493,14 +480,6 @@ mod tests {
         sp_y: 0.5,
     };
 
-    #[test]
-    fn iou_of_identical_disjoint_and_half_overlapping_boxes() {
-        let a = bx(0.0, 0.0, 10.0, 10.0);
-        assert_eq!(iou(&a, &a), 1.0);
-        assert_eq!(iou(&a, &bx(20.0, 0.0, 10.0, 10.0)), 0.0);
-        assert!((iou(&a, &bx(5.0, 0.0, 10.0, 10.0)) - 1.0 / 3.0).abs() < 1e-6);
-    }
-
     const FRAME_NS: u64 = 33_000_000;
 
     /// Two frames with the same detections (a track needs two detector outputs to start);
@@ -537,7 +516,7 @@ mod tests {
             assert!(last.measured);
         }
         assert!(
-            iou(&last.bbox, &bx(340.0, 200.0, 60.0, 120.0)) > 0.6,
+            last.bbox.iou(&bx(340.0, 200.0, 60.0, 120.0)) > 0.6,
             "{last:?}"
         );
         assert!(last.err_x > 0.0, "right of the centre");

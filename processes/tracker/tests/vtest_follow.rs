@@ -1,7 +1,7 @@
 //! The tracker on real pedestrian footage, re-initialised by the default detector.
 
 use cinepilot_detector::{Detector, DetectorParams, Found};
-use cinepilot_tracker::{iou, Target, TargetTracker, TrackerParams};
+use cinepilot_tracker::{Target, TargetTracker, TrackerParams};
 use opencv::core::{Mat, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -66,7 +66,7 @@ fn tracker_reinitialised_by_detections_follows_one_pedestrian_for_100_frames() {
             .unwrap();
         let overlaps = found
             .iter()
-            .map(|d| iou(&s.bbox, &d.bbox))
+            .map(|d| s.bbox.iou(&d.bbox))
             .fold(0.0, f32::max)
             >= 0.3;
         let continuous = prev.is_none_or(|p| {

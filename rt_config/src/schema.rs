@@ -59,6 +59,9 @@ system_config! {
     /// The camera's params are typed by `camera::CameraParams` (the source: file, V4L2,
     /// GStreamer or the simulator's view).
     camera: toml::Table,
+    /// The depth camera's params are typed by `depth_camera::DepthCameraParams` (a V4L2 depth
+    /// node, a GStreamer pipeline or a PNG sequence, with the sensor's intrinsics and mount).
+    depth_camera: toml::Table,
     /// The latency probe: subscribes to its inputs and records what arrives.
     probe: ProbeParams,
     /// The detector's params are typed by `cinepilot_detector` (model, thresholds, classes).

@@ -30,14 +30,17 @@ pub struct TopicSpec {
 ///
 /// `CONST: name, Type, max_queue, history, max_publishers, max_subscribers, implicit; "doc"`
 ///
-/// The frames topic carries a pixel slice with a [`crate::FrameHeader`] user header, so its row
-/// names the header type; every other row names a [`crate::Message`] type.
+/// The first two rows carry slices with a user header (pixels behind a [`crate::FrameHeader`],
+/// depth behind a [`crate::DepthFrameHeader`]), so they name the header type; every other row
+/// names a [`crate::Message`] type. Macros that handle slices apart match these two rows first.
 #[macro_export]
 macro_rules! for_each_topic {
     ($m:ident) => {
         $m! {
             FRAMES: frames, FrameHeader, 2, 0, 2, 8, false;
                 "Camera images (slices of pixels with a `FrameHeader`), 30 Hz.";
+            DEPTH_FRAMES: depth_frames, DepthFrameHeader, 2, 0, 2, 8, false;
+                "Depth images of a depth camera on the drone (slices of 16-bit depth with a `DepthFrameHeader`: intrinsics, depth unit, mount), for the mapper.";
             DETECTIONS: detections, Detections, 4, 0, 2, 8, false;
                 "Detector boxes for one frame.";
             TRACK: track, Track, 4, 0, 2, 8, false;
@@ -127,6 +130,7 @@ mod tests {
         assert_eq!(<crate::Shot as Topic>::TOPIC.name, "shot");
         assert_eq!(<crate::Trajectory as Message>::zeroed().stamp().seq, 0);
         assert_eq!(<crate::FrameHeader as Topic>::TOPIC, FRAMES);
+        assert_eq!(<crate::DepthFrameHeader as Topic>::TOPIC, DEPTH_FRAMES);
         let implicit: Vec<&str> = ALL_TOPICS
             .iter()
             .filter(|t| t.implicit)

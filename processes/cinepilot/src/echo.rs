@@ -5,7 +5,7 @@
 
 use harness::Bus;
 use iceoryx2::prelude::SignalHandlingMode;
-use recorder::json::frame_header_json;
+use recorder::json::{depth_frame_header_json, frame_header_json};
 use recorder::tap::{pump, Flow, Taken, Tap};
 use rt_config::SystemConfig;
 use std::cell::Cell;
@@ -26,6 +26,7 @@ fn line(t: &Taken<'_>, json: bool) -> String {
     match (t, json) {
         (Taken::Message(m), true) => m.to_json().to_string(),
         (Taken::Frame(f), true) => frame_header_json(f.header()).to_string(),
+        (Taken::DepthFrame(f), true) => depth_frame_header_json(f.header()).to_string(),
         (Taken::Message(m), false) => {
             let s = m.stamp();
             format!(
@@ -40,6 +41,15 @@ fn line(t: &Taken<'_>, json: bool) -> String {
             let s = f.header().stamp;
             format!(
                 "frames seq={} t_origin_ns={} {:?}",
+                s.seq,
+                s.t_origin_ns,
+                f.header()
+            )
+        }
+        (Taken::DepthFrame(f), false) => {
+            let s = f.header().stamp;
+            format!(
+                "depth_frames seq={} t_origin_ns={} {:?}",
                 s.seq,
                 s.t_origin_ns,
                 f.header()

@@ -23,6 +23,9 @@ pub fn check(cfg: &SystemConfig) -> Result<(), String> {
         checked::<cinepilot_director::DirectorParams>(cfg, "director")?;
     }
     checked::<camera::CameraParams>(cfg, "camera")?;
+    if cfg.depth_camera.enabled {
+        checked::<depth_camera::DepthCameraParams>(cfg, "depth_camera")?;
+    }
     Ok(())
 }
 

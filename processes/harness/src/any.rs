@@ -1,7 +1,7 @@
 //! Any topic by name: for tools that subscribe to whatever the user names (`cinepilot echo`, the
 //! latency probe) without a match over every message type in each of them.
 
-use crate::bus::{Bus, BusError, FrameSubscriber, Subscriber, Waitable};
+use crate::bus::{Bus, BusError, FrameSubscriber, SliceSubscriber, Subscriber, Waitable};
 use shared_types::*;
 
 /// What a tool learns of one received message.
@@ -30,14 +30,16 @@ fn bytes_of<T: Copy>(v: &T) -> &[u8] {
     unsafe { core::slice::from_raw_parts((v as *const T).cast::<u8>(), core::mem::size_of::<T>()) }
 }
 
-/// Generates [`AnySubscriber`] from the topic table: frames (the first row) get the zero-copy
-/// frame subscriber, every other row a typed [`Subscriber`] of its message.
+/// Generates [`AnySubscriber`] from the topic table: frames and depth frames (the first two
+/// rows) get zero-copy slice subscribers, every other row a typed [`Subscriber`] of its message.
 macro_rules! any_subscriber {
     (FRAMES: frames, FrameHeader, $($fx:expr),*; $fdoc:literal;
+     DEPTH_FRAMES: depth_frames, DepthFrameHeader, $($dx:expr),*; $ddoc:literal;
      $($c:ident: $name:ident, $ty:ident, $($x:expr),*; $doc:literal;)*) => {
         /// A subscriber of a topic chosen at run time.
         pub enum AnySubscriber {
             Frames(FrameSubscriber),
+            DepthFrames(SliceSubscriber<DepthFrameHeader>),
             $($ty(Subscriber<$ty>),)*
         }
 
@@ -46,6 +48,7 @@ macro_rules! any_subscriber {
             pub fn open(bus: &Bus, topic: &str, queue: usize) -> Result<Self, BusError> {
                 Ok(match topic {
                     "frames" => Self::Frames(bus.frame_subscriber(queue)?),
+                    "depth_frames" => Self::DepthFrames(bus.slice_subscriber(queue)?),
                     $(stringify!($name) => Self::$ty(bus.subscriber(queue)?),)*
                     other => {
                         let known: Vec<_> = ALL_TOPICS.iter().map(|t| t.name).collect();
@@ -60,6 +63,7 @@ macro_rules! any_subscriber {
             pub fn waitable(&self) -> &dyn Waitable {
                 match self {
                     Self::Frames(f) => f,
+                    Self::DepthFrames(f) => f,
                     $(Self::$ty(s) => s,)*
                 }
             }
@@ -69,6 +73,17 @@ macro_rules! any_subscriber {
                 let topic = self.waitable().topic();
                 match self {
                     Self::Frames(fs) => {
+                        while let Some(frame) = fs.take_latest() {
+                            f(Received {
+                                topic,
+                                stamp: frame.header().stamp,
+                                t_rx_ns: monotonic_ns(),
+                                checksum: fnv1a(frame.pixels()),
+                                text: if with_text { format!("{:?}", frame.header()) } else { String::new() },
+                            });
+                        }
+                    }
+                    Self::DepthFrames(fs) => {
                         while let Some(frame) = fs.take_latest() {
                             f(Received {
                                 topic,

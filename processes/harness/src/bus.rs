@@ -10,7 +10,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
-use shared_types::{monotonic_ns, FrameHeader, Message, TopicSpec};
+use shared_types::{monotonic_ns, FrameHeader, Message, SliceHeader, TopicSpec};
 use std::cell::{Cell, RefCell};
 use std::marker::PhantomData;
 
@@ -102,15 +102,29 @@ impl Bus {
     /// A frame publisher whose slices hold up to `max_bytes` of pixels, allocated once up front
     /// (`AllocationStrategy::Static`): the data segment never grows or moves while flying.
     pub fn frame_publisher(&self, max_bytes: usize) -> Result<FramePublisher, BusError> {
-        let spec = shared_types::topics::FRAMES;
+        self.slice_publisher(max_bytes)
+    }
+
+    /// A frame subscriber keeping up to `queue` frames.
+    pub fn frame_subscriber(&self, queue: usize) -> Result<FrameSubscriber, BusError> {
+        self.slice_subscriber(queue)
+    }
+
+    /// A publisher of slices behind header `H` on `H`'s topic (frames, depth frames), each slice
+    /// up to `max_bytes`, allocated once up front.
+    pub fn slice_publisher<H: SliceHeader>(
+        &self,
+        max_bytes: usize,
+    ) -> Result<SlicePublisher<H>, BusError> {
+        let spec = H::TOPIC;
         let port = self
-            .frames_service()?
+            .slice_service::<H>()?
             .publisher_builder()
             .initial_max_slice_len(max_bytes)
             .allocation_strategy(AllocationStrategy::Static)
             .create()
             .map_err(|e| topic_err(&spec, e))?;
-        Ok(FramePublisher {
+        Ok(SlicePublisher {
             port,
             notifier: self.notifier(&spec)?,
             seq: Cell::new(0),
@@ -118,11 +132,14 @@ impl Bus {
         })
     }
 
-    /// A frame subscriber keeping up to `queue` frames.
-    pub fn frame_subscriber(&self, queue: usize) -> Result<FrameSubscriber, BusError> {
-        let spec = shared_types::topics::FRAMES;
-        let port = subscriber_port(&self.frames_service()?, &spec, queue)?;
-        Ok(FrameSubscriber {
+    /// A subscriber of slices behind header `H`, keeping up to `queue` of them.
+    pub fn slice_subscriber<H: SliceHeader>(
+        &self,
+        queue: usize,
+    ) -> Result<SliceSubscriber<H>, BusError> {
+        let spec = H::TOPIC;
+        let port = subscriber_port(&self.slice_service::<H>()?, &spec, queue)?;
+        Ok(SliceSubscriber {
             port,
             listener: self.listener(&spec)?,
             stats: RefCell::new(InputStats::new(spec.name)),
@@ -147,18 +164,18 @@ impl Bus {
             .map_err(|e| topic_err(spec, e))
     }
 
-    fn frames_service(
+    fn slice_service<H: SliceHeader>(
         &self,
     ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], FrameHeader>,
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], H>,
         BusError,
     > {
-        let spec = shared_types::topics::FRAMES;
+        let spec = H::TOPIC;
         let builder = self
             .node
             .service_builder(&Self::service_name(&spec)?)
             .publish_subscribe::<[u8]>()
-            .user_header::<FrameHeader>();
+            .user_header::<H>();
         with_topic_limits(builder, &spec)
             .open_or_create()
             .map_err(|e| topic_err(&spec, e))
@@ -397,17 +414,26 @@ impl<T: Message> Waitable for Subscriber<T> {
 }
 
 /// Publishes camera frames written in place into shared memory.
-pub struct FramePublisher {
-    port: iceoryx2::port::publisher::Publisher<Svc, [u8], FrameHeader>,
+pub type FramePublisher = SlicePublisher<FrameHeader>;
+/// One camera frame being written.
+pub type FrameLoan<'a> = SliceLoan<'a, FrameHeader>;
+/// A received camera frame.
+pub type FrameSample = SliceSample<FrameHeader>;
+/// Receives camera frames without copying them.
+pub type FrameSubscriber = SliceSubscriber<FrameHeader>;
+
+/// Publishes slices (pixels, depth) written in place into shared memory, behind a header `H`.
+pub struct SlicePublisher<H: SliceHeader> {
+    port: iceoryx2::port::publisher::Publisher<Svc, [u8], H>,
     notifier: Notifier<Svc>,
     seq: Cell<u64>,
     max_bytes: usize,
 }
 
-impl FramePublisher {
+impl<H: SliceHeader> SlicePublisher<H> {
     /// Loans a slice of `len` bytes of shared memory to write one frame into.
-    pub fn loan(&self, len: usize) -> Result<FrameLoan<'_>, BusError> {
-        let spec = shared_types::topics::FRAMES;
+    pub fn loan(&self, len: usize) -> Result<SliceLoan<'_, H>, BusError> {
+        let spec = H::TOPIC;
         if len > self.max_bytes {
             return Err(BusError::Topic {
                 topic: spec.name,
@@ -423,36 +449,37 @@ impl FramePublisher {
             .map_err(|e| topic_err(&spec, e))?;
         // SAFETY: the slice lies in the publisher's data segment, shared memory that iceoryx2
         // mapped and that is always backed by initialised bytes (zero pages or earlier frames);
-        // `u8` has no invalid bit patterns, so viewing it as `[u8]` before the camera overwrites
-        // it exposes at most stale pixels, never undefined values.
+        // `u8` has no invalid bit patterns, so viewing it as `[u8]` before the writer overwrites
+        // it exposes at most stale bytes, never undefined values.
         let sample = unsafe { sample.assume_init() };
-        Ok(FrameLoan {
+        Ok(SliceLoan {
             sample,
             publisher: self,
         })
     }
 }
 
-/// One frame being written: the pixels in shared memory and the header in front of them.
-pub struct FrameLoan<'a> {
-    sample: SampleMut<Svc, [u8], FrameHeader>,
-    publisher: &'a FramePublisher,
+/// One frame being written: its bytes in shared memory and the header in front of them.
+pub struct SliceLoan<'a, H: SliceHeader> {
+    sample: SampleMut<Svc, [u8], H>,
+    publisher: &'a SlicePublisher<H>,
 }
 
-impl FrameLoan<'_> {
-    /// The pixel bytes to write, in place in shared memory.
+impl<H: SliceHeader> SliceLoan<'_, H> {
+    /// The bytes to write, in place in shared memory.
     pub fn pixels_mut(&mut self) -> &mut [u8] {
         self.sample.payload_mut()
     }
 
     /// Publishes the frame with `header` (the stamp's sequence and publish time are set here;
-    /// `header.stamp.t_origin_ns` must hold the capture time).
-    pub fn send(mut self, mut header: FrameHeader) -> Result<u64, BusError> {
-        let spec = shared_types::topics::FRAMES;
+    /// `header.stamp().t_origin_ns` must hold the capture time).
+    pub fn send(mut self, mut header: H) -> Result<u64, BusError> {
+        let spec = H::TOPIC;
         let seq = self.publisher.seq.get();
         self.publisher.seq.set(seq + 1);
-        header.stamp.seq = seq;
-        header.stamp.t_publish_ns = monotonic_ns();
+        let stamp = header.stamp_mut();
+        stamp.seq = seq;
+        stamp.t_publish_ns = monotonic_ns();
         *self.sample.user_header_mut() = header;
         self.sample.send().map_err(|e| topic_err(&spec, e))?;
         self.publisher
@@ -463,11 +490,11 @@ impl FrameLoan<'_> {
     }
 }
 
-/// A received frame: its header and its pixels, read in place in shared memory.
-pub struct FrameSample(Sample<Svc, [u8], FrameHeader>);
+/// A received frame: its header and its bytes, read in place in shared memory.
+pub struct SliceSample<H: SliceHeader>(Sample<Svc, [u8], H>);
 
-impl FrameSample {
-    pub fn header(&self) -> &FrameHeader {
+impl<H: SliceHeader> SliceSample<H> {
+    pub fn header(&self) -> &H {
         self.0.user_header()
     }
     pub fn pixels(&self) -> &[u8] {
@@ -475,16 +502,16 @@ impl FrameSample {
     }
 }
 
-/// Receives frames from shared memory without copying them.
-pub struct FrameSubscriber {
-    port: iceoryx2::port::subscriber::Subscriber<Svc, [u8], FrameHeader>,
+/// Receives slices behind header `H` from shared memory without copying them.
+pub struct SliceSubscriber<H: SliceHeader> {
+    port: iceoryx2::port::subscriber::Subscriber<Svc, [u8], H>,
     listener: Listener<Svc>,
     stats: RefCell<InputStats>,
 }
 
-impl FrameSubscriber {
-    /// The newest valid frame among those queued (older ones are released to the camera).
-    pub fn take_latest(&self) -> Option<FrameSample> {
+impl<H: SliceHeader> SliceSubscriber<H> {
+    /// The newest valid frame among those queued (older ones are released to the publisher).
+    pub fn take_latest(&self) -> Option<SliceSample<H>> {
         let mut latest = None;
         loop {
             match self.port.receive() {
@@ -493,17 +520,15 @@ impl FrameSubscriber {
                     let mut stats = self.stats.borrow_mut();
                     match header.validate(sample.payload().len()) {
                         Ok(()) => {
-                            stats.on_valid(
-                                header.stamp.seq,
-                                header.stamp.t_origin_ns,
-                                monotonic_ns(),
-                            );
-                            latest = Some(FrameSample(sample));
+                            let stamp = header.stamp();
+                            stats.on_valid(stamp.seq, stamp.t_origin_ns, monotonic_ns());
+                            latest = Some(SliceSample(sample));
                         }
                         Err(e) => {
                             stats.on_invalid();
                             if stats.e2e.invalid.is_power_of_two() {
                                 tracing::warn!(
+                                    topic = H::TOPIC.name,
                                     dropped = stats.e2e.invalid,
                                     "dropped invalid frame: {e}"
                                 );
@@ -513,7 +538,7 @@ impl FrameSubscriber {
                 }
                 Ok(None) => break,
                 Err(e) => {
-                    tracing::warn!(topic = "frames", "receive failed: {e:?}");
+                    tracing::warn!(topic = H::TOPIC.name, "receive failed: {e:?}");
                     break;
                 }
             }
@@ -522,7 +547,7 @@ impl FrameSubscriber {
     }
 }
 
-impl Waitable for FrameSubscriber {
+impl<H: SliceHeader> Waitable for SliceSubscriber<H> {
     fn listener(&self) -> &Listener<Svc> {
         &self.listener
     }
@@ -530,6 +555,6 @@ impl Waitable for FrameSubscriber {
         &self.stats
     }
     fn topic(&self) -> &'static str {
-        "frames"
+        H::TOPIC.name
     }
 }

@@ -20,8 +20,8 @@ pub mod run;
 pub mod stage;
 
 pub use bus::{
-    Bus, BusError, FrameLoan, FramePublisher, FrameSample, FrameSubscriber, Publisher, Subscriber,
-    Waitable,
+    Bus, BusError, FrameLoan, FramePublisher, FrameSample, FrameSubscriber, Publisher, SliceLoan,
+    SlicePublisher, SliceSample, SliceSubscriber, Subscriber, Waitable,
 };
 pub use latency::{InputStats, Recorder};
 pub use process::ProcessArgs;

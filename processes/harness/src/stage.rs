@@ -7,12 +7,15 @@
 //! `main.rs` is one call and its stage.
 
 use crate::any::AnySubscriber;
-use crate::bus::{Bus, BusError, FramePublisher, FrameSubscriber, Publisher, Subscriber, Waitable};
+use crate::bus::{
+    Bus, BusError, FramePublisher, FrameSubscriber, Publisher, SlicePublisher, SliceSubscriber,
+    Subscriber, Waitable,
+};
 use crate::latency::Recorder;
 use crate::process::{ProcessContext, EXIT_RT_REFUSED, EXIT_RUNTIME};
 use crate::run::{Control, Exit, LoopInput, Wake};
 use rt_config::{ConfigError, ParamError, Params, SystemConfig, EXIT_CONFIG};
-use shared_types::{monotonic_ns, Message};
+use shared_types::{monotonic_ns, Message, SliceHeader};
 use std::ops::Deref;
 use std::rc::Rc;
 use std::time::Duration;
@@ -153,9 +156,29 @@ impl<'a> Setup<'a> {
 
     /// The `frames` input (zero-copy image samples), declared like any other.
     pub fn subscribe_frames(&mut self) -> Result<Port<FrameSubscriber>, StartError> {
-        let queue = self.declared_input("frames")?;
-        let port = Rc::new(self.ctx.bus.frame_subscriber(queue)?);
-        Ok(self.attach("frames", port))
+        self.subscribe_slices()
+    }
+
+    /// A zero-copy slice input behind header `H` (`frames`, `depth_frames`), declared like any
+    /// other.
+    pub fn subscribe_slices<H: SliceHeader>(
+        &mut self,
+    ) -> Result<Port<SliceSubscriber<H>>, StartError> {
+        let topic = H::TOPIC.name;
+        let queue = self.declared_input(topic)?;
+        let port = Rc::new(self.ctx.bus.slice_subscriber::<H>(queue)?);
+        Ok(self.attach(topic, port))
+    }
+
+    /// [`Setup::subscribe_slices`] when the configuration declares the input, else `None`.
+    pub fn subscribe_slices_optional<H: SliceHeader>(
+        &mut self,
+    ) -> Result<Option<Port<SliceSubscriber<H>>>, StartError> {
+        if self.ctx.common().inputs.contains_key(H::TOPIC.name) {
+            self.subscribe_slices().map(Some)
+        } else {
+            Ok(None)
+        }
     }
 
     /// An input chosen by name at run time (the probe reads whatever it is told to).
@@ -182,8 +205,17 @@ impl<'a> Setup<'a> {
 
     /// The `frames` output, each frame up to `max_bytes`.
     pub fn publish_frames(&self, max_bytes: usize) -> Result<FramePublisher, StartError> {
-        self.declared_output("frames")?;
-        Ok(self.ctx.bus.frame_publisher(max_bytes)?)
+        self.publish_slices(max_bytes)
+    }
+
+    /// A zero-copy slice output behind header `H` (`frames`, `depth_frames`), each slice up to
+    /// `max_bytes`; refused when `outputs` does not list the topic.
+    pub fn publish_slices<H: SliceHeader>(
+        &self,
+        max_bytes: usize,
+    ) -> Result<SlicePublisher<H>, StartError> {
+        self.declared_output(H::TOPIC.name)?;
+        Ok(self.ctx.bus.slice_publisher::<H>(max_bytes)?)
     }
 
     /// The bus, for a codec that opens its own port for output `topic` (the frame writer);

@@ -11,6 +11,7 @@
 //! fastest), so a block's values are an index range of the planner's field.
 
 mod config;
+pub mod depth_frame;
 mod error;
 mod esdf;
 mod export;

@@ -1,4 +1,7 @@
-//! cinepilot-mapper: `point_scan` in, `map_update` out. Each sweep is integrated into the TSDF,
+//! cinepilot-mapper: `point_scan` (a LiDAR's sweeps, world frame) and/or `depth_frames` (a depth
+//! camera's images, placed with the drone's pose from `vehicle_state` at each capture time and
+//! the mount in the frame's header) in, `map_update` out. Each sweep or image is integrated into
+//! the TSDF,
 //! the two distance fields are brought up to date around what changed, and the changed blocks
 //! go out, followed by a few blocks already sent (in turn: a planner that started late or
 //! missed a message converges). The sphere around the first sweep's origin is seeded free (the
@@ -10,11 +13,15 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use harness::{Control, Cycle, Event, Exit, Input, Publisher, Schedule, Setup, Stage, StartError};
+use harness::{
+    Control, Cycle, Event, Exit, Input, Port, Publisher, Schedule, Setup, SliceSubscriber, Stage,
+    StartError,
+};
+use mapper::depth_frame::{self, PoseHistory};
 use mapper::params::MapperParams;
 use mapper::{BlockUpdate, Mapper, PointBatch};
 use nalgebra::Vector3;
-use shared_types::{MapUpdate, PointScan, MAX_UPDATE_BLOCKS};
+use shared_types::{DepthFrameHeader, MapUpdate, PointScan, VehicleState, MAX_UPDATE_BLOCKS};
 
 fn main() {
     harness::run::<MapperStage>("mapper");
@@ -24,13 +31,18 @@ struct MapperStage {
     mapper: Mapper,
     params: MapperParams,
     output_dir: Option<PathBuf>,
-    scans: Input<PointScan>,
+    scans: Option<Input<PointScan>>,
+    depth: Option<Port<SliceSubscriber<DepthFrameHeader>>>,
+    states: Option<Input<VehicleState>>,
+    poses: PoseHistory,
+    /// The last depth image in metres (reused).
+    depth_m: Vec<f32>,
     updates: Publisher<MapUpdate>,
     /// Every block sent so far, in the order first sent, and the next to refresh.
     sent: Vec<[u32; 3]>,
     sent_set: HashSet<[u32; 3]>,
     refresh_cursor: usize,
-    /// Stamp of the last sweep integrated.
+    /// Stamp of the last sweep or depth image integrated.
     last_scan_ns: Option<u64>,
     counters: Counters,
     last_report: Instant,
@@ -39,6 +51,10 @@ struct MapperStage {
 #[derive(Debug, Default)]
 struct Counters {
     scans: u64,
+    /// Depth images integrated.
+    depth_frames: u64,
+    /// Depth images dropped: no pose of the drone at their capture time.
+    no_pose: u64,
     /// Sweeps that came sooner than `max_rate_hz` allows.
     skipped: u64,
     refused: u64,
@@ -65,11 +81,32 @@ impl Stage for MapperStage {
         let output_dir = params.output_dir.as_ref().map(|d| base.join(d));
         let g = config.grid;
         tracing::info!(dims = ?g.dims, voxel_m = g.voxel_size, "mapping");
+        let scans = ctx.subscribe_optional()?;
+        let depth = ctx.subscribe_slices_optional::<DepthFrameHeader>()?;
+        let states = ctx.subscribe_optional()?;
+        if scans.is_none() && depth.is_none() {
+            return Err(StartError::Config(
+                "mapper: declare an input of point_scan (a LiDAR) or depth_frames (a depth \
+                 camera): nothing to map from"
+                    .into(),
+            ));
+        }
+        if depth.is_some() && states.is_none() {
+            return Err(StartError::Config(
+                "mapper: the depth_frames input needs a vehicle_state input too (the drone's \
+                 pose at each image's capture time places it)"
+                    .into(),
+            ));
+        }
         Ok(Self {
             mapper,
             output_dir,
             params,
-            scans: ctx.subscribe()?,
+            scans,
+            depth,
+            states,
+            poses: PoseHistory::default(),
+            depth_m: Vec::new(),
             updates: ctx.publish()?,
             sent: Vec::new(),
             sent_set: HashSet::new(),
@@ -81,19 +118,33 @@ impl Stage for MapperStage {
     }
 
     fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
-        if self.scans.has_data(event) {
+        if let Some(states) = self.states.clone().filter(|s| s.has_data(event)) {
+            states.take_each(|s| {
+                if s.attitude_known == 1 {
+                    self.poses
+                        .push(s.stamp.t_origin_ns, s.pos_enu_m, s.vel_enu_m_s, s.q_enu_flu);
+                }
+            });
+        }
+        if let Some(scans) = self.scans.clone().filter(|s| s.has_data(event)) {
             // The newest sweep only: an older one that waited is superseded, and integrating a
             // backlog would only delay the map the planner needs now.
-            let Some(scan) = latest(&self.scans) else {
-                return Control::Continue;
-            };
-            self.on_scan(&scan, cycle);
+            if let Some(scan) = latest(&scans) {
+                self.on_scan(&scan, cycle);
+            }
+        }
+        if let Some(depth) = self.depth.clone().filter(|d| d.has_data(event)) {
+            if let Some(frame) = depth.take_latest() {
+                self.on_depth(frame.header(), frame.pixels(), cycle);
+            }
         }
         if self.last_report.elapsed() > Duration::from_secs(10) {
             self.last_report = Instant::now();
             let s = self.mapper.stats();
             tracing::info!(
                 scans = self.counters.scans,
+                depth_frames = self.counters.depth_frames,
+                no_pose = self.counters.no_pose,
                 skipped = self.counters.skipped,
                 refused = self.counters.refused,
                 known_voxels = s.known_voxels,
@@ -111,7 +162,17 @@ impl Stage for MapperStage {
     }
 
     fn stop(&mut self, exit: Exit) {
-        tracing::info!(?exit, "mapper stopped");
+        let c = &self.counters;
+        tracing::info!(
+            ?exit,
+            scans = c.scans,
+            depth_frames = c.depth_frames,
+            no_pose = c.no_pose,
+            skipped = c.skipped,
+            refused = c.refused,
+            blocks_sent = c.blocks_sent,
+            "mapper stopped"
+        );
         let Some(dir) = &self.output_dir else {
             return;
         };
@@ -145,15 +206,23 @@ fn latest(scans: &Input<PointScan>) -> Option<Box<PointScan>> {
 }
 
 impl MapperStage {
-    fn on_scan(&mut self, scan: &PointScan, cycle: &mut Cycle<'_>) {
-        let t = scan.stamp.t_origin_ns;
+    /// Whether input stamped `t` comes too soon after the last one integrated (then counted
+    /// as skipped).
+    fn too_soon(&mut self, t: u64) -> bool {
         let min_gap_ns = (1e9 / self.params.max_rate_hz) as u64;
         // A little slack, so a 10 Hz sensor under a 5 Hz limit is taken every other sweep.
-        if self
+        let soon = self
             .last_scan_ns
-            .is_some_and(|last| t.saturating_sub(last) + min_gap_ns / 10 < min_gap_ns)
-        {
+            .is_some_and(|last| t.saturating_sub(last) + min_gap_ns / 10 < min_gap_ns);
+        if soon {
             self.counters.skipped += 1;
+        }
+        soon
+    }
+
+    fn on_scan(&mut self, scan: &PointScan, cycle: &mut Cycle<'_>) {
+        let t = scan.stamp.t_origin_ns;
+        if self.too_soon(t) {
             return;
         }
         let first = self.last_scan_ns.replace(t).is_none();
@@ -193,6 +262,57 @@ impl MapperStage {
             return;
         }
         self.counters.scans += 1;
+        self.send_changes(started, t, cycle);
+    }
+
+    /// A depth image: placed with the drone's pose at its capture time and the sensor's mount.
+    fn on_depth(&mut self, h: &DepthFrameHeader, bytes: &[u8], cycle: &mut Cycle<'_>) {
+        let t = h.stamp.t_origin_ns;
+        if self.too_soon(t) {
+            return;
+        }
+        let body = match self.poses.at(t) {
+            Ok(p) => p,
+            Err(gap) => {
+                self.counters.no_pose += 1;
+                if self.counters.no_pose.is_power_of_two() {
+                    tracing::warn!(
+                        no_pose = self.counters.no_pose,
+                        "depth frame dropped: {gap}"
+                    );
+                }
+                return;
+            }
+        };
+        let camera_to_world = body * depth_frame::sensor_in_body(h);
+        let first = self.last_scan_ns.replace(t).is_none();
+        let started = Instant::now();
+        if first {
+            let origin = camera_to_world.translation.vector;
+            if let Err(e) = self
+                .mapper
+                .seed_free(&origin, self.params.seed_free_radius_m)
+            {
+                tracing::warn!("cannot seed the start free: {e}");
+            }
+        }
+        let integrated = depth_frame::depth_image(h, bytes, &mut self.depth_m).and_then(|img| {
+            self.mapper
+                .integrate_depth_deferred(t, &img, &camera_to_world)
+        });
+        if let Err(e) = integrated {
+            self.counters.refused += 1;
+            if self.counters.refused.is_power_of_two() {
+                tracing::warn!(refused = self.counters.refused, "depth frame refused: {e}");
+            }
+            return;
+        }
+        self.counters.depth_frames += 1;
+        self.send_changes(started, t, cycle);
+    }
+
+    /// Publishes the blocks the last integration changed, and a few already sent in turn.
+    fn send_changes(&mut self, started: Instant, t_origin_ns: u64, cycle: &mut Cycle<'_>) {
         let changed = self.mapper.take_changed_blocks();
         cycle
             .recorder
@@ -204,8 +324,8 @@ impl MapperStage {
             }
         }
         let refresh = self.refresh_blocks(changed.len());
-        self.publish(&changed, 0, scan.stamp.t_origin_ns);
-        self.publish(&refresh, 1, scan.stamp.t_origin_ns);
+        self.publish(&changed, 0, t_origin_ns);
+        self.publish(&refresh, 1, t_origin_ns);
     }
 
     /// The next blocks in turn among those sent, not more than the refresh allowance.

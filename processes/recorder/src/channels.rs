@@ -4,7 +4,8 @@
 //! - a raw channel per topic, `/cinepilot/<topic>`, JSON with a JSON schema (`json.rs`): what
 //!   replay reads back and what Foxglove plots (`/cinepilot/stats.series[0].p99_us`);
 //! - the views of `views.rs`: `/camera/image` (JPEG, `foxglove.CompressedImage`, at
-//!   `jpeg_hz`; frames have no raw channel, the JPEG is their record), `/camera/detections`,
+//!   `jpeg_hz`; frames have no raw channel, the JPEG is their record), `/camera/depth` (a depth
+//!   camera's images, `foxglove.RawImage` `16UC1`, at `jpeg_hz`), `/camera/detections`,
 //!   `/camera/track`, `/scene/trajectory`, `/scene/forecast`, `/scene/vehicle`,
 //!   `/scene/truth`, `/tf`.
 //!
@@ -15,11 +16,13 @@
 
 use crate::json::{schema_of, AnyMessage};
 use crate::views;
-use foxglove::messages::{CompressedImage, FrameTransform, ImageAnnotations, SceneUpdate};
+use foxglove::messages::{
+    CompressedImage, FrameTransform, ImageAnnotations, RawImage, SceneUpdate,
+};
 use foxglove::{Channel, Context, Encode, PartialMetadata, RawChannel, Schema};
 use opencv::core::Vector;
 use opencv::prelude::*;
-use shared_types::{monotonic_ns, FrameHeader};
+use shared_types::{monotonic_ns, DepthFrameHeader, FrameHeader};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -115,12 +118,20 @@ fn next_log_time(tally: &mut Tally, unix_ns: u64) -> u64 {
     t
 }
 
+/// Whether an image captured at `t` is due at `hz` after the one written at `last`.
+fn image_due(hz: f64, last: Option<u64>, t: u64) -> bool {
+    let period_ns = (1e9 / hz) as u64;
+    // A frame at most 5 % early still counts, so 30 Hz frames give 10 Hz, not 7.5 Hz.
+    last.is_none_or(|last| t.saturating_sub(last) >= period_ns - period_ns / 20)
+}
+
 /// Every channel of a recording or a live view.
 pub struct Channels {
     clock: Clock,
     options: ViewOptions,
     raw: BTreeMap<&'static str, (Arc<RawChannel>, Tally)>,
     image: Option<View<CompressedImage>>,
+    depth: Option<View<RawImage>>,
     detections: Option<View<ImageAnnotations>>,
     track: Option<View<ImageAnnotations>>,
     trajectory: Option<View<SceneUpdate>>,
@@ -130,6 +141,8 @@ pub struct Channels {
     truth: Option<View<SceneUpdate>>,
     /// [ns, monotonic] capture time of the last frame written as JPEG.
     last_jpeg_ns: Option<u64>,
+    /// [ns, monotonic] capture time of the last depth frame written.
+    last_depth_ns: Option<u64>,
     pub jpeg_failed: u64,
 }
 
@@ -174,6 +187,9 @@ impl Channels {
             image: (options.jpeg_hz > 0.0)
                 .then(|| view(ctx, topics, "frames", "/camera/image"))
                 .flatten(),
+            depth: (options.jpeg_hz > 0.0)
+                .then(|| view(ctx, topics, "depth_frames", "/camera/depth"))
+                .flatten(),
             detections: view(ctx, topics, "detections", "/camera/detections"),
             track: view(ctx, topics, "track", "/camera/track"),
             trajectory: view(ctx, topics, "trajectory", "/scene/trajectory"),
@@ -182,6 +198,7 @@ impl Channels {
             tf: view(ctx, topics, "vehicle_state", "/tf"),
             truth: view(ctx, topics, "sim_truth", "/scene/truth"),
             last_jpeg_ns: None,
+            last_depth_ns: None,
             jpeg_failed: 0,
         }
     }
@@ -218,6 +235,28 @@ impl Channels {
         }
     }
 
+    /// Writes a depth frame as a 16-bit raw image (`16UC1`, the sensor's counts; the unit is
+    /// in `depth_frames`' header) at `jpeg_hz` like the camera's images.
+    pub fn on_depth_frame(&mut self, header: &DepthFrameHeader, depth: &[u8]) {
+        let t = header.stamp.t_origin_ns;
+        if !image_due(self.options.jpeg_hz, self.last_depth_ns, t) {
+            return;
+        }
+        let Some(view) = self.depth.as_mut().filter(|v| v.channel.has_sinks()) else {
+            return;
+        };
+        self.last_depth_ns = Some(t);
+        view.log(self.clock.unix_ns(t), |ts| RawImage {
+            timestamp: Some(views::timestamp(ts)),
+            frame_id: views::DEPTH_FRAME.into(),
+            width: header.width,
+            height: header.height,
+            encoding: "16UC1".into(),
+            step: header.stride,
+            data: depth.to_vec().into(),
+        });
+    }
+
     /// Writes a frame as JPEG if `jpeg_hz` allows one now (by capture time).
     pub fn on_frame(&mut self, header: &FrameHeader, pixels: &[u8]) {
         // Nobody records or watches: no encoding.
@@ -225,12 +264,7 @@ impl Channels {
             return;
         };
         let t = header.stamp.t_origin_ns;
-        let period_ns = (1e9 / self.options.jpeg_hz) as u64;
-        // A frame at most 5 % early still counts, so 30 Hz frames give 10 Hz, not 7.5 Hz.
-        if self
-            .last_jpeg_ns
-            .is_some_and(|last| t.saturating_sub(last) < period_ns - period_ns / 20)
-        {
+        if !image_due(self.options.jpeg_hz, self.last_jpeg_ns, t) {
             return;
         }
         match jpeg(header, pixels, self.options.jpeg_quality) {

@@ -7,9 +7,9 @@
 //! `n_series` latency series. Padding is never visited (it decodes as zero).
 
 use shared_types::{
-    ActorFix, ActorForecast, ActorInView, ActorSighting, BoxPx, Detection, Detections, FrameHeader,
-    GimbalCmd, GimbalState, LatencySeries, MapUpdate, PointScan, SetpointSeen, Shot, ShotRequest,
-    SimTruth, StageStats, Track, Trajectory, VehicleState,
+    ActorFix, ActorForecast, ActorInView, ActorSighting, BoxPx, DepthFrameHeader, Detection,
+    Detections, FrameHeader, GimbalCmd, GimbalState, LatencySeries, MapUpdate, PointScan,
+    SetpointSeen, Shot, ShotRequest, SimTruth, StageStats, Track, Trajectory, VehicleState,
 };
 
 /// What went wrong with one field (its path, e.g. `items[2].bbox.w`, and why).
@@ -312,5 +312,24 @@ impl Fields for FrameHeader {
         v.u32("stride", &mut self.stride)?;
         v.u32("pixel_format", &mut self.pixel_format)?;
         v.u64("source_index", &mut self.source_index)
+    }
+}
+
+impl Fields for DepthFrameHeader {
+    fn fields(&mut self, v: &mut dyn Visitor) -> Visit {
+        v.u32("width", &mut self.width)?;
+        v.u32("height", &mut self.height)?;
+        v.u32("stride", &mut self.stride)?;
+        v.u32("depth_format", &mut self.depth_format)?;
+        v.u64("source_index", &mut self.source_index)?;
+        v.f64("fx", &mut self.fx)?;
+        v.f64("fy", &mut self.fy)?;
+        v.f64("cx", &mut self.cx)?;
+        v.f64("cy", &mut self.cy)?;
+        v.f64("depth_unit_m", &mut self.depth_unit_m)?;
+        v.f32("min_range_m", &mut self.min_range_m)?;
+        v.f32("max_range_m", &mut self.max_range_m)?;
+        v.f64s("mount_flu_m", &mut self.mount_flu_m)?;
+        v.f64s("q_flu_optical", &mut self.q_flu_optical)
     }
 }

@@ -525,17 +525,19 @@ pub fn shift_times<T: Message + Fields>(msg: &mut T, dt_ns: i64) {
 }
 
 /// Generates [`AnyMessage`] from the topic table: one variant per message topic (every row but
-/// frames, whose pixels are not a JSON message).
+/// frames and depth frames, whose pixels are not a JSON message).
 macro_rules! any_message {
     (FRAMES: frames, FrameHeader, $($fx:expr),*; $fdoc:literal;
+     DEPTH_FRAMES: depth_frames, DepthFrameHeader, $($dx:expr),*; $ddoc:literal;
      $($c:ident: $name:ident, $ty:ident, $($x:expr),*; $doc:literal;)*) => {
-        /// A message of any topic but frames.
+        /// A message of any topic but frames and depth frames.
         #[derive(Debug, Clone, PartialEq)]
         pub enum AnyMessage {
             $($ty(Box<$ty>),)*
         }
 
-        /// Every topic that has a JSON form (all but frames), in the table's order.
+        /// Every topic that has a JSON form (all but frames and depth frames), in the table's
+        /// order.
         pub const MESSAGE_TOPICS: &[&str] = &[$(stringify!($name)),*];
 
         impl AnyMessage {
@@ -581,7 +583,7 @@ macro_rules! any_message {
             }
         }
 
-        /// The JSON schema of `topic`'s objects (None for frames and unknown names).
+        /// The JSON schema of `topic`'s objects (None for frames, depth frames and unknown names).
         pub fn schema_of(topic: &str) -> Option<Value> {
             match topic {
                 $(stringify!($name) => Some(schema(topic, &<$ty as Message>::zeroed())),)*
@@ -596,6 +598,12 @@ shared_types::for_each_topic!(any_message);
 /// A frame header's JSON (its envelope and geometry; the pixels are not text).
 pub fn frame_header_json(h: &FrameHeader) -> Value {
     encode("frames", &h.stamp, h)
+}
+
+/// A depth frame header's JSON (its envelope, geometry, intrinsics and mount; the depth is not
+/// text).
+pub fn depth_frame_header_json(h: &DepthFrameHeader) -> Value {
+    encode("depth_frames", &h.stamp, h)
 }
 
 #[cfg(test)]

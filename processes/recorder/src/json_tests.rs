@@ -211,8 +211,11 @@ fn samples() -> Vec<AnyMessage> {
 fn every_message_topic_round_trips_through_json_text_exactly() {
     let samples = samples();
     let topics: Vec<&str> = samples.iter().map(|m| m.topic()).collect();
-    assert_eq!(topics, MESSAGE_TOPICS, "a sample of every topic but frames");
-    assert_eq!(MESSAGE_TOPICS.len(), ALL_TOPICS.len() - 1);
+    assert_eq!(
+        topics, MESSAGE_TOPICS,
+        "a sample of every topic but frames and depth frames"
+    );
+    assert_eq!(MESSAGE_TOPICS.len(), ALL_TOPICS.len() - 2);
     for m in samples {
         let text = m.to_json().to_string();
         let back = AnyMessage::from_json(m.topic(), &serde_json::from_str(&text).unwrap())
@@ -364,4 +367,14 @@ fn every_topic_has_a_schema_naming_its_fields() {
         ..Default::default()
     };
     assert_eq!(frame_header_json(&h)["width"], 640);
+    assert!(schema_of("depth_frames").is_none());
+    let d = DepthFrameHeader {
+        depth_unit_m: 0.001,
+        q_flu_optical: [0.5, -0.5, 0.5, -0.5],
+        ..Default::default()
+    };
+    let j = depth_frame_header_json(&d);
+    assert_eq!(j["topic"], "depth_frames");
+    assert_eq!(j["depth_unit_m"], 0.001);
+    assert_eq!(j["q_flu_optical"][3], -0.5);
 }

@@ -19,10 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Topics left out unless named: a range sensor's sweeps and the map's blocks run to megabytes
-/// a second, more than the rest of a flight together (the map the flight learnt is written at its
-/// end anyway).
-pub const BULKY_TOPICS: &[&str] = &["point_scan", "map_update"];
+/// Topics left out unless named: a range sensor's sweeps, a depth camera's images and the map's
+/// blocks run to megabytes a second, more than the rest of a flight together (the map the
+/// flight learnt is written at its end anyway).
+pub const BULKY_TOPICS: &[&str] = &["depth_frames", "point_scan", "map_update"];
 
 /// The topics of `--topics a,b` (every topic but [`BULKY_TOPICS`] when `None`), checked
 /// against the topic table.
@@ -187,6 +187,7 @@ impl Relay {
             match t {
                 Taken::Message(m) => channels.on_message(&m),
                 Taken::Frame(f) => channels.on_frame(f.header(), f.pixels()),
+                Taken::DepthFrame(f) => channels.on_depth_frame(f.header(), f.pixels()),
             }
         };
         let bridge = &self.bridge;

@@ -5,7 +5,7 @@
 use crate::json::AnyMessage;
 use harness::any::AnySubscriber;
 use harness::bus::Svc;
-use harness::{Bus, BusError, FrameSample, Publisher};
+use harness::{Bus, BusError, FrameSample, Publisher, SliceSample};
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use shared_types::*;
@@ -15,10 +15,12 @@ use std::time::Duration;
 pub enum Taken<'a> {
     Message(AnyMessage),
     Frame(&'a FrameSample),
+    DepthFrame(&'a SliceSample<DepthFrameHeader>),
 }
 
 macro_rules! any_ports {
     (FRAMES: frames, FrameHeader, $($fx:expr),*; $fdoc:literal;
+     DEPTH_FRAMES: depth_frames, DepthFrameHeader, $($dx:expr),*; $ddoc:literal;
      $($c:ident: $name:ident, $ty:ident, $($x:expr),*; $doc:literal;)*) => {
         /// Hands every valid queued message of `sub` to `f` (frames: the newest only).
         fn take(sub: &AnySubscriber, f: &mut dyn FnMut(Taken<'_>)) {
@@ -28,13 +30,18 @@ macro_rules! any_ports {
                         f(Taken::Frame(&frame));
                     }
                 }
+                AnySubscriber::DepthFrames(fs) => {
+                    if let Some(frame) = fs.take_latest() {
+                        f(Taken::DepthFrame(&frame));
+                    }
+                }
                 $(AnySubscriber::$ty(s) => {
                     s.take_each(|m| f(Taken::Message(AnyMessage::$ty(Box::new(*m)))));
                 })*
             }
         }
 
-        /// A publisher of a topic chosen at run time (every topic but frames).
+        /// A publisher of a topic chosen at run time (every topic but frames and depth frames).
         pub enum AnyPublisher {
             $($ty(Publisher<$ty>),)*
         }

@@ -20,6 +20,8 @@ pub const WORLD_FRAME: &str = "world";
 pub const DRONE_FRAME: &str = "drone";
 /// The frame id of the camera image and its annotations.
 pub const CAMERA_FRAME: &str = "camera";
+/// The depth camera's optical frame.
+pub const DEPTH_FRAME: &str = "depth_camera";
 
 /// A Foxglove timestamp from Unix nanoseconds.
 pub fn timestamp(unix_ns: u64) -> Timestamp {

@@ -387,38 +387,86 @@ impl SignedDistanceMap {
     /// corners exceed `limit`.
     #[inline(always)]
     fn trilinear(&self, p: &Vector3<f64>, limit: f64) -> Option<(f64, Vector3<f64>)> {
-        let g = &self.grid;
-        let inv_h = self.inv_voxel_size;
-        let u = (p - g.origin) * inv_h;
-        // `p` is inside the grid, so `u >= 0` (up to rounding, which the saturating cast absorbs)
-        // and truncation is the floor without a libm call.
-        let cell = |axis: usize| -> (usize, f64) {
-            let i = (u[axis] as usize).min(g.dims[axis] - 2);
-            (i, u[axis] - i as f64)
-        };
-        let ((i, fx), (j, fy), (k, fz)) = (cell(0), cell(1), cell(2));
-        let [bx, by, _] = self.block_dims;
-        if self.block_min[i / BLOCK + bx * (j / BLOCK + by * (k / BLOCK))] as f64 > limit {
+        let cell = self.interior_cell(p);
+        if !self.block_reaches(&cell, limit) {
             return None;
         }
-        let sx = 1;
-        let sy = g.dims[0];
-        let sz = g.dims[0] * g.dims[1];
-        let base = i + sy * j + sz * k;
-        let v = &self.values;
-        let c = |off: usize| v[base + off] as f64;
-        let (c000, c100, c010, c110) = (c(0), c(sx), c(sy), c(sx + sy));
-        let (c001, c101, c011, c111) = (c(sz), c(sx + sz), c(sy + sz), c(sx + sy + sz));
+        let corners = self.corners(&cell);
         // Distances are never NaN, so the plain comparison (one instruction) replaces
         // `f64::min`'s NaN handling in this, the hottest line of the planner.
         let min = |a: f64, b: f64| if a < b { a } else { b };
+        let c = &corners;
         let lowest = min(
-            min(min(c000, c100), min(c010, c110)),
-            min(min(c001, c101), min(c011, c111)),
+            min(min(c[0], c[1]), min(c[2], c[3])),
+            min(min(c[4], c[5]), min(c[6], c[7])),
         );
         if lowest > limit {
             return None;
         }
+        Some(self.interpolate(&cell, &corners))
+    }
+
+    /// The cell of a point inside the box of voxel centres and the point's offsets in it.
+    ///
+    /// `p` is inside the grid, so `u >= 0` up to rounding, and the truncating cast to `i64`
+    /// (one instruction, unlike the saturating cast to `usize`) is the floor; the clamp keeps
+    /// every index in the grid whatever `p` is.
+    #[inline(always)]
+    pub(crate) fn interior_cell(&self, p: &Vector3<f64>) -> InteriorCell {
+        let g = &self.grid;
+        let u = (p - g.origin) * self.inv_voxel_size;
+        let cell = |axis: usize| -> (usize, f64) {
+            let i = (u[axis] as i64).clamp(0, g.dims[axis] as i64 - 2) as usize;
+            (i, u[axis] - i as f64)
+        };
+        let ((i, fx), (j, fy), (k, fz)) = (cell(0), cell(1), cell(2));
+        InteriorCell {
+            index: [i, j, k],
+            offset: [fx, fy, fz],
+        }
+    }
+
+    /// Whether the cell's block of minima reaches down to `limit` (if not, every point of the
+    /// cell is farther than `limit`).
+    #[inline(always)]
+    pub(crate) fn block_reaches(&self, cell: &InteriorCell, limit: f64) -> bool {
+        let [i, j, k] = cell.index;
+        let [bx, by, _] = self.block_dims;
+        self.block_min[i / BLOCK + bx * (j / BLOCK + by * (k / BLOCK))] as f64 <= limit
+    }
+
+    /// The cell's eight corner values, `c_xyz` in the order 000, 100, 010, 110, 001, 101, 011,
+    /// 111.
+    #[inline(always)]
+    pub(crate) fn corners(&self, cell: &InteriorCell) -> [f64; 8] {
+        let [i, j, k] = cell.index;
+        self.corners_at(i + self.grid.dims[0] * (j + self.grid.dims[1] * k))
+    }
+
+    /// The eight corner values of the cell whose lowest voxel is `base`.
+    #[inline(always)]
+    fn corners_at(&self, base: usize) -> [f64; 8] {
+        let sy = self.grid.dims[0];
+        let sz = self.grid.dims[0] * self.grid.dims[1];
+        // Four pairs along x: four bounds checks instead of eight.
+        let pair = |at: usize| -> [f64; 2] {
+            let r = &self.values[at..at + 2];
+            [r[0] as f64, r[1] as f64]
+        };
+        let ([c000, c100], [c010, c110]) = (pair(base), pair(base + sy));
+        let ([c001, c101], [c011, c111]) = (pair(base + sz), pair(base + sy + sz));
+        [c000, c100, c010, c110, c001, c101, c011, c111]
+    }
+
+    /// The trilinear interpolant of `corners` at the cell's offsets and its exact gradient.
+    #[inline(always)]
+    pub(crate) fn interpolate(
+        &self,
+        cell: &InteriorCell,
+        corners: &[f64; 8],
+    ) -> (f64, Vector3<f64>) {
+        let [fx, fy, fz] = cell.offset;
+        let [c000, c100, c010, c110, c001, c101, c011, c111] = *corners;
         // Interpolate along x, then y, then z, keeping the partial derivatives.
         let c00 = c000 + fx * (c100 - c000);
         let c10 = c010 + fx * (c110 - c010);
@@ -433,8 +481,130 @@ impl SignedDistanceMap {
         let dx = dx0 + fz * (dx1 - dx0);
         let dy = (c10 - c00) + fz * ((c11 - c01) - (c10 - c00));
         let dz = c1 - c0;
-        Some((value, Vector3::new(dx, dy, dz) * inv_h))
+        (value, Vector3::new(dx, dy, dz) * self.inv_voxel_size)
     }
+}
+
+/// Points looked up together by [`SignedDistanceMap::lookup_batch_below_inside`].
+pub(crate) const LOOKUP_BATCH: usize = 32;
+
+/// A batch of up to [`LOOKUP_BATCH`] points inside the box of voxel centres and, after the
+/// lookup, the distance and gradient of those within the limit, as structures of arrays: each
+/// pass over them is a loop without branches or indexing the compiler can vectorise.
+#[derive(Debug, Clone)]
+pub(crate) struct LookupBatch {
+    /// The points (the first `len` entries), m.
+    pub x: [f64; LOOKUP_BATCH],
+    pub y: [f64; LOOKUP_BATCH],
+    pub z: [f64; LOOKUP_BATCH],
+    pub len: usize,
+    /// After the lookup: the first `near` entries of the arrays below describe the points
+    /// whose cell may come within the limit, in input order.
+    pub near: usize,
+    /// Which input point each entry is.
+    pub which: [usize; LOOKUP_BATCH],
+    pub distance: [f64; LOOKUP_BATCH],
+    pub gradient: [[f64; LOOKUP_BATCH]; 3],
+    /// Scratch: cell indices and offsets per axis, and corner values per corner.
+    cell: [[usize; LOOKUP_BATCH]; 3],
+    offset: [[f64; LOOKUP_BATCH]; 3],
+    corner: [[f64; LOOKUP_BATCH]; 8],
+}
+
+impl Default for LookupBatch {
+    fn default() -> Self {
+        Self {
+            x: [0.0; LOOKUP_BATCH],
+            y: [0.0; LOOKUP_BATCH],
+            z: [0.0; LOOKUP_BATCH],
+            len: 0,
+            near: 0,
+            which: [0; LOOKUP_BATCH],
+            distance: [0.0; LOOKUP_BATCH],
+            gradient: [[0.0; LOOKUP_BATCH]; 3],
+            cell: [[0; LOOKUP_BATCH]; 3],
+            offset: [[0.0; LOOKUP_BATCH]; 3],
+            corner: [[0.0; LOOKUP_BATCH]; 8],
+        }
+    }
+}
+
+impl SignedDistanceMap {
+    /// [`Self::distance_and_gradient_below_inside`] for a batch of points: afterwards
+    /// `batch.which[..batch.near]` are the points whose block of minima comes within `limit`
+    /// and `distance`, `gradient` theirs, the same values bit for bit (a point the per-point
+    /// lookup skips by its cell's corners, which this one does not test, is beyond `limit`
+    /// here too). Every point must be inside the box of voxel centres ([`Self::is_inside`]).
+    #[inline(always)]
+    pub(crate) fn lookup_batch_below_inside(&self, batch: &mut LookupBatch, limit: f64) {
+        let g = &self.grid;
+        let inv_h = self.inv_voxel_size;
+        let len = batch.len.min(LOOKUP_BATCH);
+        // Cells and offsets, axis by axis, as `interior_cell` computes them.
+        for (axis, coords) in [&batch.x, &batch.y, &batch.z].into_iter().enumerate() {
+            let (origin, top) = (g.origin[axis], g.dims[axis] as i64 - 2);
+            let cells = &mut batch.cell[axis];
+            let offsets = &mut batch.offset[axis];
+            for m in 0..len {
+                let u = (coords[m] - origin) * inv_h;
+                let i = (u as i64).clamp(0, top) as usize;
+                cells[m] = i;
+                offsets[m] = u - i as f64;
+            }
+        }
+        // Keep the points whose block of minima reaches `limit` (write always, advance when kept).
+        let [bx, by, _] = self.block_dims;
+        let mut near = 0;
+        for m in 0..len {
+            let [i, j, k] = [0, 1, 2].map(|a| batch.cell[a][m]);
+            let reach = self.block_min[i / BLOCK + bx * (j / BLOCK + by * (k / BLOCK))] as f64;
+            batch.which[near] = m;
+            near += usize::from(reach <= limit);
+        }
+        batch.near = near;
+        // Gather the kept points' corners and offsets, then interpolate them all at once.
+        let (sy, sz) = (g.dims[0], g.dims[0] * g.dims[1]);
+        let mut offset = [[0.0; LOOKUP_BATCH]; 3];
+        for n in 0..near {
+            let m = batch.which[n];
+            let [i, j, k] = [0, 1, 2].map(|a| batch.cell[a][m]);
+            let corners = self.corners_at(i + sy * j + sz * k);
+            for (c, &v) in batch.corner.iter_mut().zip(&corners) {
+                c[n] = v;
+            }
+            for a in 0..3 {
+                offset[a][n] = batch.offset[a][m];
+            }
+        }
+        let [c000, c100, c010, c110, c001, c101, c011, c111] = &batch.corner;
+        let [fxs, fys, fzs] = &offset;
+        let [gx, gy, gz] = &mut batch.gradient;
+        for n in 0..near {
+            let (fx, fy, fz) = (fxs[n], fys[n], fzs[n]);
+            let (c000, c100, c010, c110) = (c000[n], c100[n], c010[n], c110[n]);
+            let (c001, c101, c011, c111) = (c001[n], c101[n], c011[n], c111[n]);
+            let c00 = c000 + fx * (c100 - c000);
+            let c10 = c010 + fx * (c110 - c010);
+            let c01 = c001 + fx * (c101 - c001);
+            let c11 = c011 + fx * (c111 - c011);
+            let c0 = c00 + fy * (c10 - c00);
+            let c1 = c01 + fy * (c11 - c01);
+            batch.distance[n] = c0 + fz * (c1 - c0);
+            let dx0 = (c100 - c000) + fy * ((c110 - c010) - (c100 - c000));
+            let dx1 = (c101 - c001) + fy * ((c111 - c011) - (c101 - c001));
+            gx[n] = (dx0 + fz * (dx1 - dx0)) * inv_h;
+            gy[n] = ((c10 - c00) + fz * ((c11 - c01) - (c10 - c00))) * inv_h;
+            gz[n] = (c1 - c0) * inv_h;
+        }
+    }
+}
+
+/// A point's cell in a [`SignedDistanceMap`]: its lowest voxel and the point's offsets from it,
+/// in voxels (each in `[0, 1]` for a point inside the box of voxel centres).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct InteriorCell {
+    index: [usize; 3],
+    offset: [f64; 3],
 }
 
 /// Seeds of the two transforms: squared distance 0 at occupied voxels with a free 6-neighbour

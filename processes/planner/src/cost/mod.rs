@@ -49,6 +49,21 @@ pub fn chomp_penalty(d: f64, epsilon: f64) -> (f64, f64) {
     }
 }
 
+/// [`chomp_penalty`], the same values bit for bit, with both pieces computed and one selected:
+/// for a batch of samples along sight lines, whose clearances cross `epsilon` back and forth
+/// where no branch predictor follows them (a single lookup, mostly far from everything, is
+/// faster with the branches).
+#[inline(always)]
+pub fn chomp_penalty_select(d: f64, epsilon: f64) -> (f64, f64) {
+    let e = d - epsilon;
+    let (ramp, ramp_slope) = (e * e / (2.0 * epsilon), e / epsilon);
+    let inside = d < 0.0;
+    let c = if inside { -d + 0.5 * epsilon } else { ramp };
+    let dc = if inside { -1.0 } else { ramp_slope };
+    let near = d <= epsilon;
+    (if near { c } else { 0.0 }, if near { dc } else { 0.0 })
+}
+
 /// Speed weighting shared by the obstacle and occlusion costs: the speed at point `i` by central
 /// differences (backward at the last point), softened to `sqrt(|v|^2 + floor^2)`.
 ///
@@ -95,6 +110,26 @@ impl SpeedWeight {
         let g = v * (scale / (s * div));
         add_point(grad, b, &g);
         add_point(grad, a, &(-g));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_selecting_penalty_is_the_branching_one_bit_for_bit() {
+        let bits = |(c, dc): (f64, f64)| (c.to_bits(), dc.to_bits());
+        for k in -4000..4000 {
+            let d = k as f64 * 1.37e-3 + 1e-9;
+            for eps in [0.3, 1.5, 2.0] {
+                assert_eq!(
+                    bits(chomp_penalty_select(d, eps)),
+                    bits(chomp_penalty(d, eps)),
+                    "d {d} eps {eps}"
+                );
+            }
+        }
     }
 }
 

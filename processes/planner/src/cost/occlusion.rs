@@ -19,8 +19,8 @@
 
 use nalgebra::Vector3;
 
-use super::{add_point, chomp_penalty, point, SpeedWeight};
-use crate::sdf::SignedDistanceMap;
+use super::{add_point, chomp_penalty, chomp_penalty_select, point, SpeedWeight};
+use crate::sdf::{LookupBatch, SignedDistanceMap, LOOKUP_BATCH};
 
 #[derive(Debug, Clone, Copy)]
 pub struct OcclusionCost<'a> {
@@ -38,15 +38,19 @@ impl OcclusionCost<'_> {
     /// `(1/K) Σ_k c(p_k)` along the segment `q -> a` and its gradient with respect to `q`
     /// (holding `|L|` fixed).
     #[inline]
-    fn segment_penalty(&self, q: &Vector3<f64>, a: &Vector3<f64>) -> (f64, Vector3<f64>) {
+    fn segment_penalty(
+        &self,
+        q: &Vector3<f64>,
+        a: &Vector3<f64>,
+        batch: &mut LookupBatch,
+    ) -> (f64, Vector3<f64>) {
         let map = self.map.sight();
-        let eps = self.epsilon;
         // A segment whose ends are inside the grid lies inside it: its samples need neither the
         // clamp nor the extension beyond the grid (the lookup is the same without them).
         if map.is_inside(q) && map.is_inside(a) {
-            self.sum_samples(q, a, |p| map.distance_and_gradient_below_inside(p, eps))
+            self.sum_samples_inside(map, q, a, batch)
         } else {
-            self.sum_samples(q, a, |p| map.distance_and_gradient_below(p, eps))
+            self.sum_samples(q, a, |p| map.distance_and_gradient_below(p, self.epsilon))
         }
     }
 
@@ -74,15 +78,64 @@ impl OcclusionCost<'_> {
         (sum * inv_k, grad * inv_k)
     }
 
+    /// [`Self::sum_samples`] for a segment inside the grid, the samples looked up a batch at a
+    /// time ([`SignedDistanceMap::lookup_batch_below_inside`]) and their penalties computed
+    /// for the whole batch before they are summed in order: the same sums bit for bit (a
+    /// sample the batch keeps but which is beyond `epsilon` adds an exact zero, as one the
+    /// per-sample lookup skips adds nothing), with loops the compiler vectorises and no branch
+    /// on which samples are near an obstacle.
+    #[inline(always)]
+    fn sum_samples_inside(
+        &self,
+        map: &SignedDistanceMap,
+        q: &Vector3<f64>,
+        a: &Vector3<f64>,
+        batch: &mut LookupBatch,
+    ) -> (f64, Vector3<f64>) {
+        let eps = self.epsilon;
+        let l = a - q;
+        let inv_k = 1.0 / self.samples as f64;
+        let (mut sum, mut grad) = (0.0, Vector3::zeros());
+        let mut penalty = [[0.0; LOOKUP_BATCH]; 4];
+        for first in (0..self.samples).step_by(LOOKUP_BATCH) {
+            let len = (self.samples - first).min(LOOKUP_BATCH);
+            for m in 0..len {
+                let tau = ((first + m) as f64 + 0.5) * inv_k;
+                batch.x[m] = q.x + l.x * tau;
+                batch.y[m] = q.y + l.y * tau;
+                batch.z[m] = q.z + l.z * tau;
+            }
+            batch.len = len;
+            map.lookup_batch_below_inside(batch, eps);
+            let near = batch.near;
+            let [c_out, gx_out, gy_out, gz_out] = &mut penalty;
+            for n in 0..near {
+                let tau = ((first + batch.which[n]) as f64 + 0.5) * inv_k;
+                let (c, dc) = chomp_penalty_select(batch.distance[n], eps);
+                let scale = dc * (1.0 - tau);
+                c_out[n] = c;
+                gx_out[n] = batch.gradient[0][n] * scale;
+                gy_out[n] = batch.gradient[1][n] * scale;
+                gz_out[n] = batch.gradient[2][n] * scale;
+            }
+            for n in 0..near {
+                sum += c_out[n];
+                grad += Vector3::new(gx_out[n], gy_out[n], gz_out[n]);
+            }
+        }
+        (sum * inv_k, grad * inv_k)
+    }
+
     pub fn add_value_and_gradient(&self, xi: &[f64], weight: f64, grad: &mut [f64]) -> f64 {
         let n = self.actor.len();
         let norm = 1.0 / (n - 1) as f64;
         let mut value = 0.0;
+        let mut batch = LookupBatch::default();
         for i in 1..n {
             let q = point(xi, i);
             let l = self.actor[i] - q;
             let len = l.norm();
-            let (mean_c, grad_mean) = self.segment_penalty(&q, &self.actor[i]);
+            let (mean_c, grad_mean) = self.segment_penalty(&q, &self.actor[i], &mut batch);
             if mean_c == 0.0 || len < 1e-9 {
                 continue;
             }

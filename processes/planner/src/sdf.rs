@@ -572,8 +572,8 @@ impl SignedDistanceMap {
             for (c, &v) in batch.corner.iter_mut().zip(&corners) {
                 c[n] = v;
             }
-            for a in 0..3 {
-                offset[a][n] = batch.offset[a][m];
+            for (dst, src) in offset.iter_mut().zip(&batch.offset) {
+                dst[n] = src[m];
             }
         }
         let [c000, c100, c010, c110, c001, c101, c011, c111] = &batch.corner;

@@ -218,6 +218,16 @@ impl PlannerConfig {
         if self.framing.vertical_fov_rad >= std::f64::consts::PI {
             return bad("framing.vertical_fov_rad", "must be below pi");
         }
+        let relative = self.optimizer.min_relative_decrease;
+        if !(relative.is_finite() && (0.0..1.0).contains(&relative)) {
+            return bad(
+                "optimizer.min_relative_decrease",
+                "must be a number from 0 (off) up to, not including, 1",
+            );
+        }
+        if !(1..=1000).contains(&self.optimizer.relative_window) {
+            return bad("optimizer.relative_window", "must be 1 to 1000 steps");
+        }
         if self.occlusion_samples > 1000 {
             return bad("occlusion_samples", "at most 1000");
         }

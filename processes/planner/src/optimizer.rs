@@ -16,6 +16,10 @@
 //! lengthens its stride instead of crawling at the step the steepest place needed (at 40
 //! spheres: 130 -> 108 iterations per cold plan, 65 -> 43 per warm replan in Table 1, with the
 //! same visibility and no collision).
+//! An optional relative rule (`min_relative_decrease` over `relative_window` steps) also stops
+//! the descent once the cost has fallen by less than that share of itself over the last
+//! `relative_window` kept steps: a plateau that still sheds more than `ε1` per step (the
+//! absolute test scales with nothing) is then ended instead of run to the cap.
 //! The descent is anytime: given a deadline it stops at the first iteration that starts past
 //! it, with the best iterate so far (the descent is monotone, so that is the last one).
 
@@ -43,6 +47,11 @@ pub struct OptimizerConfig {
     pub min_metric_gradient: f64,
     /// `ε1`, on the decrease of `J` over one iteration.
     pub min_cost_decrease: f64,
+    /// Stop when `J` fell by less than this share of itself over the last `relative_window`
+    /// kept steps; 0 turns the rule off.
+    pub min_relative_decrease: f64,
+    /// Kept steps the relative decrease is measured over.
+    pub relative_window: usize,
 }
 
 impl Default for OptimizerConfig {
@@ -52,6 +61,8 @@ impl Default for OptimizerConfig {
             max_iterations: 100,
             min_metric_gradient: 1e-10,
             min_cost_decrease: 1e-3,
+            min_relative_decrease: 0.0,
+            relative_window: 5,
         }
     }
 }
@@ -64,6 +75,9 @@ pub enum StopReason {
     GradientConverged,
     /// The cost decreased by less than `ε1`.
     CostConverged,
+    /// The cost decreased by less than `min_relative_decrease` of itself over
+    /// `relative_window` kept steps.
+    RelativeCostConverged,
     /// `max_iterations` steps were taken.
     IterationCap,
     /// The planner's time budget was spent.
@@ -79,6 +93,8 @@ pub struct DescentBuffers {
     /// The gradient at `previous`, restored with it when a step is undone (the objective is a
     /// pure function of the trajectory, so evaluating it there again would give these values).
     previous_grad: Vec<f64>,
+    /// The cost after each kept step (and at the start), for the relative rule.
+    kept_costs: Vec<f64>,
 }
 
 impl DescentBuffers {
@@ -88,6 +104,7 @@ impl DescentBuffers {
             step: vec![0.0; 3 * n],
             previous: vec![0.0; 3 * n],
             previous_grad: vec![0.0; 3 * n],
+            kept_costs: Vec::new(),
         }
     }
 }
@@ -140,9 +157,17 @@ pub fn covariant_descent_evaluated(
         step,
         previous,
         previous_grad,
+        kept_costs,
     } = buffers;
     let mut previous_cost = f64::INFINITY;
     let mut eta = config.eta;
+    let (relative, window) = (config.min_relative_decrease > 0.0, config.relative_window);
+    kept_costs.clear();
+    if relative {
+        // Sized once: clearing keeps the capacity for the next descent.
+        kept_costs.reserve(config.max_iterations + 1);
+        kept_costs.push(cost);
+    }
     for i in 0..=config.max_iterations {
         if i > 0 {
             let decrease = previous_cost - cost;
@@ -159,6 +184,20 @@ pub fn covariant_descent_evaluated(
                 };
             } else {
                 eta = (eta * ETA_DECAY).max(ETA_FLOOR * config.eta);
+                if relative {
+                    kept_costs.push(cost);
+                    let kept = kept_costs.len();
+                    if kept > window
+                        && kept_costs[kept - 1 - window] - cost
+                            < config.min_relative_decrease * cost.abs()
+                    {
+                        return DescentOutcome {
+                            iterations: i,
+                            stop: StopReason::RelativeCostConverged,
+                            cost,
+                        };
+                    }
+                }
             }
         }
         step.copy_from_slice(grad);
@@ -305,5 +344,85 @@ mod tests {
         );
         assert_eq!((out.stop, out.iterations), (StopReason::Budget, 0));
         assert!(xi.iter().all(|&x| x == 3.0), "no step past the deadline");
+    }
+
+    /// A slowly converging problem: a quadratic whose metric underestimates its curvature on
+    /// the later points by 100x, so the descent sheds a small share of the cost per step.
+    fn slow_quadratic() -> (BandedCholesky, impl FnMut(&[f64], &mut [f64]) -> f64) {
+        let n = 8;
+        let mut m = BandedSymmetric::zeros(n - 1, 2);
+        for i in 0..n - 1 {
+            m.add(i, i, 1.0);
+        }
+        let metric = BandedCholesky::factor(&m).unwrap();
+        let objective = |x: &[f64], g: &mut [f64]| {
+            let mut v = 0.0;
+            for k in 3..x.len() {
+                let w = if k < 12 { 4.0 } else { 0.04 };
+                v += 0.5 * w * (x[k] - 1.0).powi(2) + 0.5 * (x[k] - 1.0).powi(4);
+                g[k] += w * (x[k] - 1.0) + 2.0 * (x[k] - 1.0).powi(3);
+            }
+            v + 1.0
+        };
+        (metric, objective)
+    }
+
+    fn descend(config: &OptimizerConfig, xi: &mut [f64]) -> DescentOutcome {
+        let (metric, mut objective) = slow_quadratic();
+        let mut buffers = DescentBuffers::new(xi.len() / 3);
+        covariant_descent(xi, &metric, config, None, &mut buffers, &mut objective)
+    }
+
+    #[test]
+    fn the_relative_rule_ends_a_slow_tail_early_within_a_percent_of_the_cost_at_the_cap() {
+        let capped = OptimizerConfig {
+            max_iterations: 300,
+            min_metric_gradient: 0.0,
+            min_cost_decrease: 0.0,
+            ..OptimizerConfig::default()
+        };
+        let relative = OptimizerConfig {
+            min_relative_decrease: 1e-4,
+            relative_window: 5,
+            ..capped
+        };
+        let (mut a, mut b) = (vec![3.0; 24], vec![3.0; 24]);
+        let full = descend(&capped, &mut a);
+        let early = descend(&relative, &mut b);
+        assert_eq!(full.stop, StopReason::IterationCap, "{full:?}");
+        assert_eq!(early.stop, StopReason::RelativeCostConverged, "{early:?}");
+        assert!(
+            early.iterations < full.iterations / 2,
+            "{early:?} vs {full:?}"
+        );
+        assert!(early.cost <= full.cost * 1.01, "{early:?} vs {full:?}");
+    }
+
+    #[test]
+    fn a_converged_warm_start_stops_after_one_window_with_the_relative_rule_only() {
+        let config = OptimizerConfig {
+            max_iterations: 300,
+            min_metric_gradient: 0.0,
+            min_cost_decrease: 0.0,
+            ..OptimizerConfig::default()
+        };
+        let mut xi = vec![3.0; 24];
+        descend(&config, &mut xi);
+        let warm = xi.clone();
+        let again = descend(&config, &mut xi);
+        assert_eq!(again.stop, StopReason::IterationCap, "{again:?}");
+        let mut xi = warm;
+        let relative = OptimizerConfig {
+            min_relative_decrease: 1e-4,
+            relative_window: 5,
+            ..config
+        };
+        let early = descend(&relative, &mut xi);
+        assert_eq!(
+            (early.stop, early.iterations),
+            (StopReason::RelativeCostConverged, 5),
+            "{early:?}"
+        );
+        assert!(early.cost <= again.cost * 1.001, "{early:?} vs {again:?}");
     }
 }

@@ -3,6 +3,8 @@
 //! horizon, or is a braking trajectory that does; and a plan returns within its time budget.
 
 mod support;
+#[path = "../benches/support/worlds.rs"]
+mod worlds;
 
 use std::sync::Arc;
 
@@ -121,4 +123,65 @@ fn limit_and_budget_settings_that_cannot_work_are_refused_naming_the_field() {
     assert!(refused(|c| c.limits.max_speed_m_s = f64::NAN).contains("limits.max_speed_m_s"));
     assert!(refused(|c| c.budget_ms = -1.0).contains("budget_ms"));
     assert!(refused(|c| c.budget_ms = f64::INFINITY).contains("budget_ms"));
+}
+
+#[test]
+fn relative_stopping_settings_that_cannot_work_are_refused_naming_the_key() {
+    let refused = |edit: fn(&mut PlannerConfig)| {
+        let mut c = PlannerConfig::default();
+        edit(&mut c);
+        c.validate().unwrap_err().to_string()
+    };
+    let key = "optimizer.min_relative_decrease";
+    assert!(refused(|c| c.optimizer.min_relative_decrease = -1e-3).contains(key));
+    assert!(refused(|c| c.optimizer.min_relative_decrease = 1.0).contains(key));
+    assert!(refused(|c| c.optimizer.min_relative_decrease = f64::NAN).contains(key));
+    let key = "optimizer.relative_window";
+    assert!(refused(|c| c.optimizer.relative_window = 0).contains(key));
+    assert!(refused(|c| c.optimizer.relative_window = 5000).contains(key));
+    let mut on = PlannerConfig::default();
+    on.optimizer.min_relative_decrease = 1e-3;
+    assert!(on.validate().is_ok());
+}
+
+/// A warm replan 0.2 s on in the benchmark's 40-sphere world, with the relative stopping rule
+/// at `relative` (0: off).
+fn warm_replan(relative: f64) -> PlanResult {
+    let (forecast, shot, drone) = worlds::scene();
+    let mut config = PlannerConfig::default();
+    config.optimizer.min_relative_decrease = relative;
+    let map = worlds::sphere_world(40, 40, drone.position);
+    let mut planner = Planner::new(map, config).unwrap();
+    let request = PlanRequest {
+        t0: 0.0,
+        drone,
+        actor_forecast: &forecast,
+        shot: &shot,
+    };
+    let previous = planner.plan(&request, None).unwrap();
+    let next = PlanRequest {
+        t0: 0.2,
+        drone: DroneState {
+            position: previous.trajectory.positions[2],
+            velocity: previous.trajectory.velocities[2],
+        },
+        ..request
+    };
+    planner.plan(&next, Some(&previous.trajectory)).unwrap()
+}
+
+#[test]
+fn the_relative_rule_ends_a_warm_replan_sooner_at_nearly_the_same_cost() {
+    let full = warm_replan(0.0);
+    let early = warm_replan(3e-3);
+    assert_eq!(early.stop, StopReason::RelativeCostConverged, "{early:?}");
+    assert!(
+        early.iterations < full.iterations,
+        "{} vs {}",
+        early.iterations,
+        full.iterations
+    );
+    let (a, b) = (early.final_costs.total, full.final_costs.total);
+    assert!(a <= b * 1.05, "cost {a} vs {b} without the rule");
+    assert!(early.collision_free && early.limits.within_limits);
 }

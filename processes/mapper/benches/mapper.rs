@@ -169,6 +169,50 @@ fn benches(c: &mut Criterion) {
         })
     });
 
+    // The same frame as a depth camera sends it on `depth_frames` (Z16 millimetres): counts to
+    // metres, then the TSDF.
+    let header = shared_types::DepthFrameHeader {
+        width: camera.width as u32,
+        height: camera.height as u32,
+        stride: 2 * camera.width as u32,
+        depth_format: shared_types::DepthFormat::Z16 as u32,
+        fx: camera.focal_px,
+        fy: camera.focal_px,
+        cx: camera.cx(),
+        cy: camera.cy(),
+        depth_unit_m: 0.001,
+        min_range_m: 0.1,
+        max_range_m: 60.0,
+        q_flu_optical: [1.0, 0.0, 0.0, 0.0],
+        ..Default::default()
+    };
+    let z16: Vec<u8> = depth0
+        .iter()
+        .flat_map(|d| {
+            let mm = if d.is_finite() {
+                (d * 1000.0).round().min(65535.0)
+            } else {
+                0.0
+            };
+            (mm as u16).to_le_bytes()
+        })
+        .collect();
+    let mut metres = Vec::new();
+    c.bench_function("depth_frame_z16_640x480_to_metres", |b| {
+        b.iter(|| {
+            mapper::depth_frame::depth_image(&header, &z16, &mut metres)
+                .unwrap()
+                .width
+        })
+    });
+    c.bench_function("depth_frame_z16_640x480_to_metres_and_tsdf", |b| {
+        let mut m = map.clone();
+        b.iter(|| {
+            let img = mapper::depth_frame::depth_image(&header, &z16, &mut metres).unwrap();
+            m.integrate_depth_deferred(0, &img, pose0).unwrap()
+        })
+    });
+
     let mut group = c.benchmark_group("esdf");
     group.sample_size(10);
     group.bench_function("update_after_one_steady_state_frame", |b| {

@@ -154,14 +154,22 @@ pub fn depth_image<'a>(
             ),
         ));
     }
+    // The valid counts as an integer range, so each pixel is a compare and a multiply (the
+    // same test as `DepthFrameHeader::depth_m`, checked against it in the tests).
+    let (lo, hi) = valid_counts(h);
+    let unit = h.depth_unit_m;
     out.clear();
     out.reserve(w * rows);
     for r in 0..rows {
         let row = &bytes[r * stride..r * stride + 2 * w];
-        out.extend(
-            row.chunks_exact(2)
-                .map(|c| h.depth_m(u16::from_le_bytes([c[0], c[1]])).unwrap_or(0.0)),
-        );
+        out.extend(row.chunks_exact(2).map(|c| {
+            let n = u16::from_le_bytes([c[0], c[1]]) as u32;
+            if n >= lo && n <= hi {
+                (n as f64 * unit) as f32
+            } else {
+                0.0
+            }
+        }));
     }
     Ok(DepthImage {
         width: w,
@@ -172,6 +180,28 @@ pub fn depth_image<'a>(
         cy: h.cy,
         depth_m: out,
     })
+}
+
+/// The smallest and largest counts that [`DepthFrameHeader::depth_m`] takes as returns.
+fn valid_counts(h: &DepthFrameHeader) -> (u32, u32) {
+    let ok = |n: u32| h.depth_m(n as u16).is_some();
+    let guess = |m: f32| (m as f64 / h.depth_unit_m).round().clamp(1.0, 65535.0) as u32;
+    // The rounded guesses, moved to the exact edge of what `depth_m` accepts.
+    let mut lo = guess(h.min_range_m);
+    while lo > 1 && ok(lo - 1) {
+        lo -= 1;
+    }
+    while lo <= 65535 && !ok(lo) {
+        lo += 1;
+    }
+    let mut hi = guess(h.max_range_m).max(lo);
+    while hi < 65535 && ok(hi + 1) {
+        hi += 1;
+    }
+    while hi >= lo && !ok(hi) {
+        hi -= 1;
+    }
+    (lo, hi)
 }
 
 #[cfg(test)]
@@ -240,6 +270,29 @@ mod tests {
             max_range_m: 8.0,
             q_flu_optical: [1.0, 0.0, 0.0, 0.0],
             ..DepthFrameHeader::default()
+        }
+    }
+
+    #[test]
+    fn the_fast_conversion_takes_exactly_the_counts_the_header_takes() {
+        for (unit, lo, hi) in [(0.001, 0.3, 8.0), (0.0002, 0.2, 10.0), (0.01, 0.0, 1000.0)] {
+            let h = DepthFrameHeader {
+                depth_unit_m: unit,
+                min_range_m: lo,
+                max_range_m: hi,
+                ..header(1, 1)
+            };
+            let bytes: Vec<u8> = (0..=u16::MAX).flat_map(|v| v.to_le_bytes()).collect();
+            let h = DepthFrameHeader {
+                width: 65536,
+                stride: 2 * 65536,
+                ..h
+            };
+            let mut out = Vec::new();
+            let img = depth_image(&h, &bytes, &mut out).unwrap();
+            for (n, d) in img.depth_m.iter().enumerate() {
+                assert_eq!(*d, h.depth_m(n as u16).unwrap_or(0.0), "count {n}, unit {unit}");
+            }
         }
     }
 

@@ -256,11 +256,11 @@ impl Pinhole {
         }
     }
 
-    fn cx(&self) -> f64 {
+    pub fn cx(&self) -> f64 {
         (self.width as f64 - 1.0) / 2.0
     }
 
-    fn cy(&self) -> f64 {
+    pub fn cy(&self) -> f64 {
         (self.height as f64 - 1.0) / 2.0
     }
 

@@ -4,10 +4,15 @@
 //! `cargo bench -p cinepilot-camera --bench render` prints p50 / p99 / max over 600 frames, of
 //! the wall time and of the thread's CPU time (which leaves out time the thread spent descheduled
 //! on a shared machine); the target is p99 < 25 ms on one core (a 30 Hz frame period leaves the
-//! rest for the copy into shared memory). Also: flat ground only, and the scene on a height map.
+//! rest for the copy into shared memory). Also: flat ground only, the scene on a height map, and
+//! a flight over each example scenario's map (`support/scenario_flight.rs`).
+//!
+//! Arguments that do not start with `-` filter the cases by name (`-- car_by_a_hill`).
 
 #[path = "support/cpu_time.rs"]
 mod cpu_time;
+#[path = "support/scenario_flight.rs"]
+mod scenario_flight;
 #[path = "../tests/support/mod.rs"]
 mod support;
 
@@ -35,16 +40,32 @@ fn scene() -> Vec<Primitive> {
     p
 }
 
-/// Wall and CPU render times [ms] of 600 frames (after 60 warm-up frames) of the orbit.
-fn orbit(r: &mut Renderer) -> (Vec<f64>, Vec<f64>) {
+/// Wall and CPU render times [ms] of 600 frames (after 60 warm-up frames) of the flight `truth`.
+fn fly(r: &mut Renderer, truth: impl Fn(usize) -> SimTruth) -> (Vec<f64>, Vec<f64>) {
     let mut times = Vec::new();
     let mut cpu = Vec::new();
     for k in 0..660 {
+        let truth = truth(k);
+        let (started, cpu0) = (Instant::now(), thread_cpu_ms());
+        r.render(&truth).unwrap();
+        if k >= 60 {
+            times.push(started.elapsed().as_secs_f64() * 1e3);
+            cpu.push(thread_cpu_ms() - cpu0);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (times, cpu)
+}
+
+/// The orbit: the camera circles the walking actor 10 m off and 4 m up.
+fn orbit(r: &mut Renderer) -> (Vec<f64>, Vec<f64>) {
+    fly(r, |k| {
         let t = k as f64 / 30.0;
         let actor = Vector3::new(1.4 * t - 10.0, 0.0, 0.0);
         let bearing = 0.2 * t;
         let eye = actor + Vector3::new(10.0 * bearing.cos(), 10.0 * bearing.sin(), 4.0);
-        let truth = SimTruth {
+        SimTruth {
             stamp: Stamp::default(),
             t_sim_s: t,
             drone_pos_enu_m: eye.into(),
@@ -59,17 +80,8 @@ fn orbit(r: &mut Renderer) -> (Vec<f64>, Vec<f64>) {
             offboard: 0,
             _pad: [0; 6],
             setpoint: Default::default(),
-        };
-        let (started, cpu0) = (Instant::now(), thread_cpu_ms());
-        r.render(&truth).unwrap();
-        if k >= 60 {
-            times.push(started.elapsed().as_secs_f64() * 1e3);
-            cpu.push(thread_cpu_ms() - cpu0);
         }
-    }
-    times.sort_by(f64::total_cmp);
-    cpu.sort_by(f64::total_cmp);
-    (times, cpu)
+    })
 }
 
 fn report(label: &str, (wall, cpu): &(Vec<f64>, Vec<f64>)) {
@@ -120,22 +132,38 @@ fn main() {
         )
         .unwrap()
     };
-    let mut default_like = make(Scene {
-        primitives: scene(),
-        terrain: None,
-    });
-    report(
-        "640x480, 10 trees + building + actor at 10 m:",
-        &orbit(&mut default_like),
-    );
-    let mut empty = make(Scene::default());
-    report("640x480, flat ground + actor only:", &orbit(&mut empty));
-    let mut terrain = make(Scene {
-        primitives: scene(),
-        terrain: Some(hills()),
-    });
-    report(
-        "640x480, the same on a 101x101 height map:",
-        &orbit(&mut terrain),
-    );
+    let filters: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    let wanted = |label: &str| filters.is_empty() || filters.iter().any(|f| label.contains(f));
+    let orbits = [
+        (
+            "640x480, 10 trees + building + actor at 10 m:",
+            Scene {
+                primitives: scene(),
+                terrain: None,
+            },
+        ),
+        ("640x480, flat ground + actor only:", Scene::default()),
+        (
+            "640x480, the same on a 101x101 height map:",
+            Scene {
+                primitives: scene(),
+                terrain: Some(hills()),
+            },
+        ),
+    ];
+    for (label, scene) in orbits {
+        if wanted(label) {
+            report(label, &orbit(&mut make(scene)));
+        }
+    }
+    for s in scenario_flight::examples() {
+        let label = format!("640x480, scenario {}:", s.name);
+        if wanted(&label) {
+            let mut r = make(s.scene.clone());
+            report(&label, &fly(&mut r, |k| s.truth(k, look_at)));
+        }
+    }
 }

@@ -10,6 +10,7 @@
 mod objects;
 pub mod render;
 pub mod sprites;
+mod terrain_raster;
 
 pub use render::{ActorInView, Palette, Renderer, Scene};
 pub use sprites::SpriteSet;

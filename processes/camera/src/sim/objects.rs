@@ -244,11 +244,14 @@ pub(super) struct Terrain {
     /// included), row-major: a ray that passes over a block above this cannot meet the surface
     /// there, so the march skips the block instead of stepping through it.
     block_max: Vec<f32>,
-    block_cols: usize,
+    /// The lowest sample of each block, as `block_max`: with it a block's bounding box, which
+    /// the rasterizer tests against the view.
+    block_min: Vec<f32>,
+    pub(super) block_cols: usize,
 }
 
 /// Cells per edge of a [`Terrain`] block.
-const BLOCK_CELLS: usize = 8;
+pub(super) const BLOCK_CELLS: usize = 8;
 
 impl Terrain {
     pub(super) fn new(map: HeightMap) -> Self {
@@ -260,6 +263,7 @@ impl Terrain {
         let cells = (map.cols - 1, map.rows - 1);
         let (bc, br) = (cells.0.div_ceil(BLOCK_CELLS), cells.1.div_ceil(BLOCK_CELLS));
         let mut block_max = vec![f32::NEG_INFINITY; bc * br];
+        let mut block_min = vec![f32::INFINITY; bc * br];
         for r in 0..map.rows {
             for c in 0..map.cols {
                 let h = heights[r * map.cols + c];
@@ -274,6 +278,8 @@ impl Terrain {
                     ] {
                         let m = &mut block_max[rb * bc + cb];
                         *m = m.max(h);
+                        let m = &mut block_min[rb * bc + cb];
+                        *m = m.min(h);
                     }
                 }
             }
@@ -284,8 +290,32 @@ impl Terrain {
             z_min: lo as f32,
             z_max: hi as f32,
             block_max,
+            block_min,
             block_cols: bc,
         }
+    }
+
+    /// Blocks per column of the map.
+    pub(super) fn block_rows(&self) -> usize {
+        self.block_max.len() / self.block_cols
+    }
+
+    /// The lowest and highest sample of block (`row`, `col`).
+    pub(super) fn block_range(&self, row: usize, col: usize) -> (f32, f32) {
+        let i = row * self.block_cols + col;
+        (self.block_min[i], self.block_max[i])
+    }
+
+    /// The sample (`row`, `col`) as an ENU point.
+    #[inline]
+    pub(super) fn sample(&self, row: usize, col: usize) -> V3 {
+        let m = &self.map;
+        let cell = m.cell_size as f32;
+        V3::new(
+            m.origin.x as f32 + col as f32 * cell,
+            m.origin.y as f32 + row as f32 * cell,
+            self.heights[row * m.cols + col],
+        )
     }
 
     /// The block under (x, y) (clamped into the map), its highest sample and the x, y bounds of
@@ -447,13 +477,13 @@ impl Terrain {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use nalgebra::Vector2;
 
     /// Hills and a ridge on a 101 x 101 map of 2 m cells (features wider than the march's
     /// steps of half a cell: a crest narrower than a step could always slip between two).
-    fn hills() -> Terrain {
+    pub(in crate::sim) fn hills() -> Terrain {
         let (rows, cols, cell) = (101usize, 101usize, 2.0);
         let mut heights = Vec::with_capacity(rows * cols);
         for r in 0..rows {

@@ -1,6 +1,7 @@
 //! The simulated camera image: a pinhole camera at the drone's true position, looking along the
 //! camera's true attitude, ray cast per pixel against the sky, the ground (flat at z = 0 or a
-//! height map), the map's primitives and the actor.
+//! height map, drawn as triangles: [`super::terrain_raster`]), the map's primitives and the
+//! actor.
 //!
 //! Conventions:
 //! * World: local ENU, metres. Camera: FLU (x forward along the optical axis, y left, z up),
@@ -8,9 +9,9 @@
 //!   half-integers, `u = cx - fx * y/x`, `v = cy - fy * z/x` for a camera-frame point (x, y, z).
 //! * Depth is the distance along the optical axis (camera x), so a ray's parameter `t` is its
 //!   depth: ray(u, v) = origin + t * R * (1, -(u - cx)/fx, -(v - cy)/fy).
-//! * Work per frame: one plane intersection per pixel below the horizon (flat ground) or a
-//!   height-field march, and per primitive only the pixels inside the primitive's projected
-//!   bounding rectangle.
+//! * Work per frame: one plane intersection per pixel below the horizon (flat ground) or the
+//!   height map's cells in view drawn into the depth buffer, and per primitive only the pixels
+//!   inside the primitive's projected bounding rectangle.
 //!
 //! The person is composited from real pedestrian imagery (see [`super::sprites`]) as an upright
 //! billboard anchored at the projected ground point, depth-tested per pixel against obstacles
@@ -29,6 +30,7 @@ use world::geometry::Primitive;
 use world::map::heightmap::HeightMap;
 
 use super::objects::{vehicle, Material, Object, Terrain, NEAR_M, V3};
+use super::terrain_raster::View;
 /// [m] the actor's billboard is hidden by terrain only where the terrain is this much nearer
 /// than the actor's ground point (the ground just behind its feet must not hide it).
 const GROUND_SLACK_M: f32 = 1.0;
@@ -212,27 +214,6 @@ impl Renderer {
         Ok(&self.image)
     }
 
-    /// The terrain depth of pixel (`u`, `v`) between two neighbours at depths `a` and `b`
-    /// (NaN: none there): their mean where they agree to 2 % (the surface is smooth between
-    /// them at that range), no terrain where both miss on a rising ray, else its own march (a
-    /// crest against the sky, or a nearer slope in front of a farther one), from a little short
-    /// of the nearer neighbour: nothing between two neighbouring pixels rises nearer than both.
-    fn between(&self, terrain: &Terrain, cam: &Camera, u: usize, v: usize, a: f32, b: f32) -> f32 {
-        if a.is_finite() && b.is_finite() && (a - b).abs() <= 0.02 * a.min(b) {
-            return 0.5 * (a + b);
-        }
-        let d = cam.c0 + cam.c2 * self.row_b[v] + cam.c1 * self.col_a[u];
-        if a == f32::INFINITY && b == f32::INFINITY && d.z > 0.0 {
-            return f32::INFINITY;
-        }
-        let start = if a.is_finite() && b.is_finite() {
-            0.9 * a.min(b)
-        } else {
-            NEAR_M
-        };
-        terrain.march(&cam.o, &d, start.max(NEAR_M))
-    }
-
     /// Sky and ground for every pixel; resets the depth buffers.
     fn draw_background(&mut self, cam: &Camera) -> opencv::Result<()> {
         let (w, h) = (self.width, self.height);
@@ -243,46 +224,25 @@ impl Renderer {
         let oz = cam.o.z;
         let terrain = self.terrain.take();
         if let Some(terrain) = &terrain {
-            // Columns bottom-up: a ray higher in the column meets the terrain no nearer than
-            // the one below it, and once a rising ray misses, the steeper ones above it miss
-            // too (both exact when the column is a vertical plane, i.e. without camera roll;
-            // the gimbal keeps roll near zero). So each march starts at the previous row's hit;
-            // a start found under the surface (roll) marches from scratch.
-            //
-            // Only every other column is marched so; a pixel between two marched ones whose
-            // depths agree to 2 % takes their mean (the surface is smooth between them at that
-            // range), and one at an edge (a crest against the sky or a nearer slope) is marched.
-            for u in (0..w).step_by(2) {
-                let mut t_start = NEAR_M;
-                let mut rising_missed = false;
-                for v in (0..h).rev() {
-                    let i = v * w + u;
-                    if rising_missed {
-                        self.ground_t[i] = f32::INFINITY;
-                        continue;
-                    }
-                    let d = cam.c0 + cam.c2 * self.row_b[v] + cam.c1 * self.col_a[u];
-                    let t = terrain.march(&cam.o, &d, t_start);
-                    self.ground_t[i] = t;
-                    if t.is_finite() {
-                        t_start = t;
-                    } else if d.z > 0.0 {
-                        rising_missed = true;
-                    }
-                }
-            }
-            // The columns skipped, from their left and right neighbours.
-            for u in (1..w).step_by(2) {
+            if terrain.is_below(&cam.o) {
+                // Under the surface every ray meets it at once; rare (a crash), so marched.
                 for v in 0..h {
-                    let i = v * w + u;
-                    let right = if u + 1 >= w {
-                        f32::NAN
-                    } else {
-                        self.ground_t[i + 1]
-                    };
-                    self.ground_t[i] =
-                        self.between(terrain, cam, u, v, self.ground_t[i - 1], right);
+                    for u in 0..w {
+                        let d = cam.c0 + cam.c2 * self.row_b[v] + cam.c1 * self.col_a[u];
+                        self.ground_t[v * w + u] = terrain.march(&cam.o, &d, NEAR_M);
+                    }
                 }
+            } else {
+                let view = View {
+                    o: cam.o,
+                    axes: [cam.c0, cam.c1, cam.c2],
+                    k: [self.k.fx, self.k.fy, self.k.cx, self.k.cy],
+                    width: w,
+                    height: h,
+                    col_a: &self.col_a,
+                    row_b: &self.row_b,
+                };
+                terrain.draw(&view, &mut self.ground_t);
             }
         }
         let pixels = self.image.data_bytes_mut()?;

@@ -89,14 +89,10 @@ pub struct Renderer {
     actor: ActorInView,
 }
 
-/// Pixels of a float RGB colour as BGR bytes.
+/// Pixels of a float RGB colour as BGR bytes (`as` saturates to 0..=255).
 #[inline]
 fn bgr(c: V3) -> [u8; 3] {
-    [
-        c.z.clamp(0.0, 255.0) as u8,
-        c.y.clamp(0.0, 255.0) as u8,
-        c.x.clamp(0.0, 255.0) as u8,
-    ]
+    [c.z as u8, c.y as u8, c.x as u8]
 }
 
 /// Aerial perspective: distant surfaces fade toward the horizon's colour.
@@ -371,8 +367,8 @@ impl Renderer {
                     }
                     // Walls: a darker band of windows per 3 m storey.
                     Material::Building if n.z.abs() < 0.5 => {
-                        let storey = (p.z / 3.0).rem_euclid(1.0);
-                        let bay = ((p.x + p.y) / 2.5).rem_euclid(1.0);
+                        let storey = fract(p.z / 3.0);
+                        let bay = fract((p.x + p.y) / 2.5);
                         if (0.35..0.75).contains(&storey) && (0.2..0.8).contains(&bay) {
                             0.55
                         } else {
@@ -515,14 +511,36 @@ struct Camera {
 /// faded out when a pixel covers more ground than their scale.
 #[inline]
 fn ground_texture(x: f32, y: f32, footprint_m: f32) -> f32 {
-    let tile = hash2((x * 0.5).floor() as i32, (y * 0.5).floor() as i32) - 0.5;
-    let checker = if ((x * 0.1).floor() as i32 + (y * 0.1).floor() as i32) & 1 == 0 {
+    let checker = if (floor_i32(x * 0.1) + floor_i32(y * 0.1)) & 1 == 0 {
         0.06
     } else {
         -0.06
     };
-    let grain = hash2((x * 4.0).floor() as i32, (y * 4.0).floor() as i32) - 0.5;
+    let mut k = 1.0 + checker;
+    // Each hash only where it shows.
     let tile_k = (1.5 - footprint_m).clamp(0.0, 1.0);
+    if tile_k > 0.0 {
+        let tile = hash2(floor_i32(x * 0.5), floor_i32(y * 0.5)) - 0.5;
+        k += 0.25 * tile * tile_k;
+    }
     let grain_k = (1.0 - footprint_m * 5.0).clamp(0.0, 1.0);
-    1.0 + checker + 0.25 * tile * tile_k + 0.2 * grain * grain_k
+    if grain_k > 0.0 {
+        let grain = hash2(floor_i32(x * 4.0), floor_i32(y * 4.0)) - 0.5;
+        k += 0.2 * grain * grain_k;
+    }
+    k
+}
+
+/// `x.rem_euclid(1.0)` without libm's `fmodf`.
+#[inline]
+fn fract(x: f32) -> f32 {
+    x - floor_i32(x) as f32
+}
+
+/// `x.floor() as i32` without a call to libm's `floorf` (x86-64's baseline has no rounding
+/// instruction); the same for |x| < 2^31.
+#[inline]
+fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    i - (x < i as f32) as i32
 }

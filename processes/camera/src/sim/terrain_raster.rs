@@ -285,14 +285,16 @@ impl Patch {
 }
 
 impl Terrain {
-    /// The bilinear surface of cell (`row`, `col`), if it is curved.
+    /// The bilinear surface of cell (`row`, `col`), if it is curved enough to matter: its
+    /// triangles are off it by up to a quarter of the twist, and 5 mm is less than a pixel
+    /// spans on the ground wherever the camera can tell the difference.
     fn patch(&self, row: usize, col: usize) -> Option<Patch> {
         let cols = self.map.cols;
         let h = |r: usize, c: usize| self.heights[r * cols + c];
         let h00 = h(row, col);
         let (a, b) = (h(row, col + 1) - h00, h(row + 1, col) - h00);
         let twist = h(row + 1, col + 1) - h(row, col + 1) - h(row + 1, col) + h00;
-        (twist.abs() > 1e-4).then(|| {
+        (twist.abs() > 0.02).then(|| {
             let corner = self.sample(row, col);
             Patch {
                 corner: [corner.x, corner.y],

@@ -73,7 +73,7 @@ impl Scenario {
             kind,
             distance_m,
             elevation_rad: f(shot, "theta_rel_rad", 0.35),
-            phi_rel_rad: f(shot, "phi_rel_rad", 1.5708),
+            phi_rel_rad: f(shot, "phi_rel_rad", std::f64::consts::FRAC_PI_2),
         }
     }
 

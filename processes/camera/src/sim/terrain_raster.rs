@@ -66,7 +66,7 @@ impl View<'_> {
         [cx - fx * q.y as f64 / x, cy - fy * q.z as f64 / x]
     }
 
-    /// Whether some of the ENU box [`lo`, `hi`] may be in view: false when all its corners are
+    /// Whether some of the ENU box from `lo` to `hi` may be in view: false when all its corners are
     /// behind the near plane or beyond one edge of the image (with a pixel to spare).
     fn may_see(&self, lo: &V3, hi: &V3) -> bool {
         let [fx, fy, cx, cy] = self.k.map(|v| v as f32);

@@ -395,12 +395,13 @@ impl Terrain {
         if plane < t0 {
             return plane;
         }
-        // Within the height range only.
+        // Within the height range only, and a centimetre below it: a ray that ends exactly at
+        // the lowest height, on flat ground there, must not miss it by rounding.
         if d.z > 0.0 {
             t1 = t1.min((self.z_max - o.z) / d.z);
         } else if d.z < 0.0 {
             t0 = t0.max((self.z_max - o.z) / d.z);
-            t1 = t1.min((self.z_min - o.z) / d.z);
+            t1 = t1.min((self.z_min - 0.01 - o.z) / d.z);
         } else if o.z > self.z_max {
             t1 = f32::NEG_INFINITY;
         }

@@ -454,9 +454,10 @@ mod tests {
         (a.is_infinite() && b.is_infinite()) || (a - b).abs() <= 0.05 + 0.01 * a.min(b)
     }
 
-    #[test]
-    fn the_drawn_terrain_has_the_marched_depth_at_nearly_every_pixel_from_any_pose() {
-        let t = hills();
+    /// Draws `t` from each pose (eye [m]; yaw, pitch positive nose down, roll [rad]) and
+    /// checks it per pixel against the march: at least 99.5 % of the pixels alike, at most
+    /// 0.1 % off a finer march where the two differ, and no holes.
+    fn check_against_the_march(t: &Terrain, poses: &[([f32; 3], [f32; 3])]) {
         let f = 0.5 * H as f64 / 30f64.to_radians().tan();
         let (cx, cy) = (0.5 * W as f64, 0.5 * H as f64);
         let col_a: Vec<f32> = (0..W)
@@ -465,20 +466,7 @@ mod tests {
         let row_b: Vec<f32> = (0..H)
             .map(|v| (-(v as f64 + 0.5 - cy) / f) as f32)
             .collect();
-        // Eye [m] and yaw, pitch (positive: nose down), roll [rad]: low and high, level and
-        // steep, rolled both ways, straight down, from beyond the map's edge, and 5 m up in a
-        // valley looking a little up at a ridge.
-        let poses = [
-            ([-60.0, -40.0, 20.0], [0.6, 0.25, 0.0]),
-            ([-60.0, -40.0, 20.0], [0.6, 0.25, 0.35]),
-            ([10.0, -80.0, 8.0], [1.3, 0.05, -0.5]),
-            ([40.0, 60.0, 30.0], [-2.0, 0.7, 0.2]),
-            ([0.0, 0.0, 60.0], [0.3, 1.57, 0.0]),
-            ([-130.0, 20.0, 10.0], [-0.2, 0.1, 0.1]),
-            ([-70.0, 80.0, 5.0], [-0.9, -0.1, 0.0]),
-            ([30.0, -10.0, 16.0], [2.5, 0.4, -1.2]),
-        ];
-        for (eye, [yaw, pitch, roll]) in poses {
+        for &(eye, [yaw, pitch, roll]) in poses {
             let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
             let m = q.to_rotation_matrix().into_inner();
             let axes = [0, 1, 2].map(|i| m.column(i).into_owned());
@@ -508,7 +496,7 @@ mod tests {
                     same += 1;
                 } else {
                     disputed += 1;
-                    raster_right += agree(r, fine(&t, &view.o, &ray(i))) as usize;
+                    raster_right += agree(r, fine(t, &view.o, &ray(i))) as usize;
                 }
                 // A hole: sky drawn where the march and all eight of its neighbours meet ground.
                 let (u, v) = (i % W, i / W);
@@ -538,5 +526,36 @@ mod tests {
             );
             assert_eq!(holes, 0, "{eye:?}");
         }
+    }
+
+    #[test]
+    fn the_drawn_terrain_has_the_marched_depth_at_nearly_every_pixel_from_any_pose() {
+        // Eye [m] and yaw, pitch (positive: nose down), roll [rad]: low and high, level and
+        // steep, rolled both ways, straight down, from beyond the map's edge, and 5 m up in a
+        // valley looking a little up at a ridge.
+        let poses = [
+            ([-60.0, -40.0, 20.0], [0.6, 0.25, 0.0]),
+            ([-60.0, -40.0, 20.0], [0.6, 0.25, 0.35]),
+            ([10.0, -80.0, 8.0], [1.3, 0.05, -0.5]),
+            ([40.0, 60.0, 30.0], [-2.0, 0.7, 0.2]),
+            ([0.0, 0.0, 60.0], [0.3, 1.57, 0.0]),
+            ([-130.0, 20.0, 10.0], [-0.2, 0.1, 0.1]),
+            ([-70.0, 80.0, 5.0], [-0.9, -0.1, 0.0]),
+            ([30.0, -10.0, 16.0], [2.5, 0.4, -1.2]),
+        ];
+        check_against_the_march(&hills(), &poses);
+    }
+
+    #[test]
+    fn the_hill_of_car_by_a_hill_is_drawn_as_marched() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../sim/examples/hill.txt");
+        let map = world::map::heightmap::load_text(std::path::Path::new(file)).unwrap();
+        // Beside the road, level at the hill; from the road's start along it; from above it.
+        let poses = [
+            ([60.0, 10.0, 5.0], [1.57, 0.0, 0.05]),
+            ([-5.0, 5.0, 6.0], [0.2, 0.1, 0.0]),
+            ([40.0, 0.0, 25.0], [0.9, 0.6, -0.2]),
+        ];
+        check_against_the_march(&Terrain::new(map), &poses);
     }
 }

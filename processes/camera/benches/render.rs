@@ -20,6 +20,7 @@ use camera::sim::{Renderer, Scene, SpriteSet};
 use camera::{SimViewParams, VTEST_AVI};
 use cpu_time::thread_cpu_ms;
 use nalgebra::Vector3;
+use scenario_flight::Flight;
 use shared_types::{SimTruth, Stamp};
 use std::sync::Arc;
 use std::time::Instant;
@@ -160,10 +161,17 @@ fn main() {
         }
     }
     for s in scenario_flight::examples() {
-        let label = format!("640x480, scenario {}:", s.name);
-        if wanted(&label) {
-            let mut r = make(s.scene.clone());
-            report(&label, &fly(&mut r, |k| s.truth(k, look_at)));
+        // Around the actor too where a height map may be behind the shot's camera.
+        let mut flights = vec![(Flight::Shot, "")];
+        if s.scene.terrain.is_some() {
+            flights.push((Flight::Orbit, ", orbit"));
+        }
+        for (flight, suffix) in flights {
+            let label = format!("640x480, scenario {}{suffix}:", s.name);
+            if wanted(&label) {
+                let mut r = make(s.scene.clone());
+                report(&label, &fly(&mut r, |k| s.truth(flight, k, look_at)));
+            }
         }
     }
 }

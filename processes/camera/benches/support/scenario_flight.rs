@@ -1,9 +1,11 @@
 //! A synthetic flight over each example scenario's map (`processes/sim/examples/*.toml`): the
 //! actor moves from its start along its heading at its speed, and the camera looks at it from the
 //! scenario's shot distance and elevation while its bearing sweeps from the shot's side through
-//! +-1 rad, so the map (the hill of `car_by_a_hill` included) is seen from in front, behind and
-//! the side. It stands in for the planner's flight, which needs the whole stack; the render
-//! cost depends on what is in view, not on how the drone got there.
+//! +-1 rad ([`Flight::Shot`]), or circles it once in 21 s ([`Flight::Orbit`], so that the hill
+//! of `car_by_a_hill`, behind the shot's camera, is in view too). It stands in for the planner's
+//! flight, which needs the whole stack (the camera climbs over an obstacle in its way instead
+//! of planning around it); the render cost depends on what is in view, not on how the drone got
+//! there.
 
 use camera::sim::{load_scene, Scene};
 use camera::SimViewParams;
@@ -23,6 +25,15 @@ pub struct Scenario {
     distance_m: f64,
     elevation_rad: f64,
     phi_rel_rad: f64,
+}
+
+/// How the camera's bearing around the actor moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Flight {
+    /// From the shot's side, sweeping +-1 rad.
+    Shot,
+    /// Once around, starting from the shot's side.
+    Orbit,
 }
 
 /// The example scenarios, by file name.
@@ -77,9 +88,10 @@ impl Scenario {
         }
     }
 
-    /// The truth of frame `k` (30 Hz) of the flight; `look_at` gives the camera attitude.
+    /// The truth of frame `k` (30 Hz) of `flight`; `look_at` gives the camera attitude.
     pub fn truth(
         &self,
+        flight: Flight,
         k: usize,
         look_at: impl Fn(Vector3<f64>, Vector3<f64>) -> [f64; 4],
     ) -> SimTruth {
@@ -94,7 +106,12 @@ impl Scenario {
         let dir = Vector3::new(self.heading_rad.cos(), self.heading_rad.sin(), 0.0);
         let mut actor = self.actor_start + dir * (self.speed_m_s * t);
         actor.z = ground(actor.x, actor.y);
-        let bearing = self.heading_rad + self.phi_rel_rad + (0.25 * t).sin();
+        let bearing = self.heading_rad
+            + self.phi_rel_rad
+            + match flight {
+                Flight::Shot => (0.25 * t).sin(),
+                Flight::Orbit => 0.3 * t,
+            };
         let (r, el) = (self.distance_m, self.elevation_rad);
         let mut eye = actor
             + Vector3::new(
@@ -103,6 +120,14 @@ impl Scenario {
                 r * el.sin(),
             );
         eye.z = eye.z.max(ground(eye.x, eye.y) + 3.0);
+        // Over an obstacle in the way, as the planner would climb (not through it).
+        for p in &self.scene.primitives {
+            let (lo, hi) = p.bounds();
+            let near = |k: usize| lo[k] - 1.0 <= eye[k] && eye[k] <= hi[k] + 1.0;
+            if near(0) && near(1) && eye.z <= hi.z + 1.0 {
+                eye.z = hi.z + 1.0;
+            }
+        }
         SimTruth {
             stamp: Stamp::default(),
             t_sim_s: t,

@@ -291,7 +291,11 @@ mod tests {
             let mut out = Vec::new();
             let img = depth_image(&h, &bytes, &mut out).unwrap();
             for (n, d) in img.depth_m.iter().enumerate() {
-                assert_eq!(*d, h.depth_m(n as u16).unwrap_or(0.0), "count {n}, unit {unit}");
+                assert_eq!(
+                    *d,
+                    h.depth_m(n as u16).unwrap_or(0.0),
+                    "count {n}, unit {unit}"
+                );
             }
         }
     }

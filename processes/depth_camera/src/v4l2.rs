@@ -6,18 +6,20 @@
 
 use crate::{DepthImage, DepthSource, SourceError};
 use shared_types::monotonic_ns;
+use std::mem::ManuallyDrop;
 use std::path::Path;
 use std::time::Duration;
 use v4l::buffer::Type;
 use v4l::io::mmap::Stream;
-use v4l::io::traits::CaptureStream;
+use v4l::io::traits::{CaptureStream, Stream as _};
 use v4l::video::Capture;
 use v4l::{Device, FourCC};
 
 pub struct V4l2Source {
     name: String,
     // The stream holds its own handle on the device; the device is kept so it closes last.
-    stream: Stream<'static>,
+    // Dropped by hand: the `v4l` crate's drop panics when the driver refuses to stop.
+    stream: ManuallyDrop<Stream<'static>>,
     _device: Device,
     width: u32,
     height: u32,
@@ -84,7 +86,7 @@ impl V4l2Source {
         tracing::info!(device = %name, %fourcc, width, height, stride = got.stride, "V4L2 depth stream");
         Ok(Self {
             name,
-            stream,
+            stream: ManuallyDrop::new(stream),
             _device: dev,
             width,
             height,
@@ -120,6 +122,18 @@ impl DepthSource for V4l2Source {
             t_capture_ns,
             source_index: index,
         })
+    }
+}
+
+impl Drop for V4l2Source {
+    fn drop(&mut self) {
+        match self.stream.stop() {
+            // SAFETY: dropped once, here, and never used again.
+            Ok(()) => unsafe { ManuallyDrop::drop(&mut self.stream) },
+            // Its buffers stay mapped until the process exits: better than a panic on the way
+            // out, which would lose the process's latency histograms.
+            Err(e) => tracing::warn!(device = %self.name, "cannot stop the stream: {e}"),
+        }
     }
 }
 

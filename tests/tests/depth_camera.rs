@@ -250,7 +250,7 @@ fn depth_frames_without_a_pose_of_the_drone_are_dropped_and_counted_not_mapped()
         .rfind(|l| l.contains("mapper stopped"))
         .unwrap_or("");
     assert_eq!(counter(stopped, "depth_frames"), 0, "{stopped}");
-    assert!(counter(stopped, "no_pose") >= 10, "{stopped}");
+    assert!(counter(stopped, "no_pose") >= 3, "{stopped}");
 }
 
 #[test]

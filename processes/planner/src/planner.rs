@@ -396,10 +396,17 @@ impl Planner {
         let start_clearance = self.map.distance(&request.drone.position);
         let needed = (radius + safety.margin_m).min(start_clearance);
         let allowed = radius.min(start_clearance - START_TOLERANCE_M);
+        // The relative rule ends only the main descent: a safety round is short already and
+        // must not stop before it moved the plan off the map.
         let round = OptimizerConfig {
             max_iterations: safety.iterations,
+            min_relative_decrease: 0.0,
             ..self.config.optimizer
         };
+        // A main descent the relative rule ended whose plan then fails the check is resumed
+        // (without the rule, up to the iteration cap) before any safety round: an early stop
+        // must not leave the safety pass more to do than the full descent would have.
+        let mut resumable = outcome.stop == StopReason::RelativeCostConverged;
         let mut best: Option<CostBreakdown> = None;
         let mut last = (Rejected::Collides, 0.0, LimitCheck::default());
         let (mut safety_rounds, mut limit_factor) = (0, 1.0);
@@ -433,6 +440,25 @@ impl Planner {
             if stop == StopReason::Budget || deadline.is_some_and(|d| Instant::now() >= d) {
                 stop = StopReason::Budget;
                 break;
+            }
+            if std::mem::take(&mut resumable) && iterations < self.config.optimizer.max_iterations
+            {
+                let rest = OptimizerConfig {
+                    max_iterations: self.config.optimizer.max_iterations - iterations,
+                    min_relative_decrease: 0.0,
+                    ..self.config.optimizer
+                };
+                let outcome = covariant_descent(
+                    &mut self.xi,
+                    &self.metric,
+                    &rest,
+                    deadline,
+                    &mut self.buffers,
+                    &mut |xi, grad| objective.evaluate(xi, grad).total,
+                );
+                iterations += outcome.iterations;
+                stop = outcome.stop;
+                continue;
             }
             safety_rounds += 1;
             self.xi.copy_from_slice(&self.candidate);

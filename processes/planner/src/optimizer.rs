@@ -48,7 +48,8 @@ pub struct OptimizerConfig {
     /// `ε1`, on the decrease of `J` over one iteration.
     pub min_cost_decrease: f64,
     /// Stop when `J` fell by less than this share of itself over the last `relative_window`
-    /// kept steps; 0 turns the rule off.
+    /// kept steps; 0 turns the rule off. The planner applies it to its main descent only (see
+    /// [`crate::planner`]).
     pub min_relative_decrease: f64,
     /// Kept steps the relative decrease is measured over.
     pub relative_window: usize,
@@ -95,6 +96,8 @@ pub struct DescentBuffers {
     previous_grad: Vec<f64>,
     /// The cost after each kept step (and at the start), for the relative rule.
     kept_costs: Vec<f64>,
+    /// `η` when the last descent returned, for [`resume_descent`].
+    last_eta: f64,
 }
 
 impl DescentBuffers {
@@ -105,6 +108,7 @@ impl DescentBuffers {
             previous: vec![0.0; 3 * n],
             previous_grad: vec![0.0; 3 * n],
             kept_costs: Vec::new(),
+            last_eta: f64::NAN,
         }
     }
 }
@@ -145,7 +149,59 @@ pub fn start_gradient(buffers: &mut DescentBuffers) -> &mut [f64] {
 /// objective at `xi`, and its gradient was written into [`start_gradient`]'s buffer.
 pub fn covariant_descent_evaluated(
     xi: &mut [f64],
+    cost: f64,
+    metric: &BandedCholesky,
+    config: &OptimizerConfig,
+    deadline: Option<Instant>,
+    buffers: &mut DescentBuffers,
+    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+) -> DescentOutcome {
+    descend(
+        xi, cost, config.eta, metric, config, deadline, buffers, objective,
+    )
+}
+
+/// Continues the last descent on `buffers` (which must have returned with `xi` and `cost`
+/// unchanged since, its gradient still in the buffers) for at most `config.max_iterations`
+/// further steps, from the step size it had reached: a descent the relative rule ended and that
+/// is resumed with the rule off takes exactly the steps it would have taken without the rule.
+pub fn resume_descent(
+    xi: &mut [f64],
+    cost: f64,
+    metric: &BandedCholesky,
+    config: &OptimizerConfig,
+    deadline: Option<Instant>,
+    buffers: &mut DescentBuffers,
+    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+) -> DescentOutcome {
+    let eta = buffers.last_eta;
+    descend(xi, cost, eta, metric, config, deadline, buffers, objective)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn descend(
+    xi: &mut [f64],
+    cost: f64,
+    eta: f64,
+    metric: &BandedCholesky,
+    config: &OptimizerConfig,
+    deadline: Option<Instant>,
+    buffers: &mut DescentBuffers,
+    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+) -> DescentOutcome {
+    let mut eta = eta;
+    let outcome = descend_from(
+        xi, cost, &mut eta, metric, config, deadline, buffers, objective,
+    );
+    buffers.last_eta = eta;
+    outcome
+}
+
+#[allow(clippy::too_many_arguments)]
+fn descend_from(
+    xi: &mut [f64],
     mut cost: f64,
+    eta: &mut f64,
     metric: &BandedCholesky,
     config: &OptimizerConfig,
     deadline: Option<Instant>,
@@ -158,9 +214,9 @@ pub fn covariant_descent_evaluated(
         previous,
         previous_grad,
         kept_costs,
+        ..
     } = buffers;
     let mut previous_cost = f64::INFINITY;
-    let mut eta = config.eta;
     let (relative, window) = (config.min_relative_decrease > 0.0, config.relative_window);
     kept_costs.clear();
     if relative {
@@ -175,7 +231,7 @@ pub fn covariant_descent_evaluated(
                 xi.copy_from_slice(previous);
                 grad.copy_from_slice(previous_grad);
                 cost = previous_cost;
-                eta *= 2.0;
+                *eta *= 2.0;
             } else if decrease < config.min_cost_decrease {
                 return DescentOutcome {
                     iterations: i,
@@ -183,7 +239,7 @@ pub fn covariant_descent_evaluated(
                     cost,
                 };
             } else {
-                eta = (eta * ETA_DECAY).max(ETA_FLOOR * config.eta);
+                *eta = (*eta * ETA_DECAY).max(ETA_FLOOR * config.eta);
                 if relative {
                     kept_costs.push(cost);
                     let kept = kept_costs.len();
@@ -223,7 +279,7 @@ pub fn covariant_descent_evaluated(
         previous.copy_from_slice(xi);
         previous_grad.copy_from_slice(grad);
         previous_cost = cost;
-        let inv_eta = 1.0 / eta;
+        let inv_eta = 1.0 / *eta;
         for (x, s) in xi[3..].iter_mut().zip(&step[3..]) {
             *x -= inv_eta * s;
         }
@@ -379,6 +435,7 @@ mod tests {
             max_iterations: 300,
             min_metric_gradient: 0.0,
             min_cost_decrease: 0.0,
+            min_relative_decrease: 0.0,
             ..OptimizerConfig::default()
         };
         let relative = OptimizerConfig {
@@ -404,6 +461,7 @@ mod tests {
             max_iterations: 300,
             min_metric_gradient: 0.0,
             min_cost_decrease: 0.0,
+            min_relative_decrease: 0.0,
             ..OptimizerConfig::default()
         };
         let mut xi = vec![3.0; 24];
@@ -424,5 +482,58 @@ mod tests {
             "{early:?}"
         );
         assert!(early.cost <= again.cost * 1.001, "{early:?} vs {again:?}");
+    }
+
+    #[test]
+    fn a_relative_stop_resumed_without_the_rule_takes_the_steps_the_rule_cut_off() {
+        let (metric, mut objective) = slow_quadratic();
+        let capped = OptimizerConfig {
+            max_iterations: 200,
+            min_metric_gradient: 0.0,
+            min_cost_decrease: 0.0,
+            min_relative_decrease: 0.0,
+            ..OptimizerConfig::default()
+        };
+        let mut full = vec![3.0; 24];
+        let mut buffers = DescentBuffers::new(8);
+        let whole = covariant_descent(
+            &mut full,
+            &metric,
+            &capped,
+            None,
+            &mut buffers,
+            &mut objective,
+        );
+        let relative = OptimizerConfig {
+            min_relative_decrease: 1e-4,
+            ..capped
+        };
+        let mut xi = vec![3.0; 24];
+        let mut buffers = DescentBuffers::new(8);
+        let early = covariant_descent(
+            &mut xi,
+            &metric,
+            &relative,
+            None,
+            &mut buffers,
+            &mut objective,
+        );
+        assert_eq!(early.stop, StopReason::RelativeCostConverged, "{early:?}");
+        let rest = OptimizerConfig {
+            max_iterations: capped.max_iterations - early.iterations,
+            ..capped
+        };
+        let resumed = resume_descent(
+            &mut xi,
+            early.cost,
+            &metric,
+            &rest,
+            None,
+            &mut buffers,
+            &mut objective,
+        );
+        assert_eq!(early.iterations + resumed.iterations, whole.iterations);
+        assert_eq!((resumed.stop, resumed.cost), (whole.stop, whole.cost));
+        assert_eq!(xi, full, "the resumed descent ended elsewhere");
     }
 }

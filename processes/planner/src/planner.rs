@@ -11,6 +11,11 @@
 //! ([`crate::feasible::project`]) and checked against the map after every round of the safety
 //! pass, and the best valid one is kept. The descent and the safety pass stop when the time
 //! budget ([`PlannerConfig::budget_ms`]) is spent.
+//!
+//! The optimizer's relative stopping rule ([`OptimizerConfig::min_relative_decrease`]) ends the
+//! main descent only. When it ended it and the plan then fails the check, the descent is resumed
+//! without the rule up to the iteration cap before any safety round, so an early stop never
+//! hands the safety pass a plan the full descent would have moved further off the map.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -30,7 +35,7 @@ use crate::cost::SpeedWeight;
 use crate::error::PlanError;
 use crate::feasible;
 use crate::optimizer::{
-    covariant_descent, covariant_descent_evaluated, start_gradient, DescentBuffers,
+    covariant_descent, covariant_descent_evaluated, resume_descent, start_gradient, DescentBuffers,
     OptimizerConfig, StopReason,
 };
 pub use crate::safety::SafetyConfig;
@@ -404,9 +409,12 @@ impl Planner {
             ..self.config.optimizer
         };
         // A main descent the relative rule ended whose plan then fails the check is resumed
-        // (without the rule, up to the iteration cap) before any safety round: an early stop
-        // must not leave the safety pass more to do than the full descent would have.
+        // where it stopped (without the rule, up to the iteration cap, at the step size it had
+        // reached) before any safety round: it then takes exactly the steps the descent without
+        // the rule would have taken, so an early stop never changes a plan that needs the
+        // safety pass.
         let mut resumable = outcome.stop == StopReason::RelativeCostConverged;
+        let main_cost = outcome.cost;
         let mut best: Option<CostBreakdown> = None;
         let mut last = (Rejected::Collides, 0.0, LimitCheck::default());
         let (mut safety_rounds, mut limit_factor) = (0, 1.0);
@@ -441,15 +449,15 @@ impl Planner {
                 stop = StopReason::Budget;
                 break;
             }
-            if std::mem::take(&mut resumable) && iterations < self.config.optimizer.max_iterations
-            {
+            if std::mem::take(&mut resumable) && iterations < self.config.optimizer.max_iterations {
                 let rest = OptimizerConfig {
                     max_iterations: self.config.optimizer.max_iterations - iterations,
                     min_relative_decrease: 0.0,
                     ..self.config.optimizer
                 };
-                let outcome = covariant_descent(
+                let outcome = resume_descent(
                     &mut self.xi,
+                    main_cost,
                     &self.metric,
                     &rest,
                     deadline,

@@ -144,9 +144,9 @@ fn relative_stopping_settings_that_cannot_work_are_refused_naming_the_key() {
     assert!(on.validate().is_ok());
 }
 
-/// A warm replan 0.2 s on in the benchmark's 40-sphere world, with the relative stopping rule
-/// at `relative` (0: off).
-fn warm_replan(relative: f64) -> PlanResult {
+/// A cold plan and a warm replan 0.2 s on from it in the benchmark's 40-sphere world, with the
+/// relative stopping rule at `relative` (0: off).
+fn cold_and_warm(relative: f64) -> (PlanResult, PlanResult) {
     let (forecast, shot, drone) = worlds::scene();
     let mut config = PlannerConfig::default();
     config.optimizer.min_relative_decrease = relative;
@@ -167,7 +167,28 @@ fn warm_replan(relative: f64) -> PlanResult {
         },
         ..request
     };
-    planner.plan(&next, Some(&previous.trajectory)).unwrap()
+    let warm = planner.plan(&next, Some(&previous.trajectory)).unwrap();
+    (previous, warm)
+}
+
+fn warm_replan(relative: f64) -> PlanResult {
+    cold_and_warm(relative).1
+}
+
+#[test]
+fn a_relative_stop_whose_plan_needs_the_safety_pass_plans_as_without_the_rule() {
+    // Without the rule the benchmark world's cold plan needs the safety pass. With it the main
+    // descent stops early, its plan fails the check, and the descent is resumed where it
+    // stopped: the plan is the one without the rule (stopping early had cost a fourth round).
+    let (full, _) = cold_and_warm(0.0);
+    let (early, _) = cold_and_warm(3e-3);
+    assert!(full.safety_rounds > 0, "{full:?}");
+    assert_eq!(
+        (early.iterations, early.safety_rounds),
+        (full.iterations, full.safety_rounds)
+    );
+    assert_eq!(early.trajectory.positions, full.trajectory.positions);
+    assert!(early.collision_free && early.limits.within_limits);
 }
 
 #[test]

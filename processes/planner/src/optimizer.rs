@@ -62,7 +62,7 @@ impl Default for OptimizerConfig {
             max_iterations: 100,
             min_metric_gradient: 1e-10,
             min_cost_decrease: 1e-3,
-            min_relative_decrease: 0.0,
+            min_relative_decrease: 3e-3,
             relative_window: 5,
         }
     }

@@ -95,6 +95,7 @@ fn a_plan_under_a_1_ms_budget_stops_on_the_budget_and_is_valid_or_braking() {
     // A descent that would run for long: no convergence test stops it first.
     config.optimizer.min_cost_decrease = 0.0;
     config.optimizer.min_metric_gradient = 0.0;
+    config.optimizer.min_relative_decrease = 0.0;
     config.optimizer.max_iterations = 100_000;
     let result = plan_from(config, Vector3::new(2.0, 0.0, 0.0));
     assert_eq!(result.stop, StopReason::Budget);
@@ -140,8 +141,14 @@ fn relative_stopping_settings_that_cannot_work_are_refused_naming_the_key() {
     assert!(refused(|c| c.optimizer.relative_window = 0).contains(key));
     assert!(refused(|c| c.optimizer.relative_window = 5000).contains(key));
     let mut on = PlannerConfig::default();
+    assert_eq!(
+        on.optimizer.min_relative_decrease, 3e-3,
+        "the rule is on by default"
+    );
     on.optimizer.min_relative_decrease = 1e-3;
     assert!(on.validate().is_ok());
+    on.optimizer.min_relative_decrease = 0.0;
+    assert!(on.validate().is_ok(), "0 turns the rule off");
 }
 
 /// A cold plan and a warm replan 0.2 s on from it in the benchmark's 40-sphere world, with the

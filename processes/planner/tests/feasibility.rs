@@ -95,6 +95,7 @@ fn a_plan_under_a_1_ms_budget_stops_on_the_budget_and_is_valid_or_braking() {
     // A descent that would run for long: no convergence test stops it first.
     config.optimizer.min_cost_decrease = 0.0;
     config.optimizer.min_metric_gradient = 0.0;
+    config.optimizer.min_relative_decrease = 0.0;
     config.optimizer.max_iterations = 100_000;
     let result = plan_from(config, Vector3::new(2.0, 0.0, 0.0));
     assert_eq!(result.stop, StopReason::Budget);
@@ -140,13 +141,19 @@ fn relative_stopping_settings_that_cannot_work_are_refused_naming_the_key() {
     assert!(refused(|c| c.optimizer.relative_window = 0).contains(key));
     assert!(refused(|c| c.optimizer.relative_window = 5000).contains(key));
     let mut on = PlannerConfig::default();
+    assert_eq!(
+        on.optimizer.min_relative_decrease, 3e-3,
+        "the rule is on by default"
+    );
     on.optimizer.min_relative_decrease = 1e-3;
     assert!(on.validate().is_ok());
+    on.optimizer.min_relative_decrease = 0.0;
+    assert!(on.validate().is_ok(), "0 turns the rule off");
 }
 
-/// A warm replan 0.2 s on in the benchmark's 40-sphere world, with the relative stopping rule
-/// at `relative` (0: off).
-fn warm_replan(relative: f64) -> PlanResult {
+/// A cold plan and a warm replan 0.2 s on from it in the benchmark's 40-sphere world, with the
+/// relative stopping rule at `relative` (0: off).
+fn cold_and_warm(relative: f64) -> (PlanResult, PlanResult) {
     let (forecast, shot, drone) = worlds::scene();
     let mut config = PlannerConfig::default();
     config.optimizer.min_relative_decrease = relative;
@@ -167,7 +174,28 @@ fn warm_replan(relative: f64) -> PlanResult {
         },
         ..request
     };
-    planner.plan(&next, Some(&previous.trajectory)).unwrap()
+    let warm = planner.plan(&next, Some(&previous.trajectory)).unwrap();
+    (previous, warm)
+}
+
+fn warm_replan(relative: f64) -> PlanResult {
+    cold_and_warm(relative).1
+}
+
+#[test]
+fn a_relative_stop_whose_plan_needs_the_safety_pass_plans_as_without_the_rule() {
+    // Without the rule the benchmark world's cold plan needs the safety pass. With it the main
+    // descent stops early, its plan fails the check, and the descent is resumed where it
+    // stopped: the plan is the one without the rule (stopping early had cost a fourth round).
+    let (full, _) = cold_and_warm(0.0);
+    let (early, _) = cold_and_warm(3e-3);
+    assert!(full.safety_rounds > 0, "{full:?}");
+    assert_eq!(
+        (early.iterations, early.safety_rounds),
+        (full.iterations, full.safety_rounds)
+    );
+    assert_eq!(early.trajectory.positions, full.trajectory.positions);
+    assert!(early.collision_free && early.limits.within_limits);
 }
 
 #[test]

@@ -106,6 +106,11 @@ impl SystemConfig {
             .map(|(_, c)| c)
     }
 
+    /// The directory relative paths in this configuration are resolved from: the config file's.
+    pub fn dir(&self) -> &std::path::Path {
+        self.source.parent().unwrap_or(std::path::Path::new("."))
+    }
+
     /// How long a process's loop may stop before it counts as hung (`system.watchdog_ms`).
     pub fn watchdog(&self) -> std::time::Duration {
         let ms = self

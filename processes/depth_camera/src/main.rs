@@ -25,14 +25,13 @@ impl Stage for DepthCamera {
     const SCHEDULE: Schedule = Schedule::Every(Duration::from_millis(10));
 
     fn new(params: DepthCameraParams, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
-        let base = ctx
-            .config()
-            .source
-            .parent()
-            .map(|p| p.to_path_buf())
-            .unwrap_or_default();
-        let source = open_source(&params.source, params.width, params.height, &base)
-            .map_err(StartError::startup)?;
+        let source = open_source(
+            &params.source,
+            params.width,
+            params.height,
+            ctx.config().dir(),
+        )
+        .map_err(StartError::startup)?;
         let publisher = ctx.publish_slices::<DepthFrameHeader>(params.frame_bytes())?;
         tracing::info!(
             source = source.name(),

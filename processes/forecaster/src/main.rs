@@ -49,9 +49,8 @@ impl Stage for ForecasterStage {
                 height_map,
                 above_ground_m,
             } => {
-                let base = config.source.parent().unwrap_or(std::path::Path::new("."));
                 let map = match height_map {
-                    Some(hm) => Some(hm.load(base).map_err(StartError::startup)?),
+                    Some(hm) => Some(hm.load(config.dir()).map_err(StartError::startup)?),
                     None => None,
                 };
                 Some((map, *above_ground_m))

@@ -32,10 +32,7 @@ impl Stage for LocaliserStage {
         let config = ctx.config();
         let (w, h) = (config.frames.width as f64, config.frames.height as f64);
         let terrain = match &params.height_map {
-            Some(spec) => {
-                let base = config.source.parent().unwrap_or(std::path::Path::new("."));
-                Terrain::Map(spec.load(base).map_err(StartError::startup)?)
-            }
+            Some(spec) => Terrain::Map(spec.load(config.dir()).map_err(StartError::startup)?),
             None => Terrain::flat(),
         };
         Ok(Self {

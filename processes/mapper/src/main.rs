@@ -72,13 +72,10 @@ impl Stage for MapperStage {
             .config()
             .map_err(|e| StartError::Config(format!("mapper.params.{}: {}", e.key, e.why)))?;
         let mapper = Mapper::new(config).map_err(|e| StartError::Config(e.to_string()))?;
-        let base = ctx
-            .config()
-            .source
-            .parent()
-            .map(|p| p.to_path_buf())
-            .unwrap_or_default();
-        let output_dir = params.output_dir.as_ref().map(|d| base.join(d));
+        let output_dir = params
+            .output_dir
+            .as_ref()
+            .map(|d| ctx.config().dir().join(d));
         let g = config.grid;
         tracing::info!(dims = ?g.dims, voxel_m = g.voxel_size, "mapping");
         let scans = ctx.subscribe_optional()?;

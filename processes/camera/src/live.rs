@@ -87,11 +87,19 @@ impl LiveSource {
             return Err(SourceError::Open {
                 source_name: name,
                 reason: "GStreamer cannot start it (check it with gst-launch-1.0; it must end in \
-                         appsink and deliver BGR, e.g. '... ! videoconvert ! appsink')"
+                         appsink and deliver BGR, e.g. '... ! videoconvert ! appsink', or for a \
+                         depth camera 16-bit grey, '... ! video/x-raw,format=GRAY16_LE ! appsink')"
                     .into(),
             });
         }
         Ok(Self::new(name, cap, None))
+    }
+
+    /// Asks the back end to hand over the source's own samples (16-bit depth) instead of
+    /// converting them to 8-bit colour (`CAP_PROP_CONVERT_RGB`; back ends that never convert
+    /// ignore it).
+    pub fn keep_native_format(&mut self) {
+        let _ = self.cap.set(videoio::CAP_PROP_CONVERT_RGB, 0.0);
     }
 
     fn new(name: String, cap: VideoCapture, fps: Option<f64>) -> Self {

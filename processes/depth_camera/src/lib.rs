@@ -7,7 +7,7 @@
 //! | kind | source |
 //! |---|---|
 //! | `v4l2` | a V4L2 depth node streaming `Z16 ` or `Y16 ` ([`V4l2Source`], the `v4l` crate) |
-//! | `gstreamer` | a pipeline ending in `appsink` that delivers `GRAY16_LE` ([`GstSource`]) |
+//! | `gstreamer` | a pipeline ending in `appsink` that delivers `GRAY16_LE` ([`GstSource`], the camera's [`LiveSource`]) |
 //! | `png_sequence` | a directory of 16-bit PNGs in name order, paced ([`PngSequence`]) |
 
 pub mod params;
@@ -18,9 +18,9 @@ pub use params::{DepthCameraParams, DepthSourceParams, IntrinsicsParams, MountPa
 pub use png::PngSequence;
 pub use v4l2::V4l2Source;
 
+use camera::{FrameSource, LiveSource};
 use opencv::core::Mat;
 use opencv::prelude::*;
-use opencv::videoio::{self, VideoCapture};
 use shared_types::monotonic_ns;
 
 /// A failure of a depth source, naming the device, pipeline or file.
@@ -106,75 +106,55 @@ pub fn open_source(
     })
 }
 
-/// A GStreamer pipeline through OpenCV's back end, delivering 16-bit single-channel images.
+/// A GStreamer pipeline through the camera's OpenCV source, delivering 16-bit single-channel
+/// images (`GRAY16_LE` reaches OpenCV as `CV_16UC1`, unconverted).
 pub struct GstSource {
-    name: String,
-    cap: VideoCapture,
-    image: Mat,
-    index: u64,
+    live: LiveSource,
 }
 
 impl GstSource {
     pub fn open(pipeline: &str) -> Result<Self, SourceError> {
-        let name = format!("gstreamer pipeline '{pipeline}'");
-        let open_err = |reason: String| SourceError::Open {
-            source_name: name.clone(),
-            reason,
-        };
-        let built: Vec<videoio::VideoCaptureAPIs> = videoio::get_backends()
-            .map(|v| v.iter().collect())
-            .unwrap_or_default();
-        if !built.iter().any(|&b| b as i32 == videoio::CAP_GSTREAMER) {
-            return Err(open_err(
-                "this OpenCV build has no GStreamer support (Debian's has none): use kind = \
-                 \"v4l2\" for a depth camera, or an OpenCV built with GStreamer"
-                    .into(),
-            ));
-        }
-        let mut cap = VideoCapture::from_file(pipeline, videoio::CAP_GSTREAMER)
-            .map_err(|e| open_err(e.to_string()))?;
+        let mut live = LiveSource::gstreamer(pipeline).map_err(SourceError::from)?;
         // Keep the 16-bit samples: no conversion to 8-bit colour.
-        let _ = cap.set(videoio::CAP_PROP_CONVERT_RGB, 0.0);
-        if !cap.is_opened().unwrap_or(false) {
-            return Err(open_err(
-                "GStreamer cannot start it (check it with gst-launch-1.0; it must end in \
-                 'video/x-raw,format=GRAY16_LE ! appsink')"
-                    .into(),
-            ));
-        }
-        Ok(Self {
-            name,
-            cap,
-            image: Mat::default(),
-            index: 0,
-        })
+        live.keep_native_format();
+        Ok(Self { live })
     }
 }
 
 impl DepthSource for GstSource {
     fn name(&self) -> &str {
-        &self.name
+        self.live.name()
     }
     fn due(&mut self, _now_ns: u64) -> bool {
         true
     }
     fn capture(&mut self) -> Result<DepthImage<'_>, SourceError> {
-        let ok = self
-            .cap
-            .read(&mut self.image)
-            .map_err(|e| SourceError::Frame {
-                source_name: self.name.clone(),
-                reason: e.to_string(),
-            })?;
-        if !ok || self.image.empty() {
-            return Err(SourceError::End {
-                source_name: self.name.clone(),
-            });
+        let name = self.live.name().to_string();
+        let c = self.live.capture(monotonic_ns())?;
+        image_of_mat(c.image, &name, c.t_capture_ns, c.source_index)
+    }
+}
+
+/// The camera's source errors, as the depth camera's (a failed read is a failed frame).
+impl From<camera::SourceError> for SourceError {
+    fn from(e: camera::SourceError) -> Self {
+        match e {
+            camera::SourceError::Open {
+                source_name,
+                reason,
+            } => Self::Open {
+                source_name,
+                reason,
+            },
+            camera::SourceError::Read {
+                source_name,
+                reason,
+            } => Self::Frame {
+                source_name,
+                reason: format!("read failed: {reason}"),
+            },
+            camera::SourceError::End { source_name } => Self::End { source_name },
         }
-        let t_capture_ns = monotonic_ns();
-        let index = self.index;
-        self.index += 1;
-        image_of_mat(&self.image, &self.name, t_capture_ns, index)
     }
 }
 

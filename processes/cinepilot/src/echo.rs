@@ -8,6 +8,7 @@ use iceoryx2::prelude::SignalHandlingMode;
 use recorder::json::{depth_frame_header_json, frame_header_json};
 use recorder::tap::{pump, Flow, Taken, Tap};
 use rt_config::SystemConfig;
+use shared_types::SliceHeader;
 use std::cell::Cell;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -37,25 +38,20 @@ fn line(t: &Taken<'_>, json: bool) -> String {
                 m.debug_text()
             )
         }
-        (Taken::Frame(f), false) => {
-            let s = f.header().stamp;
-            format!(
-                "frames seq={} t_origin_ns={} {:?}",
-                s.seq,
-                s.t_origin_ns,
-                f.header()
-            )
-        }
-        (Taken::DepthFrame(f), false) => {
-            let s = f.header().stamp;
-            format!(
-                "depth_frames seq={} t_origin_ns={} {:?}",
-                s.seq,
-                s.t_origin_ns,
-                f.header()
-            )
-        }
+        (Taken::Frame(f), false) => slice_line(f.header()),
+        (Taken::DepthFrame(f), false) => slice_line(f.header()),
     }
+}
+
+/// A frame's or a depth frame's line: its topic, stamp and header.
+fn slice_line<H: SliceHeader>(h: &H) -> String {
+    let s = h.stamp();
+    format!(
+        "{} seq={} t_origin_ns={} {h:?}",
+        H::TOPIC.name,
+        s.seq,
+        s.t_origin_ns
+    )
 }
 
 pub fn run(cfg: &SystemConfig, topic: &str, o: &EchoOptions) -> Result<ExitCode, String> {

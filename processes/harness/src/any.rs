@@ -30,6 +30,29 @@ fn bytes_of<T: Copy>(v: &T) -> &[u8] {
     unsafe { core::slice::from_raw_parts((v as *const T).cast::<u8>(), core::mem::size_of::<T>()) }
 }
 
+/// Hands every queued valid slice of `fs` to `f` (the checksum is over its bytes, the text is
+/// its header).
+fn take_slices<H: SliceHeader>(
+    fs: &SliceSubscriber<H>,
+    topic: &'static str,
+    with_text: bool,
+    f: &mut impl FnMut(Received),
+) {
+    while let Some(frame) = fs.take_latest() {
+        f(Received {
+            topic,
+            stamp: *frame.header().stamp(),
+            t_rx_ns: monotonic_ns(),
+            checksum: fnv1a(frame.pixels()),
+            text: if with_text {
+                format!("{:?}", frame.header())
+            } else {
+                String::new()
+            },
+        });
+    }
+}
+
 /// Generates [`AnySubscriber`] from the topic table: frames and depth frames (the first two
 /// rows) get zero-copy slice subscribers, every other row a typed [`Subscriber`] of its message.
 macro_rules! any_subscriber {
@@ -72,28 +95,8 @@ macro_rules! any_subscriber {
             pub fn take_all(&self, with_text: bool, mut f: impl FnMut(Received)) {
                 let topic = self.waitable().topic();
                 match self {
-                    Self::Frames(fs) => {
-                        while let Some(frame) = fs.take_latest() {
-                            f(Received {
-                                topic,
-                                stamp: frame.header().stamp,
-                                t_rx_ns: monotonic_ns(),
-                                checksum: fnv1a(frame.pixels()),
-                                text: if with_text { format!("{:?}", frame.header()) } else { String::new() },
-                            });
-                        }
-                    }
-                    Self::DepthFrames(fs) => {
-                        while let Some(frame) = fs.take_latest() {
-                            f(Received {
-                                topic,
-                                stamp: frame.header().stamp,
-                                t_rx_ns: monotonic_ns(),
-                                checksum: fnv1a(frame.pixels()),
-                                text: if with_text { format!("{:?}", frame.header()) } else { String::new() },
-                            });
-                        }
-                    }
+                    Self::Frames(fs) => take_slices(fs, topic, with_text, &mut f),
+                    Self::DepthFrames(fs) => take_slices(fs, topic, with_text, &mut f),
                     $(Self::$ty(s) => {
                         s.take_each(|m| {
                             f(Received {

@@ -60,7 +60,9 @@ pub fn markdown(outcome: &Table1Outcome) -> String {
          η {eta}, at most {iters} iterations; {points} points at {dt} s; safety pass when a \
          plan comes within {margin} m of touching the map: the obstacle weight of its points \
          that do ×{factor}, up to \
-         {rounds} rounds of {round_iters} iterations. A plan the planner reports as colliding \
+         {rounds} rounds of {round_iters} iterations; visibility pass where a plan's sight line \
+         to the actor enters the map: the occlusion weight of those points ×{factor}, up to \
+         {vis_rounds} rounds. A plan the planner reports as colliding \
          with its map is refused (receding mode holds position, as the planner process does).\n\n\
          {mode_note}\n\n\
          {table}\n## The paper's Table 1\n\n{PAPER_TABLE}",
@@ -77,6 +79,7 @@ pub fn markdown(outcome: &Table1Outcome) -> String {
         ec = p.occlusion_epsilon_m,
         eta = p.optimizer.eta,
         iters = p.optimizer.max_iterations,
+        vis_rounds = p.safety.visibility_rounds,
         points = p.points,
         dt = p.dt_s,
         margin = p.safety.margin_m,

@@ -143,6 +143,7 @@ fn costs(c: &mut Criterion) {
         actor: &plan.actor_path,
         samples: config.occlusion_samples,
         speed,
+        point_weights: None,
     };
     let shot_cost = ShotCost {
         ideal: &plan.ideal_path,

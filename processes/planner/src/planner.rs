@@ -31,7 +31,7 @@ use crate::cost::obstacle::ObstacleCost;
 use crate::cost::occlusion::OcclusionCost;
 use crate::cost::shot::ShotCost;
 use crate::cost::smooth::SmoothCost;
-use crate::cost::SpeedWeight;
+use crate::cost::{point, SpeedWeight};
 use crate::error::PlanError;
 use crate::feasible;
 use crate::optimizer::{
@@ -42,6 +42,7 @@ pub use crate::safety::SafetyConfig;
 use crate::safety::{path_clearance, raise_weights_near_the_map};
 use crate::sdf::SignedDistanceMap;
 use crate::shot::{ideal_path, Shot};
+use crate::sight::line_of_sight_is_clear;
 use crate::trajectory::{LimitCheck, TimedTrajectory};
 
 /// `J_lim` starts at this fraction of the vehicle's limits, so the descent's plans keep a
@@ -132,6 +133,9 @@ pub struct PlanResult {
     pub collision_free: bool,
     /// Rounds of the safety pass that ran (0: the descent's plan kept its clearance margin).
     pub safety_rounds: usize,
+    /// Rounds of the visibility pass that ran (0: the plan saw the actor throughout, or the
+    /// occlusion cost is off).
+    pub visibility_rounds: usize,
     /// `Some`: no plan was both collision-free and within the limits, and `trajectory` is a
     /// braking trajectory from the drone's state ([`crate::feasible::braking`]); this is the
     /// last plan tried and what was wrong with it. It must not be kept as the next warm start.
@@ -160,6 +164,14 @@ pub struct Planner {
     checked: TimedTrajectory,
     /// The safety pass's multipliers of each point's obstacle term.
     point_weights: Vec<f64>,
+    /// The visibility pass's multipliers of each point's occlusion term, and which points of
+    /// the plan it last checked do not see the actor.
+    occlusion_weights: Vec<f64>,
+    hidden: Vec<bool>,
+    /// Times of the points a visibility round could not bring into view, and when that was
+    /// (see [`UNSEEN_MEMORY_S`]).
+    unseen: Vec<f64>,
+    unseen_at: f64,
     last_heading: f64,
     /// Where the actor stood when its heading was last held (None: it is moving).
     held_at: Option<Vector3<f64>>,
@@ -222,6 +234,7 @@ impl Planner {
         (config, map, actor, ideal): ObjectiveParts<'a>,
         start_velocity: Vector3<f64>,
         point_weights: Option<&'a [f64]>,
+        occlusion_weights: Option<&'a [f64]>,
         limit_factor: f64,
     ) -> Objective<'a> {
         let speed = SpeedWeight {
@@ -246,6 +259,7 @@ impl Planner {
                 actor,
                 samples: config.occlusion_samples,
                 speed,
+                point_weights: occlusion_weights,
             },
             shot: ShotCost { ideal },
             limits: LimitCost {
@@ -286,6 +300,10 @@ impl Planner {
             best: vec![0.0; 3 * n],
             checked: TimedTrajectory::from_positions(0.0, config.dt_s, vec![Vector3::zeros(); n]),
             point_weights: vec![1.0; n],
+            occlusion_weights: vec![1.0; n],
+            hidden: vec![false; n],
+            unseen: Vec::with_capacity(n),
+            unseen_at: f64::NEG_INFINITY,
             last_heading: 0.0,
             held_at: None,
         })
@@ -391,7 +409,7 @@ impl Planner {
 
         let v0 = request.drone.velocity;
         let parts = (&self.config, &*self.map, &self.actor[..], &self.ideal[..]);
-        let objective = Self::objective(parts, v0, None, 1.0);
+        let objective = Self::objective(parts, v0, None, None, 1.0);
         // The descent starts from this evaluation (its gradient included) instead of its own.
         let initial_costs = objective.evaluate(&self.xi, start_gradient(&mut self.buffers));
         let deadline = Some(started + Duration::from_secs_f64(self.config.budget_ms * 1e-3));
@@ -497,7 +515,8 @@ impl Planner {
             if !within {
                 limit_factor *= safety.weight_factor;
             }
-            let objective = Self::objective(parts, v0, Some(&self.point_weights), limit_factor);
+            let objective =
+                Self::objective(parts, v0, Some(&self.point_weights), None, limit_factor);
             let outcome = covariant_descent(
                 &mut self.xi,
                 &self.metric,
@@ -508,6 +527,105 @@ impl Planner {
             );
             iterations += outcome.iterations;
             stop = outcome.stop;
+        }
+
+        // Visibility pass: where the best plan loses sight of the actor, raise those points'
+        // occlusion weight and descend again from it. A result replaces the plan only if it is
+        // within the limits, keeps the clearance margin and hides the actor at fewer points, so
+        // the pass never trades safety (or the margin) for the view; a round that does not
+        // ends it.
+        let mut visibility_rounds = 0;
+        if best.is_some() && self.config.costs.occlusion && safety.visibility_rounds > 0 {
+            let actor_radius = self.config.actor_radius_m;
+            let mut hidden = hidden_points(
+                &self.map,
+                &self.best,
+                &self.actor,
+                actor_radius,
+                &mut self.hidden,
+            );
+            self.occlusion_weights.fill(1.0);
+            self.xi.copy_from_slice(&self.best);
+            // Replans of a plan whose hidden points a round just failed to bring into view do
+            // not retry those same points (at 5 Hz that would spend a round on every replan);
+            // a cold plan, a new hidden point or the memory's expiry tries again.
+            let remembered = warm_start.is_some()
+                && request.t0 - self.unseen_at < UNSEEN_MEMORY_S
+                && (0..n).filter(|&i| self.hidden[i]).all(|i| {
+                    let t = request.t0 + i as f64 * dt;
+                    self.unseen.iter().any(|&u| (u - t).abs() <= 0.5 * dt)
+                });
+            if remembered {
+                hidden = 0;
+            }
+            while hidden > 0 && visibility_rounds < safety.visibility_rounds {
+                if stop == StopReason::Budget || deadline.is_some_and(|d| Instant::now() >= d) {
+                    stop = StopReason::Budget;
+                    break;
+                }
+                visibility_rounds += 1;
+                for (w, &h) in self.occlusion_weights.iter_mut().zip(&self.hidden) {
+                    if h {
+                        *w *= safety.weight_factor;
+                    }
+                }
+                let weighted = Self::objective(
+                    parts,
+                    v0,
+                    Some(&self.point_weights),
+                    Some(&self.occlusion_weights),
+                    limit_factor,
+                );
+                let outcome = covariant_descent(
+                    &mut self.xi,
+                    &self.metric,
+                    &round,
+                    deadline,
+                    &mut self.buffers,
+                    &mut |xi, grad| weighted.evaluate(xi, grad).total,
+                );
+                iterations += outcome.iterations;
+                if outcome.stop == StopReason::Budget {
+                    stop = StopReason::Budget;
+                }
+                let limits = &self.config.limits;
+                feasible::project(&self.xi, v0, dt, limits, &mut self.candidate);
+                let clearance = path_clearance(&self.map, &self.candidate);
+                self.checked
+                    .set_from_start(request.t0, dt, v0, &self.candidate);
+                let within = self.checked.check_limits(limits).within_limits;
+                let now_hidden = hidden_points(
+                    &self.map,
+                    &self.candidate,
+                    &self.actor,
+                    actor_radius,
+                    &mut self.hidden,
+                );
+                let clear = clearance >= needed || !self.config.costs.obstacle;
+                if !(clear && within && now_hidden < hidden) {
+                    // No progress: a sight line this round could not clear will not clear with
+                    // the weight raised again. The best plan's hidden points are remembered.
+                    hidden_points(
+                        &self.map,
+                        &self.best,
+                        &self.actor,
+                        actor_radius,
+                        &mut self.hidden,
+                    );
+                    self.unseen.clear();
+                    self.unseen.extend(
+                        (0..n)
+                            .filter(|&i| self.hidden[i])
+                            .map(|i| request.t0 + i as f64 * dt),
+                    );
+                    self.unseen_at = request.t0;
+                    break;
+                }
+                best = Some(objective.evaluate(&self.candidate, &mut self.scratch_grad));
+                self.best.copy_from_slice(&self.candidate);
+                hidden = now_hidden;
+                self.xi.copy_from_slice(&self.candidate);
+            }
         }
 
         let (trajectory, braking) = if best.is_some() {
@@ -558,6 +676,7 @@ impl Planner {
             min_clearance_m: clearance,
             collision_free: clearance >= allowed,
             safety_rounds,
+            visibility_rounds,
             braking,
             compute_time_s: started.elapsed().as_secs_f64(),
         })
@@ -592,6 +711,26 @@ impl Planner {
             self.xi[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
         }
     }
+}
+
+/// How long, s, replans skip the visibility pass for points a round failed to bring into view.
+const UNSEEN_MEMORY_S: f64 = 1.0;
+
+/// Marks in `hidden` the points of `xi` (after the pinned start) whose line of sight to the
+/// actor enters the map, and counts them.
+fn hidden_points(
+    map: &SignedDistanceMap,
+    xi: &[f64],
+    actor: &[Vector3<f64>],
+    actor_radius_m: f64,
+    hidden: &mut [bool],
+) -> usize {
+    let mut count = 0;
+    for (i, (h, a)) in hidden.iter_mut().zip(actor).enumerate() {
+        *h = i > 0 && !line_of_sight_is_clear(map, &point(xi, i), a, actor_radius_m);
+        count += usize::from(*h);
+    }
+    count
 }
 
 /// Whether `previous` can warm-start a plan at `t0`: it must have begun by then and not yet

@@ -32,6 +32,12 @@ pub struct SafetyConfig {
     pub weight_factor: f64,
     /// Descent iterations per round at most.
     pub iterations: usize,
+    /// Rounds of the visibility pass at most (0: none). Where the best plan's sight line to the
+    /// actor enters the map, the occlusion weight of those points is multiplied by
+    /// `weight_factor` and the descent resumed for at most `iterations` steps; the result
+    /// replaces the plan only if it is valid, keeps the clearance margin and hides the actor at
+    /// fewer points.
+    pub visibility_rounds: usize,
 }
 
 impl Default for SafetyConfig {
@@ -41,6 +47,7 @@ impl Default for SafetyConfig {
             rounds: 8,
             weight_factor: 4.0,
             iterations: 25,
+            visibility_rounds: 3,
         }
     }
 }

@@ -32,6 +32,9 @@ pub struct OcclusionCost<'a> {
     /// Quadrature samples `K` along each camera-to-actor segment.
     pub samples: usize,
     pub speed: SpeedWeight,
+    /// Multipliers of each point's term (length `n`), raised by the planner's visibility pass
+    /// where the plan loses sight of the actor; `None`: all 1.
+    pub point_weights: Option<&'a [f64]>,
 }
 
 impl OcclusionCost<'_> {
@@ -140,10 +143,11 @@ impl OcclusionCost<'_> {
                 continue;
             }
             let (s, v) = self.speed.at(xi, i, n);
-            let area = len * mean_c;
+            let b = self.point_weights.map_or(1.0, |w| w[i]);
+            let area = b * len * mean_c;
             value += norm * s * area;
             // d(|L| mean_c)/dq = |L| d(mean_c)/dq - L̂ mean_c.
-            let grad_area = grad_mean * len - l * (mean_c / len);
+            let grad_area = (grad_mean * len - l * (mean_c / len)) * b;
             add_point(grad, i, &(grad_area * (weight * norm * s)));
             self.speed
                 .add_gradient(grad, i, n, s, &v, weight * norm * area);
@@ -161,6 +165,8 @@ mod tests {
     #[test]
     fn occlusion_gradient_matches_finite_differences_in_a_cluttered_map() {
         let map = cluttered_map();
+        // Seeds 2 and 3 weight their points unevenly, as the planner's visibility pass does.
+        let weights: Vec<f64> = (0..20).map(|i| 1.0 + (i % 5) as f64 * 3.0).collect();
         for seed in 0..4 {
             let (xi, actor) = random_trajectory(seed + 10, 20);
             let c = OcclusionCost {
@@ -172,6 +178,7 @@ mod tests {
                     dt: 0.1,
                     floor: 0.5,
                 },
+                point_weights: (seed >= 2).then_some(&weights[..]),
             };
             let (value, err) = check_gradient(&|x, w, g| c.add_value_and_gradient(x, w, g), &xi);
             assert!(value > 0.0, "trajectory {seed} is never occluded");
@@ -239,6 +246,7 @@ mod tests {
             actor: &a,
             samples: 400,
             speed: SpeedWeight { dt, floor: 0.0 },
+            point_weights: None,
         };
         let mut g = vec![0.0; xi.len()];
         cost.add_value_and_gradient(&xi, 1.0, &mut g);

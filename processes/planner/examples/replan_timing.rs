@@ -6,7 +6,8 @@
 //! (the same world, scene and warm start as `benches/planner.rs`) and prints the median, p99,
 //! p99.9 and maximum. Part 2 plans once cold and once warm in each of `WORLDS` (default 50)
 //! random 40-sphere worlds and prints each plan's iterations, final cost and a hash of its
-//! positions' bits, then the sums: two builds that print the same lines plan the same.
+//! positions' bits, then the sums: two builds that print the same lines plan the same; and the
+//! percentiles of the plan time across those worlds (each world's the median of 5 repeats).
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -93,13 +94,34 @@ fn main() {
     }
 
     let (mut iterations, mut cost, mut hash) = (0, 0.0, 0u64);
+    let (mut cold_us, mut warm_us) = (Vec::new(), Vec::new());
+    // Each world's plan time is the median of a few repeats, so that the percentiles across
+    // worlds are the worlds' spread and not the machine's noise.
+    let median_of = |f: &mut dyn FnMut() -> f64| {
+        let mut t: Vec<f64> = (0..5).map(|_| f()).collect();
+        t.sort_by(f64::total_cmp);
+        t[2]
+    };
     for seed in 0..worlds as u64 {
         let map = sphere_world(40, 1000 + seed, drone.position);
-        let mut planner = Planner::new(map, PlannerConfig::default()).unwrap();
+        let mut planner = Planner::new(map.clone(), PlannerConfig::default()).unwrap();
         let cold = planner.plan(&request, None).unwrap();
         let warm = planner
             .plan(&warm_request(&cold), Some(&cold.trajectory))
             .unwrap();
+        let next = warm_request(&cold);
+        cold_us.push(median_of(&mut || {
+            // A fresh planner, as a cold start has (no memory of earlier plans).
+            let mut p = Planner::new(map.clone(), PlannerConfig::default()).unwrap();
+            let t = Instant::now();
+            std::hint::black_box(p.plan(&request, None).unwrap());
+            t.elapsed().as_secs_f64() * 1e6
+        }));
+        warm_us.push(median_of(&mut || {
+            let t = Instant::now();
+            std::hint::black_box(planner.plan(&next, Some(&cold.trajectory)).unwrap());
+            t.elapsed().as_secs_f64() * 1e6
+        }));
         for (kind, plan) in [("cold", &cold), ("warm", &warm)] {
             println!(
                 "world {seed:3} {kind}: iterations {:3} safety {} cost {:.12e} braking {} hash {:016x}",
@@ -115,4 +137,6 @@ fn main() {
         }
     }
     println!("total: iterations {iterations} cost {cost:.12e} hash {hash:016x}");
+    percentiles("cold/worlds", cold_us);
+    percentiles("warm/worlds", warm_us);
 }

@@ -513,10 +513,14 @@ pub(crate) struct LookupBatch {
     pub which: [usize; LOOKUP_BATCH],
     pub distance: [f64; LOOKUP_BATCH],
     pub gradient: [[f64; LOOKUP_BATCH]; 3],
-    /// Scratch: cell indices and offsets per axis, and corner values per corner.
+    /// Scratch: cell indices and offsets per axis, the kept points' offsets, and corner values
+    /// per corner (in the batch, so that no lookup zeroes arrays of its own).
     cell: [[usize; LOOKUP_BATCH]; 3],
     offset: [[f64; LOOKUP_BATCH]; 3],
+    near_offset: [[f64; LOOKUP_BATCH]; 3],
     corner: [[f64; LOOKUP_BATCH]; 8],
+    /// Scratch for the caller: per-point values computed from the lookup's results.
+    pub scratch: [[f64; LOOKUP_BATCH]; 4],
 }
 
 impl Default for LookupBatch {
@@ -532,7 +536,9 @@ impl Default for LookupBatch {
             gradient: [[0.0; LOOKUP_BATCH]; 3],
             cell: [[0; LOOKUP_BATCH]; 3],
             offset: [[0.0; LOOKUP_BATCH]; 3],
+            near_offset: [[0.0; LOOKUP_BATCH]; 3],
             corner: [[0.0; LOOKUP_BATCH]; 8],
+            scratch: [[0.0; LOOKUP_BATCH]; 4],
         }
     }
 }
@@ -572,7 +578,7 @@ impl SignedDistanceMap {
         batch.near = near;
         // Gather the kept points' corners and offsets, then interpolate them all at once.
         let (sy, sz) = (g.dims[0], g.dims[0] * g.dims[1]);
-        let mut offset = [[0.0; LOOKUP_BATCH]; 3];
+        let offset = &mut batch.near_offset;
         for n in 0..near {
             let m = batch.which[n];
             let [i, j, k] = [0, 1, 2].map(|a| batch.cell[a][m]);
@@ -585,7 +591,7 @@ impl SignedDistanceMap {
             }
         }
         let [c000, c100, c010, c110, c001, c101, c011, c111] = &batch.corner;
-        let [fxs, fys, fzs] = &offset;
+        let [fxs, fys, fzs] = &batch.near_offset;
         let [gx, gy, gz] = &mut batch.gradient;
         for n in 0..near {
             let (fx, fy, fz) = (fxs[n], fys[n], fzs[n]);

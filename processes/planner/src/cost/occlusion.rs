@@ -99,7 +99,6 @@ impl OcclusionCost<'_> {
         let l = a - q;
         let inv_k = 1.0 / self.samples as f64;
         let (mut sum, mut grad) = (0.0, Vector3::zeros());
-        let mut penalty = [[0.0; LOOKUP_BATCH]; 4];
         for first in (0..self.samples).step_by(LOOKUP_BATCH) {
             let len = (self.samples - first).min(LOOKUP_BATCH);
             for m in 0..len {
@@ -111,7 +110,7 @@ impl OcclusionCost<'_> {
             batch.len = len;
             map.lookup_batch_below_inside(batch, eps);
             let near = batch.near;
-            let [c_out, gx_out, gy_out, gz_out] = &mut penalty;
+            let [c_out, gx_out, gy_out, gz_out] = &mut batch.scratch;
             for n in 0..near {
                 let tau = ((first + batch.which[n]) as f64 + 0.5) * inv_k;
                 let (c, dc) = chomp_penalty_select(batch.distance[n], eps);

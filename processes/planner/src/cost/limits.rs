@@ -66,7 +66,13 @@ impl LimitCost {
                 acc + self.point_or_virtual(xi, first + k as isize) * *c
             })
             * scale;
-        let norm = r.norm();
+        // Most residuals are well within their limit: decide that on the square, without the
+        // square root.
+        let squared = r.norm_squared();
+        if squared <= limit * limit {
+            return 0.0;
+        }
+        let norm = squared.sqrt();
         let excess = norm / limit - 1.0;
         if excess <= 0.0 {
             return 0.0;

@@ -3,13 +3,12 @@
 //! occlusion and shot terms pushed the plan 0.34 m into the drone's body, where CHOMP's bounded
 //! pull out of the obstacle could not win.
 
-use std::sync::Arc;
+mod support;
 
-use cinepilot_eval::flight::{single_plan, Flight, Scene};
-use cinepilot_eval::{
-    evaluation_planner_config, exact_world, metrics, world, CostSetting, Table1Options,
-};
+use cinepilot_eval::flight::Flight;
+use cinepilot_eval::{evaluation_planner_config, exact_world, metrics, world, Table1Options};
 use cinepilot_planner::PlannerConfig;
+use support::fly_table_world;
 
 /// The evaluation's planner with the obstacle weight of the table that collided.
 fn weight_50() -> PlannerConfig {
@@ -19,22 +18,7 @@ fn weight_50() -> PlannerConfig {
 }
 
 fn fly_world_79(planner: &PlannerConfig) -> (Flight, metrics::PathMetrics) {
-    let options = Table1Options::default();
-    let shot = world::table1_shot();
-    let framing = planner.framing;
-    let w = world::generate(options.seed, 40, 79, 10.0, &shot, &framing).unwrap();
-    let scene = Scene {
-        world: &w,
-        map: Arc::new(
-            w.distance_map(options.voxel_size_m, options.truncation_m)
-                .unwrap(),
-        ),
-        shot: &shot,
-        framing: &framing,
-    };
-    let flight = single_plan(&scene, CostSetting::OcclusionAndObstacle, planner).unwrap();
-    let m = metrics::score(&exact_world(&w), &flight.samples, options.drone_radius_m);
-    (flight, m)
+    fly_table_world(40, 79, planner)
 }
 
 #[test]

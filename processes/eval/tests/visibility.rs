@@ -3,31 +3,16 @@
 //! drone and actor for almost three seconds of the ten (72 % visible), a local minimum of
 //! `J_occ` its gradient does not leave; with the pass the actor is in view throughout.
 
-use std::sync::Arc;
+mod support;
 
-use cinepilot_eval::flight::{single_plan, Scene};
-use cinepilot_eval::{
-    evaluation_planner_config, exact_world, metrics, world, CostSetting, Table1Options,
-};
+use cinepilot_eval::{evaluation_planner_config, metrics};
 use cinepilot_planner::PlannerConfig;
+use support::fly_table_world;
 
 fn fly_world_84(planner: &PlannerConfig) -> metrics::PathMetrics {
-    let options = Table1Options::default();
-    let shot = world::table1_shot();
-    let framing = planner.framing;
-    let w = world::generate(options.seed, 20, 84, 10.0, &shot, &framing).unwrap();
-    let scene = Scene {
-        world: &w,
-        map: Arc::new(
-            w.distance_map(options.voxel_size_m, options.truncation_m)
-                .unwrap(),
-        ),
-        shot: &shot,
-        framing: &framing,
-    };
-    let flight = single_plan(&scene, CostSetting::OcclusionAndObstacle, planner).unwrap();
+    let (flight, m) = fly_table_world(20, 84, planner);
     assert_eq!(flight.refused_plans, 0);
-    metrics::score(&exact_world(&w), &flight.samples, options.drone_radius_m)
+    m
 }
 
 #[test]

@@ -43,7 +43,7 @@ use crate::safety::{path_clearance, raise_weights_near_the_map};
 use crate::sdf::SignedDistanceMap;
 use crate::shot::{ideal_path, Shot};
 use crate::sight::line_of_sight_is_clear;
-use crate::trajectory::{LimitCheck, TimedTrajectory};
+use crate::trajectory::{DynamicLimits, LimitCheck, TimedTrajectory};
 
 /// `J_lim` starts at this fraction of the vehicle's limits, so the descent's plans keep a
 /// little inside them and the projection has little to change.
@@ -164,10 +164,11 @@ pub struct Planner {
     checked: TimedTrajectory,
     /// The safety pass's multipliers of each point's obstacle term.
     point_weights: Vec<f64>,
-    /// The visibility pass's multipliers of each point's occlusion term, and which points of
-    /// the plan it last checked do not see the actor.
+    /// The visibility pass's multipliers of each point's occlusion term, which points of the
+    /// best plan do not see the actor, and which of a round's plan do not.
     occlusion_weights: Vec<f64>,
     hidden: Vec<bool>,
+    candidate_hidden: Vec<bool>,
     /// Times of the points a visibility round could not bring into view, and when that was
     /// (see [`UNSEEN_MEMORY_S`]).
     unseen: Vec<f64>,
@@ -302,6 +303,7 @@ impl Planner {
             point_weights: vec![1.0; n],
             occlusion_weights: vec![1.0; n],
             hidden: vec![false; n],
+            candidate_hidden: vec![false; n],
             unseen: Vec::with_capacity(n),
             unseen_at: f64::NEG_INFINITY,
             last_heading: 0.0,
@@ -453,12 +455,14 @@ impl Planner {
         let (mut safety_rounds, mut limit_factor) = (0, 1.0);
         self.point_weights.fill(1.0);
         loop {
-            let limits = &self.config.limits;
-            feasible::project(&self.xi, v0, dt, limits, &mut self.candidate);
-            let clearance = path_clearance(&self.map, &self.candidate);
-            self.checked
-                .set_from_start(request.t0, dt, v0, &self.candidate);
-            let check = self.checked.check_limits(limits);
+            let (clearance, check) = project_and_check(
+                &self.map,
+                &self.config.limits,
+                (request.t0, dt, v0),
+                &self.xi,
+                &mut self.candidate,
+                &mut self.checked,
+            );
             let within = check.within_limits;
             if clearance >= allowed && within {
                 let costs = objective.evaluate(&self.candidate, &mut self.scratch_grad);
@@ -555,10 +559,10 @@ impl Planner {
                     let t = request.t0 + i as f64 * dt;
                     self.unseen.iter().any(|&u| (u - t).abs() <= 0.5 * dt)
                 });
-            if remembered {
-                hidden = 0;
-            }
-            while hidden > 0 && visibility_rounds < safety.visibility_rounds {
+            // `self.hidden` marks the best plan's hidden points throughout: the descent always
+            // continues from the best plan, and a round's plan is checked into
+            // `candidate_hidden`, swapped in when it replaces the best.
+            while !remembered && hidden > 0 && visibility_rounds < safety.visibility_rounds {
                 if stop == StopReason::Budget || deadline.is_some_and(|d| Instant::now() >= d) {
                     stop = StopReason::Budget;
                     break;
@@ -588,30 +592,25 @@ impl Planner {
                 if outcome.stop == StopReason::Budget {
                     stop = StopReason::Budget;
                 }
-                let limits = &self.config.limits;
-                feasible::project(&self.xi, v0, dt, limits, &mut self.candidate);
-                let clearance = path_clearance(&self.map, &self.candidate);
-                self.checked
-                    .set_from_start(request.t0, dt, v0, &self.candidate);
-                let within = self.checked.check_limits(limits).within_limits;
+                let (clearance, check) = project_and_check(
+                    &self.map,
+                    &self.config.limits,
+                    (request.t0, dt, v0),
+                    &self.xi,
+                    &mut self.candidate,
+                    &mut self.checked,
+                );
                 let now_hidden = hidden_points(
                     &self.map,
                     &self.candidate,
                     &self.actor,
                     actor_radius,
-                    &mut self.hidden,
+                    &mut self.candidate_hidden,
                 );
                 let clear = clearance >= needed || !self.config.costs.obstacle;
-                if !(clear && within && now_hidden < hidden) {
+                if !(clear && check.within_limits && now_hidden < hidden) {
                     // No progress: a sight line this round could not clear will not clear with
                     // the weight raised again. The best plan's hidden points are remembered.
-                    hidden_points(
-                        &self.map,
-                        &self.best,
-                        &self.actor,
-                        actor_radius,
-                        &mut self.hidden,
-                    );
                     self.unseen.clear();
                     self.unseen.extend(
                         (0..n)
@@ -623,6 +622,7 @@ impl Planner {
                 }
                 best = Some(objective.evaluate(&self.candidate, &mut self.scratch_grad));
                 self.best.copy_from_slice(&self.candidate);
+                std::mem::swap(&mut self.hidden, &mut self.candidate_hidden);
                 hidden = now_hidden;
                 self.xi.copy_from_slice(&self.candidate);
             }
@@ -711,6 +711,23 @@ impl Planner {
             self.xi[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
         }
     }
+}
+
+/// Projects the descent's iterate `xi` within `limits` into `candidate` (from the drone's
+/// state: start time, spacing and velocity), differentiates it into `checked`, and returns its
+/// clearance from the map and its limit check.
+fn project_and_check(
+    map: &SignedDistanceMap,
+    limits: &DynamicLimits,
+    (t0, dt, v0): (f64, f64, Vector3<f64>),
+    xi: &[f64],
+    candidate: &mut [f64],
+    checked: &mut TimedTrajectory,
+) -> (f64, LimitCheck) {
+    feasible::project(xi, v0, dt, limits, candidate);
+    let clearance = path_clearance(map, candidate);
+    checked.set_from_start(t0, dt, v0, candidate);
+    (clearance, checked.check_limits(limits))
 }
 
 /// How long, s, replans skip the visibility pass for points a round failed to bring into view.

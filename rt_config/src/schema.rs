@@ -64,26 +64,26 @@ system_config! {
     depth_camera: toml::Table,
     /// The latency probe: subscribes to its inputs and records what arrives.
     probe: ProbeParams,
-    /// The detector's params are typed by `cinepilot_detector` (model, thresholds, classes).
+    /// The detector's params are typed by `detector` (model, thresholds, classes).
     detector: toml::Table,
-    /// The tracker + gimbal PD's params are typed by `cinepilot_tracker`.
+    /// The tracker + gimbal PD's params are typed by `tracker`.
     tracker: toml::Table,
     /// The forecaster's params are its library's `ForecasterConfig`, typed by the process (see
     /// [`SystemConfig::params`]): this crate does not depend on the algorithm crates.
     forecaster: toml::Table,
-    /// The vision localiser's params are `cinepilot_localiser::LocaliserParams`: the actor's
+    /// The vision localiser's params are `localiser::LocaliserParams`: the actor's
     /// ground point from the tracker's box, for the forecaster.
     localiser: toml::Table,
     /// The online mapper's params are `mapper::params::MapperParams`: the range sensor's sweeps
     /// integrated into the distance fields the planner flies in (`cinepilot sim --unknown-map`).
     mapper: toml::Table,
-    /// The director publishes the shot to film (`cinepilot_director::DirectorParams`).
+    /// The director publishes the shot to film (`director::DirectorParams`).
     director: toml::Table,
-    /// The planner's params are `cinepilot_planner::params::PlannerParams`.
+    /// The planner's params are `planner::params::PlannerParams`.
     planner: toml::Table,
     /// The autopilot link's params are `autopilot::AutopilotParams`.
     autopilot: toml::Table,
-    /// The simulator's params are `cinepilot_sim::params::SimParams`.
+    /// The simulator's params are `sim::params::SimParams`.
     sim: toml::Table,
 }
 

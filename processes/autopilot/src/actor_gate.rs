@@ -13,7 +13,7 @@
 //! other are a rival track; after `reanchor_after` of them in a row, with no accepted fix in
 //! between, the gate re-anchors on the rival. A live real track resets the run each time.
 
-use mav_conventions::fields::boot_ms_after;
+use mavlink_conventions::fields::boot_ms_after;
 use shared_types::ActorFix;
 use world::geodetic::{Geodetic, LocalFrame};
 

@@ -18,9 +18,9 @@
 
 use std::net::SocketAddr;
 
-use mav_conventions::signing::{Refusal, Verdict, Verifier};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MAVLinkMessageRaw, MavHeader, Message};
+use mavlink_conventions::signing::{Refusal, Verdict, Verifier};
 use tracing::{info, warn};
 
 /// Frames refused or absorbed by the gate, by reason.
@@ -132,7 +132,7 @@ impl Gate {
     ) {
         self.counters.datagrams += 1;
         let mut frames = 0;
-        for raw in mav_conventions::signing::frames::<MavMessage>(bytes) {
+        for raw in mavlink_conventions::signing::frames::<MavMessage>(bytes) {
             frames += 1;
             if let Some((h, m)) = self.frame(now_ns, now_ts, from, &raw) {
                 accept(h, m);
@@ -265,10 +265,10 @@ impl Gate {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mav_conventions::signing::{encode, SecretKey, Signer};
     use mavlink::dialects::ardupilotmega::{
         GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
     };
+    use mavlink_conventions::signing::{encode, SecretKey, Signer};
 
     const TS: u64 = 60_000_000_000;
     const S: u64 = 1_000_000_000;

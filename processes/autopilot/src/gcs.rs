@@ -128,7 +128,8 @@ mod tests {
         f.forward(&header, &hb);
         let mut buf = [0u8; 300];
         let n = gcs.recv(&mut buf).unwrap();
-        let frames: Vec<_> = mav_conventions::signing::frames::<MavMessage>(&buf[..n]).collect();
+        let frames: Vec<_> =
+            mavlink_conventions::signing::frames::<MavMessage>(&buf[..n]).collect();
         assert_eq!(frames.len(), 1);
         let f0 = &frames[0];
         assert_eq!(

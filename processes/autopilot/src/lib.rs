@@ -4,7 +4,7 @@
 //!
 //! [`AutopilotLink::open`] + [`AutopilotLink::tick`] is all `main.rs` needs; the protocol
 //! itself is [`session::Session`], testable on an explicit clock. The MAVLink conventions
-//! (frames, mode numbers, type masks) are shared with the simulator in `mav_conventions`. See
+//! (frames, mode numbers, type masks) are shared with the simulator in `mavlink_conventions`. See
 //! the README for the rules (hold when the trajectory runs out, stream before asking for
 //! offboard).
 

@@ -11,10 +11,10 @@ use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use mav_conventions::keyfile::{self, KeyFileError, TimestampFile};
-use mav_conventions::signing::{self, timestamp_now, SecretKey, Signer, Verifier};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavHeader, MavlinkReader};
+use mavlink_conventions::keyfile::{self, KeyFileError, TimestampFile};
+use mavlink_conventions::signing::{self, timestamp_now, SecretKey, Signer, Verifier};
 use shared_types::{monotonic_ns, GimbalCmd, Trajectory};
 use tracing::{info, warn};
 
@@ -153,7 +153,7 @@ impl AutopilotLink {
             GateConfig {
                 fc_system: params.target_system,
                 fc_component: params.target_component,
-                gimbal_component: mav_conventions::ids::COMP_GIMBAL,
+                gimbal_component: mavlink_conventions::ids::COMP_GIMBAL,
                 actor_system: params.actor_gps_system_id,
                 lock_addresses: endpoint.learns_peer(),
                 peer_silence_ns: (params.peer_silence_s * 1e9) as u64,

@@ -11,10 +11,10 @@
 //! only while the vehicle is armed (PX4; ArduPilot takes GUIDED before arming). The optional
 //! [`TakeoffSequence`] arms and takes off by command for simulator scenarios.
 
-use mav_conventions::modes::{
+use mavlink::dialects::ardupilotmega::MavResult;
+use mavlink_conventions::modes::{
     ardupilot_set_mode_params, Px4Mode, ARDUPILOT_COPTER_GUIDED, PX4_MAIN_OFFBOARD,
 };
-use mavlink::dialects::ardupilotmega::MavResult;
 
 use crate::params::AutopilotKind;
 

@@ -1,7 +1,7 @@
 //! The link's process params (`[autopilot]` in the system config), checked once at start with
 //! errors naming the key.
 
-use mav_conventions::ids::{COMP_AUTOPILOT, COMP_ONBOARD_COMPUTER};
+use mavlink_conventions::ids::{COMP_AUTOPILOT, COMP_ONBOARD_COMPUTER};
 use serde::Deserialize;
 use std::path::PathBuf;
 

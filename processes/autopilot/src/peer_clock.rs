@@ -16,7 +16,7 @@
 //!   stream, while a rebooted flight controller (its old stream ends) is followed within a
 //!   couple of samples, and so is the real stream when the very first sample was a spoof.
 
-use mav_conventions::fields::boot_ms_after;
+use mavlink_conventions::fields::boot_ms_after;
 
 /// Accepted offsets the estimate is the median of.
 const WINDOW: usize = 7;

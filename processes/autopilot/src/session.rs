@@ -8,15 +8,15 @@
 //! waiting instead, logged once ([`Session::waiting`] has the current ones). Received messages
 //! become bus messages through [`Session::receive`].
 
-use mav_conventions::fields::time_boot_ms;
-use mav_conventions::frames::{enu_to_ned, yaw_enu_to_ned};
-use mav_conventions::masks;
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, MavState, MavType,
     PositionTargetTypemask, COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA, HEARTBEAT_DATA,
     SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use mavlink::MavHeader;
+use mavlink_conventions::fields::time_boot_ms;
+use mavlink_conventions::frames::{enu_to_ned, yaw_enu_to_ned};
+use mavlink_conventions::masks;
 use shared_types::{ActorFix, GimbalCmd, Message, Trajectory, VehicleState};
 use tracing::{info, warn};
 

@@ -9,15 +9,15 @@
 //! stamp [`PeerClock`] accepts, with the attitude marked unknown until one arrives; the other
 //! messages update the fields it carries. Actor fixes pass the [`ActorGate`] first.
 
-use mav_conventions::fields::{cm_s_to_m_s, e7_to_deg, mm_to_m, time_usec_to_boot_ms};
-use mav_conventions::frames::{
-    ned_to_enu, q_from_wire, q_ned_frd_from_euler, q_ned_frd_to_enu_flu,
-};
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, FOLLOW_TARGET_DATA,
     GIMBAL_DEVICE_ATTITUDE_STATUS_DATA, GLOBAL_POSITION_INT_DATA,
 };
 use mavlink::MavHeader;
+use mavlink_conventions::fields::{cm_s_to_m_s, e7_to_deg, mm_to_m, time_usec_to_boot_ms};
+use mavlink_conventions::frames::{
+    ned_to_enu, q_from_wire, q_ned_frd_from_euler, q_ned_frd_to_enu_flu,
+};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shared_types::{ActorFix, Message, Stamp, VehicleState};
 use tracing::warn;
@@ -189,7 +189,7 @@ impl Telemetry {
             return Parsed::Nothing;
         }
         let from_gimbal = header.system_id == self.target_system as u32
-            && header.component_id == mav_conventions::ids::COMP_GIMBAL;
+            && header.component_id == mavlink_conventions::ids::COMP_GIMBAL;
         if from_gimbal {
             self.counters.messages += 1;
             if let MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(g) = msg {
@@ -359,7 +359,7 @@ impl Telemetry {
                 self.counters.unused += 1;
                 return Parsed::Nothing;
             };
-            let yaw_ned = mav_conventions::frames::yaw_enu_to_ned(vehicle.euler_angles().2);
+            let yaw_ned = mavlink_conventions::frames::yaw_enu_to_ned(vehicle.euler_angles().2);
             q_ned_frd = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_ned) * q_ned_frd;
         }
         let c = q_ned_frd_to_enu_flu(q_ned_frd);

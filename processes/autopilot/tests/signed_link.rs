@@ -14,7 +14,7 @@ use system_tests::{free_udp_port, require_python_module, PythonPeer};
 
 fn write_key(dir: &std::path::Path, name: &str) -> (std::path::PathBuf, String) {
     let path = dir.join(name);
-    let key = mav_conventions::keyfile::write_new_key(&path).unwrap();
+    let key = mavlink_conventions::keyfile::write_new_key(&path).unwrap();
     let hex: String = key.as_bytes().iter().map(|b| format!("{b:02x}")).collect();
     assert_eq!(
         std::fs::metadata(&path).unwrap().permissions().mode() & 0o777,

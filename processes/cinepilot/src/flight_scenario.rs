@@ -28,10 +28,10 @@
 
 use std::path::{Path, PathBuf};
 
-use cinepilot_planner::{PlannerConfig, Shot};
-use cinepilot_sim::actor::ActorScript;
-use cinepilot_sim::gps::GpsConfig;
+use planner::{PlannerConfig, Shot};
 use serde::Deserialize;
+use sim::actor::ActorScript;
+use sim::gps::GpsConfig;
 use world::MapSpec;
 
 /// The scenario `cinepilot sim` flies without `--scenario`.
@@ -67,7 +67,7 @@ pub struct FlightScenario {
     pub shot: Shot,
     /// Later shots: the director's timeline.
     #[serde(default)]
-    pub shots: Vec<cinepilot_director::TimedShot>,
+    pub shots: Vec<director::TimedShot>,
     #[serde(default)]
     pub map: Option<MapSpec>,
     #[serde(default)]
@@ -75,7 +75,7 @@ pub struct FlightScenario {
     #[serde(default)]
     pub planner: Option<toml::Table>,
     #[serde(default)]
-    pub forecaster: Option<cinepilot_forecaster::ForecasterConfig>,
+    pub forecaster: Option<forecaster::ForecasterConfig>,
 }
 
 fn default_duration() -> f64 {
@@ -147,9 +147,9 @@ pub fn load(path: Option<&Path>) -> Result<Loaded, String> {
     }
     if !scenario.shots.is_empty() {
         // The director's own check, with its keys renamed to the scenario's.
-        let director = cinepilot_director::DirectorParams {
+        let director = director::DirectorParams {
             shot: scenario.shot.clone(),
-            actor: cinepilot_director::ActorName::Person,
+            actor: director::ActorName::Person,
             framing: Default::default(),
             transition_s: 0.0,
             timeline: scenario.shots.clone(),
@@ -249,7 +249,7 @@ impl FlightKeys {
         for k in [&keys.fc, &keys.actor] {
             for old in [
                 k.clone(),
-                mav_conventions::keyfile::TimestampFile::beside(k)
+                mavlink_conventions::keyfile::TimestampFile::beside(k)
                     .path()
                     .to_path_buf(),
             ] {
@@ -259,7 +259,7 @@ impl FlightKeys {
                     Err(e) => return Err(format!("{}: {e}", old.display())),
                 }
             }
-            mav_conventions::keyfile::write_new_key(k).map_err(|e| e.to_string())?;
+            mavlink_conventions::keyfile::write_new_key(k).map_err(|e| e.to_string())?;
         }
         Ok(keys)
     }

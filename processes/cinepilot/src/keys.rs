@@ -14,10 +14,10 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use autopilot::transport::{self, Endpoint, RxHalf};
-use mav_conventions::keyfile;
-use mav_conventions::signing::{self, timestamp_now, Verdict, Verifier};
 use mavlink::dialects::ardupilotmega::{MavMessage, SETUP_SIGNING_DATA};
 use mavlink::{MavHeader, MavlinkReader};
+use mavlink_conventions::keyfile;
+use mavlink_conventions::signing::{self, timestamp_now, Verdict, Verifier};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum Keys {
@@ -85,7 +85,7 @@ fn provision(a: &ProvisionArgs) -> Result<ExitCode, String> {
         .map_err(|e| e.to_string())?;
     let header = MavHeader {
         system_id: 1,
-        component_id: mav_conventions::ids::COMP_ONBOARD_COMPUTER,
+        component_id: mavlink_conventions::ids::COMP_ONBOARD_COMPUTER,
         sequence: 0,
     };
     let setup = |ts: u64| {

@@ -3,9 +3,9 @@
 mod bench_ipc;
 mod chaos;
 mod echo;
-mod eval;
 mod flight_scenario;
 mod flight_video;
+mod fly;
 mod graph;
 mod keys;
 mod launcher;
@@ -14,8 +14,8 @@ mod params;
 mod record;
 mod replay;
 mod shot;
-mod sim;
 mod systemd;
+mod table1;
 mod top;
 mod view;
 
@@ -49,7 +49,7 @@ enum Command {
     /// own OS process in a domain of its own; progress while it flies; a flight report (scores
     /// from ground truth, every stage's latency and deadline misses) printed and written as
     /// JSON with PNG views.
-    Sim(sim::SimArgs),
+    Sim(fly::SimArgs),
     /// Fly a scenario while a random process is SIGKILLed (or SIGSTOPped) every few seconds,
     /// then judge the flight: no collision, no expired trajectory flown, every process back
     /// within 1 s, OFFBOARD within 2 s of the autopilot's return, plans within 1 s of the
@@ -157,7 +157,7 @@ enum Command {
 enum Eval {
     /// Reproduce the paper's Table 1: visibility, distance to the shot, collisions, clearance and
     /// plan time with and without the occlusion cost, for 1, 20 and 40 random spheres.
-    Table1(eval::Table1Args),
+    Table1(table1::Table1Args),
 }
 
 #[derive(Debug, Subcommand)]
@@ -172,7 +172,7 @@ enum Bench {
 }
 
 fn plan(scenario: &std::path::Path, out: &std::path::Path) -> Result<ExitCode, String> {
-    let report = match cinepilot_planner::plan_scenario(scenario) {
+    let report = match planner::plan_scenario(scenario) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("cinepilot plan: {e}");
@@ -251,7 +251,7 @@ fn main() -> ExitCode {
             let cfg = config(&args);
             launcher::run(&args, cfg, duration)
         }
-        Command::Sim(a) => sim::run(a),
+        Command::Sim(a) => fly::run(a),
         Command::Chaos(a) => chaos::run(a),
         Command::Loadtest(a) => loadtest::run(a),
         Command::Graph(a) => graph::run(a),
@@ -306,7 +306,7 @@ fn main() -> ExitCode {
         }
         Command::Eval {
             which: Eval::Table1(a),
-        } => eval::table1(a),
+        } => table1::table1(a),
         Command::Systemd {
             config: path,
             out,

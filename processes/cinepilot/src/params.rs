@@ -7,20 +7,20 @@ use rt_config::{Params, SystemConfig};
 
 /// Parses and validates the params of every process whose library owns its params type.
 pub fn check(cfg: &SystemConfig) -> Result<(), String> {
-    checked::<cinepilot_forecaster::ForecasterConfig>(cfg, "forecaster")?;
+    checked::<forecaster::ForecasterConfig>(cfg, "forecaster")?;
     if cfg.localiser.enabled {
-        checked::<cinepilot_localiser::LocaliserParams>(cfg, "localiser")?;
+        checked::<localiser::LocaliserParams>(cfg, "localiser")?;
     }
     if cfg.mapper.enabled {
         checked::<mapper::params::MapperParams>(cfg, "mapper")?;
     }
-    checked::<cinepilot_planner::params::PlannerParams>(cfg, "planner")?;
+    checked::<planner::params::PlannerParams>(cfg, "planner")?;
     checked::<autopilot::AutopilotParams>(cfg, "autopilot")?;
-    checked::<cinepilot_sim::params::SimParams>(cfg, "sim")?;
-    checked::<cinepilot_detector::DetectorParams>(cfg, "detector")?;
-    checked::<cinepilot_tracker::params::TrackerParams>(cfg, "tracker")?;
+    checked::<sim::params::SimParams>(cfg, "sim")?;
+    checked::<detector::DetectorParams>(cfg, "detector")?;
+    checked::<tracker::params::TrackerParams>(cfg, "tracker")?;
     if cfg.director.enabled {
-        checked::<cinepilot_director::DirectorParams>(cfg, "director")?;
+        checked::<director::DirectorParams>(cfg, "director")?;
     }
     checked::<camera::CameraParams>(cfg, "camera")?;
     if cfg.depth_camera.enabled {

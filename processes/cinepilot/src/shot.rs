@@ -53,7 +53,7 @@ pub enum Motion {
 }
 
 fn parse_scale(s: &str) -> Result<f64, String> {
-    use cinepilot_planner::ShotScale as S;
+    use planner::ShotScale as S;
     let scale = match s {
         "extreme-long" => S::ExtremeLong,
         "wide" | "long" => S::Long,
@@ -90,11 +90,11 @@ fn parse_screen(s: &str) -> Result<(f64, f64), String> {
 pub fn request(a: &ShotArgs, cfg: &SystemConfig) -> Result<ShotRequest, String> {
     let framing = match cfg.director.enabled {
         true => cfg
-            .checked_params::<cinepilot_director::DirectorParams>("director")
+            .checked_params::<director::DirectorParams>("director")
             .map_err(|e| e.to_string())?
             .framing
             .framing(),
-        false => cinepilot_planner::Framing::default(),
+        false => planner::Framing::default(),
     };
     let (motion, rate) = match a.motion {
         Motion::Static => (ShotMotion::Static, 0.0),
@@ -104,7 +104,7 @@ pub fn request(a: &ShotArgs, cfg: &SystemConfig) -> Result<ShotRequest, String> 
     };
     let mut r = ShotRequest::zeroed();
     let s = &mut r.shot;
-    s.distance_m = cinepilot_planner::ShotScale::Fraction(a.scale).distance(&framing);
+    s.distance_m = planner::ShotScale::Fraction(a.scale).distance(&framing);
     s.phi_rel_rad = a.phi.to_radians();
     s.theta_rel_rad = a.theta.to_radians();
     (s.sp_x, s.sp_y) = a.screen;

@@ -8,8 +8,8 @@ mod common;
 #[path = "../../camera/benches/support/cpu_time.rs"]
 mod cpu_time;
 
-use cinepilot_detector::{Detector, DetectorParams};
 use cpu_time::thread_cpu_ms;
+use detector::{Detector, DetectorParams};
 use opencv::core::Mat;
 use std::time::Instant;
 

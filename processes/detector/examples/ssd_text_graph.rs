@@ -3,8 +3,8 @@
 //! `cargo run -p cinepilot-detector --example ssd_text_graph -- [FROZEN_GRAPH.pb] [OUT.pbtxt]`
 //! (defaults: the SSDLite person model, `ssdlite_mobilenet_v2_person.pbtxt`).
 
-use cinepilot_detector::params::default_model_path;
-use cinepilot_detector::text_graph::{generate_ssd_text_graph, SsdGraphParams};
+use detector::params::default_model_path;
+use detector::text_graph::{generate_ssd_text_graph, SsdGraphParams};
 use std::path::PathBuf;
 
 fn main() {

@@ -1,7 +1,7 @@
 //! cinepilot-detector: boxes on the latest frame, published as `detections` with the frame's
 //! sequence number and capture time.
 
-use cinepilot_detector::{Detector, DetectorError, DetectorParams};
+use detector::{Detector, DetectorError, DetectorParams};
 use frame_codec::FrameReader;
 use harness::{
     Control, Cycle, Event, Exit, FrameSubscriber, Port, Publisher, Schedule, Setup, Stage,

@@ -1,6 +1,6 @@
 //! A missing model file: HOG with one clear warning, or a clear error if the model is required.
 
-use cinepilot_detector::{Detector, DetectorError, DetectorParams};
+use detector::{Detector, DetectorError, DetectorParams};
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 

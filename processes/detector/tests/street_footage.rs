@@ -7,7 +7,7 @@
 
 mod common;
 
-use cinepilot_detector::{data_home, Detector, DetectorParams};
+use detector::{data_home, Detector, DetectorParams};
 use frame_codec::{write_fitted, Fit, FrameGeometry};
 use opencv::core::{Mat, CV_8UC3};
 use opencv::prelude::*;

@@ -2,8 +2,8 @@
 
 mod common;
 
-use cinepilot_detector::params::default_model_path;
-use cinepilot_detector::text_graph::{generate_ssd_text_graph, SsdGraphParams, OUTPUT_LAYER};
+use detector::params::default_model_path;
+use detector::text_graph::{generate_ssd_text_graph, SsdGraphParams, OUTPUT_LAYER};
 use opencv::core::{Scalar, Size, Vector, CV_32F};
 use opencv::dnn;
 use opencv::prelude::*;

@@ -2,7 +2,7 @@
 
 mod common;
 
-use cinepilot_detector::{Detector, DetectorParams};
+use detector::{Detector, DetectorParams};
 use shared_types::{ActorKind, BoxPx};
 
 #[test]

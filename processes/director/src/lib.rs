@@ -9,7 +9,7 @@
 //!
 //! Pure: no IPC, no clock (times are given).
 
-use cinepilot_planner::{Framing, Shot};
+use planner::{Framing, Shot};
 use rt_config::ParamError;
 use serde::Deserialize;
 use shared_types::{ActorKind, ShotMotion};
@@ -385,7 +385,7 @@ params = { scale = { fraction = 0.16 }, phi_rel_rad = 1.5708, theta_rel_rad = 0.
     fn the_planner_reads_back_the_shot_the_director_sent() {
         let p = params(SIDE);
         let m = p.message().unwrap();
-        let back = cinepilot_planner::params::shot_from_message(&m, &p.framing.framing());
+        let back = planner::params::shot_from_message(&m, &p.framing.framing());
         let (a, b) = (
             p.shot.geometry_at(0.0, &Framing::default()),
             back.geometry_at(0.0, &Framing::default()),

@@ -8,7 +8,7 @@
 //! every child), so a director restarted mid-flight picks up the timeline where it stands.
 //! Without a launcher (systemd), the director's own start.
 
-use cinepilot_director::{Direction, DirectorParams};
+use director::{Direction, DirectorParams};
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{monotonic_ns, Shot, ShotRequest, ShotSource};
 use std::time::Duration;

@@ -3,8 +3,8 @@
 
 use std::hint::black_box;
 
-use cinepilot_forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig, MotionModel};
 use criterion::{criterion_group, criterion_main, Criterion};
+use forecaster::{Fix, ForecastSample, Forecaster, ForecasterConfig, MotionModel};
 use nalgebra::Vector3;
 
 fn on_fix_and_forecast(c: &mut Criterion) {

@@ -2,8 +2,8 @@
 //! localisation, when declared) in, `actor_forecast` out on every accepted measurement of
 //! either. Without GPS, the sightings alone carry the forecast.
 
-use cinepilot_forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
-use cinepilot_forecaster::{
+use forecaster::ground::{follow_ground, terrain_height, ActorAltitude};
+use forecaster::{
     Fix, FixOutcome, ForecastSample, Forecaster, ForecasterConfig, InvalidFix, Source, VisionFix,
 };
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};

@@ -12,9 +12,7 @@
 //! after vision drops out; GPS alone is what it was without the bias state, but for a
 //! covariance that owns up to the bias. The same with a constant bias of (2, -1.5, 3) m.
 
-use cinepilot_forecaster::{
-    Fix, FixOutcome, Forecaster, ForecasterConfig, GpsBiasConfig, Source, VisionFix,
-};
+use forecaster::{Fix, FixOutcome, Forecaster, ForecasterConfig, GpsBiasConfig, Source, VisionFix};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::{rngs::StdRng, SeedableRng};
 use rand_distr::{Distribution, Normal};

@@ -5,9 +5,7 @@
 //! runs with its default configuration (constant velocity, 0.1 m²/s³ horizontal white
 //! acceleration, gate chi² 16.27, re-initialisation after 5 rejections, 5 s max gap).
 
-use cinepilot_forecaster::{
-    Fix, FixOutcome, Forecaster, ForecasterConfig, InvalidFix, MotionModel,
-};
+use forecaster::{Fix, FixOutcome, Forecaster, ForecasterConfig, InvalidFix, MotionModel};
 use nalgebra::Vector3;
 use rand::{rngs::StdRng, SeedableRng};
 use rand_distr::{Distribution, Normal};

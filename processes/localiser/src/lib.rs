@@ -1,5 +1,5 @@
 //! The vision localiser: each box the tracker is tracking becomes an actor sighting, the
-//! actor's ground point with its covariance ([`cinepilot_forecaster::localise`]), stamped with
+//! actor's ground point with its covariance ([`forecaster::localise`]), stamped with
 //! the frame's capture time so that the forecaster can place it against the GPS.
 //!
 //! The camera's pose at that time comes from the drone's position (`vehicle_state`) and the
@@ -18,7 +18,7 @@ pub mod in_view;
 
 use std::collections::VecDeque;
 
-use cinepilot_forecaster::localise::{
+use forecaster::localise::{
     localise, ActorSize, CameraPose, Ground, Intrinsics, Method, Plane, Sighting,
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};

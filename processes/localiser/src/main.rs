@@ -4,8 +4,8 @@
 //! forecast puts the actor in it. A line every 10 s says what was localised and what was not,
 //! and why.
 
-use cinepilot_localiser::{Localiser, LocaliserParams, Terrain};
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
+use localiser::{Localiser, LocaliserParams, Terrain};
 use shared_types::{ActorForecast, ActorInView, ActorSighting, GimbalState, Track, VehicleState};
 use std::time::{Duration, Instant};
 

@@ -10,16 +10,14 @@ mod worlds;
 use std::hint::black_box;
 use std::sync::Arc;
 
-use cinepilot_planner::cost::obstacle::ObstacleCost;
-use cinepilot_planner::cost::occlusion::OcclusionCost;
-use cinepilot_planner::cost::shot::ShotCost;
-use cinepilot_planner::cost::smooth::SmoothCost;
-use cinepilot_planner::cost::SpeedWeight;
-use cinepilot_planner::{
-    DroneState, OccupancyGrid, PlanRequest, Planner, PlannerConfig, SignedDistanceMap,
-};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nalgebra::Vector3;
+use planner::cost::obstacle::ObstacleCost;
+use planner::cost::occlusion::OcclusionCost;
+use planner::cost::shot::ShotCost;
+use planner::cost::smooth::SmoothCost;
+use planner::cost::SpeedWeight;
+use planner::{DroneState, OccupancyGrid, PlanRequest, Planner, PlannerConfig, SignedDistanceMap};
 use support::world_grid;
 use worlds::scene;
 

@@ -9,7 +9,7 @@ fn main() -> ExitCode {
         eprintln!("usage: plan_scenario SCENARIO.json");
         return ExitCode::FAILURE;
     };
-    match cinepilot_planner::plan_scenario(&path) {
+    match planner::plan_scenario(&path) {
         Ok(report) => {
             println!(
                 "{}",

@@ -17,7 +17,7 @@ mod worlds;
 use std::hash::{DefaultHasher, Hash, Hasher};
 use std::time::Instant;
 
-use cinepilot_planner::{DroneState, PlanRequest, PlanResult, Planner, PlannerConfig};
+use planner::{DroneState, PlanRequest, PlanResult, Planner, PlannerConfig};
 use worlds::{scene, sphere_world};
 
 fn percentiles(name: &str, mut times_us: Vec<f64>) {

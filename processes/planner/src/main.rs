@@ -2,16 +2,14 @@
 //! the latest actor forecast, vehicle state and shot; publishes `trajectory`. With no fresh
 //! forecast or state it publishes a hold-position trajectory; when no plan is collision-free
 //! and within the vehicle's limits, the planner's braking trajectory (flagged `hold`); either
-//! way it says why, once (the decision is `cinepilot_planner::hold`).
+//! way it says why, once (the decision is `planner::hold`).
 
-use cinepilot_planner::hold::{decide, HoldChange, HoldLog, MaxAges, PlanOutcome};
-use cinepilot_planner::params::{
+use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
+use planner::hold::{decide, HoldChange, HoldLog, MaxAges, PlanOutcome};
+use planner::params::{
     fill_hold, fill_message, forecast_samples, shot_from_message, transition, PlannerParams,
 };
-use cinepilot_planner::{
-    ActorSample, DroneState, PlanRequest, Planner, PlannerConfig, Rejected, Shot,
-};
-use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
+use planner::{ActorSample, DroneState, PlanRequest, Planner, PlannerConfig, Rejected, Shot};
 use shared_types::{monotonic_ns, ActorForecast, MapUpdate, Trajectory, VehicleState};
 use std::sync::Arc;
 use std::time::Duration;
@@ -34,7 +32,7 @@ struct PlannerStage {
     forecast: Option<ActorForecast>,
     state: Option<VehicleState>,
     shot: Shot,
-    previous: Option<cinepilot_planner::TimedTrajectory>,
+    previous: Option<planner::TimedTrajectory>,
     holding: HoldLog,
     /// `shot` messages refused as unusable (NaN, a distance of zero, a screen position off
     /// the frame).

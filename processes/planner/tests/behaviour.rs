@@ -5,11 +5,11 @@ mod support;
 
 use std::sync::Arc;
 
-use cinepilot_planner::{
+use nalgebra::Vector3;
+use planner::{
     actor, DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, Rejected, Shot, ShotParams,
     ShotScale, SignedDistanceMap,
 };
-use nalgebra::Vector3;
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use support::{drone_on_shot, side_shot, walking_actor, world_grid, ACTOR_SPEED_M_S};
 use world::geometry::{self, AxisAlignedBox, Primitive, Sphere};

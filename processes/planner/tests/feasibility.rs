@@ -8,10 +8,10 @@ mod worlds;
 
 use std::sync::Arc;
 
-use cinepilot_planner::{
+use nalgebra::Vector3;
+use planner::{
     DroneState, PlanRequest, PlanResult, Planner, PlannerConfig, SignedDistanceMap, StopReason,
 };
-use nalgebra::Vector3;
 use support::{drone_on_shot, side_shot, walking_actor, world_grid};
 use world::geometry::{Primitive, Sphere};
 

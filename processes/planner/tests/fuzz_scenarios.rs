@@ -7,7 +7,7 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
 
-use cinepilot_planner::plan_scenario;
+use planner::plan_scenario;
 use serde_json::{json, Value};
 
 fn base() -> Value {

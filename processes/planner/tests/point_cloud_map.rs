@@ -1,16 +1,16 @@
 //! A point cloud read by the world's loaders becomes the planner's distance map through the exact
-//! distance transform (the loaders themselves are tested in `processes/world/tests/loaders.rs`).
+//! distance transform (the loaders themselves are tested in `processes/lib/world/tests/loaders.rs`).
 
 use std::path::Path;
 
-use cinepilot_planner::{GridSpec, OccupancyGrid, SignedDistanceMap};
 use nalgebra::Vector3;
+use planner::{GridSpec, OccupancyGrid, SignedDistanceMap};
 use world::map::load_point_cloud;
 
 #[test]
 fn point_cloud_terrain_becomes_a_distance_map_through_the_edt() {
     let points = load_point_cloud(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../world/tests/data/terrain_binary.ply"),
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../lib/world/tests/data/terrain_binary.ply"),
     )
     .unwrap();
     let grid = GridSpec::from_bounds(

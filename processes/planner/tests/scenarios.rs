@@ -2,8 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use cinepilot_planner::scenario::{load_scenario, Scenario};
-use cinepilot_planner::{plan_scenario, ScenarioError};
+use planner::scenario::{load_scenario, Scenario};
+use planner::{plan_scenario, ScenarioError};
 
 fn example(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -8,13 +8,13 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use cinepilot_planner::map::BuildDistanceMap;
-use cinepilot_planner::sight::line_of_sight_is_clear;
-use cinepilot_planner::{
+use nalgebra::Vector3;
+use planner::map::BuildDistanceMap;
+use planner::sight::line_of_sight_is_clear;
+use planner::{
     actor, DroneState, PlanRequest, Planner, PlannerConfig, Shot, ShotParams, ShotScale,
     SignedDistanceMap,
 };
-use nalgebra::Vector3;
 use world::MapSpec;
 
 /// The true ground: two hills, a ridge running north-east, and a 5 m cliff along x = 30 m.

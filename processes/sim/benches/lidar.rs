@@ -8,10 +8,10 @@ use std::hint::black_box;
 use std::path::Path;
 use std::sync::Arc;
 
-use cinepilot_sim::lidar::{Lidar, LidarConfig};
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
 use shared_types::{Message, PointScan};
+use sim::lidar::{Lidar, LidarConfig};
 use world::cloud::PointCloudObstacle;
 use world::{MapSpec, WorldMap};
 

@@ -3,13 +3,13 @@
 
 use std::hint::black_box;
 
-use cinepilot_sim::actor::{Actor, ActorScript, MotionKind, Pattern};
-use cinepilot_sim::gimbal::{Gimbal, GimbalConfig, GimbalSetpoint, YawFrame};
-use cinepilot_sim::modes::Command;
-use cinepilot_sim::vehicle::{Setpoint, Vehicle, VehicleConfig};
-use cinepilot_sim::{SimConfig, SimState};
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
+use sim::actor::{Actor, ActorScript, MotionKind, Pattern};
+use sim::gimbal::{Gimbal, GimbalConfig, GimbalSetpoint, YawFrame};
+use sim::modes::Command;
+use sim::vehicle::{Setpoint, Vehicle, VehicleConfig};
+use sim::{SimConfig, SimState};
 
 const DT: f64 = 0.01;
 

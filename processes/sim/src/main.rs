@@ -4,13 +4,13 @@
 //! with ground truth on `sim_truth`, a collision watch, and LiDAR sweeps on `point_scan` when
 //! `lidar.enabled` and the outputs declare it.
 
-use cinepilot_sim::lidar::worker::LidarWorker;
-use cinepilot_sim::lidar::Lidar;
-use cinepilot_sim::mavlink_server::MavlinkServer;
-use cinepilot_sim::modes::FlightMode;
-use cinepilot_sim::params::SimParams;
 use harness::{Control, Cycle, Event, Exit, Publisher, Schedule, Setup, Stage, StartError};
 use shared_types::{ActorKind, PointScan, SimTruth};
+use sim::lidar::worker::LidarWorker;
+use sim::lidar::Lidar;
+use sim::mavlink_server::MavlinkServer;
+use sim::modes::FlightMode;
+use sim::params::SimParams;
 use std::sync::Arc;
 use std::time::Duration;
 use world::WorldMap;
@@ -216,7 +216,7 @@ impl LidarOutput {
 }
 
 fn actor_kind(params: &SimParams) -> ActorKind {
-    use cinepilot_sim::actor::MotionKind;
+    use sim::actor::MotionKind;
     match params.world.actor.kind {
         MotionKind::Walk | MotionKind::Run => ActorKind::Person,
         MotionKind::Bicycle => ActorKind::Bicycle,

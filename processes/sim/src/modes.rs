@@ -20,7 +20,7 @@
 //! - The simulator has no sticks: Manual and Position hold the position they were entered at,
 //!   like PX4's Position mode with centred sticks.
 
-use mav_conventions::modes::{
+use mavlink_conventions::modes::{
     Px4Mode, PX4_MAIN_AUTO, PX4_MAIN_MANUAL, PX4_MAIN_OFFBOARD, PX4_MAIN_POSCTL, PX4_SUB_AUTO_LAND,
     PX4_SUB_AUTO_LOITER, PX4_SUB_AUTO_RTL, PX4_SUB_AUTO_TAKEOFF,
 };

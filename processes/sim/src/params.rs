@@ -134,7 +134,7 @@ impl SimParams {
         }
         let key = |key: &str, file: &Option<std::path::PathBuf>| {
             file.as_deref()
-                .map(mav_conventions::keyfile::load_key)
+                .map(mavlink_conventions::keyfile::load_key)
                 .transpose()
                 .map_err(|e| ParamError::new(key, e.to_string()))
         };

@@ -2,9 +2,9 @@
 //! autopilot link and the forecaster process will do: the filter accepts the fixes and its
 //! 10 s forecasts stay within a bound of where the actor really goes.
 
-use cinepilot_forecaster::{Fix, Forecaster, ForecasterConfig};
-use cinepilot_sim::actor::{ActorScript, MotionKind, Pattern};
-use cinepilot_sim::{SimConfig, SimState};
+use forecaster::{Fix, Forecaster, ForecasterConfig};
+use sim::actor::{ActorScript, MotionKind, Pattern};
+use sim::{SimConfig, SimState};
 
 #[test]
 fn forecaster_follows_the_simulated_actor_gps() {

@@ -6,11 +6,11 @@
 #[path = "../../detector/tests/common/mod.rs"]
 mod vtest;
 
-use cinepilot_detector::{Detector, DetectorParams, Found};
-use cinepilot_tracker::{gimbal_command, GimbalPd, Target, TargetTracker, TrackerParams};
+use detector::{Detector, DetectorParams, Found};
 use opencv::core::Mat;
 use shared_types::{ActorKind, Detection};
 use std::time::Instant;
+use tracker::{gimbal_command, GimbalPd, Target, TargetTracker, TrackerParams};
 
 fn report(name: &str, mut ms: Vec<f64>) {
     ms.sort_by(f64::total_cmp);

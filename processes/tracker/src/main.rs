@@ -2,10 +2,6 @@
 //! `shot`; publishes `track` and `gimbal_cmd` per frame, stamped with the frame's capture time.
 //! With `actor_in_view` read, a lost track makes the gimbal search around the forecast.
 
-use cinepilot_tracker::search::search_command;
-use cinepilot_tracker::{
-    gimbal_command, Cue, GimbalPd, Search, Target, TargetTracker, TrackerParams,
-};
 use frame_codec::FrameReader;
 use harness::{
     Control, Cycle, Event, Exit, FrameSubscriber, Input, Port, Publisher, Schedule, Setup, Stage,
@@ -14,6 +10,8 @@ use harness::{
 use shared_types::{
     track_status, ActorInView, ActorKind, Detection, Detections, GimbalCmd, Shot, Track,
 };
+use tracker::search::search_command;
+use tracker::{gimbal_command, Cue, GimbalPd, Search, Target, TargetTracker, TrackerParams};
 
 fn main() {
     harness::run::<TrackerStage>("tracker");

@@ -1,12 +1,12 @@
 //! The tracker on real pedestrian footage, re-initialised by the default detector.
 
-use cinepilot_detector::{Detector, DetectorParams, Found};
-use cinepilot_tracker::{Target, TargetTracker, TrackerParams};
+use detector::{Detector, DetectorParams, Found};
 use opencv::core::{Mat, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
 use opencv::videoio::{VideoCapture, CAP_ANY};
 use shared_types::{track_status, ActorKind, BoxPx, Detection};
+use tracker::{Target, TargetTracker, TrackerParams};
 
 const VTEST: &str = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
 /// vtest.avi is 10 frames per second.

@@ -1,8 +1,8 @@
 //! Tests of the telemetry decoder: frames, attitude sources, time stamps, actor fixes.
 
 use super::*;
-use mav_conventions::frames::yaw_ned_to_enu as enu_yaw;
 use mavlink::dialects::ardupilotmega::*;
+use mavlink_conventions::frames::yaw_ned_to_enu as enu_yaw;
 
 const MS: u64 = 1_000_000;
 
@@ -391,9 +391,9 @@ fn foreign_systems_and_components_are_counted_and_dropped() {
 }
 
 fn gimbal_status(q_enu_flu: UnitQuaternion<f64>, flags: GimbalDeviceFlags) -> MavMessage {
-    let q = mav_conventions::frames::q_enu_flu_to_ned_frd(q_enu_flu);
+    let q = mavlink_conventions::frames::q_enu_flu_to_ned_frd(q_enu_flu);
     MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
-        q: mav_conventions::frames::q_to_wire(&q),
+        q: mavlink_conventions::frames::q_to_wire(&q),
         flags,
         ..Default::default()
     })
@@ -402,7 +402,7 @@ fn gimbal_status(q_enu_flu: UnitQuaternion<f64>, flags: GimbalDeviceFlags) -> Ma
 #[test]
 fn the_gimbal_s_attitude_is_the_camera_s_in_the_earth_frame() {
     let mut t = telemetry();
-    let gimbal = hdr(1, mav_conventions::ids::COMP_GIMBAL);
+    let gimbal = hdr(1, mavlink_conventions::ids::COMP_GIMBAL);
     // Pitched 30 degrees down, looking north-east.
     let cam = UnitQuaternion::from_euler_angles(0.0, 30f64.to_radians(), 45f64.to_radians());
     let earth = GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME;
@@ -419,7 +419,7 @@ fn the_gimbal_s_attitude_is_the_camera_s_in_the_earth_frame() {
     let relative = GimbalDeviceFlags::GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME;
     let rel_ned = UnitQuaternion::from_euler_angles(0.0, -30f64.to_radians(), 0.0);
     let status = MavMessage::GIMBAL_DEVICE_ATTITUDE_STATUS(GIMBAL_DEVICE_ATTITUDE_STATUS_DATA {
-        q: mav_conventions::frames::q_to_wire(&rel_ned),
+        q: mavlink_conventions::frames::q_to_wire(&rel_ned),
         flags: relative,
         ..Default::default()
     });

@@ -18,9 +18,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::sim::args::{Fault, FaultAction, SimArgs};
-use crate::sim::report::FaultOutcome;
-use crate::sim::run::{fly_scenario, Flight};
+use crate::fly::args::{Fault, FaultAction, SimArgs};
+use crate::fly::report::FaultOutcome;
+use crate::fly::run::{fly_scenario, Flight};
 
 /// [s] a killed process must be up again (READY) within this of being allowed to restart.
 const BACK_WITHIN_S: f64 = 1.0;
@@ -176,10 +176,10 @@ pub fn run(args: ChaosArgs) -> Result<ExitCode, String> {
         unknown_map: false,
         kill: Vec::new(),
         stop: Vec::new(),
-        live: crate::sim::args::LiveArgs::default(),
+        live: crate::fly::args::LiveArgs::default(),
     };
     let flight = fly_scenario(&sim_args, &faults)?;
-    crate::sim::report::print(&flight.report);
+    crate::fly::report::print(&flight.report);
     let max_age_s = args
         .max_trajectory_age
         .unwrap_or(flight.max_trajectory_age_s);

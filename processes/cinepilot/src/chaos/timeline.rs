@@ -7,9 +7,9 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+use crate::fly::record::flight_s;
+use crate::fly::run::Flight;
 use crate::launcher::EventKind;
-use crate::sim::record::flight_s;
-use crate::sim::run::Flight;
 
 const KILL: RGBColor = RGBColor(200, 30, 30);
 const STOP: RGBColor = RGBColor(240, 150, 30);
@@ -98,7 +98,7 @@ pub fn draw(flight: &Flight, path: &Path) -> Result<(), String> {
         }
     }
     for (f, at) in flight.report.faults.iter().zip(&flight.injected_at_s) {
-        let (Some(at), crate::sim::args::FaultAction::Sigstop { held_s }) = (at, f.fault.action)
+        let (Some(at), crate::fly::args::FaultAction::Sigstop { held_s }) = (at, f.fault.action)
         else {
             continue;
         };

@@ -26,8 +26,8 @@ use std::sync::atomic::Ordering;
 
 use serde::Serialize;
 
-use crate::sim::args::SimArgs;
-use crate::sim::run::{fly_scenario, Flight};
+use crate::fly::args::SimArgs;
+use crate::fly::run::{fly_scenario, Flight};
 use config::Profile;
 use verdict::{Phase, Rule};
 
@@ -133,7 +133,7 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
             kill: Vec::new(),
             stop: Vec::new(),
             // Nor the recording.
-            live: crate::sim::args::LiveArgs {
+            live: crate::fly::args::LiveArgs {
                 no_record: true,
                 ..Default::default()
             },

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use crate::sim::report::StageLatency;
+use crate::fly::report::StageLatency;
 
 /// [ms] capture -> gimbal command, p99.
 pub const GIMBAL_P99_MS: f64 = 15.0;

@@ -4,9 +4,9 @@
 
 use std::sync::Arc;
 
-use cinepilot_planner::actor::ActorSample;
-use cinepilot_planner::{DroneState, PlannerConfig, Shot, SignedDistanceMap};
 use nalgebra::Vector3;
+use planner::actor::ActorSample;
+use planner::{DroneState, PlannerConfig, Shot, SignedDistanceMap};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use world::geometry::{Primitive, Sphere};
 

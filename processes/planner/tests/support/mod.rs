@@ -4,10 +4,8 @@
 
 use std::f64::consts::FRAC_PI_2;
 
-use cinepilot_planner::{
-    actor, ActorSample, DroneState, Framing, GridSpec, Shot, ShotParams, ShotScale,
-};
 use nalgebra::Vector3;
+use planner::{actor, ActorSample, DroneState, Framing, GridSpec, Shot, ShotParams, ShotScale};
 
 /// [m/s] The walking actor's speed, eastward.
 pub const ACTOR_SPEED_M_S: f64 = 2.0;

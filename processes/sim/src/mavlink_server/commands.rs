@@ -4,10 +4,10 @@
 //! REQUEST_PROTOCOL_VERSION. The flight rules themselves are
 //! [`crate::modes::FlightModes`]'; this maps MAVLink onto them.
 
-use mav_conventions::ids::{COMP_AUTOPILOT, COMP_GIMBAL, FORCE_DISARM_MAGIC};
-use mav_conventions::modes::Px4Mode;
 use mavlink::dialects::common::*;
 use mavlink::{MavHeader, MessageData};
+use mavlink_conventions::ids::{COMP_AUTOPILOT, COMP_GIMBAL, FORCE_DISARM_MAGIC};
+use mavlink_conventions::modes::Px4Mode;
 use tracing::info;
 
 use super::{MavlinkServer, DT};
@@ -156,7 +156,7 @@ impl MavlinkServer {
         let yaw_rad = if yaw_rad.is_nan() {
             f64::NAN
         } else {
-            mav_conventions::frames::yaw_ned_to_enu(yaw_rad as f64)
+            mavlink_conventions::frames::yaw_ned_to_enu(yaw_rad as f64)
         };
         self.sim
             .command(Command::Reposition { pos_enu_m, yaw_rad })
@@ -218,7 +218,7 @@ impl MavlinkServer {
         use GimbalManagerCapFlags as C;
         let [pitch_min, pitch_max, yaw_min, yaw_max] = self.gimbal_limits_rad;
         MavMessage::GIMBAL_MANAGER_INFORMATION(GIMBAL_MANAGER_INFORMATION_DATA {
-            time_boot_ms: mav_conventions::fields::time_boot_ms_from_s(self.sim.t_s()),
+            time_boot_ms: mavlink_conventions::fields::time_boot_ms_from_s(self.sim.t_s()),
             cap_flags: C::GIMBAL_MANAGER_CAP_FLAGS_HAS_PITCH_AXIS
                 | C::GIMBAL_MANAGER_CAP_FLAGS_HAS_PITCH_LOCK
                 | C::GIMBAL_MANAGER_CAP_FLAGS_HAS_YAW_AXIS

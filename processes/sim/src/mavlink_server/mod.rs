@@ -12,7 +12,7 @@
 //! - `setpoints`: SET_POSITION_TARGET_LOCAL_NED and GIMBAL_MANAGER_SET_PITCHYAW decoded.
 //!
 //! Frames: the simulator is ENU/FLU with counter-clockwise yaw; the wire is NED/FRD with
-//! clockwise yaw; the conversions are the ones the autopilot link uses (`mav_conventions`).
+//! clockwise yaw; the conversions are the ones the autopilot link uses (`mavlink_conventions`).
 //!
 //! Time: [`MavlinkServer::step`] takes the caller's clock in seconds and runs 100 Hz physics up
 //! to it; [`MavlinkServer::run`] is that loop against the wall clock.
@@ -29,10 +29,10 @@ use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use mav_conventions::ids::{COMP_GIMBAL, COMP_GPS};
-use mav_conventions::signing::{self, timestamp_now, SecretKey, Signer, Verdict, Verifier};
 use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message};
+use mavlink_conventions::ids::{COMP_GIMBAL, COMP_GPS};
+use mavlink_conventions::signing::{self, timestamp_now, SecretKey, Signer, Verdict, Verifier};
 use nalgebra::Vector3;
 use tracing::{debug, info};
 

@@ -8,8 +8,8 @@
 //! MISSION_COUNT 0 and MISSION_CLEAR_ALL a MISSION_ACK, so a ground station's mission download
 //! ends at once instead of timing out.
 
-use mav_conventions::ids::COMP_AUTOPILOT;
 use mavlink::dialects::common::*;
+use mavlink_conventions::ids::COMP_AUTOPILOT;
 
 use mavlink::MavHeader;
 

@@ -8,9 +8,9 @@ use std::collections::HashMap;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 
-use mav_conventions::signing::{self, timestamp_now, Signer};
 use mavlink::dialects::common::MavMessage;
 use mavlink::MavHeader;
+use mavlink_conventions::signing::{self, timestamp_now, Signer};
 use tracing::info;
 
 /// The socket and the peers heard so far.

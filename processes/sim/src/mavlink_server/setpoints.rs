@@ -1,9 +1,9 @@
 //! What the simulated PX4 is told to fly and point: SET_POSITION_TARGET_LOCAL_NED becomes the
 //! vehicle's ENU [`Setpoint`], GIMBAL_MANAGER_SET_PITCHYAW the gimbal's [`GimbalSetpoint`].
-//! The frame and yaw conventions are the shared `mav_conventions`.
+//! The frame and yaw conventions are the shared `mavlink_conventions`.
 
-use mav_conventions::frames::{flip_yaw_sense, ned_to_enu, yaw_ned_to_enu};
 use mavlink::dialects::common::*;
+use mavlink_conventions::frames::{flip_yaw_sense, ned_to_enu, yaw_ned_to_enu};
 use nalgebra::Vector3;
 
 use crate::gimbal::{GimbalSetpoint, YawFrame};

@@ -3,16 +3,16 @@
 //! the gimbal device and the GPS module, and the actor's GPS fix.
 //!
 //! Conversions to the wire (NED, FRD, clockwise yaw, scaled integers, `time_boot_ms`) are the
-//! shared `mav_conventions`; the sim clock is seconds since its boot.
+//! shared `mavlink_conventions`; the sim clock is seconds since its boot.
 
-use mav_conventions::fields::{
+use mavlink::dialects::common::*;
+use mavlink_conventions::fields::{
     deg_to_e7, m_s_to_cm_s, m_to_mm, time_boot_ms_from_s, time_usec_from_s,
 };
-use mav_conventions::frames::{
+use mavlink_conventions::frames::{
     enu_to_ned, flip_yaw_sense, heading_cdeg, q_enu_flu_to_ned_frd, q_to_wire,
 };
-use mav_conventions::ids::{COMP_AUTOPILOT, COMP_GIMBAL};
-use mavlink::dialects::common::*;
+use mavlink_conventions::ids::{COMP_AUTOPILOT, COMP_GIMBAL};
 use nalgebra::Vector3;
 use std::f64::consts::FRAC_PI_2;
 

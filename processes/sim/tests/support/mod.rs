@@ -7,8 +7,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
-use cinepilot_sim::mavlink_server::{MavlinkServer, ServerConfig};
-use cinepilot_sim::SimConfig;
+use sim::mavlink_server::{MavlinkServer, ServerConfig};
+use sim::SimConfig;
 
 /// A UDP port free right now on loopback.
 pub fn free_udp_port() -> u16 {

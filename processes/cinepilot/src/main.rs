@@ -8,15 +8,14 @@ mod flight_video;
 mod fly;
 mod graph;
 mod keys;
-mod launcher;
 mod loadtest;
 mod params;
 mod record;
 mod replay;
 mod shot;
-mod systemd;
 mod table1;
 mod top;
+mod up;
 mod view;
 
 use clap::{Parser, Subcommand};
@@ -249,7 +248,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Up { args, duration } => {
             let cfg = config(&args);
-            launcher::run(&args, cfg, duration)
+            up::run(&args, cfg, duration)
         }
         Command::Sim(a) => fly::run(a),
         Command::Chaos(a) => chaos::run(a),
@@ -320,8 +319,8 @@ fn main() -> ExitCode {
             };
             let cfg = config(&args);
             let abs = std::fs::canonicalize(&path).unwrap_or(path);
-            let bin_dir = bin_dir.unwrap_or_else(launcher::bin_dir);
-            systemd::write(&cfg, &abs, &bin_dir, &user, &out).map(|paths| {
+            let bin_dir = bin_dir.unwrap_or_else(supervisor::bin_dir);
+            supervisor::systemd::write(&cfg, &abs, &bin_dir, &user, &out).map(|paths| {
                 for p in paths {
                     println!("wrote {}", p.display());
                 }

@@ -9,7 +9,7 @@ use plotters::prelude::*;
 
 use crate::fly::record::flight_s;
 use crate::fly::run::Flight;
-use crate::launcher::EventKind;
+use supervisor::EventKind;
 
 const KILL: RGBColor = RGBColor(200, 30, 30);
 const STOP: RGBColor = RGBColor(240, 150, 30);

@@ -23,7 +23,7 @@ use super::segments::{self, ShotSegment};
 use super::vision_score;
 use crate::flight_scenario::Loaded;
 use crate::flight_video::VideoRecorder;
-use crate::launcher::{EventKind, Outcome};
+use supervisor::{EventKind, Outcome};
 
 /// What the flight was set up with.
 pub struct Setup<'a> {
@@ -465,7 +465,7 @@ fn fault_outcomes(
     flown: &Flown<'_>,
     max_age_s: f64,
 ) -> Vec<FaultOutcome> {
-    let events: Vec<(f64, &crate::launcher::Event)> = flown
+    let events: Vec<(f64, &supervisor::Event)> = flown
         .outcome
         .events
         .iter()

@@ -18,7 +18,7 @@ use super::record::{Recorder, Recording};
 use super::report::{self, FlightReport, Setup};
 use crate::flight_scenario::{self, Placement};
 use crate::flight_video::VideoRecorder;
-use crate::launcher::{Launcher, Outcome};
+use supervisor::{Launcher, Outcome};
 
 /// `cinepilot sim`.
 pub fn run(args: SimArgs) -> Result<ExitCode, String> {
@@ -164,7 +164,7 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
         profile: "sim".into(),
         domain: None,
     };
-    let stop = crate::launcher::stop_flag()?;
+    let stop = supervisor::stop_flag()?;
     let mut launcher = Launcher::start(
         &process_args,
         &cfg,

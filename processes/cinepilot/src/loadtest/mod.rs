@@ -116,7 +116,7 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
         args.hog_mb,
         out.display()
     );
-    let stop = crate::launcher::stop_flag()?;
+    let stop = supervisor::stop_flag()?;
     let fly = |name: &'static str, hog_cores: usize| -> Result<Phase, String> {
         println!("--- run {name} ---");
         let sim = SimArgs {

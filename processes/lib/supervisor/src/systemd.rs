@@ -144,3 +144,63 @@ pub fn write(
     }
     Ok(written)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sim_units(version: Option<u32>) -> Vec<(String, String)> {
+        let cfg = rt_config::load_str(rt_config::SIM_PROFILE, Path::new("sim.toml")).unwrap();
+        units(
+            &cfg,
+            Path::new("/etc/cinepilot/sim.toml"),
+            Path::new("/opt/cinepilot/bin"),
+            "pilot",
+            version,
+        )
+    }
+
+    #[test]
+    fn every_enabled_process_gets_a_notify_service_wanted_by_the_target() {
+        let cfg = rt_config::load_str(rt_config::SIM_PROFILE, Path::new("sim.toml")).unwrap();
+        let enabled: Vec<&str> = cfg.graph().enabled().map(|n| n.name).collect();
+        let units = sim_units(Some(252));
+        assert_eq!(
+            units.len(),
+            enabled.len() + 1,
+            "one per process and the target"
+        );
+        let (target_name, target) = units.last().unwrap();
+        assert_eq!(target_name, "cinepilot.target");
+        for name in &enabled {
+            let file = format!("cinepilot-{name}.service");
+            let (_, text) = units.iter().find(|(n, _)| *n == file).unwrap();
+            assert!(text.contains("Type=notify\n"), "{file}");
+            assert!(text.contains(&format!(
+                "ExecStart=/opt/cinepilot/bin/cinepilot-{name} --config /etc/cinepilot/sim.toml\n"
+            )));
+            assert!(text.contains("User=pilot\n"));
+            assert!(text.contains(&format!("WatchdogSec={}ms\n", cfg.watchdog().as_millis())));
+            assert!(text.contains("RestartPreventExitStatus=2 3\n"));
+            assert!(target.contains(&file), "the target wants {file}");
+        }
+    }
+
+    #[test]
+    fn exponential_backoff_is_written_only_for_a_systemd_that_knows_it() {
+        let has_steps = |v| sim_units(v)[0].1.contains("RestartSteps=8\n");
+        assert!(!has_steps(Some(252)));
+        assert!(!has_steps(None));
+        assert!(has_steps(Some(254)));
+    }
+
+    #[test]
+    fn the_units_are_written_into_the_directory_given() {
+        let cfg = rt_config::load_str(rt_config::SIM_PROFILE, Path::new("sim.toml")).unwrap();
+        let dir = std::env::temp_dir().join(format!("supervisor-units-{}", std::process::id()));
+        let paths = write(&cfg, Path::new("/c.toml"), Path::new("/b"), "u", &dir).unwrap();
+        assert!(paths.iter().all(|p| p.starts_with(&dir) && p.is_file()));
+        assert!(paths.iter().any(|p| p.ends_with("cinepilot.target")));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

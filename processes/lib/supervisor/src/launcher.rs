@@ -1,29 +1,24 @@
-//! `cinepilot up`: a thin development launcher. It starts every enabled process as its own OS
-//! process, restarts any that dies (exponential backoff, reset once a process has run for
+//! The development launcher behind `cinepilot up`: it starts every enabled process as its own
+//! OS process, restarts any that dies (exponential backoff, reset once a process has run for
 //! `stable_after_ms`) except after an exit that says "fix something first" (2, 3), kills and
 //! restarts a process whose loop stopped for longer than its watchdog (the same notify
-//! protocol systemd uses, see [`watchdog`]), stops them all on SIGTERM/SIGINT, and prints one
+//! protocol systemd uses, see [`crate::watchdog`]), stops them all in order, and prints one
 //! status line per change. On the drone systemd does the restarting; this stays small on
 //! purpose.
-//!
-//! [`runs`]: latency summaries kept across restarts; [`watchdog`]: the notify sockets.
 
-pub mod runs;
-pub mod watchdog;
-
+use crate::runs::RunHistory;
+use crate::watchdog::{self, Hang, Liveness, NotifySocket, SocketDir};
 use harness::process::{ProcessArgs, EXIT_NO_RESTART};
 use harness::Bus;
 use rt_config::SystemConfig;
-use runs::RunHistory;
 use shared_types::stats::StageStats;
 use std::collections::BTreeMap;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::PathBuf;
-use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use watchdog::{Hang, Liveness, NotifySocket, SocketDir};
 
 struct Managed {
     name: &'static str,
@@ -242,7 +237,7 @@ pub struct Outcome {
     pub restarts: Vec<(&'static str, u32)>,
     /// Times a process was killed as hung, per process.
     pub hangs: Vec<(&'static str, u32)>,
-    /// Every process's latency summary, its runs merged ([`runs`]).
+    /// Every process's latency summary, its runs merged ([`crate::runs`]).
     pub latest: BTreeMap<String, StageStats>,
     /// Runs per process that published a summary.
     pub runs: BTreeMap<String, usize>,
@@ -549,31 +544,4 @@ pub fn stop_flag() -> Result<Arc<AtomicBool>, String> {
             .map_err(|e| format!("cannot handle signals: {e}"))?;
     }
     Ok(stop)
-}
-
-/// `cinepilot up`.
-pub fn run(
-    args: &ProcessArgs,
-    cfg: SystemConfig,
-    duration: Option<f64>,
-) -> Result<ExitCode, String> {
-    let stop = stop_flag()?;
-    let mut launcher = Launcher::start(args, &cfg, Box::new(|l| println!("{l}")), None)?;
-    let deadline = duration.map(|s| Instant::now() + Duration::from_secs_f64(s));
-    while !stop.load(Ordering::Relaxed) && deadline.is_none_or(|d| Instant::now() < d) {
-        launcher.poll();
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let outcome = launcher.stop();
-    println!();
-    let per = |list: &[(&str, u32)]| {
-        list.iter()
-            .map(|(name, n)| format!("{name} {n}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    println!("restarts: {}", per(&outcome.restarts));
-    println!("hangs (killed by the watchdog): {}", per(&outcome.hangs));
-    println!("{}", crate::top::table(&outcome.latest));
-    Ok(ExitCode::SUCCESS)
 }

@@ -66,7 +66,7 @@ pub enum InvalidFix {
 pub enum Source {
     /// The actor's GPS module.
     Gps = 0,
-    /// The camera: the tracker's box localised (see [`crate::localise`]).
+    /// The camera: the tracker's box localised (the localiser's `localise`).
     Vision = 1,
 }
 

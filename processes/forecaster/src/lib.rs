@@ -4,8 +4,6 @@
 //!   outlier gating, gap resets and counters, and the forecast it publishes on every fix.
 //! - [`ForecasterConfig`]: everything tunable, deserialised from the system TOML.
 //! - [`ground`]: the actor's height from the terrain (the world's height map).
-//! - [`localise`]: the actor's ground point from the camera alone (box, intrinsics, gimbal
-//!   attitude, drone pose), with its covariance.
 //!
 //! The fixes arrive in the local ENU frame; the process converts the GPS's WGS-84 coordinates
 //! with the world crate's `geodetic`, the same conversion the simulator's GPS model uses.
@@ -14,7 +12,6 @@ pub mod config;
 mod forecaster;
 pub mod ground;
 mod kalman;
-pub mod localise;
 
 pub use config::{
     ConfigError, FilterConfig, ForecastConfig, ForecasterConfig, GpsBiasConfig, MotionModel,

@@ -7,7 +7,7 @@
 //! first sample it holds the first); the camera pose is the localiser's, interpolated at the same
 //! time. Pure: no IPC, no clock.
 
-use forecaster::localise::{CameraPose, Intrinsics};
+use crate::localise::{CameraPose, Intrinsics};
 use nalgebra::Vector3;
 use shared_types::{ActorForecast, ActorInView, Message};
 

@@ -1,5 +1,5 @@
 //! The vision localiser: each box the tracker is tracking becomes an actor sighting, the
-//! actor's ground point with its covariance ([`forecaster::localise`]), stamped with
+//! actor's ground point with its covariance ([`localise`]), stamped with
 //! the frame's capture time so that the forecaster can place it against the GPS.
 //!
 //! The camera's pose at that time comes from the drone's position (`vehicle_state`) and the
@@ -15,10 +15,11 @@
 //! Pure: no IPC, no clock.
 
 pub mod in_view;
+pub mod localise;
 
 use std::collections::VecDeque;
 
-use forecaster::localise::{
+use crate::localise::{
     localise, ActorSize, CameraPose, Ground, Intrinsics, Method, Plane, Sighting,
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};

@@ -3,36 +3,36 @@
 //! Frames: local ENU in metres (x east, y north, z up) about the configured origin; geodetic only
 //! in [`ActorFix`], converted once by the forecaster. Times: CLOCK_MONOTONIC ns.
 
+use crate::message;
 use crate::validate::{
     count, finite, in_range, vec3, Invalid, Message, MAX_ACCEL_M_S2, MAX_LOCAL_M, MAX_SPEED_M_S,
 };
 use crate::{message_common, Stamp, MAX_HORIZON_POINTS};
-use iceoryx2::prelude::ZeroCopySend;
 
-/// A GPS fix of the actor (from the actor's GPS module, via the autopilot link).
-/// `stamp.t_origin_ns` is the monotonic time the fix was received.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.ActorFix.v1")]
-pub struct ActorFix {
-    pub stamp: Stamp,
-    /// [deg] WGS-84 latitude.
-    pub lat_deg: f64,
-    /// [deg] WGS-84 longitude.
-    pub lon_deg: f64,
-    /// [m] altitude above the WGS-84 ellipsoid.
-    pub alt_m: f64,
-    /// [m/s] velocity reported by the module, ENU; NaN when the module reports none.
-    pub vel_enu_m_s: [f64; 3],
-    /// [m] 1-sigma horizontal accuracy as reported; NaN when unknown.
-    pub h_acc_m: f64,
-    /// [m] 1-sigma vertical accuracy as reported; NaN when unknown.
-    pub v_acc_m: f64,
-    /// [ms] the module's own time of the fix (MAVLink `time_boot_ms`), for ordering.
-    pub t_module_ms: u32,
-    /// MAVLink system id of the module that sent it.
-    pub source_system: u8,
-    pub _pad: [u8; 3],
+message! {
+    /// A GPS fix of the actor (from the actor's GPS module, via the autopilot link).
+    /// `stamp.t_origin_ns` is the monotonic time the fix was received.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ActorFix (version = 1, layout = 0xea6c_aa2c_9037_4741) {
+        pub stamp: Stamp => stamp,
+        /// [deg] WGS-84 latitude.
+        pub lat_deg: f64 => value,
+        /// [deg] WGS-84 longitude.
+        pub lon_deg: f64 => value,
+        /// [m] altitude above the WGS-84 ellipsoid.
+        pub alt_m: f64 => value,
+        /// [m/s] velocity reported by the module, ENU; NaN when the module reports none.
+        pub vel_enu_m_s: [f64; 3] => value,
+        /// [m] 1-sigma horizontal accuracy as reported; NaN when unknown.
+        pub h_acc_m: f64 => value,
+        /// [m] 1-sigma vertical accuracy as reported; NaN when unknown.
+        pub v_acc_m: f64 => value,
+        /// [ms] the module's own time of the fix (MAVLink `time_boot_ms`), for ordering.
+        pub t_module_ms: u32 => value,
+        /// MAVLink system id of the module that sent it.
+        pub source_system: u8 => value,
+        pub _pad: [u8; 3] => pad,
+    }
 }
 
 impl Message for ActorFix {
@@ -85,28 +85,28 @@ pub const FORECAST_FROM_GPS: u8 = 1;
 /// [`ActorForecast::sources`]: vision sightings.
 pub const FORECAST_FROM_VISION: u8 = 2;
 
-/// The forecaster's prediction: `n` samples `dt_s` apart starting at `t0_ns`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.ActorForecast.v2")]
-pub struct ActorForecast {
-    pub stamp: Stamp,
-    /// [ns, CLOCK_MONOTONIC] time of sample 0.
-    pub t0_ns: u64,
-    /// [s] spacing of the samples.
-    pub dt_s: f64,
-    /// Number of valid samples (<= MAX_HORIZON_POINTS).
-    pub n: u32,
-    /// What the forecast rests on now: [`FORECAST_FROM_GPS`] | [`FORECAST_FROM_VISION`] (a
-    /// source counts while it was accepted within the last second).
-    pub sources: u8,
-    pub _pad: [u8; 3],
-    /// [m] predicted actor position, ENU.
-    pub pos_enu_m: [[f64; 3]; MAX_HORIZON_POINTS],
-    /// [m/s] predicted actor velocity, ENU.
-    pub vel_enu_m_s: [[f64; 3]; MAX_HORIZON_POINTS],
-    /// [m^2] diagonal of the position covariance (E, N, U).
-    pub pos_var_m2: [[f64; 3]; MAX_HORIZON_POINTS],
+message! {
+    /// The forecaster's prediction: `n` samples `dt_s` apart starting at `t0_ns`.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ActorForecast (version = 2, layout = 0x54fe_29bc_f98b_99a6) {
+        pub stamp: Stamp => stamp,
+        /// [ns, CLOCK_MONOTONIC] time of sample 0.
+        pub t0_ns: u64 => value,
+        /// [s] spacing of the samples.
+        pub dt_s: f64 => value,
+        /// Number of valid samples (<= MAX_HORIZON_POINTS).
+        pub n: u32 => value,
+        /// What the forecast rests on now: [`FORECAST_FROM_GPS`] | [`FORECAST_FROM_VISION`] (a
+        /// source counts while it was accepted within the last second).
+        pub sources: u8 => value,
+        pub _pad: [u8; 3] => pad,
+        /// [m] predicted actor position, ENU.
+        pub pos_enu_m: [[f64; 3]; MAX_HORIZON_POINTS] => rows(n),
+        /// [m/s] predicted actor velocity, ENU.
+        pub vel_enu_m_s: [[f64; 3]; MAX_HORIZON_POINTS] => rows(n),
+        /// [m^2] diagonal of the position covariance (E, N, U).
+        pub pos_var_m2: [[f64; 3]; MAX_HORIZON_POINTS] => rows(n),
+    }
 }
 
 impl Message for ActorForecast {
@@ -132,37 +132,37 @@ impl Message for ActorForecast {
     }
 }
 
-/// The drone's state as reported by the flight controller, converted to ENU.
-///
-/// A flight controller that sends positions but no attitude (no ATTITUDE, ATTITUDE_QUATERNION
-/// or ODOMETRY) still yields a state, so holds and plans keep working: `attitude_known` is then
-/// 0, `yaw_enu_rad` is the heading of the horizontal velocity when the vehicle moves (else the
-/// last yaw published, 0 at first) and `q_enu_flu` is the level rotation by that yaw, so the two
-/// agree. Neither is measured then: a consumer that needs the real attitude (a camera pose)
-/// must check the flag.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.VehicleState.v2")]
-pub struct VehicleState {
-    pub stamp: Stamp,
-    /// [m] position, ENU.
-    pub pos_enu_m: [f64; 3],
-    /// [m/s] velocity, ENU.
-    pub vel_enu_m_s: [f64; 3],
-    /// Attitude quaternion body(FLU) -> ENU, [w, x, y, z].
-    pub q_enu_flu: [f64; 4],
-    /// [rad] heading, ENU convention (0 = east, counter-clockwise positive).
-    pub yaw_enu_rad: f64,
-    /// 1 when armed.
-    pub armed: u8,
-    /// 1 when the flight controller is in OFFBOARD (PX4) / GUIDED (ArduPilot).
-    pub offboard: u8,
-    /// 1 when the flight controller reports being landed.
-    pub landed: u8,
-    /// 1 when `q_enu_flu` is the attitude the flight controller reported; 0 when it reported
-    /// none (see the type's doc for what the attitude fields hold then).
-    pub attitude_known: u8,
-    pub _pad: [u8; 4],
+message! {
+    /// The drone's state as reported by the flight controller, converted to ENU.
+    ///
+    /// A flight controller that sends positions but no attitude (no ATTITUDE, ATTITUDE_QUATERNION
+    /// or ODOMETRY) still yields a state, so holds and plans keep working: `attitude_known` is then
+    /// 0, `yaw_enu_rad` is the heading of the horizontal velocity when the vehicle moves (else the
+    /// last yaw published, 0 at first) and `q_enu_flu` is the level rotation by that yaw, so the two
+    /// agree. Neither is measured then: a consumer that needs the real attitude (a camera pose)
+    /// must check the flag.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct VehicleState (version = 2, layout = 0x8997_5025_b358_0eef) {
+        pub stamp: Stamp => stamp,
+        /// [m] position, ENU.
+        pub pos_enu_m: [f64; 3] => value,
+        /// [m/s] velocity, ENU.
+        pub vel_enu_m_s: [f64; 3] => value,
+        /// Attitude quaternion body(FLU) -> ENU, [w, x, y, z].
+        pub q_enu_flu: [f64; 4] => value,
+        /// [rad] heading, ENU convention (0 = east, counter-clockwise positive).
+        pub yaw_enu_rad: f64 => value,
+        /// 1 when armed.
+        pub armed: u8 => value,
+        /// 1 when the flight controller is in OFFBOARD (PX4) / GUIDED (ArduPilot).
+        pub offboard: u8 => value,
+        /// 1 when the flight controller reports being landed.
+        pub landed: u8 => value,
+        /// 1 when `q_enu_flu` is the attitude the flight controller reported; 0 when it reported
+        /// none (see the type's doc for what the attitude fields hold then).
+        pub attitude_known: u8 => value,
+        pub _pad: [u8; 4] => pad,
+    }
 }
 
 impl Message for VehicleState {
@@ -219,31 +219,31 @@ impl ShotMotion {
     }
 }
 
-/// The shot to film, in the paper's parameters (Fig. 2).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.Shot.v1")]
-pub struct Shot {
-    pub stamp: Stamp,
-    /// [m] camera–actor distance (from the shot scale, the camera's field of view and the actor's size).
-    pub distance_m: f64,
-    /// [rad] line-of-action angle relative to the actor's heading (0 = in front, pi/2 = left side).
-    pub phi_rel_rad: f64,
-    /// [rad] tilt angle above the actor's horizon.
-    pub theta_rel_rad: f64,
-    /// [0..1] desired horizontal screen position of the actor (0 = left edge).
-    pub sp_x: f64,
-    /// [0..1] desired vertical screen position of the actor (0 = top edge).
-    pub sp_y: f64,
-    /// Rate of the dynamic parameter (see `motion`), unit by motion.
-    pub rate: f64,
-    /// [s] blend time from the previous shot to this one.
-    pub transition_s: f64,
-    /// A [`ShotMotion`] as u8.
-    pub motion: u8,
-    /// An [`ActorKind`] as u8.
-    pub actor_kind: u8,
-    pub _pad: [u8; 6],
+message! {
+    /// The shot to film, in the paper's parameters (Fig. 2).
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct Shot (version = 1, layout = 0x65d5_9ec4_5d72_0391) {
+        pub stamp: Stamp => stamp,
+        /// [m] camera–actor distance (from the shot scale, the camera's field of view and the actor's size).
+        pub distance_m: f64 => value,
+        /// [rad] line-of-action angle relative to the actor's heading (0 = in front, pi/2 = left side).
+        pub phi_rel_rad: f64 => value,
+        /// [rad] tilt angle above the actor's horizon.
+        pub theta_rel_rad: f64 => value,
+        /// [0..1] desired horizontal screen position of the actor (0 = left edge).
+        pub sp_x: f64 => value,
+        /// [0..1] desired vertical screen position of the actor (0 = top edge).
+        pub sp_y: f64 => value,
+        /// Rate of the dynamic parameter (see `motion`), unit by motion.
+        pub rate: f64 => value,
+        /// [s] blend time from the previous shot to this one.
+        pub transition_s: f64 => value,
+        /// A [`ShotMotion`] as u8.
+        pub motion: u8 => value,
+        /// An [`ActorKind`] as u8.
+        pub actor_kind: u8 => value,
+        pub _pad: [u8; 6] => pad,
+    }
 }
 
 impl Message for Shot {
@@ -300,21 +300,21 @@ impl ShotSource {
     }
 }
 
-/// An operator's request to film another shot. The director checks it against its own limits
-/// and, when it takes it, publishes it on `shot` (which keeps it for restarted subscribers); a
-/// request is never flown without the director.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.ShotRequest.v1")]
-pub struct ShotRequest {
-    pub stamp: Stamp,
-    /// The shot asked for; its own stamp is not read.
-    pub shot: Shot,
-    /// Chosen by the requester so that it can recognise the director's answer in its logs.
-    pub request_id: u64,
-    /// A [`ShotSource`] as u8.
-    pub source: u8,
-    pub _pad: [u8; 7],
+message! {
+    /// An operator's request to film another shot. The director checks it against its own limits
+    /// and, when it takes it, publishes it on `shot` (which keeps it for restarted subscribers); a
+    /// request is never flown without the director.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ShotRequest (version = 1, layout = 0xf283_2b4d_3af2_b7c5) {
+        pub stamp: Stamp => stamp,
+        /// The shot asked for; its own stamp is not read.
+        pub shot: Shot => value,
+        /// Chosen by the requester so that it can recognise the director's answer in its logs.
+        pub request_id: u64 => value,
+        /// A [`ShotSource`] as u8.
+        pub source: u8 => value,
+        pub _pad: [u8; 7] => pad,
+    }
 }
 
 impl Message for ShotRequest {
@@ -330,28 +330,28 @@ impl Message for ShotRequest {
     }
 }
 
-/// The planner's trajectory: `n` drone states `dt_s` apart, starting at `t_start_ns`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.Trajectory.v1")]
-pub struct Trajectory {
-    pub stamp: Stamp,
-    /// [ns, CLOCK_MONOTONIC] time of point 0.
-    pub t_start_ns: u64,
-    /// [s] spacing of the points.
-    pub dt_s: f64,
-    pub n: u32,
-    /// 1 when this is a hold-position trajectory (no fresh forecast or state).
-    pub hold: u8,
-    pub _pad: [u8; 3],
-    /// [m] position, ENU.
-    pub pos_enu_m: [[f64; 3]; MAX_HORIZON_POINTS],
-    /// [m/s] velocity, ENU.
-    pub vel_enu_m_s: [[f64; 3]; MAX_HORIZON_POINTS],
-    /// [m/s^2] acceleration, ENU.
-    pub acc_enu_m_s2: [[f64; 3]; MAX_HORIZON_POINTS],
-    /// [rad] yaw facing the actor, ENU convention.
-    pub yaw_enu_rad: [f64; MAX_HORIZON_POINTS],
+message! {
+    /// The planner's trajectory: `n` drone states `dt_s` apart, starting at `t_start_ns`.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct Trajectory (version = 1, layout = 0xc0fb_803f_2a1a_7202) {
+        pub stamp: Stamp => stamp,
+        /// [ns, CLOCK_MONOTONIC] time of point 0.
+        pub t_start_ns: u64 => value,
+        /// [s] spacing of the points.
+        pub dt_s: f64 => value,
+        pub n: u32 => value,
+        /// 1 when this is a hold-position trajectory (no fresh forecast or state).
+        pub hold: u8 => value,
+        pub _pad: [u8; 3] => pad,
+        /// [m] position, ENU.
+        pub pos_enu_m: [[f64; 3]; MAX_HORIZON_POINTS] => rows(n),
+        /// [m/s] velocity, ENU.
+        pub vel_enu_m_s: [[f64; 3]; MAX_HORIZON_POINTS] => rows(n),
+        /// [m/s^2] acceleration, ENU.
+        pub acc_enu_m_s2: [[f64; 3]; MAX_HORIZON_POINTS] => rows(n),
+        /// [rad] yaw facing the actor, ENU convention.
+        pub yaw_enu_rad: [f64; MAX_HORIZON_POINTS] => rows(n),
+    }
 }
 
 impl Trajectory {
@@ -382,56 +382,56 @@ impl Message for Trajectory {
     }
 }
 
-/// The simulator's ground truth at one physics step.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.SimTruth.v3")]
-pub struct SimTruth {
-    pub stamp: Stamp,
-    /// [s] simulated time since the start of the scenario.
-    pub t_sim_s: f64,
-    /// [m] drone position, ENU.
-    pub drone_pos_enu_m: [f64; 3],
-    /// [m/s] drone velocity, ENU.
-    pub drone_vel_enu_m_s: [f64; 3],
-    /// [m/s²] drone acceleration, ENU.
-    pub drone_acc_enu_m_s2: [f64; 3],
-    /// Drone attitude body(FLU) -> ENU, [w, x, y, z].
-    pub drone_q_enu_flu: [f64; 4],
-    /// Camera attitude camera(FLU) -> ENU, [w, x, y, z] (gimbal included).
-    pub camera_q_enu_flu: [f64; 4],
-    /// [m] actor reference point (on the ground, centre of its footprint), ENU.
-    pub actor_pos_enu_m: [f64; 3],
-    /// [rad] actor heading, ENU convention.
-    pub actor_yaw_enu_rad: f64,
-    /// [m] actor height (a person ~1.8 m).
-    pub actor_height_m: f64,
-    /// An [`ActorKind`] as u8.
-    pub actor_kind: u8,
-    /// 1 while the vehicle is armed and in OFFBOARD: the link is in control.
-    pub offboard: u8,
-    pub _pad: [u8; 6],
-    /// The last position setpoint the flight controller accepted.
-    pub setpoint: SetpointSeen,
+message! {
+    /// The simulator's ground truth at one physics step.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct SimTruth (version = 3, layout = 0x4be0_79be_9c9b_4493) {
+        pub stamp: Stamp => stamp,
+        /// [s] simulated time since the start of the scenario.
+        pub t_sim_s: f64 => value,
+        /// [m] drone position, ENU.
+        pub drone_pos_enu_m: [f64; 3] => value,
+        /// [m/s] drone velocity, ENU.
+        pub drone_vel_enu_m_s: [f64; 3] => value,
+        /// [m/s²] drone acceleration, ENU.
+        pub drone_acc_enu_m_s2: [f64; 3] => value,
+        /// Drone attitude body(FLU) -> ENU, [w, x, y, z].
+        pub drone_q_enu_flu: [f64; 4] => value,
+        /// Camera attitude camera(FLU) -> ENU, [w, x, y, z] (gimbal included).
+        pub camera_q_enu_flu: [f64; 4] => value,
+        /// [m] actor reference point (on the ground, centre of its footprint), ENU.
+        pub actor_pos_enu_m: [f64; 3] => value,
+        /// [rad] actor heading, ENU convention.
+        pub actor_yaw_enu_rad: f64 => value,
+        /// [m] actor height (a person ~1.8 m).
+        pub actor_height_m: f64 => value,
+        /// An [`ActorKind`] as u8.
+        pub actor_kind: u8 => value,
+        /// 1 while the vehicle is armed and in OFFBOARD: the link is in control.
+        pub offboard: u8 => value,
+        pub _pad: [u8; 6] => pad,
+        /// The last position setpoint the flight controller accepted.
+        pub setpoint: SetpointSeen => value,
+    }
 }
 
-/// A setpoint as the simulated flight controller received it, so that what the vehicle was
-/// told can be checked against the trajectories it may have come from (`cinepilot chaos`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.SetpointSeen.v1")]
-pub struct SetpointSeen {
-    /// Setpoints accepted so far (0: none yet; the fields below are then zero).
-    pub count: u64,
-    /// [ns, CLOCK_MONOTONIC] when it arrived.
-    pub rx_ns: u64,
-    /// The sender's `time_boot_ms`.
-    pub time_boot_ms: u32,
-    pub _pad: u32,
-    /// [m] ENU (NaN where the setpoint left the axis free).
-    pub pos_enu_m: [f64; 3],
-    /// [m/s] ENU (NaN where free).
-    pub vel_enu_m_s: [f64; 3],
+message! {
+    /// A setpoint as the simulated flight controller received it, so that what the vehicle was
+    /// told can be checked against the trajectories it may have come from (`cinepilot chaos`).
+    #[derive(Debug, Clone, Copy, Default, PartialEq)]
+    pub struct SetpointSeen (version = 1, layout = 0xaf87_0cf3_2c9b_a2a1) {
+        /// Setpoints accepted so far (0: none yet; the fields below are then zero).
+        pub count: u64 => value,
+        /// [ns, CLOCK_MONOTONIC] when it arrived.
+        pub rx_ns: u64 => value,
+        /// The sender's `time_boot_ms`.
+        pub time_boot_ms: u32 => value,
+        pub _pad: u32 => pad,
+        /// [m] ENU (NaN where the setpoint left the axis free).
+        pub pos_enu_m: [f64; 3] => value,
+        /// [m/s] ENU (NaN where free).
+        pub vel_enu_m_s: [f64; 3] => value,
+    }
 }
 
 impl Message for SimTruth {
@@ -464,16 +464,16 @@ impl Message for SimTruth {
     }
 }
 
-/// The camera's attitude as the gimbal reports it (GIMBAL_DEVICE_ATTITUDE_STATUS), turned into
-/// the earth frame: what vision localisation needs besides the drone's position.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.GimbalState.v1")]
-pub struct GimbalState {
-    /// `t_origin_ns`: the gimbal's sample time on our clock.
-    pub stamp: Stamp,
-    /// Camera attitude, camera FLU (x along the optical axis, y left, z up) -> ENU, [w, x, y, z].
-    pub q_enu_flu: [f64; 4],
+message! {
+    /// The camera's attitude as the gimbal reports it (GIMBAL_DEVICE_ATTITUDE_STATUS), turned into
+    /// the earth frame: what vision localisation needs besides the drone's position.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct GimbalState (version = 1, layout = 0x6c48_780d_524b_c87b) {
+        /// `t_origin_ns`: the gimbal's sample time on our clock.
+        pub stamp: Stamp => stamp,
+        /// Camera attitude, camera FLU (x along the optical axis, y left, z up) -> ENU, [w, x, y, z].
+        pub q_enu_flu: [f64; 4] => value,
+    }
 }
 
 impl Message for GimbalState {
@@ -518,24 +518,24 @@ impl SightingMethod {
     }
 }
 
-/// The actor located from the camera alone: where its feet are, with a covariance.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.ActorSighting.v1")]
-pub struct ActorSighting {
-    /// `t_origin_ns`: the frame's capture time (so the forecaster can place it against GPS).
-    pub stamp: Stamp,
-    /// The frame the box is from.
-    pub frame_seq: u64,
-    /// [m] the actor's ground point, ENU.
-    pub pos_enu_m: [f64; 3],
-    /// [m²] its covariance, row-major.
-    pub cov_m2: [[f64; 3]; 3],
-    /// [m] camera to actor.
-    pub range_m: f64,
-    /// A [`SightingMethod`] as u8.
-    pub method: u8,
-    pub _pad: [u8; 7],
+message! {
+    /// The actor located from the camera alone: where its feet are, with a covariance.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ActorSighting (version = 1, layout = 0x03e1_fe31_9a4d_7476) {
+        /// `t_origin_ns`: the frame's capture time (so the forecaster can place it against GPS).
+        pub stamp: Stamp => stamp,
+        /// The frame the box is from.
+        pub frame_seq: u64 => value,
+        /// [m] the actor's ground point, ENU.
+        pub pos_enu_m: [f64; 3] => value,
+        /// [m²] its covariance, row-major.
+        pub cov_m2: [[f64; 3]; 3] => value,
+        /// [m] camera to actor.
+        pub range_m: f64 => value,
+        /// A [`SightingMethod`] as u8.
+        pub method: u8 => value,
+        pub _pad: [u8; 7] => pad,
+    }
 }
 
 impl Message for ActorSighting {

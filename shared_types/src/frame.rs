@@ -2,6 +2,7 @@
 //! bytes in shared memory. The camera writes the pixels straight into the loaned slice; readers
 //! use them in place. No copy of the pixels anywhere on the path.
 
+use crate::message;
 use crate::validate::Invalid;
 use crate::Stamp;
 use iceoryx2::prelude::ZeroCopySend;
@@ -39,23 +40,23 @@ impl PixelFormat {
     }
 }
 
-/// Describes the pixels that follow it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.FrameHeader.v1")]
-pub struct FrameHeader {
-    /// `stamp.t_origin_ns` is the capture time [ns, CLOCK_MONOTONIC].
-    pub stamp: Stamp,
-    /// [px]
-    pub width: u32,
-    /// [px]
-    pub height: u32,
-    /// [bytes] from the start of one row to the next.
-    pub stride: u32,
-    /// A [`PixelFormat`] as u32.
-    pub pixel_format: u32,
-    /// Index of the frame in its source (file frame number, device sequence), for matching.
-    pub source_index: u64,
+message! {
+    /// Describes the pixels that follow it.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+    pub struct FrameHeader (version = 1, layout = 0x81ac_4504_b4fe_748d) {
+        /// `stamp.t_origin_ns` is the capture time [ns, CLOCK_MONOTONIC].
+        pub stamp: Stamp => stamp,
+        /// [px]
+        pub width: u32 => value,
+        /// [px]
+        pub height: u32 => value,
+        /// [bytes] from the start of one row to the next.
+        pub stride: u32 => value,
+        /// A [`PixelFormat`] as u32.
+        pub pixel_format: u32 => value,
+        /// Index of the frame in its source (file frame number, device sequence), for matching.
+        pub source_index: u64 => value,
+    }
 }
 
 impl FrameHeader {
@@ -144,42 +145,42 @@ impl DepthFormat {
     }
 }
 
-/// Describes a depth image that follows it, and the sensor that took it: its pinhole intrinsics,
-/// its depth unit and where it sits on the drone. The mapper needs nothing else but the drone's
-/// pose at `stamp.t_origin_ns` to place every pixel in the world.
-///
-/// The optical frame is OpenCV's: z forward, x right, y down; pixel (`col`, `row`) looks along
-/// `((col - cx) / fx, (row - cy) / fy, 1)`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.DepthFrameHeader.v1")]
-pub struct DepthFrameHeader {
-    /// `stamp.t_origin_ns` is the capture time [ns, CLOCK_MONOTONIC].
-    pub stamp: Stamp,
-    /// [px]
-    pub width: u32,
-    /// [px]
-    pub height: u32,
-    /// [bytes] from the start of one row to the next.
-    pub stride: u32,
-    /// A [`DepthFormat`] as u32.
-    pub depth_format: u32,
-    /// Index of the frame in its source (file number, device sequence).
-    pub source_index: u64,
-    /// [px] focal lengths and principal point of this image.
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    /// [m] one count of depth.
-    pub depth_unit_m: f64,
-    /// [m] the sensor's valid range: closer or further counts are not returns.
-    pub min_range_m: f32,
-    pub max_range_m: f32,
-    /// [m] the optical centre on the drone, body frame FLU.
-    pub mount_flu_m: [f64; 3],
-    /// Rotation optical frame -> body FLU, quaternion [w, x, y, z].
-    pub q_flu_optical: [f64; 4],
+message! {
+    /// Describes a depth image that follows it, and the sensor that took it: its pinhole intrinsics,
+    /// its depth unit and where it sits on the drone. The mapper needs nothing else but the drone's
+    /// pose at `stamp.t_origin_ns` to place every pixel in the world.
+    ///
+    /// The optical frame is OpenCV's: z forward, x right, y down; pixel (`col`, `row`) looks along
+    /// `((col - cx) / fx, (row - cy) / fy, 1)`.
+    #[derive(Debug, Clone, Copy, Default, PartialEq)]
+    pub struct DepthFrameHeader (version = 1, layout = 0x3800_ae4e_d166_85f1) {
+        /// `stamp.t_origin_ns` is the capture time [ns, CLOCK_MONOTONIC].
+        pub stamp: Stamp => stamp,
+        /// [px]
+        pub width: u32 => value,
+        /// [px]
+        pub height: u32 => value,
+        /// [bytes] from the start of one row to the next.
+        pub stride: u32 => value,
+        /// A [`DepthFormat`] as u32.
+        pub depth_format: u32 => value,
+        /// Index of the frame in its source (file number, device sequence).
+        pub source_index: u64 => value,
+        /// [px] focal lengths and principal point of this image.
+        pub fx: f64 => value,
+        pub fy: f64 => value,
+        pub cx: f64 => value,
+        pub cy: f64 => value,
+        /// [m] one count of depth.
+        pub depth_unit_m: f64 => value,
+        /// [m] the sensor's valid range: closer or further counts are not returns.
+        pub min_range_m: f32 => value,
+        pub max_range_m: f32 => value,
+        /// [m] the optical centre on the drone, body frame FLU.
+        pub mount_flu_m: [f64; 3] => value,
+        /// Rotation optical frame -> body FLU, quaternion [w, x, y, z].
+        pub q_flu_optical: [f64; 4] => value,
+    }
 }
 
 impl SliceHeader for DepthFrameHeader {

@@ -22,9 +22,11 @@
 //! - [`stats`]: every stage's latency summary.
 //! - [`time`] and [`validate`]: the [`Stamp`], the monotonic clock, and the checks receivers run.
 
+pub mod fields;
 pub mod flight;
 pub mod frame;
 pub mod mapping;
+mod message;
 pub mod stats;
 pub mod time;
 pub mod topics;
@@ -39,6 +41,10 @@ pub use time::{monotonic_ns, Stamp};
 pub use topics::{TopicSpec, ALL_TOPICS};
 pub use validate::{Invalid, Message, Topic};
 pub use vision::*;
+
+/// For [`message!`]'s expansion (its `ZeroCopySend` impl), so that users need no iceoryx2 import.
+#[doc(hidden)]
+pub use iceoryx2::prelude::ZeroCopySend as __ZeroCopySend;
 
 /// Longest trajectory or forecast a message can carry (the default horizon uses 101 points).
 pub const MAX_HORIZON_POINTS: usize = 128;

@@ -8,9 +8,9 @@
 //! solid) and sight (unknown space does not hide the actor), named against the grid they belong
 //! to, so a planner on another grid refuses them instead of writing them in the wrong place.
 
+use crate::message;
 use crate::validate::{count, finite, in_range, Invalid, Message, MAX_LOCAL_M};
 use crate::{message_common, Stamp};
-use iceoryx2::prelude::ZeroCopySend;
 
 /// Most beams one scan carries (a 16-beam LiDAR at 1 degree: 5,760).
 pub const MAX_SCAN_POINTS: usize = 8192;
@@ -21,24 +21,25 @@ pub const MAP_BLOCK_VOXELS: usize = MAP_BLOCK_EDGE * MAP_BLOCK_EDGE * MAP_BLOCK_
 /// Most blocks one map update carries.
 pub const MAX_UPDATE_BLOCKS: usize = 32;
 
-/// One sweep of a range sensor (LiDAR, or a depth camera's pixels), world frame.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.PointScan.v1")]
-pub struct PointScan {
-    /// `t_origin_ns`: when the sweep was taken.
-    pub stamp: Stamp,
-    /// [m] the sensor's position, ENU.
-    pub origin_enu_m: [f64; 3],
-    /// [m] returns beyond this are not returns.
-    pub max_range_m: f32,
-    /// Number of valid beams.
-    pub n: u32,
-    /// [m] each beam from the origin, ENU: to its return, or along its direction (any length)
-    /// where it returned nothing within range.
-    pub beam_enu_m: [[f32; 3]; MAX_SCAN_POINTS],
-    /// 1 where the beam returned, 0 where it saw through.
-    pub returned: [u8; MAX_SCAN_POINTS],
+message! {
+    /// One sweep of a range sensor (LiDAR, or a depth camera's pixels), world frame.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct PointScan (version = 1, layout = 0x1a3f_ac9e_febc_4c40) {
+        /// `t_origin_ns`: when the sweep was taken.
+        pub stamp: Stamp => stamp,
+        /// [m] the sensor's position, ENU.
+        pub origin_enu_m: [f64; 3] => value,
+        /// [m] returns beyond this are not returns.
+        pub max_range_m: f32 => value,
+        /// Number of valid beams.
+        pub n: u32 => count(beam_enu_m),
+        /// [m] each beam from the origin, ENU: to its return, or along its direction (any length)
+        /// where it returned nothing within range.
+        pub beam_enu_m: [[f32; 3]; MAX_SCAN_POINTS] =>
+            zip(n as beams { enu_m = beam_enu_m, returned = returned }),
+        /// 1 where the beam returned, 0 where it saw through.
+        pub returned: [u8; MAX_SCAN_POINTS] => in_list(beams),
+    }
 }
 
 impl Message for PointScan {
@@ -69,34 +70,38 @@ impl Message for PointScan {
     }
 }
 
-/// Blocks of the mapper's two distance fields, for the planner to write into its map.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.MapUpdate.v1")]
-pub struct MapUpdate {
-    /// `t_origin_ns`: the newest scan these blocks include.
-    pub stamp: Stamp,
-    /// [m] centre of voxel (0, 0, 0) of the grid the blocks belong to, ENU.
-    pub grid_origin_m: [f64; 3],
-    /// [m] its voxel edge.
-    pub voxel_size_m: f64,
-    /// Its voxels along x, y, z.
-    pub grid_dims: [u32; 3],
-    /// [m] the fields are clamped to plus or minus this.
-    pub truncation_m: f32,
-    /// Number of valid blocks.
-    pub n: u32,
-    /// 1 when the blocks are a refresh of ones already sent (so a planner that started late or
-    /// missed a message converges), 0 when they changed.
-    pub refresh: u8,
-    pub _pad: [u8; 3],
-    /// Each block's index along x, y, z (block `b` covers voxels `8b .. 8b + 7`).
-    pub blocks: [[u32; 3]; MAX_UPDATE_BLOCKS],
-    /// [m] the collision field over each block, x fastest; voxels past the grid's edge hold
-    /// the truncation.
-    pub collision_m: [[f32; MAP_BLOCK_VOXELS]; MAX_UPDATE_BLOCKS],
-    /// [m] the sight field, the same way.
-    pub sight_m: [[f32; MAP_BLOCK_VOXELS]; MAX_UPDATE_BLOCKS],
+message! {
+    /// Blocks of the mapper's two distance fields, for the planner to write into its map.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct MapUpdate (version = 1, layout = 0x4512_734f_a628_15cf) {
+        /// `t_origin_ns`: the newest scan these blocks include.
+        pub stamp: Stamp => stamp,
+        /// [m] centre of voxel (0, 0, 0) of the grid the blocks belong to, ENU.
+        pub grid_origin_m: [f64; 3] => value,
+        /// [m] its voxel edge.
+        pub voxel_size_m: f64 => value,
+        /// Its voxels along x, y, z.
+        pub grid_dims: [u32; 3] => named(nx, ny, nz),
+        /// [m] the fields are clamped to plus or minus this.
+        pub truncation_m: f32 => value,
+        /// Number of valid blocks.
+        pub n: u32 => count(blocks),
+        /// 1 when the blocks are a refresh of ones already sent (so a planner that started late or
+        /// missed a message converges), 0 when they changed.
+        pub refresh: u8 => value,
+        pub _pad: [u8; 3] => pad,
+        /// Each block's index along x, y, z (block `b` covers voxels `8b .. 8b + 7`).
+        pub blocks: [[u32; 3]; MAX_UPDATE_BLOCKS] => zip(n as blocks {
+            [bx, by, bz] = blocks,
+            collision_m = collision_m,
+            sight_m = sight_m
+        }),
+        /// [m] the collision field over each block, x fastest; voxels past the grid's edge hold
+        /// the truncation.
+        pub collision_m: [[f32; MAP_BLOCK_VOXELS]; MAX_UPDATE_BLOCKS] => in_list(blocks),
+        /// [m] the sight field, the same way.
+        pub sight_m: [[f32; MAP_BLOCK_VOXELS]; MAX_UPDATE_BLOCKS] => in_list(blocks),
+    }
 }
 
 impl Message for MapUpdate {

@@ -1,8 +1,8 @@
 //! Latency summaries each process publishes about once a second (for `cinepilot top`).
 
+use crate::message;
 use crate::validate::{count, Invalid, Message};
 use crate::{message_common, Stamp};
-use iceoryx2::prelude::ZeroCopySend;
 
 /// Most series one summary carries (cycle time plus one end-to-end series per input).
 pub const MAX_SERIES: usize = 8;
@@ -25,40 +25,40 @@ pub fn name_str(n: &Name) -> String {
     String::from_utf8_lossy(&n[..end]).into_owned()
 }
 
-/// Percentiles of one latency series since the process started [us].
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.LatencySeries.v1")]
-pub struct LatencySeries {
-    /// `cycle` for compute time, `e2e.<input>` for end-to-end latency from an input's origin.
-    pub name: Name,
-    pub count: u64,
-    /// Deadline misses of this series (input deadlines for inputs, cycle deadline for cycle).
-    pub misses: u64,
-    /// Messages dropped as invalid (inputs only).
-    pub invalid: u64,
-    pub p50_us: u64,
-    pub p90_us: u64,
-    pub p99_us: u64,
-    pub p999_us: u64,
-    pub max_us: u64,
+message! {
+    /// Percentiles of one latency series since the process started [us].
+    #[derive(Debug, Clone, Copy, Default, PartialEq)]
+    pub struct LatencySeries (version = 1, layout = 0x0c3a_2c09_7847_064d) {
+        /// `cycle` for compute time, `e2e.<input>` for end-to-end latency from an input's origin.
+        pub name: Name => text,
+        pub count: u64 => value,
+        /// Deadline misses of this series (input deadlines for inputs, cycle deadline for cycle).
+        pub misses: u64 => value,
+        /// Messages dropped as invalid (inputs only).
+        pub invalid: u64 => value,
+        pub p50_us: u64 => value,
+        pub p90_us: u64 => value,
+        pub p99_us: u64 => value,
+        pub p999_us: u64 => value,
+        pub max_us: u64 => value,
+    }
 }
 
-/// One process's summary.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.StageStats.v2")]
-pub struct StageStats {
-    pub stamp: Stamp,
-    pub process: Name,
-    pub pid: u32,
-    pub n_series: u32,
-    /// [s] since the process started.
-    pub uptime_s: f64,
-    pub series: [LatencySeries; MAX_SERIES],
-    /// What the stage is waiting for, if anything ("waiting for ATTITUDE: ..."), NUL-padded
-    /// UTF-8, cut at [`STATUS_LEN`] bytes; empty when it is not waiting.
-    pub status: [u8; STATUS_LEN],
+message! {
+    /// One process's summary.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct StageStats (version = 2, layout = 0x2198_b40d_a8fb_0893) {
+        pub stamp: Stamp => stamp,
+        pub process: Name => text,
+        pub pid: u32 => value,
+        pub n_series: u32 => count(series),
+        /// [s] since the process started.
+        pub uptime_s: f64 => value,
+        pub series: [LatencySeries; MAX_SERIES] => list(n_series),
+        /// What the stage is waiting for, if anything ("waiting for ATTITUDE: ..."), NUL-padded
+        /// UTF-8, cut at [`STATUS_LEN`] bytes; empty when it is not waiting.
+        pub status: [u8; STATUS_LEN] => text,
+    }
 }
 
 /// Room for a stage's status line [bytes].

@@ -1,6 +1,6 @@
 //! Time on the bus: CLOCK_MONOTONIC nanoseconds, shared by every process on the machine.
 
-use iceoryx2::prelude::ZeroCopySend;
+use crate::message;
 
 /// Monotonic time now, in nanoseconds (CLOCK_MONOTONIC, the same clock in every process).
 pub fn monotonic_ns() -> u64 {
@@ -13,16 +13,16 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// The first field of every message.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.Stamp.v1")]
-pub struct Stamp {
-    /// Per-publisher sequence number, +1 per message; a gap means messages were lost or dropped.
-    pub seq: u64,
-    /// [ns, CLOCK_MONOTONIC] time of the measurement this message derives from (frame capture,
-    /// GPS fix reception, state reception). End-to-end latency is `receive time - t_origin_ns`.
-    pub t_origin_ns: u64,
-    /// [ns, CLOCK_MONOTONIC] time the message was published.
-    pub t_publish_ns: u64,
+message! {
+    /// The first field of every message.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+    pub struct Stamp (version = 1, layout = 0xe3df_b9bc_3da5_4286) {
+        /// Per-publisher sequence number, +1 per message; a gap means messages were lost or dropped.
+        pub seq: u64 => value,
+        /// [ns, CLOCK_MONOTONIC] time of the measurement this message derives from (frame capture,
+        /// GPS fix reception, state reception). End-to-end latency is `receive time - t_origin_ns`.
+        pub t_origin_ns: u64 => value,
+        /// [ns, CLOCK_MONOTONIC] time the message was published.
+        pub t_publish_ns: u64 => value,
+    }
 }

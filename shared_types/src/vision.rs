@@ -3,26 +3,26 @@
 //! Image coordinates are pixels of the frame the message derives from, origin top-left, x right,
 //! y down; `stamp.t_origin_ns` is that frame's capture time.
 
+use crate::message;
 use crate::validate::{count, finite, in_range, Invalid, Message};
 use crate::{message_common, Stamp};
-use iceoryx2::prelude::ZeroCopySend;
 
 /// Most boxes one detections message carries (after NMS).
 pub const MAX_DETECTIONS: usize = 32;
 
-/// An axis-aligned box in image pixels.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.BoxPx.v1")]
-pub struct BoxPx {
-    /// [px] left edge.
-    pub x: f32,
-    /// [px] top edge.
-    pub y: f32,
-    /// [px]
-    pub w: f32,
-    /// [px]
-    pub h: f32,
+message! {
+    /// An axis-aligned box in image pixels.
+    #[derive(Debug, Clone, Copy, Default, PartialEq)]
+    pub struct BoxPx (version = 1, layout = 0x9b63_0f61_bc20_9f71) {
+        /// [px] left edge.
+        pub x: f32 => value,
+        /// [px] top edge.
+        pub y: f32 => value,
+        /// [px]
+        pub w: f32 => value,
+        /// [px]
+        pub h: f32 => value,
+    }
 }
 
 impl BoxPx {
@@ -60,30 +60,30 @@ impl BoxPx {
     }
 }
 
-/// One detected object.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.Detection.v1")]
-pub struct Detection {
-    pub bbox: BoxPx,
-    /// [0..1] detector confidence.
-    pub score: f32,
-    /// An [`crate::ActorKind`] as u8.
-    pub class: u8,
-    pub _pad: [u8; 3],
+message! {
+    /// One detected object.
+    #[derive(Debug, Clone, Copy, Default, PartialEq)]
+    pub struct Detection (version = 1, layout = 0xccd6_3c2d_7e4c_d4d3) {
+        pub bbox: BoxPx => value,
+        /// [0..1] detector confidence.
+        pub score: f32 => value,
+        /// An [`crate::ActorKind`] as u8.
+        pub class: u8 => value,
+        pub _pad: [u8; 3] => pad,
+    }
 }
 
-/// The detector's output for one frame.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.Detections.v1")]
-pub struct Detections {
-    pub stamp: Stamp,
-    /// Sequence number of the frame these boxes are on.
-    pub frame_seq: u64,
-    pub n: u32,
-    pub _pad: u32,
-    pub items: [Detection; MAX_DETECTIONS],
+message! {
+    /// The detector's output for one frame.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct Detections (version = 1, layout = 0x666d_ea16_ef3d_1b4f) {
+        pub stamp: Stamp => stamp,
+        /// Sequence number of the frame these boxes are on.
+        pub frame_seq: u64 => value,
+        pub n: u32 => count(items),
+        pub _pad: u32 => pad,
+        pub items: [Detection; MAX_DETECTIONS] => list(n),
+    }
 }
 
 impl Message for Detections {
@@ -114,20 +114,20 @@ pub mod track_status {
     pub const COASTING: u8 = 2;
 }
 
-/// The tracker's current target.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.Track.v1")]
-pub struct Track {
-    pub stamp: Stamp,
-    pub frame_seq: u64,
-    pub bbox: BoxPx,
-    /// [0..1] normalised screen error (box centre - desired position), x and y.
-    pub err_x: f32,
-    pub err_y: f32,
-    /// One of [`track_status`].
-    pub status: u8,
-    pub _pad: [u8; 7],
+message! {
+    /// The tracker's current target.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct Track (version = 1, layout = 0x7719_6b85_a3db_9882) {
+        pub stamp: Stamp => stamp,
+        pub frame_seq: u64 => value,
+        pub bbox: BoxPx => value,
+        /// [0..1] normalised screen error (box centre - desired position), x and y.
+        pub err_x: f32 => value,
+        pub err_y: f32 => value,
+        /// One of [`track_status`].
+        pub status: u8 => value,
+        pub _pad: [u8; 7] => pad,
+    }
 }
 
 impl Message for Track {
@@ -146,19 +146,19 @@ impl Message for Track {
     }
 }
 
-/// Gimbal command from the tracker's PD loop. NaN means "not commanded" (as in MAVLink).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.GimbalCmd.v1")]
-pub struct GimbalCmd {
-    pub stamp: Stamp,
-    /// [rad/s] yaw rate, positive to the right (clockwise seen from above, as MAVLink).
-    pub yaw_rate_rad_s: f32,
-    /// [rad/s] pitch rate, positive up.
-    pub pitch_rate_rad_s: f32,
-    /// 1 when the tracker has no target and the gimbal should hold.
-    pub hold: u8,
-    pub _pad: [u8; 7],
+message! {
+    /// Gimbal command from the tracker's PD loop. NaN means "not commanded" (as in MAVLink).
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct GimbalCmd (version = 1, layout = 0xa232_0749_d7b3_9bab) {
+        pub stamp: Stamp => stamp,
+        /// [rad/s] yaw rate, positive to the right (clockwise seen from above, as MAVLink).
+        pub yaw_rate_rad_s: f32 => value,
+        /// [rad/s] pitch rate, positive up.
+        pub pitch_rate_rad_s: f32 => value,
+        /// 1 when the tracker has no target and the gimbal should hold.
+        pub hold: u8 => value,
+        pub _pad: [u8; 7] => pad,
+    }
 }
 
 impl Message for GimbalCmd {
@@ -176,38 +176,38 @@ impl Message for GimbalCmd {
     }
 }
 
-/// Where the forecast puts the actor as the camera saw it at a frame's capture time: the cue
-/// the tracker searches around when its track is lost. Angles are from the optical axis, in the
-/// gimbal's command convention (yaw positive to the right, pitch positive up), so they stay
-/// meaningful when the actor is outside the image or behind the camera.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("cinepilot.ActorInView.v1")]
-pub struct ActorInView {
-    /// `t_origin_ns`: the frame's capture time.
-    pub stamp: Stamp,
-    pub frame_seq: u64,
-    /// [rad] the forecast actor's centre right of the optical axis, -pi..pi.
-    pub yaw_rad: f64,
-    /// [rad] ... and above it, -pi/2..pi/2.
-    pub pitch_rad: f64,
-    /// [rad] one standard deviation of the forecast's position, as an angle at its range.
-    pub sigma_rad: f64,
-    /// [m] camera to the forecast actor.
-    pub range_m: f64,
-    /// [s] frame time minus the forecast's first sample (how far it was extrapolated).
-    pub forecast_age_s: f64,
-    /// [px] its projection into the frame (meaningful when `in_image` is 1).
-    pub x_px: f32,
-    pub y_px: f32,
-    /// [px] `sigma_rad` at the image's scale (the focal length times its tangent).
-    pub sigma_px: f32,
-    /// [px] the height a box around the actor would have at the forecast (its class height
-    /// projected from head to feet); 0 when that cannot be known (behind the camera).
-    pub height_px: f32,
-    /// 1 when the projection falls inside the frame, in front of the camera.
-    pub in_image: u8,
-    pub _pad: [u8; 7],
+message! {
+    /// Where the forecast puts the actor as the camera saw it at a frame's capture time: the cue
+    /// the tracker searches around when its track is lost. Angles are from the optical axis, in the
+    /// gimbal's command convention (yaw positive to the right, pitch positive up), so they stay
+    /// meaningful when the actor is outside the image or behind the camera.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ActorInView (version = 1, layout = 0x822c_72e8_da83_0929) {
+        /// `t_origin_ns`: the frame's capture time.
+        pub stamp: Stamp => stamp,
+        pub frame_seq: u64 => value,
+        /// [rad] the forecast actor's centre right of the optical axis, -pi..pi.
+        pub yaw_rad: f64 => value,
+        /// [rad] ... and above it, -pi/2..pi/2.
+        pub pitch_rad: f64 => value,
+        /// [rad] one standard deviation of the forecast's position, as an angle at its range.
+        pub sigma_rad: f64 => value,
+        /// [m] camera to the forecast actor.
+        pub range_m: f64 => value,
+        /// [s] frame time minus the forecast's first sample (how far it was extrapolated).
+        pub forecast_age_s: f64 => value,
+        /// [px] its projection into the frame (meaningful when `in_image` is 1).
+        pub x_px: f32 => value,
+        pub y_px: f32 => value,
+        /// [px] `sigma_rad` at the image's scale (the focal length times its tangent).
+        pub sigma_px: f32 => value,
+        /// [px] the height a box around the actor would have at the forecast (its class height
+        /// projected from head to feet); 0 when that cannot be known (behind the camera).
+        pub height_px: f32 => value,
+        /// 1 when the projection falls inside the frame, in front of the camera.
+        pub in_image: u8 => value,
+        pub _pad: [u8; 7] => pad,
+    }
 }
 
 impl Message for ActorInView {

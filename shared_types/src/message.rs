@@ -129,6 +129,12 @@ macro_rules! message {
             }
         }
 
+        // The same comparison as a type: when it fails, the error names the fingerprint the
+        // struct has now ("expected an array with a size of <LAYOUT>"), to state as `layout`.
+        const _: [(); <$name as $crate::fields::Fields>::LAYOUT as usize] = [(); {
+            let stated: u64 = $layout;
+            stated as usize
+        }];
         const _: () = assert!(
             <$name as $crate::fields::Fields>::LAYOUT == $layout,
             concat!(

@@ -10,10 +10,11 @@
 //! Decoding is for untrusted text: a missing or mistyped field is an error naming its path
 //! (`items[2].bbox.w: expected a number`), and the decoded message must pass
 //! [`Message::validate`] before anyone publishes it. [`AnyMessage`] is generated from the topic
-//! table, so a new topic without a field table does not compile.
+//! table, and every message's field walk from its one definition (`shared_types::message!`), so
+//! a field or a topic cannot be declared and missing here.
 
-use crate::fields::{FieldError, Fields, Visit, Visitor};
 use serde_json::{Map, Value};
+use shared_types::fields::{FieldError, Fields, Visit, Visitor};
 use shared_types::*;
 
 /// Why a JSON text is not a message.
@@ -470,9 +471,7 @@ pub fn encode<T: Fields + Copy>(topic: &str, stamp: &Stamp, msg: &T) -> Value {
 /// The message a JSON object describes, validated. `topic`, `seq`, `t_origin_ns` and
 /// `t_publish_ns` may be left out (a client's request has none; a publisher stamps anew).
 pub fn decode<T: Message + Fields>(v: &Value) -> Result<T, DecodeError> {
-    let Value::Object(map) = v else {
-        return Err(DecodeError::NotAnObject);
-    };
+    let map = object_of(v)?;
     if let Some(t) = map.get("topic") {
         if t.as_str() != Some(T::TOPIC.name) {
             return Err(DecodeError::WrongTopic {
@@ -481,7 +480,7 @@ pub fn decode<T: Message + Fields>(v: &Value) -> Result<T, DecodeError> {
             });
         }
     }
-    let mut d = Decoder {
+    let d = Decoder {
         map,
         path: String::new(),
     };
@@ -496,9 +495,26 @@ pub fn decode<T: Message + Fields>(v: &Value) -> Result<T, DecodeError> {
             *slot = d.whole(name, u64::MAX)?;
         }
     }
-    msg.fields(&mut d)?;
+    decode_fields(v, &mut msg)?;
     msg.validate()?;
     Ok(msg)
+}
+
+fn object_of(v: &Value) -> Result<&Map<String, Value>, DecodeError> {
+    match v {
+        Value::Object(map) => Ok(map),
+        _ => Err(DecodeError::NotAnObject),
+    }
+}
+
+/// Reads every field but the stamp from a JSON object into `msg`, without validating it.
+pub(crate) fn decode_fields<T: Fields>(v: &Value, msg: &mut T) -> Result<(), DecodeError> {
+    let mut d = Decoder {
+        map: object_of(v)?,
+        path: String::new(),
+    };
+    msg.fields(&mut d)?;
+    Ok(())
 }
 
 /// The JSON schema of a topic's objects.

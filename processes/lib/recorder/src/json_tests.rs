@@ -378,3 +378,122 @@ fn every_topic_has_a_schema_naming_its_fields() {
     assert_eq!(j["depth_unit_m"], 0.001);
     assert_eq!(j["q_flu_optical"][3], -0.5);
 }
+
+/// Writes a distinct value into every field it visits: the walk, not a hand-written sample,
+/// decides what is filled, so a new field is covered the day it is declared.
+#[derive(Default)]
+struct Fill(u64);
+
+impl Fill {
+    fn next(&mut self) -> u64 {
+        self.0 += 1;
+        self.0
+    }
+    fn real(&mut self) -> f64 {
+        self.next() as f64 * 0.25 + 0.5
+    }
+}
+
+impl Visitor for Fill {
+    fn u64(&mut self, _: &'static str, v: &mut u64) -> Visit {
+        *v = (1 << 40) + self.next();
+        Ok(())
+    }
+    fn u32(&mut self, _: &'static str, v: &mut u32) -> Visit {
+        *v = self.next() as u32 + 1;
+        Ok(())
+    }
+    fn u8(&mut self, _: &'static str, v: &mut u8) -> Visit {
+        *v = (self.next() % 250) as u8 + 1;
+        Ok(())
+    }
+    fn f64(&mut self, _: &'static str, v: &mut f64) -> Visit {
+        *v = self.real();
+        Ok(())
+    }
+    fn f32(&mut self, _: &'static str, v: &mut f32) -> Visit {
+        *v = self.real() as f32;
+        Ok(())
+    }
+    fn f64s(&mut self, _: &'static str, v: &mut [f64]) -> Visit {
+        v.iter_mut().for_each(|x| *x = self.real());
+        Ok(())
+    }
+    fn f32s(&mut self, _: &'static str, v: &mut [f32]) -> Visit {
+        v.iter_mut().for_each(|x| *x = self.real() as f32);
+        Ok(())
+    }
+    fn rows3(&mut self, _: &'static str, rows: &mut [[f64; 3]], n: u32) -> Visit {
+        let n = (n as usize).min(rows.len());
+        rows[..n].iter_mut().flatten().for_each(|x| *x = self.real());
+        Ok(())
+    }
+    fn rows1(&mut self, _: &'static str, rows: &mut [f64], n: u32) -> Visit {
+        let n = (n as usize).min(rows.len());
+        rows[..n].iter_mut().for_each(|x| *x = self.real());
+        Ok(())
+    }
+    fn text(&mut self, _: &'static str, v: &mut [u8]) -> Visit {
+        let s = format!("t{}", self.next());
+        v[..s.len()].copy_from_slice(s.as_bytes());
+        Ok(())
+    }
+    fn object(
+        &mut self,
+        _: &'static str,
+        inner: &mut dyn FnMut(&mut dyn Visitor) -> Visit,
+    ) -> Visit {
+        inner(self)
+    }
+    fn list(
+        &mut self,
+        _: &'static str,
+        _: &'static str,
+        count: &mut u32,
+        capacity: usize,
+        item: &mut dyn FnMut(usize, &mut dyn Visitor) -> Visit,
+    ) -> Visit {
+        *count = capacity.min(3) as u32;
+        (0..*count as usize).try_for_each(|i| item(i, self))
+    }
+}
+
+/// Fills `msg` through its field walk, checks that every field of its table but the stamp and
+/// padding got a value, and that all of them come back from JSON text.
+fn survives<T: Fields + Copy + PartialEq + std::fmt::Debug>(topic: &str, empty: T) {
+    let mut msg = empty;
+    msg.fields(&mut Fill::default()).unwrap();
+    // SAFETY: every `message!` struct is repr(C) plain numbers with explicit padding and no gap
+    // (shared_types' table test), so all of its bytes are initialised.
+    let bytes = unsafe {
+        std::slice::from_raw_parts(&msg as *const T as *const u8, std::mem::size_of::<T>())
+    };
+    for f in T::FIELDS {
+        let filled = bytes[f.offset..f.offset + f.size].iter().any(|&b| b != 0);
+        let walked = !matches!(
+            f.kind,
+            shared_types::fields::FieldKind::Stamp | shared_types::fields::FieldKind::Padding
+        );
+        assert_eq!(filled, walked, "{topic}.{} ({:?})", f.name, f.kind);
+    }
+    let text = encode(topic, &Stamp::default(), &msg).to_string();
+    let mut back = empty;
+    decode_fields(&serde_json::from_str(&text).unwrap(), &mut back)
+        .unwrap_or_else(|e| panic!("{topic}: {e}\n{text}"));
+    assert_eq!(back, msg, "{topic}: {text}");
+}
+
+macro_rules! every_topic_survives {
+    (FRAMES: $f:ident, $fty:ident, $($fx:expr),*; $fdoc:literal;
+     DEPTH_FRAMES: $d:ident, $dty:ident, $($dx:expr),*; $ddoc:literal;
+     $($c:ident: $name:ident, $ty:ident, $($x:expr),*; $doc:literal;)*) => {
+        survives(stringify!($f), $fty::default());
+        survives(stringify!($d), $dty::default());
+        $(survives(stringify!($name), <$ty as Message>::zeroed());)*
+    };
+}
+
+#[test]
+fn every_field_of_every_message_survives_a_json_round_trip() {
+    shared_types::for_each_topic!(every_topic_survives);
+}

@@ -1,8 +1,8 @@
 //! CinePilot's record of the bus, and the bus shown live in Foxglove.
 //!
-//! - [`json`] (with the field tables of `fields`): every message as one JSON object with only
-//!   its valid slots, and back (errors name the field); shared by `cinepilot echo --json`, the
-//!   MCAP raw channels, replay and the bridge.
+//! - [`json`]: every message as one JSON object with only its valid slots, and back (errors
+//!   name the field), walking the field tables `shared_types::message!` generates; shared by
+//!   `cinepilot echo --json`, the MCAP raw channels, replay and the bridge.
 //! - [`channels`] and [`views`]: the Foxglove channels of a recording: a raw JSON channel per
 //!   topic, the camera as JPEG, boxes as image annotations, plans and states as 3-D scene
 //!   entities; log time = the message's capture time.
@@ -16,7 +16,6 @@
 
 pub mod bridge;
 pub mod channels;
-mod fields;
 pub mod json;
 pub mod relay;
 pub mod replay;
@@ -24,5 +23,5 @@ pub mod tap;
 pub mod views;
 
 pub use channels::ViewOptions;
-pub use fields::FieldError;
+pub use shared_types::fields::FieldError;
 pub use relay::{parse_topics, Relay, Summary};

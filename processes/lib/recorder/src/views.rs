@@ -6,9 +6,9 @@
 //! Pure conversions, no I/O: `channels.rs` logs them.
 
 use foxglove::messages::{
-    points_annotation, scene_entity_deletion, ArrowPrimitive, Color, CubePrimitive, FrameTransform,
+    points_annotation, ArrowPrimitive, Color, CubePrimitive, FrameTransform,
     ImageAnnotations, LinePrimitive, Point2, Point3, PointsAnnotation, Pose, Quaternion,
-    SceneEntity, SceneEntityDeletion, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+    SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
 };
 use shared_types::{
     track_status, ActorForecast, BoxPx, Detections, SimTruth, Track, Trajectory, VehicleState,
@@ -218,18 +218,6 @@ pub fn truth_scene(t: &SimTruth, unix_ns: u64) -> SceneUpdate {
         color: color(0.9, 0.9, 0.9, 0.6),
     });
     update(e)
-}
-
-/// A scene update that removes every entity of a channel (at the end of a replay or record).
-pub fn clear_scene(unix_ns: u64) -> SceneUpdate {
-    SceneUpdate {
-        deletions: vec![SceneEntityDeletion {
-            timestamp: Some(timestamp(unix_ns)),
-            r#type: scene_entity_deletion::Type::All as i32,
-            id: String::new(),
-        }],
-        ..Default::default()
-    }
 }
 
 #[cfg(test)]

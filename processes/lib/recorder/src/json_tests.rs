@@ -425,7 +425,10 @@ impl Visitor for Fill {
     }
     fn rows3(&mut self, _: &'static str, rows: &mut [[f64; 3]], n: u32) -> Visit {
         let n = (n as usize).min(rows.len());
-        rows[..n].iter_mut().flatten().for_each(|x| *x = self.real());
+        rows[..n]
+            .iter_mut()
+            .flatten()
+            .for_each(|x| *x = self.real());
         Ok(())
     }
     fn rows1(&mut self, _: &'static str, rows: &mut [f64], n: u32) -> Visit {

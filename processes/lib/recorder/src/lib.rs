@@ -23,5 +23,5 @@ pub mod tap;
 pub mod views;
 
 pub use channels::ViewOptions;
-pub use shared_types::fields::FieldError;
 pub use relay::{parse_topics, Relay, Summary};
+pub use shared_types::fields::FieldError;

@@ -6,9 +6,9 @@
 //! Pure conversions, no I/O: `channels.rs` logs them.
 
 use foxglove::messages::{
-    points_annotation, ArrowPrimitive, Color, CubePrimitive, FrameTransform,
-    ImageAnnotations, LinePrimitive, Point2, Point3, PointsAnnotation, Pose, Quaternion,
-    SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+    points_annotation, ArrowPrimitive, Color, CubePrimitive, FrameTransform, ImageAnnotations,
+    LinePrimitive, Point2, Point3, PointsAnnotation, Pose, Quaternion, SceneEntity, SceneUpdate,
+    SpherePrimitive, Timestamp, Vector3,
 };
 use shared_types::{
     track_status, ActorForecast, BoxPx, Detections, SimTruth, Track, Trajectory, VehicleState,

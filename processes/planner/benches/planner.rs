@@ -49,12 +49,7 @@ fn terrain_occupancy(voxel: f64) -> OccupancyGrid {
 
 fn replans(c: &mut Criterion) {
     let (forecast, shot, drone) = scene();
-    let request = PlanRequest {
-        t0: 0.0,
-        drone,
-        actor_forecast: &forecast,
-        shot: &shot,
-    };
+    let request = support::request_at_start(drone, &forecast, &shot);
     let mut group = c.benchmark_group("replan_full");
     let worlds: Vec<(String, Arc<SignedDistanceMap>)> = vec![
         ("spheres_1".into(), sphere_world(1)),

@@ -55,12 +55,7 @@ fn main() {
     let repeats = args.next().unwrap_or(2000);
     let worlds = args.next().unwrap_or(50);
     let (forecast, shot, drone) = scene();
-    let request = PlanRequest {
-        t0: 0.0,
-        drone,
-        actor_forecast: &forecast,
-        shot: &shot,
-    };
+    let request = support::request_at_start(drone, &forecast, &shot);
     let warm_request = |previous: &PlanResult| PlanRequest {
         t0: 0.2,
         drone: DroneState {

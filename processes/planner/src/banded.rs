@@ -119,34 +119,37 @@ impl BandedCholesky {
     pub fn solve_xyz(&self, b: &mut [f64]) {
         let (n, bw, w) = (self.n, self.bw, self.bw + 1);
         assert!(b.len() >= 3 * n);
-        let load = |b: &[f64], i: usize| [b[3 * i], b[3 * i + 1], b[3 * i + 2]];
         for i in 0..n {
-            let mut s = load(b, i);
-            for j in i.saturating_sub(bw)..i {
-                let l = self.l[i * w + (i - j)];
-                let x = load(b, j);
-                for a in 0..3 {
-                    s[a] -= l * x[a];
-                }
-            }
-            let d = self.l[i * w];
-            for a in 0..3 {
-                b[3 * i + a] = s[a] / d;
-            }
+            self.substitute_xyz(b, i, i.saturating_sub(bw)..i, |j| self.l[i * w + (i - j)]);
         }
         for i in (0..n).rev() {
-            let mut s = load(b, i);
-            for j in i + 1..(i + bw + 1).min(n) {
-                let l = self.l[j * w + (j - i)];
-                let x = load(b, j);
-                for a in 0..3 {
-                    s[a] -= l * x[a];
-                }
-            }
-            let d = self.l[i * w];
+            self.substitute_xyz(b, i, i + 1..(i + bw + 1).min(n), |j| {
+                self.l[j * w + (j - i)]
+            });
+        }
+    }
+
+    /// Row `i` of one substitution of [`Self::solve_xyz`] on all three axes:
+    /// `b_i = (b_i - Σ_j l(j) b_j) / L_ii`, the sum in the order of `js`.
+    #[inline(always)]
+    fn substitute_xyz(
+        &self,
+        b: &mut [f64],
+        i: usize,
+        js: std::ops::Range<usize>,
+        l: impl Fn(usize) -> f64,
+    ) {
+        let load = |b: &[f64], i: usize| [b[3 * i], b[3 * i + 1], b[3 * i + 2]];
+        let mut s = load(b, i);
+        for j in js {
+            let (l, x) = (l(j), load(b, j));
             for a in 0..3 {
-                b[3 * i + a] = s[a] / d;
+                s[a] -= l * x[a];
             }
+        }
+        let d = self.l[i * (self.bw + 1)];
+        for a in 0..3 {
+            b[3 * i + a] = s[a] / d;
         }
     }
 }

@@ -85,7 +85,7 @@ pub enum StopReason {
     Budget,
 }
 
-/// Working memory of [`covariant_descent`], sized once for a trajectory of `n` points.
+/// Working memory of a [`Descent`], sized once for a trajectory of `n` points.
 #[derive(Debug, Clone)]
 pub struct DescentBuffers {
     grad: Vec<f64>,
@@ -96,7 +96,7 @@ pub struct DescentBuffers {
     previous_grad: Vec<f64>,
     /// The cost after each kept step (and at the start), for the relative rule.
     kept_costs: Vec<f64>,
-    /// `η` when the last descent returned, for [`resume_descent`].
+    /// `η` when the last descent returned, for [`StepSize::Reached`].
     last_eta: f64,
 }
 
@@ -123,173 +123,163 @@ pub struct DescentOutcome {
     pub cost: f64,
 }
 
-/// Minimises `objective` (value, and gradient written into its second argument; the first
-/// point's gradient is ignored) from `xi` in place. `metric` is the factor of `M` over the free
-/// points `1..n`, shared by x, y and z. Past `deadline` no further step is taken.
-pub fn covariant_descent(
-    xi: &mut [f64],
-    metric: &BandedCholesky,
-    config: &OptimizerConfig,
-    deadline: Option<Instant>,
-    buffers: &mut DescentBuffers,
-    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
-) -> DescentOutcome {
-    let cost = evaluate(objective, xi, &mut buffers.grad);
-    covariant_descent_evaluated(xi, cost, metric, config, deadline, buffers, objective)
+/// The step size a descent from an evaluated start begins with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepSize {
+    /// The configured `η`.
+    Configured,
+    /// The one the last descent on the buffers reached: a descent the relative rule ended and
+    /// that is resumed so, with the rule off and for at most the iterations it has left, takes
+    /// exactly the steps it would have taken without the rule.
+    Reached,
 }
 
-/// Zeroes and returns the gradient buffer, for a caller that evaluates the objective at the
-/// start itself and then calls [`covariant_descent_evaluated`].
-pub fn start_gradient(buffers: &mut DescentBuffers) -> &mut [f64] {
-    buffers.grad.fill(0.0);
-    &mut buffers.grad
+/// One descent's fixed inputs: `metric` is the factor of `M` over the free points `1..n`,
+/// shared by x, y and z; past `deadline` no further step is taken. Every descent minimises an
+/// objective (value, and gradient added into its second argument; the first point's gradient
+/// is ignored) from `xi` in place.
+#[derive(Debug, Clone, Copy)]
+pub struct Descent<'a> {
+    pub metric: &'a BandedCholesky,
+    pub config: &'a OptimizerConfig,
+    pub deadline: Option<Instant>,
 }
 
-/// [`covariant_descent`] from a start the caller has evaluated already: `cost` is the
-/// objective at `xi`, and its gradient was written into [`start_gradient`]'s buffer.
-pub fn covariant_descent_evaluated(
-    xi: &mut [f64],
-    cost: f64,
-    metric: &BandedCholesky,
-    config: &OptimizerConfig,
-    deadline: Option<Instant>,
-    buffers: &mut DescentBuffers,
-    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
-) -> DescentOutcome {
-    descend(
-        xi, cost, config.eta, metric, config, deadline, buffers, objective,
-    )
-}
-
-/// Continues the last descent on `buffers` (which must have returned with `xi` and `cost`
-/// unchanged since, its gradient still in the buffers) for at most `config.max_iterations`
-/// further steps, from the step size it had reached: a descent the relative rule ended and that
-/// is resumed with the rule off takes exactly the steps it would have taken without the rule.
-pub fn resume_descent(
-    xi: &mut [f64],
-    cost: f64,
-    metric: &BandedCholesky,
-    config: &OptimizerConfig,
-    deadline: Option<Instant>,
-    buffers: &mut DescentBuffers,
-    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
-) -> DescentOutcome {
-    let eta = buffers.last_eta;
-    descend(xi, cost, eta, metric, config, deadline, buffers, objective)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn descend(
-    xi: &mut [f64],
-    cost: f64,
-    eta: f64,
-    metric: &BandedCholesky,
-    config: &OptimizerConfig,
-    deadline: Option<Instant>,
-    buffers: &mut DescentBuffers,
-    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
-) -> DescentOutcome {
-    let mut eta = eta;
-    let outcome = descend_from(
-        xi, cost, &mut eta, metric, config, deadline, buffers, objective,
-    );
-    buffers.last_eta = eta;
-    outcome
-}
-
-#[allow(clippy::too_many_arguments)]
-fn descend_from(
-    xi: &mut [f64],
-    mut cost: f64,
-    eta: &mut f64,
-    metric: &BandedCholesky,
-    config: &OptimizerConfig,
-    deadline: Option<Instant>,
-    buffers: &mut DescentBuffers,
-    objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
-) -> DescentOutcome {
-    let DescentBuffers {
-        grad,
-        step,
-        previous,
-        previous_grad,
-        kept_costs,
-        ..
-    } = buffers;
-    let mut previous_cost = f64::INFINITY;
-    let (relative, window) = (config.min_relative_decrease > 0.0, config.relative_window);
-    kept_costs.clear();
-    if relative {
-        // Sized once: clearing keeps the capacity for the next descent.
-        kept_costs.reserve(config.max_iterations + 1);
-        kept_costs.push(cost);
+impl Descent<'_> {
+    /// Descends from `xi`, evaluating the objective there first.
+    pub fn run(
+        &self,
+        xi: &mut [f64],
+        buffers: &mut DescentBuffers,
+        objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+    ) -> DescentOutcome {
+        let cost = evaluate(objective, xi, &mut buffers.grad);
+        self.run_evaluated(xi, cost, StepSize::Configured, buffers, objective)
     }
-    for i in 0..=config.max_iterations {
-        if i > 0 {
-            let decrease = previous_cost - cost;
-            if decrease < 0.0 || !cost.is_finite() {
-                xi.copy_from_slice(previous);
-                grad.copy_from_slice(previous_grad);
-                cost = previous_cost;
-                *eta *= 2.0;
-            } else if decrease < config.min_cost_decrease {
-                return DescentOutcome {
-                    iterations: i,
-                    stop: StopReason::CostConverged,
-                    cost,
-                };
-            } else {
-                *eta = (*eta * ETA_DECAY).max(ETA_FLOOR * config.eta);
-                if relative {
-                    kept_costs.push(cost);
-                    let kept = kept_costs.len();
-                    if kept > window
-                        && kept_costs[kept - 1 - window] - cost
-                            < config.min_relative_decrease * cost.abs()
-                    {
-                        return DescentOutcome {
-                            iterations: i,
-                            stop: StopReason::RelativeCostConverged,
-                            cost,
-                        };
+
+    /// [`Self::run`] from a start the caller has evaluated already: `cost` is the objective at
+    /// `xi`, and its gradient was written into [`start_gradient`]'s buffer (or is still there
+    /// from the last descent on `buffers`, which returned with `xi` and `cost`, to resume it).
+    pub fn run_evaluated(
+        &self,
+        xi: &mut [f64],
+        cost: f64,
+        step: StepSize,
+        buffers: &mut DescentBuffers,
+        objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+    ) -> DescentOutcome {
+        let mut eta = match step {
+            StepSize::Configured => self.config.eta,
+            StepSize::Reached => buffers.last_eta,
+        };
+        let outcome = self.descend_from(xi, cost, &mut eta, buffers, objective);
+        buffers.last_eta = eta;
+        outcome
+    }
+
+    fn descend_from(
+        &self,
+        xi: &mut [f64],
+        mut cost: f64,
+        eta: &mut f64,
+        buffers: &mut DescentBuffers,
+        objective: &mut impl FnMut(&[f64], &mut [f64]) -> f64,
+    ) -> DescentOutcome {
+        let Self {
+            metric,
+            config,
+            deadline,
+        } = *self;
+        let DescentBuffers {
+            grad,
+            step,
+            previous,
+            previous_grad,
+            kept_costs,
+            ..
+        } = buffers;
+        let mut previous_cost = f64::INFINITY;
+        let (relative, window) = (config.min_relative_decrease > 0.0, config.relative_window);
+        kept_costs.clear();
+        if relative {
+            // Sized once: clearing keeps the capacity for the next descent.
+            kept_costs.reserve(config.max_iterations + 1);
+            kept_costs.push(cost);
+        }
+        for i in 0..=config.max_iterations {
+            if i > 0 {
+                let decrease = previous_cost - cost;
+                if decrease < 0.0 || !cost.is_finite() {
+                    xi.copy_from_slice(previous);
+                    grad.copy_from_slice(previous_grad);
+                    cost = previous_cost;
+                    *eta *= 2.0;
+                } else if decrease < config.min_cost_decrease {
+                    return DescentOutcome {
+                        iterations: i,
+                        stop: StopReason::CostConverged,
+                        cost,
+                    };
+                } else {
+                    *eta = (*eta * ETA_DECAY).max(ETA_FLOOR * config.eta);
+                    if relative {
+                        kept_costs.push(cost);
+                        let kept = kept_costs.len();
+                        if kept > window
+                            && kept_costs[kept - 1 - window] - cost
+                                < config.min_relative_decrease * cost.abs()
+                        {
+                            return DescentOutcome {
+                                iterations: i,
+                                stop: StopReason::RelativeCostConverged,
+                                cost,
+                            };
+                        }
                     }
                 }
             }
+            step.copy_from_slice(grad);
+            metric.solve_xyz(&mut step[3..]);
+            let metric_norm: f64 = grad[3..].iter().zip(&step[3..]).map(|(g, s)| g * s).sum();
+            if metric_norm * metric_norm / 2.0 < config.min_metric_gradient {
+                return DescentOutcome {
+                    iterations: i,
+                    stop: StopReason::GradientConverged,
+                    cost,
+                };
+            }
+            if i == config.max_iterations {
+                break;
+            }
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                return DescentOutcome {
+                    iterations: i,
+                    stop: StopReason::Budget,
+                    cost,
+                };
+            }
+            previous.copy_from_slice(xi);
+            previous_grad.copy_from_slice(grad);
+            previous_cost = cost;
+            let inv_eta = 1.0 / *eta;
+            for (x, s) in xi[3..].iter_mut().zip(&step[3..]) {
+                *x -= inv_eta * s;
+            }
+            cost = evaluate(objective, xi, grad);
         }
-        step.copy_from_slice(grad);
-        metric.solve_xyz(&mut step[3..]);
-        let metric_norm: f64 = grad[3..].iter().zip(&step[3..]).map(|(g, s)| g * s).sum();
-        if metric_norm * metric_norm / 2.0 < config.min_metric_gradient {
-            return DescentOutcome {
-                iterations: i,
-                stop: StopReason::GradientConverged,
-                cost,
-            };
+        DescentOutcome {
+            iterations: config.max_iterations,
+            stop: StopReason::IterationCap,
+            cost,
         }
-        if i == config.max_iterations {
-            break;
-        }
-        if deadline.is_some_and(|d| Instant::now() >= d) {
-            return DescentOutcome {
-                iterations: i,
-                stop: StopReason::Budget,
-                cost,
-            };
-        }
-        previous.copy_from_slice(xi);
-        previous_grad.copy_from_slice(grad);
-        previous_cost = cost;
-        let inv_eta = 1.0 / *eta;
-        for (x, s) in xi[3..].iter_mut().zip(&step[3..]) {
-            *x -= inv_eta * s;
-        }
-        cost = evaluate(objective, xi, grad);
     }
-    DescentOutcome {
-        iterations: config.max_iterations,
-        stop: StopReason::IterationCap,
-        cost,
-    }
+}
+
+/// Zeroes and returns the gradient buffer, for a caller that evaluates the objective at the
+/// start itself and then calls [`Descent::run_evaluated`].
+pub fn start_gradient(buffers: &mut DescentBuffers) -> &mut [f64] {
+    buffers.grad.fill(0.0);
+    &mut buffers.grad
 }
 
 fn evaluate(
@@ -305,6 +295,37 @@ fn evaluate(
 mod tests {
     use super::*;
     use crate::banded::BandedSymmetric;
+
+    fn without_deadline<'a>(
+        metric: &'a BandedCholesky,
+        config: &'a OptimizerConfig,
+    ) -> Descent<'a> {
+        Descent {
+            metric,
+            config,
+            deadline: None,
+        }
+    }
+
+    /// Stops only at `max_iterations` steps (the relative rule off).
+    fn only_the_cap(max_iterations: usize) -> OptimizerConfig {
+        OptimizerConfig {
+            max_iterations,
+            min_metric_gradient: 0.0,
+            min_cost_decrease: 0.0,
+            min_relative_decrease: 0.0,
+            ..OptimizerConfig::default()
+        }
+    }
+
+    /// `config` with the relative rule at 1e-4 over 5 steps.
+    fn with_the_relative_rule(config: OptimizerConfig) -> OptimizerConfig {
+        OptimizerConfig {
+            min_relative_decrease: 1e-4,
+            relative_window: 5,
+            ..config
+        }
+    }
 
     /// A quadratic `1/2 Σ_i m_ii (x_i - t_i)^2` with `M` its own metric converges in one step.
     #[test]
@@ -326,17 +347,15 @@ mod tests {
             }
             v
         };
-        let out = covariant_descent(
-            &mut xi,
-            &metric,
-            &OptimizerConfig {
+        let out = Descent {
+            metric: &metric,
+            config: &OptimizerConfig {
                 eta: 1.0,
                 ..OptimizerConfig::default()
             },
-            None,
-            &mut DescentBuffers::new(n),
-            &mut objective,
-        );
+            deadline: None,
+        }
+        .run(&mut xi, &mut DescentBuffers::new(n), &mut objective);
         assert!(out.cost < 1e-20, "{out:?}");
         assert!(out.iterations <= 2, "{out:?}");
         assert!(xi[..3].iter().all(|&x| x == 0.0), "pinned point moved");
@@ -361,11 +380,8 @@ mod tests {
         };
         let mut xi = vec![3.0; 3 * n];
         let start = objective(&xi, &mut vec![0.0; 3 * n]);
-        let out = covariant_descent(
+        let out = without_deadline(&metric, &OptimizerConfig::default()).run(
             &mut xi,
-            &metric,
-            &OptimizerConfig::default(),
-            None,
             &mut DescentBuffers::new(n),
             &mut objective,
         );
@@ -390,14 +406,12 @@ mod tests {
             v
         };
         let mut xi = vec![3.0; 3 * n];
-        let out = covariant_descent(
-            &mut xi,
-            &metric,
-            &OptimizerConfig::default(),
-            Some(Instant::now()),
-            &mut DescentBuffers::new(n),
-            &mut objective,
-        );
+        let out = Descent {
+            metric: &metric,
+            config: &OptimizerConfig::default(),
+            deadline: Some(Instant::now()),
+        }
+        .run(&mut xi, &mut DescentBuffers::new(n), &mut objective);
         assert_eq!((out.stop, out.iterations), (StopReason::Budget, 0));
         assert!(xi.iter().all(|&x| x == 3.0), "no step past the deadline");
     }
@@ -426,23 +440,18 @@ mod tests {
     fn descend(config: &OptimizerConfig, xi: &mut [f64]) -> DescentOutcome {
         let (metric, mut objective) = slow_quadratic();
         let mut buffers = DescentBuffers::new(xi.len() / 3);
-        covariant_descent(xi, &metric, config, None, &mut buffers, &mut objective)
+        Descent {
+            metric: &metric,
+            config,
+            deadline: None,
+        }
+        .run(xi, &mut buffers, &mut objective)
     }
 
     #[test]
     fn the_relative_rule_ends_a_slow_tail_early_within_a_percent_of_the_cost_at_the_cap() {
-        let capped = OptimizerConfig {
-            max_iterations: 300,
-            min_metric_gradient: 0.0,
-            min_cost_decrease: 0.0,
-            min_relative_decrease: 0.0,
-            ..OptimizerConfig::default()
-        };
-        let relative = OptimizerConfig {
-            min_relative_decrease: 1e-4,
-            relative_window: 5,
-            ..capped
-        };
+        let capped = only_the_cap(300);
+        let relative = with_the_relative_rule(capped);
         let (mut a, mut b) = (vec![3.0; 24], vec![3.0; 24]);
         let full = descend(&capped, &mut a);
         let early = descend(&relative, &mut b);
@@ -457,24 +466,14 @@ mod tests {
 
     #[test]
     fn a_converged_warm_start_stops_after_one_window_with_the_relative_rule_only() {
-        let config = OptimizerConfig {
-            max_iterations: 300,
-            min_metric_gradient: 0.0,
-            min_cost_decrease: 0.0,
-            min_relative_decrease: 0.0,
-            ..OptimizerConfig::default()
-        };
+        let config = only_the_cap(300);
         let mut xi = vec![3.0; 24];
         descend(&config, &mut xi);
         let warm = xi.clone();
         let again = descend(&config, &mut xi);
         assert_eq!(again.stop, StopReason::IterationCap, "{again:?}");
         let mut xi = warm;
-        let relative = OptimizerConfig {
-            min_relative_decrease: 1e-4,
-            relative_window: 5,
-            ..config
-        };
+        let relative = with_the_relative_rule(config);
         let early = descend(&relative, &mut xi);
         assert_eq!(
             (early.stop, early.iterations),
@@ -487,48 +486,26 @@ mod tests {
     #[test]
     fn a_relative_stop_resumed_without_the_rule_takes_the_steps_the_rule_cut_off() {
         let (metric, mut objective) = slow_quadratic();
-        let capped = OptimizerConfig {
-            max_iterations: 200,
-            min_metric_gradient: 0.0,
-            min_cost_decrease: 0.0,
-            min_relative_decrease: 0.0,
-            ..OptimizerConfig::default()
-        };
+        let capped = only_the_cap(200);
         let mut full = vec![3.0; 24];
         let mut buffers = DescentBuffers::new(8);
-        let whole = covariant_descent(
-            &mut full,
-            &metric,
-            &capped,
-            None,
-            &mut buffers,
-            &mut objective,
-        );
+        let whole = without_deadline(&metric, &capped).run(&mut full, &mut buffers, &mut objective);
         let relative = OptimizerConfig {
             min_relative_decrease: 1e-4,
             ..capped
         };
         let mut xi = vec![3.0; 24];
         let mut buffers = DescentBuffers::new(8);
-        let early = covariant_descent(
-            &mut xi,
-            &metric,
-            &relative,
-            None,
-            &mut buffers,
-            &mut objective,
-        );
+        let early = without_deadline(&metric, &relative).run(&mut xi, &mut buffers, &mut objective);
         assert_eq!(early.stop, StopReason::RelativeCostConverged, "{early:?}");
         let rest = OptimizerConfig {
             max_iterations: capped.max_iterations - early.iterations,
             ..capped
         };
-        let resumed = resume_descent(
+        let resumed = without_deadline(&metric, &rest).run_evaluated(
             &mut xi,
             early.cost,
-            &metric,
-            &rest,
-            None,
+            StepSize::Reached,
             &mut buffers,
             &mut objective,
         );

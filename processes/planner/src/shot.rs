@@ -256,26 +256,30 @@ impl Shot {
             Shot::Static { params } => params.validate(&format!("{at}.params")),
             Shot::Dynamic {
                 params,
-                t_start,
-                orbit_rate_rad_s,
-                dolly_rate_m_s,
-                tilt_rate_rad_s,
+                t_start: start,
+                orbit_rate_rad_s: orbit,
+                dolly_rate_m_s: dolly,
+                tilt_rate_rad_s: tilt,
             } => {
                 params.validate(&format!("{at}.params"))?;
-                finite("t_start", *t_start)?;
-                finite("orbit_rate_rad_s", *orbit_rate_rad_s)?;
-                finite("dolly_rate_m_s", *dolly_rate_m_s)?;
-                finite("tilt_rate_rad_s", *tilt_rate_rad_s)
+                [
+                    ("t_start", start),
+                    ("orbit_rate_rad_s", orbit),
+                    ("dolly_rate_m_s", dolly),
+                    ("tilt_rate_rad_s", tilt),
+                ]
+                .into_iter()
+                .try_for_each(|(name, v)| finite(name, *v))
             }
             Shot::Transition {
                 from,
                 to,
-                t_start,
+                t_start: start,
                 duration_s,
             } => {
                 from.validate(&format!("{at}.from"))?;
                 to.validate(&format!("{at}.to"))?;
-                finite("t_start", *t_start)?;
+                finite("t_start", *start)?;
                 if !(duration_s.is_finite() && *duration_s >= 0.0) {
                     return Err(shot_error(
                         at,

@@ -28,12 +28,7 @@ fn planner_and_first_plan(
     let shot = side_shot();
     let drone = drone_on_shot(&shot, &forecast, &config.framing);
     let mut planner = Planner::new(map, config).unwrap();
-    let request = PlanRequest {
-        t0: 0.0,
-        drone,
-        actor_forecast: &forecast,
-        shot: &shot,
-    };
+    let request = support::request_at_start(drone, &forecast, &shot);
     let result = planner.plan(&request, None).unwrap();
     (planner, result)
 }

@@ -37,12 +37,7 @@ fn plan_from(config: PlannerConfig, velocity: Vector3<f64>) -> PlanResult {
         ..on_shot
     };
     let mut planner = Planner::new(spheres(), config).unwrap();
-    let request = PlanRequest {
-        t0: 0.0,
-        drone,
-        actor_forecast: &forecast,
-        shot: &shot,
-    };
+    let request = support::request_at_start(drone, &forecast, &shot);
     planner.plan(&request, None).unwrap()
 }
 
@@ -159,12 +154,7 @@ fn cold_and_warm(relative: f64) -> (PlanResult, PlanResult) {
     config.optimizer.min_relative_decrease = relative;
     let map = worlds::sphere_world(40, 40, drone.position);
     let mut planner = Planner::new(map, config).unwrap();
-    let request = PlanRequest {
-        t0: 0.0,
-        drone,
-        actor_forecast: &forecast,
-        shot: &shot,
-    };
+    let request = support::request_at_start(drone, &forecast, &shot);
     let previous = planner.plan(&request, None).unwrap();
     let next = PlanRequest {
         t0: 0.2,

@@ -5,7 +5,9 @@
 use std::f64::consts::FRAC_PI_2;
 
 use nalgebra::Vector3;
-use planner::{actor, ActorSample, DroneState, Framing, GridSpec, Shot, ShotParams, ShotScale};
+use planner::{
+    actor, ActorSample, DroneState, Framing, GridSpec, PlanRequest, Shot, ShotParams, ShotScale,
+};
 
 /// [m/s] The walking actor's speed, eastward.
 pub const ACTOR_SPEED_M_S: f64 = 2.0;
@@ -49,5 +51,19 @@ pub fn drone_on_shot(shot: &Shot, forecast: &[ActorSample], framing: &Framing) -
             .geometry_at(0.0, framing)
             .camera_position(&forecast[0].position, 0.0),
         velocity: Vector3::new(ACTOR_SPEED_M_S, 0.0, 0.0),
+    }
+}
+
+/// The plan request at t = 0 s from `drone`.
+pub fn request_at_start<'a>(
+    drone: DroneState,
+    forecast: &'a [ActorSample],
+    shot: &'a Shot,
+) -> PlanRequest<'a> {
+    PlanRequest {
+        t0: 0.0,
+        drone,
+        actor_forecast: forecast,
+        shot,
     }
 }

@@ -2,9 +2,10 @@
 //!
 //! The optimiser's metric `M = A_smooth + λ3 A_shot` couples each trajectory point only with its
 //! two neighbours on either side, and it is the same for x, y and z: one `n x n` matrix of
-//! bandwidth 2. faer has no band solver, and a dense factor would cost `O(n^3)` and each solve
-//! `O(n^2)` where the band needs `O(n)`, so the band Cholesky is written here (tested against
-//! faer's dense one).
+//! bandwidth 2. faer has no band solver; its dense Cholesky costs `O(n^3)` to factor and
+//! `O(n^2)` per solve, and its sparse one ties with this band kernel on the solve and is 10-16
+//! times slower to factor (`benches/metric.rs`, figures in the README), so the band Cholesky is
+//! written here (tested against faer's dense one).
 
 use crate::error::PlanError;
 

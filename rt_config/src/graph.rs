@@ -294,36 +294,6 @@ fn deadline_text(i: &Input) -> String {
         .map_or("no deadline".into(), |d| format!("{d} ms"))
 }
 
-/// The 1-based line of a dotted `key` in TOML `text` (`planner.inputs.shot`), or of the array
-/// element equal to `element` under it (`sim.outputs` + `shot`), when the text has it.
-pub fn line_of_key(text: &str, key: &str, element: Option<&str>) -> Option<usize> {
-    use toml::de::{DeTable, DeValue};
-    let root = DeTable::parse(text).ok()?;
-    let mut table: &DeTable = root.get_ref();
-    let mut span = None;
-    let parts: Vec<&str> = key.split('.').collect();
-    for (i, part) in parts.iter().enumerate() {
-        let (k, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == *part)?;
-        span = Some(k.span());
-        match v.get_ref() {
-            DeValue::Table(t) => table = t,
-            DeValue::Array(a) if i + 1 == parts.len() => {
-                if let Some(e) = element {
-                    if let Some(item) = a.iter().find(
-                        |item| matches!(item.get_ref(), DeValue::String(s) if s.as_ref() == e),
-                    ) {
-                        span = Some(item.span());
-                    }
-                }
-            }
-            _ if i + 1 == parts.len() => {}
-            _ => return None,
-        }
-    }
-    let offset = span?.start;
-    Some(text[..offset.min(text.len())].matches('\n').count() + 1)
-}
-
 #[cfg(test)]
 mod tests {
     use crate::{load_str, ConfigError, SystemConfig};

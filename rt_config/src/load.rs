@@ -1,5 +1,6 @@
 //! Reading and validating the system configuration, with errors that name the file and key.
 
+use crate::layer::Layered;
 use crate::schema::{Common, SystemConfig};
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -30,66 +31,80 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-/// Reads, parses and validates the configuration file at `path`.
+/// Reads, parses and validates the configuration file at `path` and the files it includes.
 pub fn load(path: &Path) -> Result<SystemConfig, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-        file: path.to_path_buf(),
-        key: None,
-        line: None,
-        message: format!("cannot read: {e}"),
-    })?;
-    load_str(&text, path)
+    Layered::from_file(path)?.config()
 }
 
-/// Parses and validates configuration text; `origin` names it in errors.
+/// Parses and validates configuration text; `origin` names it in errors (its includes: see
+/// [`Layered::from_text`]).
 pub fn load_str(text: &str, origin: &Path) -> Result<SystemConfig, ConfigError> {
-    let err = |key: Option<String>, line: Option<usize>, message: String| ConfigError {
-        file: origin.to_path_buf(),
+    Layered::from_text(text, origin)?.config()
+}
+
+/// An error about `key`, placed in the layer that set it (or the first layer's file).
+fn at(layers: &Layered, key: Option<String>, message: String) -> ConfigError {
+    let origin = key.as_deref().and_then(|k| layers.origins().of(k));
+    ConfigError {
+        file: origin.map_or_else(|| layers.source().to_path_buf(), |o| o.file.clone()),
+        line: origin.and_then(|o| o.line),
         key,
-        line,
         message,
-    };
-    let de = toml::Deserializer::parse(text).map_err(|e| {
-        let line = e.span().map(|s| line_of(text, s.start));
-        err(None, line, e.message().to_string())
+    }
+}
+
+/// The merged layers typed and validated.
+pub(crate) fn typed(layers: &Layered) -> Result<SystemConfig, ConfigError> {
+    let value = toml::Value::Table(layers.table().clone());
+    let mut cfg: SystemConfig = serde_path_to_error::deserialize(value).map_err(|e| {
+        let key = e.path().to_string();
+        let message = e.into_inner().message().to_string();
+        let key = with_unknown_field(key, &message);
+        at(
+            layers,
+            (!key.is_empty() && key != ".").then_some(key),
+            message,
+        )
     })?;
-    let cfg: SystemConfig = serde_path_to_error::deserialize(de).map_err(|e| {
-        let mut key = e.path().to_string();
-        let inner = e.into_inner();
-        let message = inner.message().to_string();
-        // serde names an unknown field in its message, not in the path: put it in the key.
-        if let Some(field) = message
-            .strip_prefix("unknown field `")
-            .and_then(|rest| rest.split('`').next())
-        {
-            if !(key == field || key.ends_with(&format!(".{field}"))) {
-                key = if key == "." || key.is_empty() {
-                    field.to_string()
-                } else {
-                    format!("{key}.{field}")
-                };
-            }
-        }
-        let line = inner.span().map(|s| line_of(text, s.start));
-        let key = (!key.is_empty() && key != ".").then_some(key);
-        err(key, line, message)
-    })?;
-    let mut cfg = cfg;
-    cfg.source = origin.to_path_buf();
-    validate(&cfg).map_err(|(key, message)| err(Some(key), None, message))?;
+    cfg.source = layers.source().to_path_buf();
+    cfg.origins = layers.origins().clone();
+    validate(&cfg).map_err(|(key, message)| at(layers, Some(key), message))?;
     cfg.graph().check().map_err(|e| {
-        let line = match e.key.rsplit_once('.') {
-            Some((_, "outputs")) => crate::graph::line_of_key(text, &e.key, Some(&e.topic)),
-            _ => crate::graph::line_of_key(text, &e.key, None),
+        let element = match e.key.rsplit_once('.') {
+            Some((_, "outputs")) => layers
+                .get(&e.key)
+                .and_then(toml::Value::as_array)
+                .and_then(|a| a.iter().position(|t| t.as_str() == Some(e.topic.as_str())))
+                .map(|i| format!("{}[{i}]", e.key)),
+            _ => None,
         };
-        err(Some(e.key), line, e.message)
+        let mut err = at(layers, Some(element.unwrap_or(e.key.clone())), e.message);
+        err.key = Some(e.key);
+        err
     })?;
     Ok(cfg)
 }
 
+/// serde names an unknown field in its message, not in the path: put it in the key.
+fn with_unknown_field(key: String, message: &str) -> String {
+    let Some(field) = message
+        .strip_prefix("unknown field `")
+        .and_then(|rest| rest.split('`').next())
+    else {
+        return key;
+    };
+    if key == field || key.ends_with(&format!(".{field}")) {
+        key
+    } else if key == "." || key.is_empty() {
+        field.to_string()
+    } else {
+        format!("{key}.{field}")
+    }
+}
+
 /// Deserialises `section.params` into the owning process's type.
 pub(crate) fn typed_params<P: serde::de::DeserializeOwned>(
-    file: &Path,
+    cfg: &SystemConfig,
     section: &str,
     table: &toml::Table,
 ) -> Result<P, ConfigError> {
@@ -100,25 +115,21 @@ pub(crate) fn typed_params<P: serde::de::DeserializeOwned>(
         if !path.is_empty() && path != "." {
             key = format!("{key}.{path}");
         }
-        if let Some(field) = message
-            .strip_prefix("unknown field `")
-            .and_then(|rest| rest.split('`').next())
-        {
-            if !key.ends_with(&format!(".{field}")) {
-                key = format!("{key}.{field}");
-            }
-        }
-        ConfigError {
-            file: file.to_path_buf(),
-            key: Some(key),
-            line: None,
-            message,
-        }
+        cfg.error(with_unknown_field(key, &message), message)
     })
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
+impl SystemConfig {
+    /// An error about `key`, naming the file and line of the layer that set it.
+    pub fn error(&self, key: String, message: String) -> ConfigError {
+        let origin = self.origins.of(&key);
+        ConfigError {
+            file: origin.map_or_else(|| self.source.clone(), |o| o.file.clone()),
+            line: origin.and_then(|o| o.line),
+            key: Some(key),
+            message,
+        }
+    }
 }
 
 type Bad = (String, String);

@@ -59,12 +59,7 @@ impl SystemConfig {
 
     /// `e` as a configuration error of this file, its key put below `name.params`.
     pub fn param_error(&self, name: &str, e: ParamError) -> ConfigError {
-        ConfigError {
-            file: self.source.clone(),
-            key: Some(format!("{name}.params.{}", e.key)),
-            line: None,
-            message: e.why,
-        }
+        self.error(format!("{name}.params.{}", e.key), e.why)
     }
 }
 
@@ -104,7 +99,7 @@ mod tests {
         assert_eq!(e.key.as_deref(), Some("planner.params.max_m_s"));
         assert_eq!(
             e.to_string(),
-            "config file 'p.toml': key 'planner.params.max_m_s': must be > 0"
+            "config file 'p.toml', line 4: key 'planner.params.max_m_s': must be > 0"
         );
     }
 

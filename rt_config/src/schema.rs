@@ -31,6 +31,9 @@ macro_rules! system_config {
             /// The file this configuration was read from, for error messages.
             #[serde(skip)]
             pub source: PathBuf,
+            /// The file and line each key was set in (its layer), for error messages.
+            #[serde(skip)]
+            pub origins: crate::layer::Origins,
         }
 
         /// Every process section's name, in the order of the configuration's schema (the
@@ -95,7 +98,7 @@ impl SystemConfig {
         section: &str,
         table: &toml::Table,
     ) -> Result<P, crate::ConfigError> {
-        crate::load::typed_params(&self.source, section, table)
+        crate::load::typed_params(self, section, table)
     }
 
     /// The common settings of the process named `name`.

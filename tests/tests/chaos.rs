@@ -82,14 +82,11 @@ fn a_flight_under_random_kills_and_stops_keeps_every_rule() {
 fn the_verdict_fails_when_the_vehicle_flies_an_expired_trajectory() {
     let dir = tempfile::tempdir().unwrap();
     // The link is told to fly trajectories up to 8 s old; the planner is kept down 3 s.
-    let profile = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../rt_config/profiles/sim.toml"),
-    )
-    .unwrap();
-    assert!(profile.contains("[autopilot.params]\n"));
-    let broken = profile.replace(
-        "[autopilot.params]\n",
-        "[autopilot.params]\nmax_trajectory_age_s = 8.0\n",
+    // An overlay of the sim profile (its includes resolve beside the profile).
+    let profile = Path::new(env!("CARGO_MANIFEST_DIR")).join("../rt_config/profiles/sim.toml");
+    let broken = format!(
+        "include = [{:?}]\n[autopilot.params]\nmax_trajectory_age_s = 8.0\n",
+        profile.display().to_string()
     );
     let config = dir.path().join("broken.toml");
     std::fs::write(&config, broken).unwrap();

@@ -1,7 +1,8 @@
 //! Filming scenarios for `cinepilot sim`: a TOML file with the world (the planner's map format),
 //! the actor's script, the shot, the drone's start and the flight's length; and the system
-//! configuration a scenario becomes (the sim profile with the scenario injected into the
-//! simulator, the forecaster and the planner, in a domain and on ports of its own).
+//! configuration a scenario becomes: the sim profile with the flight's placement (a domain and
+//! ports of its own, an `rt_config::Vehicle`) and the scenario laid over it as `rt_config`
+//! overlays, then the variants (`--variant`, `--no-actor-gps`, ...).
 //!
 //! Schema (every table refuses unknown keys; errors name the file and the key):
 //!
@@ -29,6 +30,9 @@
 use std::path::{Path, PathBuf};
 
 use planner::{PlannerConfig, Shot};
+use rt_config::{Layered, Overlay};
+
+use crate::flight_layers::scenario_layer;
 use serde::Deserialize;
 use sim::actor::ActorScript;
 use sim::gps::GpsConfig;
@@ -95,17 +99,17 @@ pub struct Loaded {
     pub base: PathBuf,
 }
 
-/// Reads and checks a scenario file (`None`: the built-in default).
-/// The system configuration a scenario is injected into: the file, or the embedded sim profile.
-pub fn base_config(path: Option<&Path>) -> Result<String, String> {
+/// The system configuration a scenario is laid over: the file (with what it includes), or the
+/// embedded sim profile.
+pub fn base_config(path: Option<&Path>) -> Result<Layered, String> {
     match path {
-        Some(p) => {
-            std::fs::read_to_string(p).map_err(|e| format!("--config '{}': {e}", p.display()))
-        }
-        None => Ok(rt_config::profile("sim").expect("embedded").to_string()),
+        Some(p) => Layered::from_file(p),
+        None => Layered::profile("sim"),
     }
+    .map_err(|e| e.to_string())
 }
 
+/// Reads and checks a scenario file (`None`: the built-in default).
 pub fn load(path: Option<&Path>) -> Result<Loaded, String> {
     let (text, name, base) = match path {
         Some(p) => (
@@ -207,25 +211,20 @@ pub struct Placement<'a> {
     pub link_port: u16,
     /// The flight's signing keys; `None` flies an unsigned link.
     pub keys: Option<&'a FlightKeys>,
-    /// What the forecaster follows the actor by.
-    pub sources: ActorSources,
 }
 
-/// What the forecaster follows the actor by: its GPS module, the camera, or both.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ActorSources {
-    /// The actor wears its GPS module (off: the simulator's module sends nothing).
-    pub gps: bool,
-    /// The localiser's sightings reach the forecaster.
-    pub vision: bool,
-}
-
-impl Default for ActorSources {
-    /// The paper's system: GPS only (the localiser runs and is scored, unread).
-    fn default() -> Self {
-        Self {
-            gps: true,
-            vision: false,
+impl Placement<'_> {
+    /// The flight as one vehicle: its domain, ports, statistics and keys.
+    pub fn vehicle(&self) -> rt_config::Vehicle {
+        rt_config::Vehicle {
+            fc_port: Some(self.sim_port),
+            link_port: Some(self.link_port),
+            stats_dir: Some(self.out_dir.join("stats")),
+            keys: self.keys.map(|k| rt_config::VehicleKeys {
+                flight_controller: k.fc.clone(),
+                actor_gps: k.actor.clone(),
+            }),
+            ..rt_config::Vehicle::in_domain(self.domain)
         }
     }
 }
@@ -265,206 +264,59 @@ impl FlightKeys {
     }
 }
 
-/// The system configuration of a flight: `base` (a system TOML) with the scenario injected.
+/// The system configuration of a flight: `base` with, in order, the flight's placement, the
+/// scenario (its overlay named by the scenario file), the `variants` (`vision-only`,
+/// `online-map`, ...) and, on an online-map flight, the scenario's grid for the mapper.
 pub fn system_config(
-    base: &str,
+    base: &Layered,
     loaded: &Loaded,
     at: &Placement<'_>,
-) -> Result<toml::Table, String> {
-    let mut cfg: toml::Table =
-        toml::from_str(base).map_err(|e| format!("base configuration: {e}"))?;
-    let raw = &loaded.raw;
-    let s = &loaded.scenario;
-    set(&mut cfg, &["system", "domain"], at.domain.into());
-    set(
-        &mut cfg,
-        &["system", "stats_dir"],
-        at.out_dir.join("stats").display().to_string().into(),
-    );
-    set(
-        &mut cfg,
-        &["sim", "params", "bind"],
-        format!("127.0.0.1:{}", at.sim_port).into(),
-    );
-    set(
-        &mut cfg,
-        &["sim", "params", "udpout"],
-        format!("127.0.0.1:{}", at.link_port).into(),
-    );
-    set(
-        &mut cfg,
-        &["autopilot", "params", "connection"],
-        format!("udpin:127.0.0.1:{}", at.link_port).into(),
-    );
-    if let Some(k) = at.keys {
-        let path = |p: &Path| toml::Value::from(p.display().to_string());
-        for (link, key) in [("signing", &k.fc), ("actor_signing", &k.actor)] {
-            set(
-                &mut cfg,
-                &["autopilot", "params", link, "key_file"],
-                path(key),
-            );
-            set(
-                &mut cfg,
-                &["autopilot", "params", link, "require"],
-                true.into(),
-            );
-        }
-        set(
-            &mut cfg,
-            &["sim", "params", "signing", "key_file"],
-            path(&k.fc),
-        );
-        set(
-            &mut cfg,
-            &["sim", "params", "signing", "actor_key_file"],
-            path(&k.actor),
-        );
-        set(
-            &mut cfg,
-            &["sim", "params", "signing", "require"],
-            true.into(),
-        );
+    variants: &[String],
+) -> Result<Layered, String> {
+    let mut cfg = base.clone();
+    let origin = PathBuf::from(&loaded.name);
+    let layer = |o: Result<Overlay, rt_config::ConfigError>| o.map_err(|e| e.to_string());
+    cfg.apply(&layer(
+        at.vehicle()
+            .overlay(format!("<flight placement, domain {}>", at.domain)),
+    )?)
+    .map_err(|e| e.to_string())?;
+    let scenario = scenario_layer(&cfg, loaded);
+    let mut overlay = layer(Overlay::from_serialize(&origin, &scenario))?;
+    overlay.replace = scenario.replaced();
+    cfg.apply(&overlay).map_err(|e| e.to_string())?;
+    for v in variants {
+        cfg.add_variant(v).map_err(|e| e.to_string())?;
     }
-    let world = ["sim", "params", "world"];
-    set(
-        &mut cfg,
-        &[&world[..], &["actor"]].concat(),
-        raw["actor"].clone(),
-    );
-    set(
-        &mut cfg,
-        &[&world[..], &["vehicle_start_enu_m"]].concat(),
-        toml::Value::try_from(s.drone.start_enu_m).expect("numbers"),
-    );
-    set(
-        &mut cfg,
-        &[&world[..], &["vehicle_start_yaw_deg"]].concat(),
-        s.drone.start_yaw_deg.into(),
-    );
-    if let Some(gps) = raw.get("gps") {
-        set(&mut cfg, &[&world[..], &["gps"]].concat(), gps.clone());
+    if let Some(grid) = crate::fly::online_map::overlay(&cfg, at.out_dir, &origin)? {
+        cfg.apply(&grid).map_err(|e| e.to_string())?;
     }
-    // The director publishes the scenario's shot; the planner flies the same shot until it
-    // arrives, so the first plans do not wait for the director.
-    set(
-        &mut cfg,
-        &["planner", "params", "shot"],
-        raw["shot"].clone(),
-    );
-    set(
-        &mut cfg,
-        &["director", "params", "shot"],
-        raw["shot"].clone(),
-    );
-    if let Some(shots) = raw.get("shots") {
-        set(&mut cfg, &["director", "params", "timeline"], shots.clone());
-    }
-    if let Some(p) = raw.get("planner").and_then(toml::Value::as_table) {
-        for (k, v) in p {
-            set(&mut cfg, &["planner", "params", "planner", k], v.clone());
-        }
-        // The director turns the shot's scale into a distance with the planner's framing.
-        if let Some(framing) = p.get("framing").and_then(toml::Value::as_table) {
-            if let Some(h) = framing.get("actor_height_m") {
-                set(
-                    &mut cfg,
-                    &["director", "params", "framing", "actor_height_m"],
-                    h.clone(),
-                );
-            }
-            if let Some(fov) = framing
-                .get("vertical_fov_rad")
-                .and_then(toml::Value::as_float)
-            {
-                set(
-                    &mut cfg,
-                    &["director", "params", "framing", "vertical_fov_deg"],
-                    fov.to_degrees().into(),
-                );
-            }
-        }
-    }
-    if let Some(f) = raw.get("forecaster").and_then(toml::Value::as_table) {
-        merge(&mut cfg, &["forecaster", "params"], f);
-    }
-    let mut altitude = toml::Table::new();
-    altitude.insert("source".into(), "ground".into());
-    if let Some(map) = raw.get("map").and_then(toml::Value::as_table) {
-        let map = absolute_paths(map, &loaded.base);
-        set(&mut cfg, &["sim", "params", "map"], map.clone().into());
-        set(&mut cfg, &["planner", "params", "map"], map.clone().into());
-        if cfg
-            .get("camera")
-            .and_then(|c| c.get("params"))
-            .and_then(|p| p.get("source"))
-            .and_then(|s| s.get("kind"))
-            .and_then(toml::Value::as_str)
-            == Some("sim")
-        {
-            set(
-                &mut cfg,
-                &["camera", "params", "source", "map"],
-                map.clone().into(),
-            );
-        }
-        if let Some(hm) = map.get("height_map") {
-            altitude.insert("height_map".into(), hm.clone());
-        }
-    }
-    if let Some(hm) = altitude.get("height_map") {
-        // The localiser's ground is the terrain too.
-        if cfg.contains_key("localiser") {
-            set(&mut cfg, &["localiser", "params", "height_map"], hm.clone());
-        }
-    }
-    // A ground actor's height comes from the terrain, not from its GPS altitude.
-    set(
-        &mut cfg,
-        &["forecaster", "params", "altitude"],
-        altitude.into(),
-    );
-    sources(&mut cfg, at.sources)?;
     Ok(cfg)
 }
 
-/// The actor's GPS module on or off, and the forecaster's inputs to match.
-fn sources(cfg: &mut toml::Table, sources: ActorSources) -> Result<(), String> {
-    if !sources.gps && !sources.vision {
-        return Err("the forecaster needs the actor's GPS or vision, or both".into());
-    }
-    if sources.vision && !cfg.contains_key("localiser") {
-        return Err("vision needs the localiser: the base configuration has no [localiser]".into());
-    }
-    if !sources.gps {
-        set(
-            cfg,
-            &["sim", "params", "world", "gps", "enabled"],
-            false.into(),
-        );
-    }
-    let inputs = cfg
-        .get_mut("forecaster")
-        .and_then(toml::Value::as_table_mut)
-        .ok_or("the base configuration has no [forecaster]")?
-        .entry("inputs")
-        .or_insert_with(|| toml::Table::new().into())
-        .as_table_mut()
-        .ok_or("forecaster.inputs is not a table")?;
-    if !sources.gps {
-        inputs.remove("actor_fix");
-    }
-    if sources.vision {
-        let mut sighting = toml::Table::new();
-        sighting.insert("deadline_ms".into(), 1000.0.into());
-        sighting.insert("queue".into(), 8.into());
-        inputs.insert("actor_sighting".into(), sighting.into());
-    }
-    Ok(())
+/// The variants `--variant` names, after the ones the shorthand flags stand for.
+pub fn variants(
+    no_actor_gps: bool,
+    fuse_vision: bool,
+    unknown_map: bool,
+    named: &[String],
+) -> Vec<String> {
+    let flags = [
+        (no_actor_gps, "vision-only"),
+        (fuse_vision && !no_actor_gps, "fused"),
+        (unknown_map, "online-map"),
+    ];
+    let mut out: Vec<String> = flags
+        .iter()
+        .filter(|(on, _)| *on)
+        .map(|(_, name)| name.to_string())
+        .collect();
+    out.extend(named.iter().cloned());
+    out
 }
 
 /// The map table with every file path made absolute (the config is written elsewhere).
-fn absolute_paths(map: &toml::Table, base: &Path) -> toml::Table {
+pub fn absolute_paths(map: &toml::Table, base: &Path) -> toml::Table {
     let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
     let abs = |v: &toml::Value| match v.as_str() {
         Some(p) => toml::Value::String(base.join(p).display().to_string()),
@@ -494,54 +346,30 @@ fn absolute_paths(map: &toml::Table, base: &Path) -> toml::Table {
     out
 }
 
-/// Merges `from` into the table at `path`, key by key and table by table.
-pub fn merge(cfg: &mut toml::Table, path: &[&str], from: &toml::Table) {
-    for (k, v) in from {
-        match v.as_table() {
-            Some(t) => {
-                let mut p = path.to_vec();
-                p.push(k);
-                merge(cfg, &p, t);
-            }
-            None => {
-                let mut p = path.to_vec();
-                p.push(k);
-                set(cfg, &p, v.clone());
-            }
-        }
-    }
-}
-
-/// Sets `value` at the dotted `path`, creating tables on the way.
-pub fn set(table: &mut toml::Table, path: &[&str], value: toml::Value) {
-    let (last, parents) = path.split_last().expect("a non-empty path");
-    let mut t = table;
-    for key in parents {
-        let entry = t
-            .entry(key.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        if !entry.is_table() {
-            *entry = toml::Value::Table(toml::Table::new());
-        }
-        t = entry.as_table_mut().expect("just made a table");
-    }
-    t.insert(last.to_string(), value);
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     /// A flight's placement in `domain` on fixed ports, writing into `out`.
-    fn placement<'a>(domain: &'a str, out: &'a Path, sources: ActorSources) -> Placement<'a> {
+    fn placement<'a>(domain: &'a str, out: &'a Path) -> Placement<'a> {
         Placement {
             domain,
             out_dir: out,
             sim_port: 15000,
             link_port: 15001,
             keys: None,
-            sources,
         }
+    }
+
+    /// The flight configuration of `loaded` over the sim profile with `variants`.
+    fn flight(loaded: &Loaded, out: &Path, variants: &[&str]) -> Result<Layered, String> {
+        let variants: Vec<String> = variants.iter().map(|v| v.to_string()).collect();
+        system_config(
+            &base_config(None).unwrap(),
+            loaded,
+            &placement("t_flight", out),
+            &variants,
+        )
     }
 
     #[test]
@@ -549,17 +377,12 @@ mod tests {
         let loaded = load(None).unwrap();
         assert!(loaded.scenario.map.is_some());
         let dir = tempfile::tempdir().unwrap();
-        let cfg = system_config(
-            rt_config::profile("sim").unwrap(),
-            &loaded,
-            &placement("t_sim", dir.path(), ActorSources::default()),
-        )
-        .unwrap();
-        let text = toml::to_string(&cfg).unwrap();
+        let cfg = flight(&loaded, dir.path(), &[]).unwrap();
+        let text = toml::to_string(cfg.table()).unwrap();
         let path = dir.path().join("config.toml");
         std::fs::write(&path, &text).unwrap();
         let sys = rt_config::load(&path).unwrap();
-        assert_eq!(sys.system.domain, "t_sim");
+        assert_eq!(sys.system.domain, "t_flight");
         crate::params::check(&sys).unwrap();
         assert!(text.contains("udpin:127.0.0.1:15001"), "{text}");
     }
@@ -604,13 +427,12 @@ mod tests {
         // The timeline reaches the director's configuration.
         std::fs::write(&path, timeline).unwrap();
         let loaded = load(Some(&path)).unwrap();
-        let cfg = system_config(
-            &base_config(None).unwrap(),
-            &loaded,
-            &placement("t_shots", dir.path(), ActorSources::default()),
-        )
-        .unwrap();
-        let timeline = cfg["director"]["params"]["timeline"].as_array().unwrap();
+        let cfg = flight(&loaded, dir.path(), &[]).unwrap();
+        let timeline = cfg
+            .get("director.params.timeline")
+            .unwrap()
+            .as_array()
+            .unwrap();
         assert_eq!(timeline.len(), 2);
     }
 
@@ -618,39 +440,88 @@ mod tests {
     fn without_the_actor_s_gps_the_module_is_off_and_the_forecaster_reads_the_localiser() {
         let dir = tempfile::tempdir().unwrap();
         let loaded = load(None).unwrap();
-        let config = |sources| {
-            system_config(
-                &base_config(None).unwrap(),
-                &loaded,
-                &placement("t_sources", dir.path(), sources),
-            )
+        let inputs = |cfg: &Layered| {
+            cfg.get("forecaster.inputs")
+                .unwrap()
+                .as_table()
+                .unwrap()
+                .clone()
         };
-        let inputs = |cfg: &toml::Table| cfg["forecaster"]["inputs"].as_table().unwrap().clone();
-        let gps_only = config(ActorSources::default()).unwrap();
+        let gps_only = flight(&loaded, dir.path(), &[]).unwrap();
         assert!(inputs(&gps_only).contains_key("actor_fix"));
         assert!(!inputs(&gps_only).contains_key("actor_sighting"));
-        let vision_only = config(ActorSources {
-            gps: false,
-            vision: true,
-        })
-        .unwrap();
+        let shorthand = variants(true, false, false, &[]);
+        assert_eq!(shorthand, ["vision-only"]);
+        let vision_only = flight(&loaded, dir.path(), &["vision-only"]).unwrap();
         assert!(!inputs(&vision_only).contains_key("actor_fix"));
         assert!(inputs(&vision_only).contains_key("actor_sighting"));
         assert_eq!(
-            vision_only["sim"]["params"]["world"]["gps"]["enabled"].as_bool(),
+            vision_only
+                .get("sim.params.world.gps.enabled")
+                .and_then(toml::Value::as_bool),
             Some(false)
         );
+        let fused = flight(&loaded, dir.path(), &["fused"]).unwrap();
+        assert!(inputs(&fused).contains_key("actor_fix"));
+        assert!(inputs(&fused).contains_key("actor_sighting"));
         // It is a valid configuration with every input produced.
         let path = dir.path().join("config.toml");
-        std::fs::write(&path, toml::to_string(&vision_only).unwrap()).unwrap();
+        std::fs::write(&path, toml::to_string(vision_only.table()).unwrap()).unwrap();
         let sys = rt_config::load(&path).unwrap();
         crate::params::check(&sys).unwrap();
         sys.graph().check().unwrap();
-        assert!(config(ActorSources {
-            gps: false,
-            vision: false
-        })
-        .is_err());
+    }
+
+    #[test]
+    fn the_car_scenario_gives_its_class_to_every_process_that_reads_it() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim/examples/car_by_a_hill.toml");
+        let loaded = load(Some(&path)).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = flight(&loaded, dir.path(), &[]).unwrap();
+        for key in [
+            "director.params.actor",
+            "localiser.params.actor",
+            "tracker.params.actor_kind",
+        ] {
+            let class = cfg.get(key).and_then(toml::Value::as_str);
+            assert_eq!(class, Some("car"), "{key}");
+        }
+        let sys = cfg.config().unwrap();
+        let director: director::DirectorParams = sys.checked_params("director").unwrap();
+        assert_eq!(director.actor, director::ActorName::Car);
+        let localiser: localiser::LocaliserParams = sys.checked_params("localiser").unwrap();
+        assert_eq!(localiser.actor, localiser::ActorClass::Car);
+    }
+
+    #[test]
+    fn what_the_scenario_and_the_variants_put_in_the_configuration_names_their_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("low.toml");
+        let text =
+            DEFAULT_SCENARIO.replace("[drone]", "[planner]\nmin_altitudee_m = 3.0\n\n[drone]");
+        std::fs::write(&path, text).unwrap();
+        // The scenario's own check refuses it first, naming the file.
+        let e = load(Some(&path)).err().unwrap();
+        assert!(
+            e.contains("low.toml") && e.contains("min_altitudee_m"),
+            "{e}"
+        );
+        // A variant's error names the variant.
+        let loaded = load(None).unwrap();
+        let e = flight(&loaded, dir.path(), &["no-such-variant"]).unwrap_err();
+        assert!(
+            e.contains("no such variant") && e.contains("online-map"),
+            "{e}"
+        );
+        let sys = flight(&loaded, dir.path(), &["fused"])
+            .unwrap()
+            .config()
+            .unwrap();
+        let at = sys.origins.of("director.params.shot.type").unwrap();
+        assert_eq!(at.file, Path::new(DEFAULT_SCENARIO_NAME));
+        let at = sys.origins.of("forecaster.inputs.actor_sighting").unwrap();
+        assert!(at.file.ends_with("variants/fused.toml"), "{at:?}");
+        assert_eq!(at.line, Some(4));
     }
 
     #[test]

@@ -3,6 +3,7 @@
 mod bench_ipc;
 mod chaos;
 mod echo;
+mod flight_layers;
 mod flight_scenario;
 mod flight_video;
 mod fly;

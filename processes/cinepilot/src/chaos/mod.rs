@@ -66,6 +66,9 @@ pub struct ChaosArgs {
     /// The system configuration the scenario is injected into (default: the sim profile).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Lay a variant over the configuration (repeatable), as `cinepilot sim --variant`.
+    #[arg(long = "variant", value_name = "NAME")]
+    pub variant: Vec<String>,
 }
 
 /// One rule of the verdict.
@@ -139,9 +142,11 @@ pub fn run(args: ChaosArgs) -> Result<ExitCode, String> {
     if !(args.down.is_finite() && (0.0..=60.0).contains(&args.down)) {
         return Err(format!("--down {}: 0 to 60 s", args.down));
     }
-    let base = crate::flight_scenario::base_config(args.config.as_deref())?;
-    let cfg = rt_config::load_str(&base, std::path::Path::new("<chaos base config>"))
-        .map_err(|e| e.to_string())?;
+    let mut base = crate::flight_scenario::base_config(args.config.as_deref())?;
+    for v in &args.variant {
+        base.add_variant(v).map_err(|e| e.to_string())?;
+    }
+    let cfg = base.config().map_err(|e| e.to_string())?;
     let enabled: Vec<String> = cfg.graph().enabled().map(|n| n.name.to_string()).collect();
     let targets = if args.targets.is_empty() {
         enabled.iter().filter(|n| *n != "sim").cloned().collect()
@@ -174,6 +179,7 @@ pub fn run(args: ChaosArgs) -> Result<ExitCode, String> {
         no_actor_gps: false,
         fuse_vision: false,
         unknown_map: false,
+        variant: args.variant.clone(),
         kill: Vec::new(),
         stop: Vec::new(),
         live: crate::fly::args::LiveArgs::default(),

@@ -23,19 +23,25 @@ pub struct SimArgs {
     /// Do not write the annotated camera video (`camera.avi`).
     #[arg(long)]
     pub no_video: bool,
-    /// Film without GPS: the actor wears no GPS module, and the forecaster follows it by the
-    /// camera alone (the localiser's sightings: the tracker's box, the gimbal's attitude and
-    /// the drone's pose).
+    /// Film without GPS (variant `vision-only`): the actor wears no GPS module, and the
+    /// forecaster follows it by the camera alone (the localiser's sightings: the tracker's box,
+    /// the gimbal's attitude and the drone's pose).
     #[arg(long)]
     pub no_actor_gps: bool,
-    /// Fuse the localiser's sightings with the actor's GPS in the forecaster.
+    /// Fuse the localiser's sightings with the actor's GPS in the forecaster (variant `fused`).
     #[arg(long)]
     pub fuse_vision: bool,
-    /// Fly a world the planner is not given: the drone's LiDAR sweeps it, the mapper learns it
-    /// in flight and the planner flies only what the mapper has seen (unknown space is solid).
-    /// The learnt map is written to `<out>/map/` and scored against the world in the report.
+    /// Fly a world the planner is not given (variant `online-map`): the drone's LiDAR sweeps
+    /// it, the mapper learns it in flight and the planner flies only what the mapper has seen
+    /// (unknown space is solid). The learnt map is written to `<out>/map/` and scored against
+    /// the world in the report.
     #[arg(long)]
     pub unknown_map: bool,
+    /// Lay a variant over the configuration, repeatable, in order: a name from
+    /// `rt_config/profiles/variants/` (`online-map`, `vision-only`, `fused`, `loadtest`, ...) or
+    /// a variant file (`F.toml`). The flags above are shorthands for their variants.
+    #[arg(long = "variant", value_name = "NAME")]
+    pub variant: Vec<String>,
     /// Fly with unsigned MAVLink links. By default both links (the flight controller's and
     /// the actor's GPS module's) are signed and unsigned traffic is refused, with keys made
     /// for the flight in `<out>/keys/`.
@@ -70,6 +76,16 @@ pub struct LiveArgs {
 }
 
 impl SimArgs {
+    /// The variants this flight lays over its base configuration, shorthands first.
+    pub fn variants(&self) -> Vec<String> {
+        crate::flight_scenario::variants(
+            self.no_actor_gps,
+            self.fuse_vision,
+            self.unknown_map,
+            &self.variant,
+        )
+    }
+
     /// Every fault to inject, in the order given.
     pub fn faults(&self) -> Vec<Fault> {
         self.kill.iter().chain(&self.stop).cloned().collect()

@@ -9,81 +9,99 @@
 
 use std::path::Path;
 
-use crate::flight_scenario::set;
+use rt_config::{Layered, Overlay};
+use serde::Serialize;
 
 /// The directory under `--out` the mapper writes the learnt map to.
 pub const MAP_DIR: &str = "map";
 
-/// Rewrites the flight's configuration `cfg` for an unknown map; returns the sensor's range, m.
-pub fn apply(cfg: &mut toml::Table, out_dir: &Path) -> Result<f64, String> {
-    let map = get(cfg, &["sim", "params", "map"])
-        .and_then(toml::Value::as_table)
-        .cloned()
-        .ok_or("--unknown-map: the scenario has no [map] (nothing to learn a grid from)")?;
-    let mut grid = toml::Table::new();
-    for key in ["bounds", "voxel_size_m", "truncation_m"] {
-        if let Some(v) = map.get(key) {
-            grid.insert(key.into(), v.clone());
-        }
-    }
-    let mut online = grid.clone();
-    online.insert("online".into(), true.into());
-    set(cfg, &["planner", "params", "map"], online.into());
-    let mut queue = toml::Table::new();
-    queue.insert("queue".into(), 16.into());
-    set(cfg, &["planner", "inputs", "map_update"], queue.into());
-
-    let sim = cfg
-        .get_mut("sim")
-        .and_then(toml::Value::as_table_mut)
-        .ok_or("--unknown-map: the configuration has no [sim]")?;
-    let outputs = sim
-        .entry("outputs")
-        .or_insert_with(|| toml::Value::Array(Vec::new()))
-        .as_array_mut()
-        .ok_or("sim.outputs is not a list")?;
-    if !outputs.iter().any(|o| o.as_str() == Some("point_scan")) {
-        outputs.push("point_scan".into());
-    }
-    set(cfg, &["sim", "params", "lidar", "enabled"], true.into());
-    // 20 m: twice what the planner's 10 s horizon needs at a walker's pace, and the TSDF's
-    // cost grows with the cube of it. A scenario's own `[sim.params.lidar]` wins.
-    const RANGE: &[&str] = &["sim", "params", "lidar", "max_range_m"];
-    let range = match get(cfg, RANGE) {
-        Some(r) => r.clone(),
-        None => {
-            set(cfg, RANGE, 20.0.into());
-            20.0.into()
-        }
-    };
-    let range_m = range
-        .as_float()
-        .or_else(|| range.as_integer().map(|i| i as f64))
-        .ok_or("sim.params.lidar.max_range_m is not a number")?;
-
-    set(
-        cfg,
-        &["mapper", "outputs"],
-        vec![toml::Value::from("map_update")].into(),
-    );
-    let mut scan = toml::Table::new();
-    scan.insert("deadline_ms".into(), 500.0.into());
-    scan.insert("queue".into(), 2.into());
-    set(cfg, &["mapper", "inputs", "point_scan"], scan.into());
-    let mut params = grid;
-    params.insert("max_range_m".into(), range);
-    params.insert(
-        "output_dir".into(),
-        out_dir.join(MAP_DIR).display().to_string().into(),
-    );
-    set(cfg, &["mapper", "params"], params.into());
-    Ok(range_m)
+/// Whether the configuration flies an unknown map (the `online-map` variant or one like it):
+/// the planner reads the mapper's `map_update`.
+pub fn is_on(cfg: &Layered) -> bool {
+    cfg.get("planner.inputs.map_update").is_some()
 }
 
-/// The value at `path` in `cfg`, if there is one.
-fn get<'a>(cfg: &'a toml::Table, path: &[&str]) -> Option<&'a toml::Value> {
-    let (first, rest) = path.split_first()?;
-    rest.iter().try_fold(cfg.get(*first)?, |v, key| v.get(*key))
+/// [m] the range of the simulator's LiDAR on an online-map flight, `None` on any other.
+pub fn range_m(cfg: &Layered) -> Result<Option<f64>, String> {
+    if !is_on(cfg) {
+        return Ok(None);
+    }
+    let range = cfg.get("sim.params.lidar.max_range_m").ok_or(
+        "online map: sim.params.lidar.max_range_m is not set (the online-map variant sets it)",
+    )?;
+    range
+        .as_float()
+        .or_else(|| range.as_integer().map(|i| i as f64))
+        .map(Some)
+        .ok_or_else(|| "sim.params.lidar.max_range_m is not a number".into())
+}
+
+/// The planner's map on an unknown-map flight: the scenario's grid, every voxel unknown.
+#[derive(Serialize)]
+struct PlannerMap {
+    #[serde(flatten)]
+    grid: toml::Table,
+    online: bool,
+}
+
+/// The mapper's params: the same grid, the sensor's range and where the learnt map goes.
+#[derive(Serialize)]
+struct MapperParams {
+    #[serde(flatten)]
+    grid: toml::Table,
+    max_range_m: toml::Value,
+    output_dir: String,
+}
+
+#[derive(Serialize)]
+struct GridLayer {
+    planner: crate::flight_layers::Section<MapParams>,
+    mapper: crate::flight_layers::Section<MapperParams>,
+}
+
+#[derive(Serialize)]
+struct MapParams {
+    map: PlannerMap,
+}
+
+/// On an online-map flight, the overlay that gives the planner and the mapper the scenario's
+/// grid (bounds, voxel size, truncation) instead of its world; named `origin` (the scenario).
+pub fn overlay(cfg: &Layered, out_dir: &Path, origin: &Path) -> Result<Option<Overlay>, String> {
+    if !is_on(cfg) {
+        return Ok(None);
+    }
+    let map = cfg
+        .get("sim.params.map")
+        .and_then(toml::Value::as_table)
+        .ok_or("online map: the scenario has no [map] (nothing to learn a grid from)")?;
+    let grid: toml::Table = ["bounds", "voxel_size_m", "truncation_m"]
+        .iter()
+        .filter_map(|k| Some((k.to_string(), map.get(*k)?.clone())))
+        .collect();
+    let max_range_m = cfg
+        .get("sim.params.lidar.max_range_m")
+        .cloned()
+        .ok_or("online map: sim.params.lidar.max_range_m is not set")?;
+    let layer = GridLayer {
+        planner: crate::flight_layers::Section {
+            params: MapParams {
+                map: PlannerMap {
+                    grid: grid.clone(),
+                    online: true,
+                },
+            },
+        },
+        mapper: crate::flight_layers::Section {
+            params: MapperParams {
+                grid,
+                max_range_m,
+                output_dir: out_dir.join(MAP_DIR).display().to_string(),
+            },
+        },
+    };
+    let mut o = Overlay::from_serialize(origin, &layer).map_err(|e| e.to_string())?;
+    o.replace = vec!["planner.params.map".into(), "mapper.params".into()];
+    Ok(Some(o))
 }
 
 #[cfg(test)]
@@ -92,49 +110,56 @@ mod tests {
 
     #[test]
     fn an_unknown_map_flight_gives_the_planner_only_the_grid_and_the_mapper_the_sweeps() {
-        let mut cfg: toml::Table = toml::from_str(
-            r#"
+        let base = r#"
+            [system]
+            domain = "t_online"
             [sim]
             outputs = ["sim_truth"]
             [sim.params.map]
             bounds = { min = [-5.0, -5.0, -1.0], max = [5.0, 5.0, 4.0] }
             voxel_size_m = 0.5
             primitives = [{ type = "sphere", center = [1.0, 0.0, 1.0], radius = 1.0 }]
+            [planner]
             [planner.params.map]
             bounds = { min = [-5.0, -5.0, -1.0], max = [5.0, 5.0, 4.0] }
             voxel_size_m = 0.5
             primitives = [{ type = "sphere", center = [1.0, 0.0, 1.0], radius = 1.0 }]
-            "#,
-        )
-        .unwrap();
-        apply(&mut cfg, Path::new("/tmp/out")).unwrap();
-        let planner_map = &cfg["planner"]["params"]["map"];
+            "#;
+        let mut cfg = Layered::from_text(base, Path::new("base.toml")).unwrap();
+        assert!(overlay(&cfg, Path::new("/tmp/out"), Path::new("s.toml"))
+            .unwrap()
+            .is_none());
+        cfg.add_variant("online-map").unwrap();
+        let o = overlay(&cfg, Path::new("/tmp/out"), Path::new("s.toml"))
+            .unwrap()
+            .unwrap();
+        cfg.apply(&o).unwrap();
+        let planner_map = cfg.get("planner.params.map").unwrap();
         assert_eq!(planner_map["online"].as_bool(), Some(true));
         assert!(
             planner_map.get("primitives").is_none(),
             "the world is not given"
         );
-        assert_eq!(
-            cfg["sim"]["params"]["map"]["primitives"]
-                .as_array()
-                .unwrap()
-                .len(),
-            1
-        );
-        assert!(cfg["sim"]["outputs"]
+        let sim_map = cfg.get("sim.params.map.primitives").unwrap();
+        assert_eq!(sim_map.as_array().unwrap().len(), 1);
+        assert!(cfg
+            .get("sim.outputs")
+            .unwrap()
             .as_array()
             .unwrap()
             .contains(&"point_scan".into()));
-        assert_eq!(
-            cfg["mapper"]["params"]["voxel_size_m"].as_float(),
-            Some(0.5)
-        );
-        assert_eq!(
-            cfg["mapper"]["params"]["output_dir"].as_str(),
-            Some("/tmp/out/map")
-        );
-        let mut no_map: toml::Table = toml::from_str("[sim]\n").unwrap();
-        assert!(apply(&mut no_map, Path::new("/tmp"))
+        let mapper = cfg.get("mapper.params").unwrap();
+        assert_eq!(mapper["voxel_size_m"].as_float(), Some(0.5));
+        assert_eq!(mapper["output_dir"].as_str(), Some("/tmp/out/map"));
+        assert_eq!(range_m(&cfg).unwrap(), Some(20.0));
+        cfg.config().unwrap().graph().check().unwrap();
+        let mut no_map = Layered::from_text(
+            "[system]\ndomain = \"x\"\n[sim]\n[planner]\n",
+            Path::new("b.toml"),
+        )
+        .unwrap();
+        no_map.add_variant("online-map").unwrap();
+        assert!(overlay(&no_map, Path::new("/tmp"), Path::new("s.toml"))
             .unwrap_err()
             .contains("[map]"));
     }

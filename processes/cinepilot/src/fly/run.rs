@@ -68,7 +68,7 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
     let keys = (!args.no_signing)
         .then(|| flight_scenario::FlightKeys::make(&out))
         .transpose()?;
-    let mut table = flight_scenario::system_config(
+    let layers = flight_scenario::system_config(
         &base,
         &loaded,
         &Placement {
@@ -77,23 +77,23 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
             sim_port,
             link_port,
             keys: keys.as_ref(),
-            sources: flight_scenario::ActorSources {
-                gps: !args.no_actor_gps,
-                vision: args.no_actor_gps || args.fuse_vision,
-            },
         },
+        &args.variants(),
     )?;
-    let learnt_map = if args.unknown_map {
-        let range_m = super::online_map::apply(&mut table, &out)?;
-        let dir = out.join(super::online_map::MAP_DIR);
-        // A map from an earlier flight into the same folder is not this flight's.
-        let _ = std::fs::remove_dir_all(&dir);
-        Some((dir, range_m))
-    } else {
-        None
+    // The configuration is checked with every layer's origin before it is written out flat.
+    let checked = layers.config().map_err(|e| e.to_string())?;
+    crate::params::check(&checked)?;
+    let learnt_map = match super::online_map::range_m(&layers)? {
+        Some(range_m) => {
+            let dir = out.join(super::online_map::MAP_DIR);
+            // A map from an earlier flight into the same folder is not this flight's.
+            let _ = std::fs::remove_dir_all(&dir);
+            Some((dir, range_m))
+        }
+        None => None,
     };
     let config_path = out.join("config.toml");
-    let text = toml::to_string(&table).map_err(|e| format!("configuration: {e}"))?;
+    let text = toml::to_string(layers.table()).map_err(|e| format!("configuration: {e}"))?;
     std::fs::write(
         &config_path,
         format!(
@@ -104,7 +104,6 @@ pub fn fly_scenario(args: &SimArgs, faults: &[Fault]) -> Result<Flight, String> 
     )
     .map_err(|e| format!("{}: {e}", config_path.display()))?;
     let cfg = rt_config::load(&config_path).map_err(|e| e.to_string())?;
-    crate::params::check(&cfg)?;
     for k in faults {
         if cfg.common(&k.process).is_none_or(|c| !c.enabled) {
             return Err(format!(

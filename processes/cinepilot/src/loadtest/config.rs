@@ -1,17 +1,16 @@
 //! The system configuration a load test flies: the sim profile (the simulator stands in for the
-//! flight controller) with the vision loop of `processes/tracker/bench/vision_latency.toml`
-//! merged in (the file camera on real footage, the probe timing capture -> gimbal command), and
-//! for the drone profile every process's `[<process>.rt]` section and `system.rt_required` taken
-//! from `rt_config/profiles/drone.toml`, its CPU numbers folded onto the cores this machine has.
-//! Building it from those files rather than restating their settings keeps the test honest when
-//! they change.
+//! flight controller) with the `loadtest` variant (the vision loop of
+//! `processes/tracker/bench/vision_latency.toml`: the file camera on real footage, the probe
+//! timing capture -> gimbal command), and for the drone profile every process's
+//! `[<process>.rt]` section and `system.rt_required` taken from `rt_config/profiles/drone.toml`,
+//! its CPU numbers folded onto the cores this machine has. Building it from those files rather
+//! than restating their settings keeps the test honest when they change.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::flight_scenario::{merge, set};
-
-/// The vision loop on real footage, as the tracker's latency bench runs it.
-const VISION_LATENCY: &str = include_str!("../../../tracker/bench/vision_latency.toml");
+use rt_config::{Layered, Overlay};
+use serde::Serialize;
 
 /// Which real-time settings the processes run with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -32,64 +31,68 @@ impl Profile {
     }
 }
 
-/// The base configuration (TOML text) the scenario is injected into, for `profile` on a machine
-/// with `cores` CPUs; `rt_from` is the configuration the drone profile's real-time settings come
-/// from (None: the embedded drone profile).
-pub fn base(profile: Profile, cores: usize, rt_from: Option<&str>) -> Result<String, String> {
-    let parse = |name: &str, text: &str| {
-        toml::from_str::<toml::Table>(text).map_err(|e| format!("{name}: {e}"))
-    };
-    let mut cfg = parse("sim profile", rt_config::SIM_PROFILE)?;
-    let vision = parse("vision_latency.toml", VISION_LATENCY)?;
-    for (section, value) in &vision {
-        // The bench's own domain and stats directory are replaced by the flight's.
-        if section == "system" {
-            continue;
-        }
-        if let Some(v) = value.as_table() {
-            // The real-time settings are the profile's (the drone's below, none for sim), not
-            // the bench's.
-            let mut v = v.clone();
-            v.remove("rt");
-            merge(&mut cfg, &[section.as_str()], &v);
-        }
-    }
-    // The camera's source is replaced, not merged: the sim view's keys mean nothing to the
-    // file source, and the file camera does not read the simulator's truth.
-    set(
-        &mut cfg,
-        &["camera", "params", "source"],
-        vision["camera"]["params"]["source"].clone(),
-    );
-    if let Some(inputs) = cfg
-        .get_mut("camera")
-        .and_then(|c| c.get_mut("inputs"))
-        .and_then(toml::Value::as_table_mut)
-    {
-        inputs.remove("sim_truth");
-    }
+/// A process's real-time settings, as the drone profile writes them.
+#[derive(Serialize)]
+struct RtSection {
+    rt: toml::Table,
+}
+
+#[derive(Serialize)]
+struct SystemRt {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rt_required: Option<toml::Value>,
+}
+
+/// The drone profile's real-time settings, on a machine with `cores` CPUs.
+#[derive(Serialize)]
+struct RtLayer {
+    system: SystemRt,
+    #[serde(flatten)]
+    processes: BTreeMap<String, RtSection>,
+}
+
+/// The base configuration the scenario is laid over, for `profile` on a machine with `cores`
+/// CPUs; `rt_from` is the configuration the drone profile's real-time settings come from
+/// (None: the embedded drone profile).
+pub fn base(profile: Profile, cores: usize, rt_from: Option<&Path>) -> Result<Layered, String> {
+    let text = |e: rt_config::ConfigError| e.to_string();
+    let mut cfg = Layered::profile("sim").map_err(text)?;
+    cfg.add_variant("loadtest").map_err(text)?;
     if profile == Profile::Drone {
-        let drone = parse(
-            "real-time settings",
-            rt_from.unwrap_or(rt_config::DRONE_PROFILE),
-        )?;
-        for (process, section) in &drone {
-            let Some(rt) = section.get("rt").and_then(toml::Value::as_table) else {
+        let drone = match rt_from {
+            Some(f) => Layered::from_file(f),
+            None => Layered::profile("drone"),
+        }
+        .map_err(text)?;
+        let mut processes = BTreeMap::new();
+        for name in rt_config::PROCESS_NAMES {
+            let Some(rt) = drone
+                .get(&format!("{name}.rt"))
+                .and_then(toml::Value::as_table)
+            else {
                 continue;
             };
+            if cfg.get(name).is_none() {
+                continue;
+            }
             let mut rt = rt.clone();
             if let Some(toml::Value::Array(cpus)) = rt.get_mut("cpus") {
                 fold_cpus(cpus, cores);
             }
-            if cfg.contains_key(process) {
-                set(&mut cfg, &[process, "rt"], rt.into());
-            }
+            processes.insert(name.to_string(), RtSection { rt });
         }
-        if let Some(required) = drone.get("system").and_then(|s| s.get("rt_required")) {
-            set(&mut cfg, &["system", "rt_required"], required.clone());
-        }
+        let replace = processes.keys().map(|p| format!("{p}.rt")).collect();
+        let layer = RtLayer {
+            system: SystemRt {
+                rt_required: drone.get("system.rt_required").cloned(),
+            },
+            processes,
+        };
+        let mut o = Overlay::from_serialize(drone.source(), &layer).map_err(text)?;
+        o.replace = replace;
+        cfg.apply(&o).map_err(text)?;
     }
-    toml::to_string(&cfg).map_err(|e| format!("load test configuration: {e}"))
+    Ok(cfg)
 }
 
 /// Writes [`base`] to `path` with a header saying what it is; `rt_file` as `rt_from`.
@@ -99,16 +102,13 @@ pub fn write(
     rt_file: Option<&Path>,
     path: &Path,
 ) -> Result<(), String> {
-    let rt_from = rt_file
-        .map(|f| {
-            std::fs::read_to_string(f).map_err(|e| format!("--rt-from '{}': {e}", f.display()))
-        })
-        .transpose()?;
-    let text = base(profile, cores, rt_from.as_deref())?;
+    let cfg = base(profile, cores, rt_file)?;
+    cfg.config().map_err(|e| e.to_string())?;
+    let text = toml::to_string(cfg.table()).map_err(|e| format!("load test configuration: {e}"))?;
     std::fs::write(
         path,
         format!(
-            "# The base configuration of `cinepilot loadtest --profile {}`: the sim profile with\n# the vision loop of vision_latency.toml{}.\n{text}",
+            "# The base configuration of `cinepilot loadtest --profile {}`: the sim profile with\n# the loadtest variant (the vision loop of vision_latency.toml){}.\n{text}",
             profile.name(),
             match profile {
                 Profile::Sim => "",
@@ -137,8 +137,9 @@ mod tests {
 
     #[test]
     fn drone_settings_come_from_the_drone_profile_folded_onto_the_machine() {
-        let text = base(Profile::Drone, 1, None).unwrap();
-        let cfg = rt_config::load_str(&text, Path::new("loadtest.toml")).unwrap();
+        let layers = base(Profile::Drone, 1, None).unwrap();
+        let text = toml::to_string(layers.table()).unwrap();
+        let cfg = layers.config().unwrap();
         assert_eq!(cfg.tracker.rt.priority, 65);
         assert_eq!(cfg.tracker.rt.cpus, vec![0]);
         assert!(cfg.planner.rt.lock_memory && cfg.system.rt_required);
@@ -149,8 +150,7 @@ mod tests {
 
     #[test]
     fn the_sim_profile_has_no_real_time_settings() {
-        let text = base(Profile::Sim, 2, None).unwrap();
-        let cfg = rt_config::load_str(&text, Path::new("loadtest.toml")).unwrap();
+        let cfg = base(Profile::Sim, 2, None).unwrap().config().unwrap();
         assert_eq!(cfg.tracker.rt.priority, 0);
         assert!(cfg.planner.rt.cpus.is_empty() && !cfg.system.rt_required);
     }

@@ -56,6 +56,10 @@ pub struct LoadtestArgs {
     /// Where `loadtest.json`, `loadtest.png`, the configuration and each run's flight report go.
     #[arg(long, default_value = "loadtest-out")]
     pub out: PathBuf,
+    /// Lay a variant over the load test's configuration too (repeatable), as `cinepilot sim
+    /// --variant`.
+    #[arg(long = "variant", value_name = "NAME")]
+    pub variant: Vec<String>,
 }
 
 /// `loadtest.json`.
@@ -130,6 +134,7 @@ pub fn run(args: LoadtestArgs) -> Result<ExitCode, String> {
             no_actor_gps: false,
             fuse_vision: false,
             unknown_map: false,
+            variant: args.variant.clone(),
             kill: Vec::new(),
             stop: Vec::new(),
             // Nor the recording.

@@ -57,14 +57,14 @@ mod tests {
     }
 
     #[test]
-    fn a_bad_probe_param_stops_the_launch_naming_the_key() {
-        let text = "[system]\ndomain = \"t_params\"\n[external]\noutputs = [\"frames\"]\n\
-                    [probe]\ninputs.frames = {}\nparams = { recrod = \"x\" }\n";
-        let cfg = rt_config::load_str(text, std::path::Path::new("p.toml")).unwrap();
-        let e = check(&cfg).unwrap_err();
-        assert!(
-            e.contains("probe.params.recrod") && e.contains("line 7"),
-            "{e}"
-        );
+    fn an_enabled_process_s_bad_params_stop_the_launch_and_a_disabled_one_s_do_not() {
+        let text = |enabled: bool| {
+            format!("[system]\ndomain = \"t_params\"\n[mapper]\nenabled = {enabled}\nparams = {{ voxel = 1 }}\n")
+        };
+        let cfg =
+            |enabled| rt_config::load_str(&text(enabled), std::path::Path::new("p.toml")).unwrap();
+        check(&cfg(false)).unwrap();
+        let e = check(&cfg(true)).unwrap_err();
+        assert!(e.contains("p.toml") && e.contains("mapper.params"), "{e}");
     }
 }

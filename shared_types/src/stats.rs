@@ -1,4 +1,5 @@
-//! Latency summaries each process publishes about once a second (for `cinepilot top`).
+//! Latency summaries and counters each process publishes about once a second (for
+//! `cinepilot top`).
 
 use crate::validate::{count, Invalid, Message};
 use crate::{message_common, Stamp};
@@ -44,10 +45,23 @@ pub struct LatencySeries {
     pub max_us: u64,
 }
 
+/// Most counters one summary carries.
+pub const MAX_COUNTERS: usize = 48;
+
+/// One of a stage's named counters (frames dropped, setpoints sent, scans refused), its value
+/// since the process started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("cinepilot.StageCounter.v1")]
+pub struct StageCounter {
+    pub name: Name,
+    pub value: u64,
+}
+
 /// One process's summary.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("cinepilot.StageStats.v2")]
+#[type_name("cinepilot.StageStats.v3")]
 pub struct StageStats {
     pub stamp: Stamp,
     pub process: Name,
@@ -59,6 +73,10 @@ pub struct StageStats {
     /// What the stage is waiting for, if anything ("waiting for ATTITUDE: ..."), NUL-padded
     /// UTF-8, cut at [`STATUS_LEN`] bytes; empty when it is not waiting.
     pub status: [u8; STATUS_LEN],
+    pub n_counters: u32,
+    pub _pad: u32,
+    /// The stage's counters, in the order it registered them.
+    pub counters: [StageCounter; MAX_COUNTERS],
 }
 
 /// Room for a stage's status line [bytes].
@@ -85,6 +103,22 @@ impl Message for StageStats {
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         count("n_series", self.n_series, MAX_SERIES)?;
+        count("n_counters", self.n_counters, MAX_COUNTERS)?;
         crate::validate::finite("uptime_s", self.uptime_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_summary_claiming_more_counters_than_it_holds_is_refused() {
+        let mut st = <StageStats as Message>::zeroed();
+        st.n_counters = MAX_COUNTERS as u32;
+        assert!(st.validate().is_ok());
+        st.n_counters += 1;
+        let e = st.validate().unwrap_err();
+        assert_eq!(e.field, "n_counters");
     }
 }

@@ -95,6 +95,9 @@ mod tests {
             uptime_s: 0.0,
             series: [LatencySeries::default(); shared_types::stats::MAX_SERIES],
             status: [0; shared_types::stats::STATUS_LEN],
+            n_counters: 0,
+            _pad: 0,
+            counters: [Default::default(); shared_types::stats::MAX_COUNTERS],
         }
     }
 

@@ -388,10 +388,11 @@ impl<T: Message> Subscriber<T> {
             }
             Err(e) => {
                 stats.on_invalid();
-                if stats.e2e.invalid.is_power_of_two() {
+                if let Some(since_last) = stats.invalid_log.hit() {
                     tracing::warn!(
                         topic = T::TOPIC.name,
                         dropped = stats.e2e.invalid,
+                        since_last,
                         "dropped invalid message: {e}"
                     );
                 }
@@ -526,10 +527,11 @@ impl<H: SliceHeader> SliceSubscriber<H> {
                         }
                         Err(e) => {
                             stats.on_invalid();
-                            if stats.e2e.invalid.is_power_of_two() {
+                            if let Some(since_last) = stats.invalid_log.hit() {
                                 tracing::warn!(
                                     topic = H::TOPIC.name,
                                     dropped = stats.e2e.invalid,
+                                    since_last,
                                     "dropped invalid frame: {e}"
                                 );
                             }

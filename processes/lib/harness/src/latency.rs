@@ -1,6 +1,8 @@
 //! Latency accounting: HdrHistograms of cycle compute time and of end-to-end latency per input,
-//! summarised about once a second on the stats topic and dumped in full at shutdown.
+//! summarised about once a second on the stats topic (with the stage's counters) and dumped in
+//! full at shutdown.
 
+use crate::counters::{Counter, Counters, Throttle};
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::Histogram;
@@ -91,6 +93,8 @@ pub struct InputStats {
     pub restarts: u64,
     /// [ns] when the last valid message arrived; 0 before the first.
     pub last_rx_ns: u64,
+    /// When to log a dropped invalid message (the first, then at most every 10 s).
+    pub invalid_log: Throttle,
     last_seq: Option<u64>,
 }
 
@@ -102,6 +106,7 @@ impl InputStats {
             gaps: 0,
             restarts: 0,
             last_rx_ns: 0,
+            invalid_log: Throttle::default(),
             last_seq: None,
         }
     }
@@ -136,6 +141,8 @@ pub struct Recorder {
     pub extra: Vec<Series>,
     /// What the stage says it is waiting for (on the stats topic); empty: nothing.
     pub status: String,
+    /// The stage's named counters (on the stats topic).
+    pub counters: Counters,
     started_ns: u64,
 }
 
@@ -147,6 +154,7 @@ impl Recorder {
             cycle_deadline_ns,
             extra: Vec::new(),
             status: String::new(),
+            counters: Counters::default(),
             started_ns: shared_types::monotonic_ns(),
         }
     }
@@ -168,6 +176,11 @@ impl Recorder {
         self.extra.last_mut().expect("just pushed")
     }
 
+    /// The counter `name`, registered on first use (see [`Counters::register`]).
+    pub fn counter(&mut self, name: &str) -> Counter {
+        self.counters.register(name)
+    }
+
     /// Every series: the cycle, the inputs' end-to-end series, then the extra ones.
     pub fn all<'a>(&'a self, inputs: &'a [InputStats]) -> impl Iterator<Item = &'a Series> + 'a {
         std::iter::once(&self.cycle)
@@ -175,7 +188,7 @@ impl Recorder {
             .chain(self.extra.iter())
     }
 
-    /// The stats message for this moment (the first [`MAX_SERIES`] series).
+    /// The stats message for this moment (the first [`MAX_SERIES`] series, the counters).
     pub fn summary(&self, inputs: &[InputStats]) -> StageStats {
         let mut s: StageStats = <StageStats as shared_types::Message>::zeroed();
         s.process = name(&self.process);
@@ -188,6 +201,7 @@ impl Recorder {
         }
         s.n_series = n.min(MAX_SERIES) as u32;
         s.status = shared_types::stats::status(&self.status);
+        self.counters.fill(&mut s);
         s
     }
 
@@ -223,6 +237,12 @@ impl Recorder {
         writeln!(f, "{:<24} {}", "series [us]", COLUMNS)?;
         for series in self.all(inputs) {
             writeln!(f, "{:<24} {}", series.name, columns(&series.summary()))?;
+        }
+        if self.counters.values().next().is_some() {
+            writeln!(f, "\n{:<24} {:>8}", "counter", "value")?;
+        }
+        for (counter, value) in self.counters.values() {
+            writeln!(f, "{counter:<24} {value:>8}")?;
         }
         Ok(vec![hlog, txt])
     }

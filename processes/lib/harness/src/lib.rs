@@ -4,6 +4,8 @@
 //! - [`bus`]: typed iceoryx2 publishers and subscribers, each paired with an event service so a
 //!   process sleeps until data arrives; image frames as zero-copy slices.
 //! - [`latency`]: HdrHistograms of cycle time and end-to-end latency, summaries, dumps.
+//! - [`counters`]: a stage's named counters (published with the summary, logged every 10 s
+//!   when they changed) and [`Throttle`], rate-limited logging.
 //! - [`run`]: the event loop: inputs with deadlines, interval ticks, stats publishing, shutdown on
 //!   SIGTERM/SIGINT.
 //! - [`process`]: the common start-up of every process (arguments, config, logging, real time).
@@ -13,6 +15,7 @@
 pub mod any;
 pub mod bus;
 pub mod clean;
+pub mod counters;
 pub mod latency;
 mod notify;
 pub mod process;
@@ -24,6 +27,7 @@ pub use bus::{
     Bus, BusError, FrameLoan, FramePublisher, FrameSample, FrameSubscriber, Publisher, SliceLoan,
     SlicePublisher, SliceSample, SliceSubscriber, Subscriber, Waitable,
 };
+pub use counters::{Counter, Throttle};
 pub use latency::{InputStats, Recorder};
 pub use process::ProcessArgs;
 pub use run::{Control, Exit};

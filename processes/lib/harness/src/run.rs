@@ -1,7 +1,8 @@
 //! The event loop every process runs: it sleeps in an iceoryx2 WaitSet until an input has data,
 //! an input's deadline passes, or an interval ticks; it times each cycle, counts deadline misses,
-//! publishes a latency summary about once a second, and returns on SIGTERM/SIGINT after writing
-//! the full histograms. Other signals (a SIGSTOP/SIGCONT pair) only interrupt a wait.
+//! publishes a latency summary with the stage's counters about once a second, logs the counters
+//! when they changed (at most every 10 s, and once at the end), and returns on SIGTERM/SIGINT
+//! after writing the full histograms. Other signals (a SIGSTOP/SIGCONT pair) only interrupt a wait.
 
 use crate::bus::{Bus, BusError, Publisher, Svc, Waitable};
 use crate::latency::{InputStats, Recorder};
@@ -146,8 +147,12 @@ impl<'b> Loop<'b> {
                     .map(|i| i.source.stats().borrow().clone())
                     .collect();
                 let summary = recorder.summary(&input_stats);
-                if let Err(e) = stats_pub.send(summary, monotonic_ns()) {
+                let now = monotonic_ns();
+                if let Err(e) = stats_pub.send(summary, now) {
                     tracing::warn!("cannot publish stats: {e}");
+                }
+                if let Some(line) = recorder.counters.line_due(now) {
+                    tracing::info!("counters: {line}");
                 }
                 // The loop cycles: tell systemd's watchdog, with the stage's status.
                 crate::notify::alive(&recorder.status);
@@ -176,6 +181,9 @@ impl<'b> Loop<'b> {
             }
         };
         drop(guards);
+        if let Some(line) = self.recorder.counters.line_due(u64::MAX) {
+            tracing::info!("counters at exit: {line}");
+        }
         self.write_histograms(inputs);
         Ok(match result {
             WaitSetRunResult::StopRequest if stopped => Exit::Stopped,

@@ -8,9 +8,10 @@
 
 use crate::any::AnySubscriber;
 use crate::bus::{
-    Bus, BusError, FramePublisher, FrameSubscriber, Publisher, SlicePublisher, SliceSubscriber,
-    Subscriber, Waitable,
+    Bus, BusError, FrameSubscriber, Publisher, SlicePublisher, SliceSubscriber, Subscriber,
+    Waitable,
 };
+use crate::counters::{Counter, Counters};
 use crate::latency::Recorder;
 use crate::process::{ProcessContext, EXIT_RT_REFUSED, EXIT_RUNTIME};
 use crate::run::{Control, Exit, LoopInput, Wake};
@@ -123,11 +124,18 @@ impl<S> Deref for Port<S> {
 pub struct Setup<'a> {
     ctx: &'a ProcessContext,
     inputs: Vec<(Rc<dyn Waitable>, Option<Duration>)>,
+    counters: Counters,
 }
 
 impl<'a> Setup<'a> {
     pub fn name(&self) -> &'static str {
         self.ctx.name
+    }
+
+    /// The counter `name` of this stage, which the loop publishes on `stats` and logs every
+    /// [`crate::counters::LOG_PERIOD`] when it changed (see [`crate::counters`]).
+    pub fn counter(&mut self, name: &str) -> Counter {
+        self.counters.register(name)
     }
 
     /// The whole system configuration (the origin, the file's path for relative paths).
@@ -201,11 +209,6 @@ impl<'a> Setup<'a> {
             true => self.publish().map(Some),
             false => Ok(None),
         }
-    }
-
-    /// The `frames` output, each frame up to `max_bytes`.
-    pub fn publish_frames(&self, max_bytes: usize) -> Result<FramePublisher, StartError> {
-        self.publish_slices(max_bytes)
     }
 
     /// A zero-copy slice output behind header `H` (`frames`, `depth_frames`), each slice up to
@@ -351,6 +354,7 @@ fn drive<S: Stage>(ctx: &ProcessContext) -> Result<(), StartError> {
     let mut setup = Setup {
         ctx,
         inputs: Vec::new(),
+        counters: Counters::default(),
     };
     let mut stage = S::new(params, &mut setup)?;
     let ports = setup.inputs;
@@ -368,6 +372,7 @@ fn drive<S: Stage>(ctx: &ProcessContext) -> Result<(), StartError> {
         Schedule::Every(default) => Some(ctx.interval().unwrap_or(default)),
     };
     let mut lp = ctx.new_loop()?;
+    lp.recorder.counters = setup.counters;
     crate::notify::ready();
     let exit = lp.run(&inputs, interval, |wake, recorder| {
         let event = match wake {
@@ -394,5 +399,79 @@ mod tests {
     fn exit_codes_keep_their_values() {
         assert_eq!((EXIT_CONFIG, EXIT_RUNTIME, EXIT_RT_REFUSED), (2, 1, 3));
         assert_eq!(EXIT_NO_RESTART, [2, 3]);
+    }
+
+    /// Set by the test when it has seen the counter on `stats`.
+    static SEEN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+    /// Counts its ticks until the test has seen them on `stats`.
+    struct Ticker(Counter);
+
+    impl Stage for Ticker {
+        type Params = rt_config::ProbeParams;
+        const SCHEDULE: Schedule = Schedule::Every(Duration::from_millis(5));
+
+        fn new(_: Self::Params, ctx: &mut Setup<'_>) -> Result<Self, StartError> {
+            Ok(Self(ctx.counter("ticks")))
+        }
+
+        fn process(&mut self, _: Event, _: &mut Cycle<'_>) -> Control {
+            self.0.incr();
+            match SEEN.load(std::sync::atomic::Ordering::Relaxed) {
+                true => Control::Stop,
+                false => Control::Continue,
+            }
+        }
+    }
+
+    #[test]
+    fn a_counter_a_stage_increments_arrives_on_stats() {
+        let domain = format!("cpcounters_{}", std::process::id());
+        let stats_dir = tempfile::tempdir().unwrap();
+        let text = rt_config::profile("sim").unwrap();
+        let mut config = rt_config::load_str(text, std::path::Path::new("sim.toml")).unwrap();
+        config.system.domain = domain.clone();
+        config.system.stats_period_ms = 20.0;
+        config.system.stats_dir = stats_dir.path().to_path_buf();
+        let stage = {
+            let domain = domain.clone();
+            std::thread::spawn(move || {
+                let bus = Bus::open(&domain, "probe").unwrap();
+                let ctx = ProcessContext {
+                    name: "probe",
+                    config,
+                    bus,
+                };
+                drive::<Ticker>(&ctx).map_err(|e| format!("{e:?}"))
+            })
+        };
+        let seen = {
+            let bus = Bus::open(&domain, "counterstest").unwrap();
+            let stats = bus.subscriber::<shared_types::StageStats>(64).unwrap();
+            let t0 = std::time::Instant::now();
+            let mut seen = None;
+            while seen.is_none() && t0.elapsed() < Duration::from_secs(10) {
+                stats.take_each(|st| {
+                    let counters = &st.counters[..st.n_counters as usize];
+                    if let Some(c) = counters.iter().find(|c| c.value >= 3) {
+                        seen = Some((shared_types::stats::name_str(&c.name), c.value));
+                    }
+                });
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            SEEN.store(true, std::sync::atomic::Ordering::Relaxed);
+            seen
+        };
+        let ended = stage.join().unwrap();
+        crate::clean::clean_domain(&domain);
+        assert_eq!(ended, Ok(()));
+        let (name, value) = seen.expect("no summary with the counter within 10 s");
+        assert_eq!(name, "ticks");
+        assert!(value >= 3, "{value}");
+        assert_eq!(
+            crate::clean::domain_files(&domain).0,
+            0,
+            "files left behind"
+        );
     }
 }

@@ -45,6 +45,33 @@ impl Counter {
     }
 }
 
+/// A counter's name and where its value comes from in a library's counters struct `S`.
+pub type Field<S> = (&'static str, fn(&S) -> u64);
+
+/// Counters that mirror the fields of a counters struct an algorithm keeps itself (the
+/// autopilot's session, the localiser), so the library stays free of the harness: the stage
+/// calls [`Mirror::update`] after each step.
+#[derive(Debug)]
+pub struct Mirror<S: 'static> {
+    fields: &'static [Field<S>],
+    counters: Vec<Counter>,
+}
+
+impl<S> Mirror<S> {
+    /// Registers one counter per field in `counters`.
+    pub fn new(counters: &mut Counters, fields: &'static [Field<S>]) -> Self {
+        let counters = fields.iter().map(|(n, _)| counters.register(n)).collect();
+        Self { fields, counters }
+    }
+
+    /// Sets every counter from `s`.
+    pub fn update(&self, s: &S) {
+        for ((_, field), counter) in self.fields.iter().zip(&self.counters) {
+            counter.set(field(s));
+        }
+    }
+}
+
 /// Every counter of one stage, in the order registered.
 #[derive(Debug, Default)]
 pub struct Counters {
@@ -152,6 +179,8 @@ pub struct Throttle {
     next_ns: u64,
     /// Occurrences not logged yet.
     pending: u64,
+    /// The total last given to [`Throttle::reached`].
+    total: u64,
 }
 
 impl Default for Throttle {
@@ -167,18 +196,40 @@ impl Throttle {
             period_ns: period.as_nanos() as u64,
             next_ns: 0,
             pending: 0,
+            total: 0,
         }
     }
 
     /// Counts one occurrence now; `Some(n)` when it should be logged, `n` being the
     /// occurrences since the last logged one, this one included.
     pub fn hit(&mut self) -> Option<u64> {
-        self.hit_at(monotonic_ns())
+        self.hits_at(monotonic_ns(), 1)
+    }
+
+    /// [`Throttle::hit`] for `n` occurrences seen at once (a library's counter that rose by
+    /// `n`); `n = 0` counts nothing and logs nothing.
+    pub fn hits(&mut self, n: u64) -> Option<u64> {
+        match n {
+            0 => None,
+            n => self.hits_at(monotonic_ns(), n),
+        }
+    }
+
+    /// [`Throttle::hits`] for a count a library keeps itself, now `total`: counts its rise
+    /// since the last call.
+    pub fn reached(&mut self, total: u64) -> Option<u64> {
+        let rise = total.saturating_sub(self.total);
+        self.total = total;
+        self.hits(rise)
     }
 
     /// [`Throttle::hit`] at `now_ns`.
     pub fn hit_at(&mut self, now_ns: u64) -> Option<u64> {
-        self.pending += 1;
+        self.hits_at(now_ns, 1)
+    }
+
+    fn hits_at(&mut self, now_ns: u64, n: u64) -> Option<u64> {
+        self.pending += n;
         if now_ns < self.next_ns {
             return None;
         }
@@ -204,6 +255,15 @@ mod tests {
     }
 
     #[test]
+    fn a_throttle_on_a_librarys_count_logs_its_rises() {
+        let mut t = Throttle::new(Duration::from_secs(3600));
+        assert_eq!(t.reached(0), None, "no occurrence yet");
+        assert_eq!(t.reached(4), Some(4), "the first rise is logged");
+        assert_eq!(t.reached(9), None, "within the period");
+        assert_eq!(t.reached(9), None);
+    }
+
+    #[test]
     fn registering_a_name_twice_gives_the_same_counter() {
         let mut c = Counters::default();
         let a = c.register("refused");
@@ -224,6 +284,15 @@ mod tests {
         lost.incr();
         assert_eq!(c.line_due(12 * S).as_deref(), Some("sent=6(+1) lost=1(+1)"));
         assert_eq!(c.line_due(30 * S), None, "nothing changed");
+    }
+
+    #[test]
+    fn a_mirror_sets_each_counter_from_its_field() {
+        static FIELDS: [Field<(u64, u64)>; 2] = [("a", |s| s.0), ("b", |s| s.1)];
+        let mut c = Counters::default();
+        let m = Mirror::new(&mut c, &FIELDS);
+        m.update(&(4, 9));
+        assert_eq!(c.values().collect::<Vec<_>>(), [("a", 4), ("b", 9)]);
     }
 
     #[test]

@@ -32,3 +32,8 @@ pub use latency::{InputStats, Recorder};
 pub use process::ProcessArgs;
 pub use run::{Control, Exit};
 pub use stage::{run, Cycle, Event, Input, Port, Schedule, Setup, Stage, StartError};
+
+/// The README's examples, compiled as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

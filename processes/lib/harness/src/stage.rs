@@ -11,7 +11,7 @@ use crate::bus::{
     Bus, BusError, FrameSubscriber, Publisher, SlicePublisher, SliceSubscriber, Subscriber,
     Waitable,
 };
-use crate::counters::{Counter, Counters};
+use crate::counters::{Counter, Counters, Field, Mirror};
 use crate::latency::Recorder;
 use crate::process::{ProcessContext, EXIT_RT_REFUSED, EXIT_RUNTIME};
 use crate::run::{Control, Exit, LoopInput, Wake};
@@ -136,6 +136,11 @@ impl<'a> Setup<'a> {
     /// [`crate::counters::LOG_PERIOD`] when it changed (see [`crate::counters`]).
     pub fn counter(&mut self, name: &str) -> Counter {
         self.counters.register(name)
+    }
+
+    /// Counters mirroring the fields of a library's counters struct (see [`Mirror`]).
+    pub fn mirror<T>(&mut self, fields: &'static [Field<T>]) -> Mirror<T> {
+        Mirror::new(&mut self.counters, fields)
     }
 
     /// The whole system configuration (the origin, the file's path for relative paths).

@@ -86,6 +86,8 @@ pub struct AutopilotLink {
     sequence: u8,
     /// Messages not sent because a `udpin` link has no peer yet.
     unsent: u64,
+    /// Why the last failed send failed (the stage logs the failures, rate-limited).
+    last_send_error: Option<std::io::ErrorKind>,
 }
 
 /// What the transport and the gate counted (the protocol's own counters are the session's).
@@ -233,6 +235,7 @@ impl AutopilotLink {
             signed_up_to,
             sequence: 0,
             unsent: 0,
+            last_send_error: None,
         })
     }
 
@@ -284,12 +287,15 @@ impl AutopilotLink {
             // udpin before the flight controller's first HEARTBEAT: nobody to send to.
             Ok(false) => self.unsent += 1,
             Err(e) => {
-                let errors = self.session.send_failed();
-                if errors.is_power_of_two() {
-                    warn!(%e, errors, "MAVLink send failed");
-                }
+                self.session.send_failed();
+                self.last_send_error = Some(e.kind());
             }
         }
+    }
+
+    /// Why the last failed send failed, if one has (the count is the counters' `tx_errors`).
+    pub fn last_send_error(&self) -> Option<std::io::ErrorKind> {
+        self.last_send_error
     }
 
     /// The protocol's counters.

@@ -1,12 +1,17 @@
 //! cinepilot-autopilot: the bridge between the bus and the flight controller. Every 10 ms it
 //! hands the latest `trajectory` and `gimbal_cmd` to the MAVLink link, which streams setpoints
 //! (a hold when the trajectory has run out), heartbeats, mode requests and gimbal commands, and
-//! publishes `vehicle_state` and the actor's `actor_fix` from what the link received.
+//! publishes `vehicle_state` and the actor's `actor_fix` from what the link received. The
+//! link's protocol and gate counters are the stage's counters (on `stats`, in `cinepilot top`
+//! and in the harness's `counters` line).
 
-use autopilot::{AutopilotLink, AutopilotParams};
-use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
+use autopilot::{AutopilotLink, AutopilotParams, LinkCounters, TransportCounters};
+use harness::counters::{Field, Mirror};
+use harness::{
+    Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError, Throttle,
+};
 use shared_types::{ActorFix, GimbalCmd, Trajectory, VehicleState};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn main() {
     harness::run::<AutopilotStage>("autopilot");
@@ -25,8 +30,49 @@ struct AutopilotStage {
     gimbal_states: Option<Publisher<shared_types::GimbalState>>,
     pending_trajectory: Option<Trajectory>,
     pending_gimbal: Option<GimbalCmd>,
-    last_report: Instant,
+    counters: Mirror<(LinkCounters, TransportCounters)>,
+    send_errors_log: Throttle,
 }
+
+/// The link's counters the stage publishes, by name: the protocol's, then the gate's
+/// refusals by reason.
+static LINK_COUNTERS: [Field<(LinkCounters, TransportCounters)>; 33] = [
+    ("setpoints", |(c, _)| c.tx_setpoints),
+    ("holds", |(c, _)| c.tx_hold_setpoints),
+    ("without_position", |(c, _)| c.setpoints_without_position),
+    ("feedforward_clamped", |(c, _)| c.feedforward_clamped),
+    ("malformed", |(c, _)| c.rx_malformed),
+    ("offboard_entered", |(c, _)| c.offboard_entered),
+    ("offboard_lost", |(c, _)| c.offboard_lost),
+    ("send_errors", |(c, _)| c.tx_errors),
+    ("states", |(c, _)| c.rx.vehicle_states),
+    ("no_attitude", |(c, _)| c.rx.no_attitude_yet),
+    ("reordered", |(c, _)| c.rx.reordered),
+    ("ahead_of_stream", |(c, _)| c.rx.ahead_of_stream),
+    ("behind_stream", |(c, _)| c.rx.behind_stream),
+    ("clock_resyncs", |(c, _)| c.rx.clock_resyncs),
+    ("actor_fixes", |(c, _)| c.rx.actor_fixes),
+    ("actor_implausible", |(c, _)| c.rx.actor_implausible),
+    ("actor_reanchors", |(c, _)| c.rx.actor_reanchors),
+    ("foreign", |(c, _)| {
+        c.rx.foreign + c.rx.foreign_global_position
+    }),
+    ("gate.datagrams", |(_, t)| t.gate.datagrams),
+    ("gate.accepted", |(_, t)| t.gate.accepted),
+    ("gate.garbage", |(_, t)| t.gate.garbage),
+    ("gate.foreign_system", |(_, t)| t.gate.foreign_system),
+    ("gate.foreign_address", |(_, t)| t.gate.foreign_address),
+    ("gate.before_lock", |(_, t)| t.gate.before_lock),
+    ("gate.unsigned", |(_, t)| t.gate.unsigned),
+    ("gate.mavlink1", |(_, t)| t.gate.mavlink1),
+    ("gate.bad_signature", |(_, t)| t.gate.bad_signature),
+    ("gate.replayed", |(_, t)| t.gate.replayed),
+    ("gate.stale", |(_, t)| t.gate.stale),
+    ("gate.undecodable", |(_, t)| t.gate.undecodable),
+    ("gate.peer_changes", |(_, t)| t.gate.peer_changes),
+    ("rx_queue_full", |(_, t)| t.rx_queue_full),
+    ("tx_no_peer", |(_, t)| t.tx_no_peer),
+];
 
 impl Stage for AutopilotStage {
     type Params = AutopilotParams;
@@ -49,7 +95,8 @@ impl Stage for AutopilotStage {
             gimbal_states: ctx.publish_optional()?,
             pending_trajectory: None,
             pending_gimbal: None,
-            last_report: Instant::now(),
+            counters: ctx.mirror(&LINK_COUNTERS),
+            send_errors_log: Throttle::default(),
         })
     }
 
@@ -90,49 +137,19 @@ impl AutopilotStage {
                 }
             }
         }
-        if self.last_report.elapsed() > Duration::from_secs(10) {
-            self.last_report = Instant::now();
-            let c = self.link.counters();
-            let rx = c.rx;
-            tracing::info!(
-                setpoints = c.tx_setpoints,
-                holds = c.tx_hold_setpoints,
-                without_position = c.setpoints_without_position,
-                feedforward_clamped = c.feedforward_clamped,
-                malformed = c.rx_malformed,
-                offboard_entered = c.offboard_entered,
-                offboard_lost = c.offboard_lost,
-                states = rx.vehicle_states,
-                no_attitude = rx.no_attitude_yet,
-                reordered = rx.reordered,
-                ahead_of_stream = rx.ahead_of_stream,
-                behind_stream = rx.behind_stream,
-                clock_resyncs = rx.clock_resyncs,
-                actor_fixes = rx.actor_fixes,
-                actor_implausible = rx.actor_implausible,
-                actor_reanchors = rx.actor_reanchors,
-                foreign = rx.foreign + rx.foreign_global_position,
-                "link counters"
-            );
-            let t = self.link.transport_counters();
-            let g = t.gate;
-            tracing::info!(
-                datagrams = g.datagrams,
-                accepted = g.accepted,
-                garbage = g.garbage,
-                foreign_system = g.foreign_system,
-                foreign_address = g.foreign_address,
-                before_lock = g.before_lock,
-                unsigned = g.unsigned,
-                mavlink1 = g.mavlink1,
-                bad_signature = g.bad_signature,
-                replayed = g.replayed,
-                stale = g.stale,
-                undecodable = g.undecodable,
-                peer_changes = g.peer_changes,
-                queue_full = t.rx_queue_full,
-                no_peer = t.tx_no_peer,
-                "link gate: refused by reason"
+        self.update_counters();
+    }
+
+    /// Mirrors the link's counters into the stage's, and logs failed sends, rate-limited.
+    fn update_counters(&mut self) {
+        let c = self.link.counters();
+        self.counters.update(&(c, self.link.transport_counters()));
+        if let Some(since_last) = self.send_errors_log.reached(c.tx_errors) {
+            tracing::warn!(
+                reason = ?self.link.last_send_error(),
+                errors = c.tx_errors,
+                since_last,
+                "MAVLink send failed"
             );
         }
     }

@@ -1,9 +1,12 @@
 //! cinepilot-camera: publishes `frames` from the configured source at the configured size.
 //! With the sim view it also reads `sim_truth` and renders the latest truth each frame.
+//! Counters: `dropped_frames` and `late_frames` (the source's), `not_published`.
 
 use camera::{open_source, CameraParams, FrameSource};
 use frame_codec::{FrameError, FrameGeometry, FrameWriter};
-use harness::{Control, Cycle, Event, Exit, Schedule, Setup, Stage, StartError, Subscriber};
+use harness::{
+    Control, Counter, Cycle, Event, Exit, Schedule, Setup, Stage, StartError, Subscriber, Throttle,
+};
 use shared_types::{monotonic_ns, PixelFormat, SimTruth};
 use std::time::Duration;
 
@@ -16,9 +19,11 @@ struct Camera {
     /// The sim view's truth, taken once per frame (it does not wake the loop).
     truth: Option<Subscriber<SimTruth>>,
     writer: FrameWriter,
-    errors: u64,
-    last_dropped: u64,
-    last_late: u64,
+    /// Frames captured or written that could not be published.
+    not_published: Counter,
+    not_published_log: Throttle,
+    dropped: Counter,
+    late: Counter,
     truth_seen: bool,
     waiting_logged: bool,
 }
@@ -53,15 +58,16 @@ impl Stage for Camera {
             source,
             truth,
             writer,
-            errors: 0,
-            last_dropped: 0,
-            last_late: 0,
+            not_published: ctx.counter("not_published"),
+            not_published_log: Throttle::default(),
+            dropped: ctx.counter("dropped_frames"),
+            late: ctx.counter("late_frames"),
             truth_seen: false,
             waiting_logged: false,
         })
     }
 
-    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+    fn process(&mut self, event: Event, _: &mut Cycle<'_>) -> Control {
         if event != Event::Tick {
             return Control::Continue;
         }
@@ -83,23 +89,18 @@ impl Stage for Camera {
             return Control::Continue;
         }
         let result = publish_one(self.source.as_mut(), &self.writer, now);
-        let rec = &mut *cycle.recorder;
-        let dropped = self.source.dropped();
-        if dropped > self.last_dropped {
-            rec.series("dropped_frames").misses = dropped;
-            self.last_dropped = dropped;
-        }
-        let late = self.source.late();
-        if late > self.last_late {
-            rec.series("late_frames").misses = late;
-            self.last_late = late;
-        }
+        self.dropped.set(self.source.dropped());
+        self.late.set(self.source.late());
         match result {
             Ok(()) => Control::Continue,
             Err(e) => {
-                self.errors += 1;
-                if self.errors.is_power_of_two() {
-                    tracing::warn!(errors = self.errors, "frame not published: {e}");
+                self.not_published.incr();
+                if let Some(since_last) = self.not_published_log.hit() {
+                    tracing::warn!(
+                        errors = self.not_published.get(),
+                        since_last,
+                        "frame not published: {e}"
+                    );
                 }
                 if matches!(e, PublishError::Source(camera::SourceError::End { .. })) {
                     tracing::info!("end of the stream; stopping");

@@ -4,7 +4,10 @@
 //! size or type is dropped and counted (`bad_frames`), never published.
 
 use depth_camera::{open_source, DepthCameraParams, DepthSource, SourceError};
-use harness::{Control, Cycle, Event, Exit, Schedule, Setup, SlicePublisher, Stage, StartError};
+use harness::{
+    Control, Counter, Cycle, Event, Exit, Schedule, Setup, SlicePublisher, Stage, StartError,
+    Throttle,
+};
 use shared_types::{monotonic_ns, DepthFrameHeader};
 use std::time::Duration;
 
@@ -16,8 +19,9 @@ struct DepthCamera {
     params: DepthCameraParams,
     source: Box<dyn DepthSource>,
     publisher: SlicePublisher<DepthFrameHeader>,
-    published: u64,
-    bad_frames: u64,
+    published: Counter,
+    bad_frames: Counter,
+    bad_frames_log: Throttle,
 }
 
 impl Stage for DepthCamera {
@@ -44,29 +48,33 @@ impl Stage for DepthCamera {
             params,
             source,
             publisher,
-            published: 0,
-            bad_frames: 0,
+            published: ctx.counter("published"),
+            bad_frames: ctx.counter("bad_frames"),
+            bad_frames_log: Throttle::default(),
         })
     }
 
-    fn process(&mut self, event: Event, cycle: &mut Cycle<'_>) -> Control {
+    fn process(&mut self, event: Event, _: &mut Cycle<'_>) -> Control {
         if event != Event::Tick || !self.source.due(monotonic_ns()) {
             return Control::Continue;
         }
         match self.publish_one() {
-            Ok(()) => self.published += 1,
+            Ok(()) => self.published.incr(),
             Err(Failure::End) => {
                 tracing::info!(
-                    published = self.published,
+                    published = self.published.get(),
                     "end of the depth stream; stopping"
                 );
                 return Control::Stop;
             }
             Err(Failure::Bad(e)) => {
-                self.bad_frames += 1;
-                cycle.recorder.series("bad_frames").misses = self.bad_frames;
-                if self.bad_frames.is_power_of_two() {
-                    tracing::warn!(bad_frames = self.bad_frames, "depth frame dropped: {e}");
+                self.bad_frames.incr();
+                if let Some(since_last) = self.bad_frames_log.hit() {
+                    tracing::warn!(
+                        bad_frames = self.bad_frames.get(),
+                        since_last,
+                        "depth frame dropped: {e}"
+                    );
                 }
             }
         }
@@ -76,8 +84,8 @@ impl Stage for DepthCamera {
     fn stop(&mut self, exit: Exit) {
         tracing::info!(
             ?exit,
-            published = self.published,
-            bad_frames = self.bad_frames,
+            published = self.published.get(),
+            bad_frames = self.bad_frames.get(),
             "depth camera stopped"
         );
     }

@@ -4,8 +4,8 @@
 use detector::{Detector, DetectorError, DetectorParams};
 use frame_codec::FrameReader;
 use harness::{
-    Control, Cycle, Event, Exit, FrameSubscriber, Port, Publisher, Schedule, Setup, Stage,
-    StartError,
+    Control, Counter, Cycle, Event, Exit, FrameSubscriber, Port, Publisher, Schedule, Setup, Stage,
+    StartError, Throttle,
 };
 use rt_config::ParamError;
 use shared_types::Detections;
@@ -21,7 +21,8 @@ struct DetectorStage {
     frames: Port<FrameSubscriber>,
     publisher: Publisher<Detections>,
     reader: FrameReader,
-    failures: u64,
+    failures: Counter,
+    failures_log: Throttle,
     silent: bool,
 }
 
@@ -57,7 +58,8 @@ impl Stage for DetectorStage {
             frames: ctx.subscribe_frames()?,
             publisher: ctx.publish()?,
             reader: FrameReader::new("inference"),
-            failures: 0,
+            failures: ctx.counter("failures"),
+            failures_log: Throttle::default(),
             silent: false,
         })
     }
@@ -89,9 +91,10 @@ impl Stage for DetectorStage {
         {
             Ok(f) => f,
             Err(e) => {
-                self.failures += 1;
-                if self.failures.is_power_of_two() {
-                    tracing::warn!(failures = self.failures, "detection failed: {e}");
+                self.failures.incr();
+                if let Some(since_last) = self.failures_log.hit() {
+                    let failures = self.failures.get();
+                    tracing::warn!(failures, since_last, "detection failed: {e}");
                 }
                 return Control::Continue;
             }

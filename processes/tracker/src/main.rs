@@ -4,8 +4,8 @@
 
 use frame_codec::FrameReader;
 use harness::{
-    Control, Cycle, Event, Exit, FrameSubscriber, Input, Port, Publisher, Schedule, Setup, Stage,
-    StartError,
+    Control, Counter, Cycle, Event, Exit, FrameSubscriber, Input, Port, Publisher, Schedule, Setup,
+    Stage, StartError, Throttle,
 };
 use shared_types::{
     track_status, ActorInView, ActorKind, Detection, Detections, GimbalCmd, Shot, Track,
@@ -33,7 +33,10 @@ struct TrackerStage {
     last_status: u8,
     detector_silent: bool,
     reader: FrameReader,
-    failures: u64,
+    failures: Counter,
+    failures_log: Throttle,
+    /// Box errors the gimbal PD ignored because they were not finite.
+    pd_ignored: Counter,
 }
 
 impl Stage for TrackerStage {
@@ -65,7 +68,9 @@ impl Stage for TrackerStage {
             last_status: u8::MAX,
             detector_silent: false,
             reader: FrameReader::new("track"),
-            failures: 0,
+            failures: ctx.counter("failures"),
+            failures_log: Throttle::default(),
+            pd_ignored: ctx.counter("pd_ignored"),
         })
     }
 
@@ -117,9 +122,10 @@ impl TrackerStage {
         let state = match state {
             Ok(s) => s,
             Err(e) => {
-                self.failures += 1;
-                if self.failures.is_power_of_two() {
-                    tracing::warn!(failures = self.failures, "tracking failed: {e}");
+                self.failures.incr();
+                if let Some(since_last) = self.failures_log.hit() {
+                    let failures = self.failures.get();
+                    tracing::warn!(failures, since_last, "tracking failed: {e}");
                 }
                 return;
             }
@@ -148,7 +154,7 @@ impl TrackerStage {
             }
             gimbal_command(&mut self.pd, &state, t_frame)
         };
-        rec.series("pd_ignored").invalid = self.pd.ignored();
+        self.pd_ignored.set(self.pd.ignored());
         let sent = self
             .track_pub
             .send_with(t_frame, |m| {

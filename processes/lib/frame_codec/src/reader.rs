@@ -1,30 +1,35 @@
 //! The reading end of the frame codec for the processes that consume frames (the detector, the
 //! tracker): take the latest frame as a [`FrameView`], run the algorithm on it, and record in
-//! one latency series both how long that took and how many frames could not be read.
+//! one latency series both how long that took and how many frames could not be read (logged
+//! at the first, then at most every 10 s).
 
 use crate::{FrameError, FrameView};
-use harness::{FrameSubscriber, Recorder};
+use harness::{FrameSubscriber, Recorder, Throttle};
 use opencv::core::Mat;
 use shared_types::monotonic_ns;
 
 /// Reads frames for one process, timing its work per frame in the series `series` of its
 /// [`Recorder`] and counting the unreadable frames in that series' `invalid`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct FrameReader {
     series: &'static str,
+    dropped_log: Throttle,
 }
 
 impl FrameReader {
     /// A reader recording into `series` (`inference` for the detector, `track` for the
     /// tracker: `cinepilot top` and the flight report show them under these names).
     pub fn new(series: &'static str) -> Self {
-        Self { series }
+        Self {
+            series,
+            dropped_log: Throttle::default(),
+        }
     }
 
     /// The newest frame queued on `frames` as a view over shared memory, or `None` when no new
     /// frame came or the newest cannot be read as an image (then it is dropped and counted).
     pub fn take_latest(
-        &self,
+        &mut self,
         frames: &FrameSubscriber,
         rec: &mut Recorder,
     ) -> Option<FrameView<'static>> {
@@ -47,9 +52,9 @@ impl FrameReader {
         out
     }
 
-    /// The view, or `None` after counting (and, at powers of two, logging) why there is none.
+    /// The view, or `None` after counting (and, rate-limited, logging) why there is none.
     fn accept<'a>(
-        &self,
+        &mut self,
         rec: &mut Recorder,
         view: Result<FrameView<'a>, FrameError>,
     ) -> Option<FrameView<'a>> {
@@ -58,8 +63,8 @@ impl FrameReader {
             Err(e) => {
                 let series = rec.series(self.series);
                 series.invalid += 1;
-                if series.invalid.is_power_of_two() {
-                    tracing::warn!(dropped = series.invalid, "dropped a frame: {e}");
+                if let Some(since_last) = self.dropped_log.hit() {
+                    tracing::warn!(dropped = series.invalid, since_last, "dropped a frame: {e}");
                 }
                 None
             }
@@ -78,7 +83,7 @@ mod tests {
 
     #[test]
     fn a_header_larger_than_its_pixels_is_refused_and_counted() {
-        let reader = FrameReader::new("inference");
+        let mut reader = FrameReader::new("inference");
         let mut rec = Recorder::new("test", None);
         let pixels = vec![0u8; 4 * 3 * 2];
         let fits = FrameGeometry {
@@ -132,7 +137,7 @@ mod tests {
                 .unwrap();
         writer.send(&image, 1_234, 7).unwrap();
 
-        let reader = FrameReader::new("inference");
+        let mut reader = FrameReader::new("inference");
         let mut rec = Recorder::new("test", None);
         let frame = reader
             .take_latest(&frames, &mut rec)

@@ -1,13 +1,13 @@
 //! cinepilot-localiser: `track`, `vehicle_state` and `gimbal_state` in, `actor_sighting` out
 //! for every box the tracker is tracking (see the library for the geometry and the pose's
 //! interpolation), and with `actor_forecast` read, `actor_in_view` for every frame: where the
-//! forecast puts the actor in it. A line every 10 s says what was localised and what was not,
-//! and why.
+//! forecast puts the actor in it. The stage's counters (on `stats` and in the harness's
+//! `counters` line) say what was localised and what was not, and why.
 
+use harness::counters::{Field, Mirror};
 use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
-use localiser::{Localiser, LocaliserParams, Terrain};
+use localiser::{Counters, Localiser, LocaliserParams, Terrain};
 use shared_types::{ActorForecast, ActorInView, ActorSighting, GimbalState, Track, VehicleState};
-use std::time::{Duration, Instant};
 
 fn main() {
     harness::run::<LocaliserStage>("localiser");
@@ -21,8 +21,19 @@ struct LocaliserStage {
     sightings: Publisher<ActorSighting>,
     forecasts: Option<Input<ActorForecast>>,
     in_view: Option<Publisher<ActorInView>>,
-    last_report: Instant,
+    counters: Mirror<Counters>,
 }
+
+/// The localiser's counters the stage publishes.
+static COUNTERS: [Field<Counters>; 7] = [
+    ("sightings", |c| c.sightings),
+    ("size_only", |c| c.size_only),
+    ("not_tracking", |c| c.not_tracking),
+    ("box_too_small", |c| c.box_too_small),
+    ("no_pose", |c| c.no_pose),
+    ("not_localised", |c| c.not_localised),
+    ("in_view", |c| c.in_view),
+];
 
 impl Stage for LocaliserStage {
     type Params = LocaliserParams;
@@ -43,7 +54,7 @@ impl Stage for LocaliserStage {
             sightings: ctx.publish()?,
             forecasts: ctx.subscribe_optional()?,
             in_view: ctx.publish_optional()?,
-            last_report: Instant::now(),
+            counters: ctx.mirror(&COUNTERS),
         })
     }
 
@@ -77,20 +88,7 @@ impl Stage for LocaliserStage {
                 }
             }
         }
-        if self.last_report.elapsed() > Duration::from_secs(10) {
-            self.last_report = Instant::now();
-            let c = self.localiser.counters;
-            tracing::info!(
-                sightings = c.sightings,
-                size_only = c.size_only,
-                not_tracking = c.not_tracking,
-                box_too_small = c.box_too_small,
-                no_pose = c.no_pose,
-                not_localised = c.not_localised,
-                in_view = c.in_view,
-                "localiser"
-            );
-        }
+        self.counters.update(&self.localiser.counters);
         Control::Continue
     }
 }

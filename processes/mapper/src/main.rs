@@ -7,19 +7,21 @@
 //! missed a message converges). The sphere around the first sweep's origin is seeded free (the
 //! drone stands there). When the process stops it writes the learnt map (`surface.ply`, points
 //! on the surface that the world loader reads; `map.sdf`, the planner's cache format) to
-//! `output_dir`. A line every 10 s says what the map holds.
+//! `output_dir`. The stage's counters (on `stats` and in the harness's `counters` line) say
+//! what came in, what was refused and what the map holds.
 
 use std::collections::HashSet;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
+use harness::counters::{Field, Mirror};
 use harness::{
-    Control, Cycle, Event, Exit, Input, Port, Publisher, Schedule, Setup, SliceSubscriber, Stage,
-    StartError,
+    Control, Counter, Cycle, Event, Exit, Input, Port, Publisher, Schedule, Setup, SliceSubscriber,
+    Stage, StartError, Throttle,
 };
 use mapper::depth_frame::{self, PoseHistory};
 use mapper::params::MapperParams;
-use mapper::{BlockUpdate, Mapper, PointBatch};
+use mapper::{BlockUpdate, Mapper, MapperStats, PointBatch};
 use nalgebra::Vector3;
 use shared_types::{DepthFrameHeader, MapUpdate, PointScan, VehicleState, MAX_UPDATE_BLOCKS};
 
@@ -45,22 +47,52 @@ struct MapperStage {
     /// Stamp of the last sweep or depth image integrated.
     last_scan_ns: Option<u64>,
     counters: Counters,
-    last_report: Instant,
+    /// What the map holds and how long the last integration took.
+    map_state: Mirror<MapperStats>,
 }
 
-#[derive(Debug, Default)]
+/// The mapper's gauges, from its statistics.
+static MAP_STATE: [Field<MapperStats>; 5] = [
+    ("known_voxels", |s| s.known_voxels as u64),
+    ("occupied_voxels", |s| s.occupied_voxels as u64),
+    ("coverage_permille", |s| (s.coverage() * 1e3) as u64),
+    ("integration_us", |s| (s.last_integration_s * 1e6) as u64),
+    ("field_update_us", |s| (s.last_field_update_s * 1e6) as u64),
+];
+
 struct Counters {
-    scans: u64,
+    scans: Counter,
     /// Depth images integrated.
-    depth_frames: u64,
+    depth_frames: Counter,
     /// Depth images dropped: no pose of the drone at their capture time.
-    no_pose: u64,
+    no_pose: Counter,
+    no_pose_log: Throttle,
     /// Sweeps that came sooner than `max_rate_hz` allows.
-    skipped: u64,
-    refused: u64,
-    blocks_sent: u64,
-    refreshed: u64,
-    publish_failures: u64,
+    skipped: Counter,
+    refused: Counter,
+    refused_log: Throttle,
+    blocks_sent: Counter,
+    refreshed: Counter,
+    publish_failures: Counter,
+    publish_failures_log: Throttle,
+}
+
+impl Counters {
+    fn new(ctx: &mut Setup<'_>) -> Self {
+        Self {
+            scans: ctx.counter("scans"),
+            depth_frames: ctx.counter("depth_frames"),
+            no_pose: ctx.counter("no_pose"),
+            no_pose_log: Throttle::default(),
+            skipped: ctx.counter("skipped"),
+            refused: ctx.counter("refused"),
+            refused_log: Throttle::default(),
+            blocks_sent: ctx.counter("blocks_sent"),
+            refreshed: ctx.counter("refreshed"),
+            publish_failures: ctx.counter("publish_failures"),
+            publish_failures_log: Throttle::default(),
+        }
+    }
 }
 
 impl Stage for MapperStage {
@@ -109,8 +141,8 @@ impl Stage for MapperStage {
             sent_set: HashSet::new(),
             refresh_cursor: 0,
             last_scan_ns: None,
-            counters: Counters::default(),
-            last_report: Instant::now(),
+            counters: Counters::new(ctx),
+            map_state: ctx.mirror(&MAP_STATE),
         })
     }
 
@@ -135,26 +167,7 @@ impl Stage for MapperStage {
                 self.on_depth(frame.header(), frame.pixels(), cycle);
             }
         }
-        if self.last_report.elapsed() > Duration::from_secs(10) {
-            self.last_report = Instant::now();
-            let s = self.mapper.stats();
-            tracing::info!(
-                scans = self.counters.scans,
-                depth_frames = self.counters.depth_frames,
-                no_pose = self.counters.no_pose,
-                skipped = self.counters.skipped,
-                refused = self.counters.refused,
-                known_voxels = s.known_voxels,
-                occupied_voxels = s.occupied_voxels,
-                coverage = s.coverage(),
-                blocks_sent = self.counters.blocks_sent,
-                refreshed = self.counters.refreshed,
-                publish_failures = self.counters.publish_failures,
-                integration_ms = s.last_integration_s * 1e3,
-                field_update_ms = s.last_field_update_s * 1e3,
-                "map"
-            );
-        }
+        self.map_state.update(&self.mapper.stats());
         Control::Continue
     }
 
@@ -162,12 +175,12 @@ impl Stage for MapperStage {
         let c = &self.counters;
         tracing::info!(
             ?exit,
-            scans = c.scans,
-            depth_frames = c.depth_frames,
-            no_pose = c.no_pose,
-            skipped = c.skipped,
-            refused = c.refused,
-            blocks_sent = c.blocks_sent,
+            scans = c.scans.get(),
+            depth_frames = c.depth_frames.get(),
+            no_pose = c.no_pose.get(),
+            skipped = c.skipped.get(),
+            refused = c.refused.get(),
+            blocks_sent = c.blocks_sent.get(),
             "mapper stopped"
         );
         let Some(dir) = &self.output_dir else {
@@ -212,7 +225,7 @@ impl MapperStage {
             .last_scan_ns
             .is_some_and(|last| t.saturating_sub(last) + min_gap_ns / 10 < min_gap_ns);
         if soon {
-            self.counters.skipped += 1;
+            self.counters.skipped.incr();
         }
         soon
     }
@@ -252,13 +265,10 @@ impl MapperStage {
             .mapper
             .integrate_points_deferred(scan.stamp.t_origin_ns, &batch)
         {
-            self.counters.refused += 1;
-            if self.counters.refused.is_power_of_two() {
-                tracing::warn!(refused = self.counters.refused, "scan refused: {e}");
-            }
+            self.refused(format_args!("scan refused: {e}"));
             return;
         }
-        self.counters.scans += 1;
+        self.counters.scans.incr();
         self.send_changes(started, t, cycle);
     }
 
@@ -271,12 +281,11 @@ impl MapperStage {
         let body = match self.poses.at(t) {
             Ok(p) => p,
             Err(gap) => {
-                self.counters.no_pose += 1;
-                if self.counters.no_pose.is_power_of_two() {
-                    tracing::warn!(
-                        no_pose = self.counters.no_pose,
-                        "depth frame dropped: {gap}"
-                    );
+                let c = &mut self.counters;
+                c.no_pose.incr();
+                if let Some(since_last) = c.no_pose_log.hit() {
+                    let no_pose = c.no_pose.get();
+                    tracing::warn!(no_pose, since_last, "depth frame dropped: {gap}");
                 }
                 return;
             }
@@ -298,14 +307,21 @@ impl MapperStage {
                 .integrate_depth_deferred(t, &img, &camera_to_world)
         });
         if let Err(e) = integrated {
-            self.counters.refused += 1;
-            if self.counters.refused.is_power_of_two() {
-                tracing::warn!(refused = self.counters.refused, "depth frame refused: {e}");
-            }
+            self.refused(format_args!("depth frame refused: {e}"));
             return;
         }
-        self.counters.depth_frames += 1;
+        self.counters.depth_frames.incr();
         self.send_changes(started, t, cycle);
+    }
+
+    /// Counts an input the mapper refused, and logs why (rate-limited).
+    fn refused(&mut self, why: std::fmt::Arguments<'_>) {
+        let c = &mut self.counters;
+        c.refused.incr();
+        if let Some(since_last) = c.refused_log.hit() {
+            let refused = c.refused.get();
+            tracing::warn!(refused, since_last, "{why}");
+        }
     }
 
     /// Publishes the blocks the last integration changed, and a few already sent in turn.
@@ -339,7 +355,7 @@ impl MapperStage {
             }
             self.refresh_cursor += 1;
         }
-        self.counters.refreshed += out.len() as u64;
+        self.counters.refreshed.add(out.len() as u64);
         out
     }
 
@@ -361,11 +377,13 @@ impl MapperStage {
                 }
             });
             match sent {
-                Ok(()) => self.counters.blocks_sent += chunk.len() as u64,
+                Ok(()) => self.counters.blocks_sent.add(chunk.len() as u64),
                 Err(e) => {
-                    self.counters.publish_failures += 1;
-                    if self.counters.publish_failures.is_power_of_two() {
-                        tracing::warn!("cannot publish the map update: {e}");
+                    let c = &mut self.counters;
+                    c.publish_failures.incr();
+                    if let Some(since_last) = c.publish_failures_log.hit() {
+                        let failures = c.publish_failures.get();
+                        tracing::warn!(failures, since_last, "cannot publish the map update: {e}");
                     }
                 }
             }

@@ -4,7 +4,9 @@
 //! and within the vehicle's limits, the planner's braking trajectory (flagged `hold`); either
 //! way it says why, once (the decision is `planner::hold`).
 
-use harness::{Control, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError};
+use harness::{
+    Control, Counter, Cycle, Event, Input, Publisher, Schedule, Setup, Stage, StartError, Throttle,
+};
 use planner::hold::{decide, HoldChange, HoldLog, MaxAges, PlanOutcome};
 use planner::params::{
     fill_hold, fill_message, forecast_samples, shot_from_message, transition, PlannerParams,
@@ -36,7 +38,7 @@ struct PlannerStage {
     holding: HoldLog,
     /// `shot` messages refused as unusable (NaN, a distance of zero, a screen position off
     /// the frame).
-    shots_refused: u64,
+    shots_refused: Counter,
 }
 
 impl Stage for PlannerStage {
@@ -59,7 +61,11 @@ impl Stage for PlannerStage {
             states: ctx.subscribe()?,
             shots: ctx.subscribe_optional()?,
             map_updates: ctx.subscribe_optional()?,
-            map_log: MapUpdateLog::default(),
+            map_log: MapUpdateLog {
+                blocks: ctx.counter("map_blocks"),
+                refused: ctx.counter("map_blocks_refused"),
+                refused_log: Throttle::default(),
+            },
             trajectories: ctx.publish()?,
             samples: Vec::with_capacity(cfg.points * 2),
             max_age: MaxAges::from_ms(params.max_state_age_ms, params.max_forecast_age_ms),
@@ -68,7 +74,7 @@ impl Stage for PlannerStage {
             shot: params.shot,
             previous: None,
             holding: HoldLog::default(),
-            shots_refused: 0,
+            shots_refused: ctx.counter("shots_refused"),
         })
     }
 
@@ -89,11 +95,12 @@ impl Stage for PlannerStage {
 }
 
 /// What became of the mapper's blocks.
-#[derive(Debug, Default)]
 struct MapUpdateLog {
-    blocks: u64,
-    refused: u64,
-    last_report_ns: u64,
+    /// Blocks written into the map.
+    blocks: Counter,
+    /// Blocks dropped: for another grid, or refused by the map.
+    refused: Counter,
+    refused_log: Throttle,
 }
 
 impl PlannerStage {
@@ -115,10 +122,11 @@ impl PlannerStage {
                 && (0..3).all(|k| u.grid_dims[k] as usize == g.dims[k])
                 && (u.truncation_m as f64 - map.truncation()).abs() < 1e-4;
             if !same_grid {
-                log.refused += u.n as u64;
-                if log.refused.is_power_of_two() {
+                log.refused.add(u.n as u64);
+                if let Some(since_last) = log.refused_log.hits(u.n as u64) {
                     tracing::warn!(
-                        refused = log.refused,
+                        refused = log.refused.get(),
+                        since_last,
                         "map_update for another grid ({:?} of {} m at {:?}) than the planner's ({:?} of {} m at {:?}): dropped",
                         u.grid_dims, u.voxel_size_m, u.grid_origin_m, g.dims, g.voxel_size, g.origin
                     );
@@ -127,11 +135,12 @@ impl PlannerStage {
             }
             for i in 0..u.n as usize {
                 match map.apply_block(u.blocks[i], &u.collision_m[i], Some(&u.sight_m[i])) {
-                    Ok(()) => log.blocks += 1,
+                    Ok(()) => log.blocks.incr(),
                     Err(e) => {
-                        log.refused += 1;
-                        if log.refused.is_power_of_two() {
-                            tracing::warn!(refused = log.refused, "map block dropped: {e}");
+                        log.refused.incr();
+                        if let Some(since_last) = log.refused_log.hit() {
+                            let refused = log.refused.get();
+                            tracing::warn!(refused, since_last, "map block dropped: {e}");
                         }
                     }
                 }
@@ -143,15 +152,6 @@ impl PlannerStage {
         // ... and all those queued since the last wake-up.
         rec.series("map_update_batch")
             .record_ns(started.elapsed().as_nanos() as u64);
-        let now = cycle.now_ns;
-        if now.saturating_sub(log.last_report_ns) > 10_000_000_000 {
-            log.last_report_ns = now;
-            tracing::info!(
-                blocks = log.blocks,
-                refused = log.refused,
-                "map updates applied"
-            );
-        }
     }
 
     fn take_shot(&mut self) {
@@ -168,9 +168,9 @@ impl PlannerStage {
             Ok(()) => None,
         };
         if let Some(why) = refused {
-            self.shots_refused += 1;
+            self.shots_refused.incr();
             tracing::warn!(
-                refused = self.shots_refused,
+                refused = self.shots_refused.get(),
                 "shot message refused, keeping the current shot: {why}"
             );
             return;

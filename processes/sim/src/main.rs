@@ -2,13 +2,17 @@
 //! a MAVLink server (the autopilot link talks to it as to a real flight controller), stepped at
 //! 100 Hz against the wall clock, in the scenario's world (obstacles and terrain from the map),
 //! with ground truth on `sim_truth`, a collision watch, and LiDAR sweeps on `point_scan` when
-//! `lidar.enabled` and the outputs declare it.
+//! `lidar.enabled` and the outputs declare it. The MAVLink server's counters and the
+//! collisions are the stage's counters (on `stats` and in the harness's `counters` line).
 
-use harness::{Control, Cycle, Event, Exit, Publisher, Schedule, Setup, Stage, StartError};
+use harness::counters::{Field, Mirror};
+use harness::{
+    Control, Counter, Cycle, Event, Exit, Publisher, Schedule, Setup, Stage, StartError, Throttle,
+};
 use shared_types::{ActorKind, PointScan, SimTruth};
 use sim::lidar::worker::LidarWorker;
 use sim::lidar::Lidar;
-use sim::mavlink_server::MavlinkServer;
+use sim::mavlink_server::{MavlinkServer, ServerCounters};
 use sim::modes::FlightMode;
 use sim::params::SimParams;
 use std::sync::Arc;
@@ -28,9 +32,24 @@ struct SimStage {
     truth_period_ns: u64,
     next_truth_ns: u64,
     colliding: bool,
-    collisions: u64,
+    collisions: Counter,
+    server_counters: Mirror<ServerCounters>,
+    refusals_log: Throttle,
     lidar: Option<LidarOutput>,
 }
+
+/// The MAVLink server's counters the stage publishes.
+static SERVER_COUNTERS: [Field<ServerCounters>; 9] = [
+    ("rx_messages", |c| c.rx_messages),
+    ("rx_malformed", |c| c.rx_malformed),
+    ("rx_signing_refused", |c| c.rx_signing_refused),
+    ("commands", |c| c.commands),
+    ("setpoints_accepted", |c| c.setpoints_accepted),
+    ("setpoints_rejected", |c| c.setpoints_rejected),
+    ("gimbal_commands", |c| c.gimbal_commands),
+    ("tx_messages", |c| c.tx_messages),
+    ("tx_errors", |c| c.tx_errors),
+];
 
 /// The LiDAR, cast on its worker thread, and its topic, published from the loop. The worker is
 /// spawned in `new`, before the real-time settings apply to the loop's thread, so it runs at
@@ -110,7 +129,9 @@ impl Stage for SimStage {
             truth_period_ns: (1e9 / params.truth_rate_hz) as u64,
             next_truth_ns: 0,
             colliding: false,
-            collisions: 0,
+            collisions: ctx.counter("collisions"),
+            server_counters: ctx.mirror(&SERVER_COUNTERS),
+            refusals_log: Throttle::default(),
             lidar,
         })
     }
@@ -121,15 +142,15 @@ impl Stage for SimStage {
         }
         let now = cycle.now_ns;
         self.server.step(now as f64 * 1e-9);
+        self.update_counters();
         let sim = self.server.sim();
         let v = sim.vehicle().state();
         let clearance = self.world.obstacle_distance(&v.pos_enu_m);
         let now_colliding = clearance < self.drone_radius_m;
         if now_colliding && !self.colliding {
-            self.collisions += 1;
-            cycle.recorder.series("collisions").misses = self.collisions;
+            self.collisions.incr();
             tracing::warn!(
-                collisions = self.collisions,
+                collisions = self.collisions.get(),
                 clearance_m = clearance,
                 pos = ?v.pos_enu_m.as_slice(),
                 "the drone hit an obstacle"
@@ -171,13 +192,30 @@ impl Stage for SimStage {
     fn stop(&mut self, _exit: Exit) {
         let l = self.lidar.as_ref();
         tracing::info!(
-            collisions = self.collisions,
+            collisions = self.collisions.get(),
             lidar_scans = l.map_or(0, |l| l.published),
             lidar_beams = l.map_or(0, |l| l.beams),
             lidar_returns = l.map_or(0, |l| l.returns),
             lidar_buried = l.map_or(0, |l| l.buried),
             "sim stopped"
         );
+    }
+}
+
+impl SimStage {
+    /// Mirrors the server's counters into the stage's, and logs refused signatures at debug
+    /// level, rate-limited.
+    fn update_counters(&mut self) {
+        let c = self.server.counters();
+        self.server_counters.update(&c);
+        if let Some(since_last) = self.refusals_log.reached(c.rx_signing_refused) {
+            tracing::debug!(
+                verdict = ?self.server.last_refusal(),
+                refused = c.rx_signing_refused,
+                since_last,
+                "MAVLink frame refused for its signature"
+            );
+        }
     }
 }
 

@@ -116,6 +116,8 @@ pub struct MavlinkServer {
     counters: ServerCounters,
     /// Checks the link's signatures (the flight controller's key).
     verifier: Option<Verifier>,
+    /// What the last frame refused for its signature was.
+    last_refusal: Option<Verdict>,
     /// The last setpoint accepted, as received (for checks of what the vehicle was told).
     last_setpoint: shared_types::SetpointSeen,
 }
@@ -168,6 +170,7 @@ impl MavlinkServer {
             gimbal_primary: (0, 0),
             counters: ServerCounters::default(),
             verifier,
+            last_refusal: None,
             last_setpoint: shared_types::SetpointSeen::default(),
         })
     }
@@ -183,6 +186,12 @@ impl MavlinkServer {
     /// The last position setpoint accepted, with its arrival time and the sender's clock.
     pub fn last_setpoint(&self) -> shared_types::SetpointSeen {
         self.last_setpoint
+    }
+
+    /// What the last frame refused for its signature was (unsigned, or why its signature was
+    /// refused); `None` before the first refusal.
+    pub fn last_refusal(&self) -> Option<Verdict> {
+        self.last_refusal
     }
 
     pub fn counters(&self) -> ServerCounters {
@@ -242,10 +251,9 @@ impl MavlinkServer {
                     Verdict::Refused(_) => true,
                 };
                 if refused {
+                    // Counted; the process logs the refusals, rate-limited.
                     self.counters.rx_signing_refused += 1;
-                    if self.counters.rx_signing_refused.is_power_of_two() {
-                        debug!(?verdict, "MAVLink frame refused for its signature");
-                    }
+                    self.last_refusal = Some(verdict);
                     continue;
                 }
                 match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {

@@ -1,4 +1,5 @@
-//! `cinepilot top`: a live table of every stage's latency summary, from the stats topic.
+//! `cinepilot top`: a live table of every stage's latency summary and counters, from the stats
+//! topic.
 
 use harness::latency::{columns, COLUMNS};
 use harness::Bus;
@@ -39,8 +40,57 @@ pub fn table(latest: &BTreeMap<String, StageStats>) -> String {
         if !status.is_empty() {
             let _ = writeln!(out, "{:<12} {:>7} {status}", "", "");
         }
+        for line in counter_lines(st) {
+            let _ = writeln!(out, "{:<12} {:>7} {line}", "", "");
+        }
     }
     out
+}
+
+/// Width of a line of counters, so that a table row stays under 110 columns.
+const COUNTER_LINE: usize = 88;
+
+/// The stage's counters as `name=value` pairs, a few to a line.
+fn counter_lines(st: &StageStats) -> Vec<String> {
+    let n = (st.n_counters as usize).min(st.counters.len());
+    let mut lines: Vec<String> = Vec::new();
+    for c in &st.counters[..n] {
+        let pair = format!("{}={}", name_str(&c.name), c.value);
+        match lines.last_mut() {
+            Some(l) if l.len() + 1 + pair.len() <= COUNTER_LINE => {
+                l.push(' ');
+                l.push_str(&pair);
+            }
+            _ => lines.push(pair),
+        }
+    }
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::stats::{name, StageCounter};
+    use shared_types::Message;
+
+    #[test]
+    fn top_shows_each_stages_counters_under_its_series() {
+        let mut st = StageStats::zeroed();
+        st.process = name("mapper");
+        st.n_series = 1;
+        st.series[0].name = name("cycle");
+        st.n_counters = 30;
+        for (i, c) in st.counters[..30].iter_mut().enumerate() {
+            *c = StageCounter {
+                name: name(&format!("counter_{i}")),
+                value: i as u64 * 7,
+            };
+        }
+        let table = table(&BTreeMap::from([("mapper".to_string(), st)]));
+        assert!(table.contains("counter_0=0 counter_1=7"), "{table}");
+        assert!(table.contains("counter_29=203"), "{table}");
+        assert!(table.lines().all(|l| l.len() <= 110), "{table}");
+    }
 }
 
 pub fn run(cfg: &SystemConfig, count: Option<u64>) -> Result<ExitCode, String> {

@@ -67,32 +67,6 @@ fn counter_lines(st: &StageStats) -> Vec<String> {
     lines
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use shared_types::stats::{name, StageCounter};
-    use shared_types::Message;
-
-    #[test]
-    fn top_shows_each_stages_counters_under_its_series() {
-        let mut st = StageStats::zeroed();
-        st.process = name("mapper");
-        st.n_series = 1;
-        st.series[0].name = name("cycle");
-        st.n_counters = 30;
-        for (i, c) in st.counters[..30].iter_mut().enumerate() {
-            *c = StageCounter {
-                name: name(&format!("counter_{i}")),
-                value: i as u64 * 7,
-            };
-        }
-        let table = table(&BTreeMap::from([("mapper".to_string(), st)]));
-        assert!(table.contains("counter_0=0 counter_1=7"), "{table}");
-        assert!(table.contains("counter_29=203"), "{table}");
-        assert!(table.lines().all(|l| l.len() <= 110), "{table}");
-    }
-}
-
 pub fn run(cfg: &SystemConfig, count: Option<u64>) -> Result<ExitCode, String> {
     let bus = Bus::open(&cfg.system.domain, "top").map_err(|e| e.to_string())?;
     let sub = bus
@@ -121,5 +95,31 @@ pub fn run(cfg: &SystemConfig, count: Option<u64>) -> Result<ExitCode, String> {
         if bus.node().wait(Duration::from_millis(50)).is_err() {
             return Ok(ExitCode::SUCCESS);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::stats::{name, StageCounter};
+    use shared_types::Message;
+
+    #[test]
+    fn top_shows_each_stages_counters_under_its_series() {
+        let mut st = StageStats::zeroed();
+        st.process = name("mapper");
+        st.n_series = 1;
+        st.series[0].name = name("cycle");
+        st.n_counters = 30;
+        for (i, c) in st.counters[..30].iter_mut().enumerate() {
+            *c = StageCounter {
+                name: name(&format!("counter_{i}")),
+                value: i as u64 * 7,
+            };
+        }
+        let table = table(&BTreeMap::from([("mapper".to_string(), st)]));
+        assert!(table.contains("counter_0=0 counter_1=7"), "{table}");
+        assert!(table.contains("counter_29=203"), "{table}");
+        assert!(table.lines().all(|l| l.len() <= 110), "{table}");
     }
 }

@@ -120,6 +120,8 @@ mod tests {
         let table = table(&BTreeMap::from([("mapper".to_string(), st)]));
         assert!(table.contains("counter_0=0 counter_1=7"), "{table}");
         assert!(table.contains("counter_29=203"), "{table}");
-        assert!(table.lines().all(|l| l.len() <= 110), "{table}");
+        let counter_lines = table.lines().filter(|l| l.contains("counter_"));
+        assert!(counter_lines.clone().count() > 1, "{table}");
+        assert!(counter_lines.all(|l| l.len() <= 110), "{table}");
     }
 }

@@ -29,6 +29,7 @@ macro_rules! for_each_struct {
         $check::<MapUpdate>("MapUpdate");
         $check::<LatencySeries>("LatencySeries");
         $check::<StageStats>("StageStats");
+        $check::<StageCounter>("StageCounter");
         $check::<FrameHeader>("FrameHeader");
         $check::<DepthFrameHeader>("DepthFrameHeader");
     };
@@ -66,7 +67,8 @@ const WIRE_NAMES: &[&str] = &[
     "cinepilot.PointScan.v1",
     "cinepilot.MapUpdate.v1",
     "cinepilot.LatencySeries.v1",
-    "cinepilot.StageStats.v2",
+    "cinepilot.StageStats.v3",
+    "cinepilot.StageCounter.v1",
     "cinepilot.FrameHeader.v1",
     "cinepilot.DepthFrameHeader.v1",
     "cinepilot.Stamp.v1",

@@ -1,4 +1,5 @@
-//! Latency summaries each process publishes about once a second (for `cinepilot top`).
+//! Latency summaries and counters each process publishes about once a second (for
+//! `cinepilot top`).
 
 use crate::message;
 use crate::validate::{count, Invalid, Message};
@@ -44,10 +45,23 @@ message! {
     }
 }
 
+/// Most counters one summary carries.
+pub const MAX_COUNTERS: usize = 48;
+
+message! {
+    /// One of a stage's named counters (frames dropped, setpoints sent, scans refused), its value
+    /// since the process started.
+    #[derive(Debug, Clone, Copy, Default, PartialEq)]
+    pub struct StageCounter (version = 1, layout = 0x91dc_70c5_c06e_c2e6) {
+        pub name: Name => text,
+        pub value: u64 => value,
+    }
+}
+
 message! {
     /// One process's summary.
     #[derive(Debug, Clone, Copy, PartialEq)]
-    pub struct StageStats (version = 2, layout = 0x2198_b40d_a8fb_0893) {
+    pub struct StageStats (version = 3, layout = 0x5bce_35f1_b954_2c82) {
         pub stamp: Stamp => stamp,
         pub process: Name => text,
         pub pid: u32 => value,
@@ -58,6 +72,10 @@ message! {
         /// What the stage is waiting for, if anything ("waiting for ATTITUDE: ..."), NUL-padded
         /// UTF-8, cut at [`STATUS_LEN`] bytes; empty when it is not waiting.
         pub status: [u8; STATUS_LEN] => text,
+        pub n_counters: u32 => count(counters),
+        pub _pad: u32 => pad,
+        /// The stage's counters, in the order it registered them.
+        pub counters: [StageCounter; MAX_COUNTERS] => list(n_counters),
     }
 }
 
@@ -85,6 +103,22 @@ impl Message for StageStats {
     message_common!();
     fn validate(&self) -> Result<(), Invalid> {
         count("n_series", self.n_series, MAX_SERIES)?;
+        count("n_counters", self.n_counters, MAX_COUNTERS)?;
         crate::validate::finite("uptime_s", self.uptime_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_summary_claiming_more_counters_than_it_holds_is_refused() {
+        let mut st = <StageStats as Message>::zeroed();
+        st.n_counters = MAX_COUNTERS as u32;
+        assert!(st.validate().is_ok());
+        st.n_counters += 1;
+        let e = st.validate().unwrap_err();
+        assert_eq!(e.field, "n_counters");
     }
 }

@@ -120,8 +120,8 @@ mod tests {
         let table = table(&BTreeMap::from([("mapper".to_string(), st)]));
         assert!(table.contains("counter_0=0 counter_1=7"), "{table}");
         assert!(table.contains("counter_29=203"), "{table}");
-        let counter_lines = table.lines().filter(|l| l.contains("counter_"));
-        assert!(counter_lines.clone().count() > 1, "{table}");
-        assert!(counter_lines.all(|l| l.len() <= 110), "{table}");
+        let counter_lines: Vec<&str> = table.lines().filter(|l| l.contains("counter_")).collect();
+        assert!(counter_lines.len() > 1, "{table}");
+        assert!(counter_lines.iter().all(|l| l.len() <= 110), "{table}");
     }
 }

@@ -189,6 +189,7 @@ mod tests {
     /// The setpoint a link booted at `boot_ns` sends at `at_ns` from `t`, arriving 2 ms later.
     fn sent(t: &Trajectory, boot_ns: u64, at_ns: u64, count: u64) -> SimTruth {
         let sp = sample_trajectory(t, at_ns);
+        // SAFETY: SimTruth is repr(C) plain old data (integers and floats), all-zero valid.
         let mut m: SimTruth = unsafe { std::mem::zeroed() };
         m.setpoint = SetpointSeen {
             count,

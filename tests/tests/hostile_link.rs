@@ -100,13 +100,15 @@ fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measure
         !log.contains("moved to a new address"),
         "the lock moved:\n{log}"
     );
+    // The harness's counters line (every 10 s when they changed, and at exit): `gate.garbage=N(+d)`.
     let gate = log
         .lines()
-        .rfind(|l| l.contains("link gate"))
+        .rfind(|l| l.contains("counters") && l.contains("gate.datagrams="))
         .expect("the link logged its gate counters");
     let count = |key: &str| -> u64 {
         gate.split_whitespace()
-            .find_map(|w| w.strip_prefix(&format!("{key}=")))
+            .find_map(|w| w.strip_prefix(&format!("gate.{key}=")))
+            .and_then(|v| v.split('(').next())
             .and_then(|v| v.parse().ok())
             .unwrap_or(0)
     };

@@ -31,12 +31,22 @@ fn the_default_scenario_is_filmed_on_a_map_learnt_in_flight_without_collision() 
     assert!(f("score.visibility") >= 0.95, "{}", r["score"]);
     // The planner flew on what the mapper sent, for its own grid.
     let planner_log = std::fs::read_to_string(dir.path().join("logs/planner.log")).unwrap();
+    // The harness's counters line (every 10 s when they changed, and at exit):
+    // `map_blocks=N(+d) map_blocks_refused=0`.
     let applied = planner_log
         .lines()
-        .rfind(|l| l.contains("map updates applied"))
+        .rfind(|l| l.contains("counters") && l.contains("map_blocks="))
         .unwrap_or_else(|| panic!("no map update applied: {planner_log}"))
         .to_string();
-    assert!(applied.contains("refused=0"), "{applied}");
+    let count = |key: &str| -> Option<u64> {
+        applied
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix(&format!("{key}=")))
+            .and_then(|v| v.split('(').next())
+            .and_then(|v| v.parse().ok())
+    };
+    assert!(count("map_blocks").is_some_and(|n| n > 0), "{applied}");
+    assert_eq!(count("map_blocks_refused"), Some(0), "{applied}");
     // The learnt map lies on the world's surfaces (within a voxel, 0.5 m) and knows much of
     // the surface near the path.
     let m = &r["map"];

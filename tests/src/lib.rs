@@ -329,3 +329,12 @@ impl Proc {
         lines
     }
 }
+
+/// The value of counter `key` in the harness's `counters` log line (`key=N` or, when it changed
+/// since the last line, `key=N(+d)`); `None` when the line does not hold it.
+pub fn counter_in_line(line: &str, key: &str) -> Option<u64> {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
+        .and_then(|v| v.split('(').next())
+        .and_then(|v| v.parse().ok())
+}

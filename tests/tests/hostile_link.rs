@@ -105,13 +105,7 @@ fn a_hostile_process_flooding_the_link_changes_nothing_the_flight_report_measure
         .lines()
         .rfind(|l| l.contains("counters") && l.contains("gate.datagrams="))
         .expect("the link logged its gate counters");
-    let count = |key: &str| -> u64 {
-        gate.split_whitespace()
-            .find_map(|w| w.strip_prefix(&format!("gate.{key}=")))
-            .and_then(|v| v.split('(').next())
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0)
-    };
+    let count = |key: &str| counter_in_line(gate, &format!("gate.{key}")).unwrap_or(0);
     eprintln!("{gate}");
     assert!(count("garbage") > 10_000, "{gate}");
     assert!(

@@ -38,13 +38,7 @@ fn the_default_scenario_is_filmed_on_a_map_learnt_in_flight_without_collision() 
         .rfind(|l| l.contains("counters") && l.contains("map_blocks="))
         .unwrap_or_else(|| panic!("no map update applied: {planner_log}"))
         .to_string();
-    let count = |key: &str| -> Option<u64> {
-        applied
-            .split_whitespace()
-            .find_map(|w| w.strip_prefix(&format!("{key}=")))
-            .and_then(|v| v.split('(').next())
-            .and_then(|v| v.parse().ok())
-    };
+    let count = |key: &str| counter_in_line(&applied, key);
     assert!(count("map_blocks").is_some_and(|n| n > 0), "{applied}");
     assert_eq!(count("map_blocks_refused"), Some(0), "{applied}");
     // The learnt map lies on the world's surfaces (within a voxel, 0.5 m) and knows much of
